@@ -1,0 +1,317 @@
+//! Taylor coefficients a1..a7, b1..b7 of the dynamic force (Eq. 27) about the
+//! equilibrium (Eq. 29), derived from the force model by finite differences,
+//! and the per-unit-mass constants of the coupled model (Eq. 31).
+//!
+//! ```text
+//! ΔF_x = a1 x + a2 y + a3 ẋ + a4 ẏ + a5 δz + a6 x³ + a7 y³    (Eq. 27)
+//! ΔF_y = b1 x + b2 y + b3 ẋ + b4 ẏ + b5 δz + b6 x³ + b7 y³
+//! ```
+//!
+//! with F = −Q (the force term on the left of Eq. 30, MODEL-NOTES item 15) and
+//! δz the film's deviation from its steady value (item 5). As in the paper,
+//! the quadratic terms are dropped; the `full` plant keeps everything.
+
+use crate::force::{ForceError, RollGap};
+use crate::params::Mill;
+
+/// Names of the coefficients in scenario-key order.
+pub const A_NAMES: [&str; 7] = ["a1", "a2", "a3", "a4", "a5", "a6", "a7"];
+/// See [`A_NAMES`].
+pub const B_NAMES: [&str; 7] = ["b1", "b2", "b3", "b4", "b5", "b6", "b7"];
+
+/// The 14 Taylor coefficients of Eq. 27, SI units (N/m, N·s/m, N/m³).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Coefficients {
+    /// Horizontal: a1..a7.
+    pub a: [f64; 7],
+    /// Vertical: b1..b7.
+    pub b: [f64; 7],
+}
+
+/// A derivative whose Richardson estimates did not settle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CoefficientError {
+    /// The force model failed at a probe point.
+    Force(ForceError),
+    /// Halving the step kept changing the estimate.
+    NotConverged {
+        /// Coefficient name, `a1`..`b7`.
+        name: &'static str,
+        /// Last estimate.
+        value: f64,
+        /// Relative change at the last halving.
+        change: f64,
+    },
+}
+
+impl core::fmt::Display for CoefficientError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Force(e) => write!(f, "{e}"),
+            Self::NotConverged {
+                name,
+                value,
+                change,
+            } => write!(
+                f,
+                "coefficient {name} = {value:e} did not converge under step halving (relative change {change:e}); set force.{name} explicitly"
+            ),
+        }
+    }
+}
+
+impl From<ForceError> for CoefficientError {
+    fn from(e: ForceError) -> Self {
+        Self::Force(e)
+    }
+}
+
+/// Relative agreement asked of two successive Richardson estimates.
+const FD_TOLERANCE: f64 = 1e-4;
+/// A coefficient below this fraction of its twin on the other axis (same
+/// variable, same order) is judged on the twin's scale: its force is
+/// negligible, so its relative digits do not matter.
+const FD_FLOOR: f64 = 1e-6;
+/// Step halvings tried.
+const FD_HALVINGS: usize = 10;
+
+impl Coefficients {
+    /// Derives all 14 coefficients from `gap` by central differences with one
+    /// Richardson step. The step is halved from a tenth of the variable's scale
+    /// down to where round-off shows; the estimate with the smallest change
+    /// between halvings is kept, and it must agree with its neighbour to
+    /// `FD_TOLERANCE`.
+    pub fn derive<const N: usize>(gap: &RollGap<N>) -> Result<Self, CoefficientError> {
+        let st = *gap.steady();
+        let base = gap.steady_state();
+        let q0 = (st.forces.x_n, st.forces.y_n);
+        // Characteristic scale of each variable: x, y, ẋ, ẏ, z.
+        let draft = 2.0 * gap.lift_off_m();
+        let scale = [draft, draft, gap.roll_speed_m_s(), gap.roll_speed_m_s(), st.film_m];
+        // F = −Q: the paper's force term on the left of Eq. 30.
+        let probe = |var: usize, d: f64| -> Result<(f64, f64), ForceError> {
+            let mut s = base;
+            match var {
+                0 => s.x_m += d,
+                1 => s.y_m += d,
+                2 => s.xdot_m_s += d,
+                3 => s.ydot_m_s += d,
+                _ => s.film_m += d,
+            }
+            let f = gap.forces(&s)?;
+            Ok((-(f.x_n - q0.0), -(f.y_n - q0.1)))
+        };
+        let mut a = [0.0; 7];
+        let mut b = [0.0; 7];
+        for var in 0..5 {
+            let (da, db) = derivative(&probe, var, 1e-2 * scale[var], 1, (A_NAMES[var], B_NAMES[var]))?;
+            a[var] = da;
+            b[var] = db;
+        }
+        for (slot, var) in [(5, 0), (6, 1)] {
+            let (da, db) = derivative(&probe, var, 4e-2 * scale[var], 3, (A_NAMES[slot], B_NAMES[slot]))?;
+            a[slot] = da / 6.0;
+            b[slot] = db / 6.0;
+        }
+        Ok(Self { a, b })
+    }
+}
+
+/// Central difference of order `order` (1 or 3) of both force components.
+fn derivative(
+    probe: &impl Fn(usize, f64) -> Result<(f64, f64), ForceError>,
+    var: usize,
+    h0: f64,
+    order: u8,
+    names: (&'static str, &'static str),
+) -> Result<(f64, f64), CoefficientError> {
+    let stencil = |h: f64| -> Result<(f64, f64), ForceError> {
+        if order == 1 {
+            let (p, m) = (probe(var, h)?, probe(var, -h)?);
+            Ok(((p.0 - m.0) / (2.0 * h), (p.1 - m.1) / (2.0 * h)))
+        } else {
+            let (p2, p1) = (probe(var, 2.0 * h)?, probe(var, h)?);
+            let (m1, m2) = (probe(var, -h)?, probe(var, -2.0 * h)?);
+            let d = 2.0 * h * h * h;
+            Ok((
+                (p2.0 - 2.0 * p1.0 + 2.0 * m1.0 - m2.0) / d,
+                (p2.1 - 2.0 * p1.1 + 2.0 * m1.1 - m2.1) / d,
+            ))
+        }
+    };
+    // Both stencils have an h² leading error: one Richardson step removes it.
+    let mut h = h0;
+    let mut coarse = stencil(h)?;
+    let mut prev: Option<(f64, f64)> = None;
+    let mut best = ((0.0, 0.0), (f64::INFINITY, f64::INFINITY));
+    for _ in 0..FD_HALVINGS {
+        h *= 0.5;
+        let fine = stencil(h)?;
+        let est = ((4.0 * fine.0 - coarse.0) / 3.0, (4.0 * fine.1 - coarse.1) / 3.0);
+        coarse = fine;
+        if let Some(p) = prev {
+            let twin = FD_FLOOR * libm::fmax(libm::fabs(est.0), libm::fabs(est.1));
+            let change = |p: f64, n: f64| {
+                if n == p {
+                    0.0
+                } else {
+                    libm::fabs(n - p) / libm::fmax(libm::fabs(n), twin)
+                }
+            };
+            let c = (change(p.0, est.0), change(p.1, est.1));
+            // Pick each component's own best step: their noise floors differ.
+            if c.0 < best.1 .0 {
+                best.0 .0 = est.0;
+                best.1 .0 = c.0;
+            }
+            if c.1 < best.1 .1 {
+                best.0 .1 = est.1;
+                best.1 .1 = c.1;
+            }
+        }
+        prev = Some(est);
+    }
+    let (value, change) = best;
+    if change.0 >= FD_TOLERANCE || !value.0.is_finite() {
+        return Err(CoefficientError::NotConverged {
+            name: names.0,
+            value: value.0,
+            change: change.0,
+        });
+    }
+    if change.1 >= FD_TOLERANCE || !value.1.is_finite() {
+        return Err(CoefficientError::NotConverged {
+            name: names.1,
+            value: value.1,
+            change: change.1,
+        });
+    }
+    Ok(value)
+}
+
+/// The per-unit-mass constants of Eq. 31 (MODEL-NOTES typo 6).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModalConstants {
+    /// α1 = (c1 + a3)/m1.
+    pub alpha1_1_s: f64,
+    /// α2 = (c2 + b4)/m1.
+    pub alpha2_1_s: f64,
+    /// ω1 = √((k1 + a1)/m1).
+    pub omega1_rad_s: f64,
+    /// ω2 = √((k2 + b2)/m1).
+    pub omega2_rad_s: f64,
+    /// β1 = a2/m1.
+    pub beta1: f64,
+    /// β2 = b1/m1.
+    pub beta2: f64,
+    /// ρ1 = a4/m1.
+    pub rho1: f64,
+    /// ρ2 = b3/m1.
+    pub rho2: f64,
+    /// ς1 = a5/m1.
+    pub varsigma1: f64,
+    /// ς2 = b5/m1.
+    pub varsigma2: f64,
+    /// ξ1 = a6/m1.
+    pub xi1: f64,
+    /// ξ2 = b6/m1.
+    pub xi2: f64,
+    /// η1 = a7/m1.
+    pub eta1: f64,
+    /// η2 = b7/m1.
+    pub eta2: f64,
+}
+
+/// Why the linear plant has no natural frequency.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NotOscillatory {
+    /// Scenario key of the stiffness that went non-positive.
+    pub key: &'static str,
+    /// k + a1 or k + b2.
+    pub stiffness_n_m: f64,
+}
+
+impl ModalConstants {
+    /// Divides by the mass; fails when k + a1 or k + b2 is not positive.
+    pub fn new(mill: &Mill, c: &Coefficients) -> Result<Self, NotOscillatory> {
+        let m = mill.mass_kg;
+        let kx = mill.k1_n_m + c.a[0];
+        let ky = mill.k2_n_m + c.b[1];
+        if !(kx > 0.0) {
+            return Err(NotOscillatory {
+                key: "force.a1",
+                stiffness_n_m: kx,
+            });
+        }
+        if !(ky > 0.0) {
+            return Err(NotOscillatory {
+                key: "force.b2",
+                stiffness_n_m: ky,
+            });
+        }
+        Ok(Self {
+            alpha1_1_s: (mill.c1_n_s_m + c.a[2]) / m,
+            alpha2_1_s: (mill.c2_n_s_m + c.b[3]) / m,
+            omega1_rad_s: libm::sqrt(kx / m),
+            omega2_rad_s: libm::sqrt(ky / m),
+            beta1: c.a[1] / m,
+            beta2: c.b[0] / m,
+            rho1: c.a[3] / m,
+            rho2: c.b[2] / m,
+            varsigma1: c.a[4] / m,
+            varsigma2: c.b[4] / m,
+            xi1: c.a[5] / m,
+            xi2: c.b[5] / m,
+            eta1: c.a[6] / m,
+            eta2: c.b[6] / m,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Lubrication;
+
+    #[test]
+    fn translation_invariance_zeroes_the_x_terms() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let c = Coefficients::derive(&gap).unwrap();
+        for i in [0, 5] {
+            assert!(c.a[i].abs() < 1e-6 * c.b[1].abs(), "a{} = {}", i + 1, c.a[i]);
+            assert!(c.b[i].abs() < 1e-6 * c.b[1].abs(), "b{} = {}", i + 1, c.b[i]);
+        }
+    }
+
+    #[test]
+    fn strip_stiffens_the_gap_and_signs_follow_the_physics() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let c = Coefficients::derive(&gap).unwrap();
+        // Closing the gap raises the rolling force: b2 > 0 (MODEL-NOTES item 15).
+        assert!(c.b[1] > 0.0, "b2 = {}", c.b[1]);
+        // The force rises ever faster as the gap closes: F'' of a √(Δh) law.
+        assert!(c.b[6] > 0.0, "b7 = {}", c.b[6]);
+        // A thicker film carries less fluid shear (τ_b ∝ 1/z_c, typo 4).
+        assert!(c.b[4] != 0.0);
+    }
+
+    /// The cubic coefficient against a direct fit: ΔF(y) − b2 y − (quadratic)
+    /// from a symmetric probe pair, independent of the FD machinery.
+    #[test]
+    fn cubic_coefficient_matches_an_odd_part_fit() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let c = Coefficients::derive(&gap).unwrap();
+        let s0 = gap.steady_state();
+        let fy = |y: f64| {
+            let mut s = s0;
+            s.y_m = y;
+            -gap.forces(&s).unwrap().y_n
+        };
+        // Odd part g(y) = (F(y) − F(−y))/2 = b2 y + b7 y³ + O(y⁵): two amplitudes.
+        let (y1, y2) = (1e-4, 2e-4);
+        let g1 = 0.5 * (fy(y1) - fy(-y1));
+        let g2 = 0.5 * (fy(y2) - fy(-y2));
+        let b7 = (g2 / y2 - g1 / y1) / (y2 * y2 - y1 * y1);
+        assert!((b7 / c.b[6] - 1.0).abs() < 0.05, "{b7} vs {}", c.b[6]);
+    }
+}

@@ -1,0 +1,632 @@
+//! The mixed-lubrication dynamic rolling force (Eqs. 11–25), evaluated
+//! numerically from the slab equation over the deformation zone.
+//!
+//! Coordinates follow Fig. 2: ξ = x − x_c runs from the exit (ξ = 0, x_d = x_c)
+//! to the entry (ξ = L); the strip moves towards −x at speed u(ξ). `y_c > 0`
+//! opens the gap. Per unit width the model is
+//!
+//! ```text
+//! h(ξ)  = y_d + 2y_c + ξ²/R                                   (Eq. 11)
+//! L     = √(R (y_e − y_d − 2y_c))                             (Eq. 12)
+//! u·h   = u_e y_e − 2(L − ξ) ẏ_c + (y_e − h) ẋ_c              (Eq. 13)
+//! v'    = v_R + ẋ_c                                           (Eq. 2)
+//! ξ_n   : p_exit(ξ_n) = p_entry(ξ_n), u(ξ_n) = v'             (Eq. 14; replaces 15)
+//! τ_f   = λ (σ/2) sgn(v' − u) + (1 − λ) μ0 (v' − u)/z(ξ)       (Eqs. 18–20)
+//! z(ξ)  = z_c (u_e + v')/(u + v')      (film continuity; MODEL-NOTES typo 4)
+//! h p'  = σ h' − 2 τ_f                                        (Eqs. 17, 22)
+//! p(0)  = σ,  p(L) = σ − s                                    (Eq. 7)
+//! Q_x   = ∫ (−p tan φ + τ_f) dξ,   Q_y = ∫ (p + τ_f tan φ) dξ  (Eq. 23)
+//! tan φ = ξ/√(R² − ξ²)                                        (Eq. 23, typo 3)
+//! ```
+//!
+//! τ_f is the shear on the strip in the rolling direction, so its sign is the
+//! sign of the slip and the friction hill comes out of the physics (MODEL-NOTES
+//! typos 14–15). Q is the force the strip exerts on the upper work roll along
+//! +x_c, +y_c, times the strip width; the paper's F of Eqs. 26–30 is −Q.
+//!
+//! **The neutral point.** The slab equation is quasi-static and the tensions
+//! are constant (the paper's assumptions), so the horizontal stress of the
+//! strip, σ − p, cannot jump: the neutral point is where the exit branch
+//! (integrated from ξ = 0) meets the entry branch (integrated from ξ = L), at
+//! every instant, and the strip speeds follow from Eq. 13 with u(ξn) = v'.
+//! This replaces the paper's Eq. 15 (which holds u_e fixed and leaves a
+//! pressure jump of hundreds of MPa at ξn for roll velocities of 0.1 m/s);
+//! `docs/model.md` gives the comparison. Each zone integral is a single
+//! Gauss–Legendre sum: integrating by parts,
+//! ∫_0^{ξn} p dξ = p(0) ξn + ∫_0^{ξn} p'(s)(ξn − s) ds, and likewise for the
+//! entry zone and for the tan φ moments.
+
+use crate::film::Film;
+use crate::params::{Lubrication, Mill, ParamError};
+use crate::quadrature::GaussLegendre;
+
+/// Default Gauss points per zone: the error against a 64-point rule is below
+/// 1e-12 relative at the defaults (test `quadrature_order_is_converged`).
+pub const FORCE_QUADRATURE_POINTS: usize = 8;
+
+/// The state the force depends on (Eq. 27): roll displacement from the
+/// equilibrium, its rate, and the entry film thickness.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GapState {
+    /// Horizontal roll displacement x_c.
+    pub x_m: f64,
+    /// Vertical roll displacement y_c (> 0 opens the gap).
+    pub y_m: f64,
+    /// ẋ_c.
+    pub xdot_m_s: f64,
+    /// ẏ_c.
+    pub ydot_m_s: f64,
+    /// Entry film thickness z_c.
+    pub film_m: f64,
+}
+
+/// Forces of the strip on the upper work roll, along +x_c and +y_c (N).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GapForces {
+    /// Horizontal force Q_x (towards the entry when positive).
+    pub x_n: f64,
+    /// Vertical force Q_y (opening the gap when positive): the rolling force.
+    pub y_n: f64,
+    /// Neutral point ξ_n = x_n − x_c.
+    pub neutral_m: f64,
+    /// Pressure mismatch p_exit(ξ_n) − p_entry(ξ_n); zero in the steady state.
+    pub pressure_jump_pa: f64,
+}
+
+/// Why the force model has no answer for a state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ForceError {
+    /// The exit gap y_d + 2y_c closed (y_c ≤ −y_d/2).
+    GapClosed {
+        /// Vertical displacement.
+        y_m: f64,
+    },
+    /// The roll lifted off the strip: y_c ≥ (y_e − y_d)/2 (Eq. 12).
+    LossOfContact {
+        /// Vertical displacement.
+        y_m: f64,
+    },
+    /// The film thickness is not positive.
+    FilmCollapsed {
+        /// Film thickness.
+        film_m: f64,
+    },
+    /// Roll or strip speed reversed: v_R + ẋ_c ≤ 0 or u(ξ) ≤ 0.
+    SpeedReversed {
+        /// Horizontal roll velocity.
+        xdot_m_s: f64,
+        /// Vertical roll velocity.
+        ydot_m_s: f64,
+    },
+    /// A non-finite input or result.
+    NonFinite,
+    /// In the steady state the strip is never faster than the roll: friction
+    /// cannot draw it in (the contact ratio is too low, MODEL-NOTES item 16).
+    NoNeutralPoint {
+        /// λ in use.
+        contact_ratio: f64,
+    },
+    /// A parameter was out of range.
+    Param(ParamError),
+}
+
+impl core::fmt::Display for ForceError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::GapClosed { y_m } => write!(f, "roll gap closed: y_c = {y_m:e} m"),
+            Self::LossOfContact { y_m } => write!(
+                f,
+                "roll lifted off the strip: y_c = {y_m:e} m reaches (y_e - y_d)/2"
+            ),
+            Self::FilmCollapsed { film_m } => write!(f, "film thickness z_c = {film_m:e} m is not positive"),
+            Self::SpeedReversed { xdot_m_s, ydot_m_s } => write!(
+                f,
+                "roll or strip speed reversed (x_dot = {xdot_m_s:e} m/s, y_dot = {ydot_m_s:e} m/s)"
+            ),
+            Self::NonFinite => write!(f, "non-finite value in the force model"),
+            Self::NoNeutralPoint { contact_ratio } => write!(
+                f,
+                "lubrication.contact_ratio = {contact_ratio}: no neutral point, the strip skids; raise the contact ratio or the draft"
+            ),
+            Self::Param(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl From<ParamError> for ForceError {
+    fn from(e: ParamError) -> Self {
+        Self::Param(e)
+    }
+}
+
+/// The steady rolling state that the dynamics is expanded about (Eq. 29).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Steady {
+    /// Strip entry speed u_e, fixed by pressure continuity at the neutral point.
+    pub entry_speed_m_s: f64,
+    /// Strip exit speed u_d = u_e y_e / y_d.
+    pub exit_speed_m_s: f64,
+    /// Neutral point ξ_n0.
+    pub neutral_m: f64,
+    /// Steady entry film z_c* (Eq. 10 with ż_c = 0).
+    pub film_m: f64,
+    /// Peak (neutral-point) pressure.
+    pub peak_pressure_pa: f64,
+    /// Forces at the steady state.
+    pub forces: GapForces,
+    /// Roll displacement of the equilibrium, x_c0 = Q_x/k1, y_c0 = Q_y/k2 (Eq. 29).
+    pub x_c0_m: f64,
+    /// See `x_c0_m`.
+    pub y_c0_m: f64,
+}
+
+/// The roll gap of one stand: constants of the force model and its steady state.
+#[derive(Clone, Copy, Debug)]
+pub struct RollGap<const N: usize = FORCE_QUADRATURE_POINTS> {
+    radius: f64,
+    entry: f64,
+    exit: f64,
+    sigma: f64,
+    back_tension: f64,
+    width: f64,
+    lambda: f64,
+    mu0: f64,
+    roll_speed: f64,
+    film: Film,
+    rule: GaussLegendre<N>,
+    steady: Steady,
+}
+
+/// Moments of one zone of the deformation zone.
+#[derive(Clone, Copy, Default)]
+struct Zone {
+    /// ∫ p dξ (the part beyond the boundary pressure).
+    p: f64,
+    /// ∫ p tan φ dξ (likewise).
+    p_tan: f64,
+    /// ∫ τ_f dξ.
+    tau: f64,
+    /// ∫ τ_f tan φ dξ.
+    tau_tan: f64,
+}
+
+/// Kinematics of a state at a trial neutral point.
+#[derive(Clone, Copy)]
+struct Kinematics {
+    exit_gap: f64,
+    length: f64,
+    /// Roll surface speed v' = v_R + ẋ_c (Eq. 2).
+    roll_surface: f64,
+    xdot: f64,
+    ydot: f64,
+    film: f64,
+}
+
+impl Kinematics {
+    #[inline]
+    fn gap(&self, s: f64, inv_r: f64) -> f64 {
+        self.exit_gap + s * s * inv_r // Eq. 11
+    }
+
+    /// Strip speed with the neutral point at ξn: Eq. 13 with u_e eliminated
+    /// by u(ξn) = v', u h = v' h_n + 2(ξ − ξn) ẏ + (h_n − h) ẋ.
+    #[inline]
+    fn speed(&self, s: f64, h: f64, xn: f64, hn: f64) -> f64 {
+        (self.roll_surface * hn + 2.0 * (s - xn) * self.ydot + (hn - h) * self.xdot) / h
+    }
+}
+
+/// Newton steps on pressure continuity; a fixed count keeps the cost of a force
+/// evaluation independent of the state (the fluid part is a small correction
+/// to the closed-form dry root, so three steps reach round-off).
+const NEUTRAL_NEWTON_STEPS: usize = 3;
+
+impl<const N: usize> RollGap<N> {
+    /// Validates the parameters and solves the steady state.
+    pub fn new(mill: &Mill, lub: &Lubrication) -> Result<Self, ForceError> {
+        mill.validate()?;
+        lub.validate()?;
+        let mut gap = Self {
+            radius: mill.roll_radius_m,
+            entry: mill.entry_thickness_m,
+            exit: mill.exit_thickness_m,
+            sigma: mill.yield_stress_pa,
+            back_tension: mill.back_tension_pa,
+            width: mill.strip_width_m,
+            lambda: lub.contact_ratio,
+            mu0: lub.viscosity_pa_s,
+            roll_speed: mill.roll_speed_m_s,
+            film: Film::new(mill, lub),
+            rule: GaussLegendre::new(),
+            steady: Steady {
+                entry_speed_m_s: 0.0,
+                exit_speed_m_s: 0.0,
+                neutral_m: 0.0,
+                film_m: 0.0,
+                peak_pressure_pa: 0.0,
+                forces: GapForces::default(),
+                x_c0_m: 0.0,
+                y_c0_m: 0.0,
+            },
+        };
+        gap.solve_steady(mill)?;
+        Ok(gap)
+    }
+
+    /// The steady state of Eq. 29.
+    pub fn steady(&self) -> &Steady {
+        &self.steady
+    }
+
+    /// Film constants (Eq. 10).
+    pub fn film(&self) -> &Film {
+        &self.film
+    }
+
+    /// Steady entry speed u_e, the one the film equation sees (Eq. 31).
+    pub fn entry_speed_m_s(&self) -> f64 {
+        self.steady.entry_speed_m_s
+    }
+
+    /// Roll speed v_R.
+    pub fn roll_speed_m_s(&self) -> f64 {
+        self.roll_speed
+    }
+
+    /// Largest opening before the roll lifts off, (y_e − y_d)/2.
+    pub fn lift_off_m(&self) -> f64 {
+        0.5 * (self.entry - self.exit)
+    }
+
+    fn kinematics(&self, s: &GapState) -> Result<Kinematics, ForceError> {
+        if !(s.y_m.is_finite() && s.xdot_m_s.is_finite() && s.ydot_m_s.is_finite()) {
+            return Err(ForceError::NonFinite);
+        }
+        let exit_gap = self.exit + 2.0 * s.y_m;
+        if exit_gap <= 0.0 {
+            return Err(ForceError::GapClosed { y_m: s.y_m });
+        }
+        let draft = self.entry - exit_gap;
+        if draft <= 0.0 {
+            return Err(ForceError::LossOfContact { y_m: s.y_m });
+        }
+        if !(s.film_m > 0.0 && s.film_m.is_finite()) {
+            return Err(ForceError::FilmCollapsed { film_m: s.film_m });
+        }
+        let roll_surface = self.roll_speed + s.xdot_m_s; // Eq. 2
+        if roll_surface <= 0.0 {
+            return Err(ForceError::SpeedReversed {
+                xdot_m_s: s.xdot_m_s,
+                ydot_m_s: s.ydot_m_s,
+            });
+        }
+        Ok(Kinematics {
+            exit_gap,
+            length: libm::sqrt(self.radius * draft), // Eq. 12
+            roll_surface,
+            xdot: s.xdot_m_s,
+            ydot: s.ydot_m_s,
+            film: s.film_m,
+        })
+    }
+
+    /// Fluid shear coefficient (1 − λ)·μ0/(z_c (u_e + v')): τ_b = this × (v'² − u²)
+    /// (Eq. 20 with film continuity z(u + v') = z_c(u_e + v'), typo 4).
+    #[inline]
+    fn fluid(&self, k: &Kinematics, xn: f64, hn: f64) -> f64 {
+        let entry_speed = k.speed(k.length, self.entry, xn, hn);
+        (1.0 - self.lambda) * self.mu0 / (k.film * (entry_speed + k.roll_surface))
+    }
+
+    /// The neutral point from pressure continuity p_exit(ξn) = p_entry(ξn).
+    ///
+    /// The mismatch is D(ξ) = s + σ ln(y_e/h_d) + λσk(2 atan(ξ/a) − atan(L/a))
+    /// − 2∫_0^L τ_b/h dξ with a = √(R h_d), k = √(R/h_d): the dry part in closed
+    /// form, the fluid part (which does not change sign at ξn) by quadrature.
+    fn neutral_point(&self, k: &Kinematics) -> Result<(f64, f64), ForceError> {
+        let inv_r = 1.0 / self.radius;
+        let a = libm::sqrt(self.radius * k.exit_gap);
+        let kk = self.radius / a;
+        let atan_l = libm::atan(k.length / a);
+        let dry0 = self.back_tension + self.sigma * libm::log(self.entry / k.exit_gap);
+        let ls = self.lambda * self.sigma;
+        let mut xn = if self.lambda > 0.0 {
+            a * libm::tan(0.5 * (atan_l - dry0 / (ls * kk)))
+        } else {
+            0.5 * k.length
+        };
+        xn = xn.clamp(0.0, k.length);
+        if self.lambda >= 1.0 {
+            return Ok((xn, 0.0));
+        }
+        let half = 0.5 * k.length;
+        let v2 = k.roll_surface * k.roll_surface;
+        let mut mismatch = 0.0;
+        for _ in 0..NEUTRAL_NEWTON_STEPS {
+            let hn = k.gap(xn, inv_r);
+            let fluid = self.fluid(k, xn, hn);
+            // d(u h)/dξn, for the derivative of the fluid part.
+            let dflow = (k.roll_surface + k.xdot) * 2.0 * xn * inv_r - 2.0 * k.ydot;
+            let (mut d, mut dd) = (0.0, 0.0);
+            for (node, weight) in self.rule.nodes().iter().zip(self.rule.weights()) {
+                let s = half + half * node;
+                let h = k.gap(s, inv_r);
+                let u = k.speed(s, h, xn, hn);
+                let w = weight * half / h;
+                d += w * fluid * (v2 - u * u);
+                dd += w * fluid * (-2.0 * u * dflow / h);
+            }
+            mismatch = dry0 + ls * kk * (2.0 * libm::atan(xn / a) - atan_l) - 2.0 * d;
+            let slope = 2.0 * ls / hn - 2.0 * dd;
+            if !(slope > 0.0) {
+                break;
+            }
+            xn = (xn - mismatch / slope).clamp(0.0, k.length);
+        }
+        if !xn.is_finite() {
+            return Err(ForceError::NonFinite);
+        }
+        Ok((xn, mismatch))
+    }
+
+    /// Moments of the zone [a, b] with dry-friction sign `slip` (+1 entry zone,
+    /// −1 exit zone). Each zone's pressure is known at its outer end, so its
+    /// moments are taken about the other end, the neutral point:
+    /// ∫ p dξ = p_end·(b − a) + ∫ p'(s)(ξn − s) ds, and likewise with tan φ.
+    fn zone(&self, k: &Kinematics, a: f64, b: f64, slip: f64, xn: f64, fluid: f64) -> Zone {
+        let mut z = Zone::default();
+        if b <= a {
+            return z;
+        }
+        let r2 = self.radius * self.radius;
+        let inv_r = 1.0 / self.radius;
+        let hn = k.gap(xn, inv_r);
+        let r_pivot = libm::sqrt(r2 - xn * xn);
+        let dry = slip * self.lambda * 0.5 * self.sigma;
+        let v2 = k.roll_surface * k.roll_surface;
+        let half = 0.5 * (b - a);
+        let mid = 0.5 * (a + b);
+        for (node, weight) in self.rule.nodes().iter().zip(self.rule.weights()) {
+            let s = mid + half * node;
+            let h = k.gap(s, inv_r);
+            let u = k.speed(s, h, xn, hn);
+            let tau = dry + fluid * (v2 - u * u); // Eqs. 18–20
+            let dp = (self.sigma * 2.0 * s * inv_r - 2.0 * tau) / h; // Eq. 22
+            let r = libm::sqrt(r2 - s * s);
+            let tan = s / r; // Eq. 23
+            // ∫_s^ξn tan φ dξ = r(s) − r(ξn), written without cancellation.
+            let g = (xn * xn - s * s) / (r + r_pivot);
+            let w = weight * half;
+            z.p += w * dp * (xn - s);
+            z.p_tan += w * dp * g;
+            z.tau += w * tau;
+            z.tau_tan += w * tau * tan;
+        }
+        z
+    }
+
+    /// Forces of the strip on the roll at `state`.
+    pub fn forces(&self, state: &GapState) -> Result<GapForces, ForceError> {
+        self.evaluate(state).map(|(f, _, _)| f)
+    }
+
+    /// Forces, the neutral-point pressure and the entry speed at `state`.
+    fn evaluate(&self, state: &GapState) -> Result<(GapForces, f64, f64), ForceError> {
+        let k = self.kinematics(state)?;
+        let (xn, mismatch) = self.neutral_point(&k)?;
+        let inv_r = 1.0 / self.radius;
+        let hn = k.gap(xn, inv_r);
+        let entry_speed = k.speed(k.length, self.entry, xn, hn);
+        if !(entry_speed > 0.0 && k.speed(0.0, k.exit_gap, xn, hn) > 0.0) {
+            return Err(ForceError::SpeedReversed {
+                xdot_m_s: k.xdot,
+                ydot_m_s: k.ydot,
+            });
+        }
+        let fluid = self.fluid(&k, xn, hn);
+        let exit = self.zone(&k, 0.0, xn, -1.0, xn, fluid);
+        let entry = self.zone(&k, xn, k.length, 1.0, xn, fluid);
+        let r = self.radius;
+        let r_n = libm::sqrt(r * r - xn * xn);
+        let r_l = libm::sqrt(r * r - k.length * k.length);
+        let g_exit = xn * xn / (r + r_n); // ∫_0^{ξn} tan φ
+        let g_entry = (k.length * k.length - xn * xn) / (r_n + r_l); // ∫_{ξn}^L tan φ
+        let exit_p = self.sigma; // no front tension
+        let entry_p = self.sigma - self.back_tension; // Eq. 7
+        let int_p = exit_p * xn + exit.p + entry_p * (k.length - xn) + entry.p;
+        let int_p_tan = exit_p * g_exit + exit.p_tan + entry_p * g_entry + entry.p_tan;
+        let forces = GapForces {
+            x_n: self.width * (-int_p_tan + exit.tau + entry.tau),
+            y_n: self.width * (int_p + exit.tau_tan + entry.tau_tan),
+            neutral_m: xn,
+            pressure_jump_pa: mismatch,
+        };
+        if !(forces.x_n.is_finite() && forces.y_n.is_finite()) {
+            return Err(ForceError::NonFinite);
+        }
+        // Peak pressure: the exit branch at ξn, σ + σ ln(h_n/h_d) + λσk atan(ξn/a)
+        // − ∫_0^ξn 2τ_b/h (dry part closed, fluid part by quadrature).
+        let a = libm::sqrt(self.radius * k.exit_gap);
+        let peak = exit_p
+            + self.sigma * libm::log(hn / k.exit_gap)
+            + self.lambda * self.sigma * (self.radius / a) * libm::atan(xn / a)
+            - self.fluid_pressure(&k, 0.0, xn, xn, hn, fluid);
+        Ok((forces, peak, entry_speed))
+    }
+
+    /// ∫_a^b 2τ_b/h dξ: the fluid part of the pressure rise over [a, b].
+    fn fluid_pressure(&self, k: &Kinematics, a: f64, b: f64, xn: f64, hn: f64, fluid: f64) -> f64 {
+        let inv_r = 1.0 / self.radius;
+        let v2 = k.roll_surface * k.roll_surface;
+        self.rule.integrate(a, b, |s| {
+            let h = k.gap(s, inv_r);
+            let u = k.speed(s, h, xn, hn);
+            2.0 * fluid * (v2 - u * u) / h
+        })
+    }
+
+    fn solve_steady(&mut self, mill: &Mill) -> Result<(), ForceError> {
+        // The film depends on u_e, and u_e on the neutral point, which the film
+        // shifts only through the weak fluid shear: a fixed point in a few steps.
+        let mut state = GapState {
+            film_m: self.film.steady(self.roll_speed, self.roll_speed, 0.0),
+            ..GapState::default()
+        };
+        let mut result = self.evaluate(&state)?;
+        for _ in 0..50 {
+            let film = self.film.steady(result.2, self.roll_speed, 0.0);
+            let converged = libm::fabs(film - state.film_m) <= 1e-15 * film;
+            state.film_m = film;
+            result = self.evaluate(&state)?;
+            if converged {
+                break;
+            }
+        }
+        let (forces, peak, entry_speed) = result;
+        let l = libm::sqrt(self.radius * (self.entry - self.exit));
+        if forces.neutral_m <= 0.0 || forces.neutral_m >= l {
+            return Err(ForceError::NoNeutralPoint {
+                contact_ratio: self.lambda,
+            });
+        }
+        self.steady = Steady {
+            entry_speed_m_s: entry_speed,
+            exit_speed_m_s: entry_speed * self.entry / self.exit,
+            neutral_m: forces.neutral_m,
+            film_m: state.film_m,
+            peak_pressure_pa: peak,
+            forces,
+            x_c0_m: forces.x_n / mill.k1_n_m,
+            y_c0_m: forces.y_n / mill.k2_n_m,
+        };
+        Ok(())
+    }
+
+    /// The steady state as a [`GapState`] (zero displacement, steady film).
+    pub fn steady_state(&self) -> GapState {
+        GapState {
+            film_m: self.steady.film_m,
+            ..GapState::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dry_mill() -> (Mill, Lubrication) {
+        let lub = Lubrication {
+            contact_ratio: 1.0,
+            ..Lubrication::default()
+        };
+        (Mill::default(), lub)
+    }
+
+    /// With λ = 1 (dry contact, τ = σ/2) the slab equation integrates in closed
+    /// form: p_exit = σ(1 + ln(h/h_d) + k·atan(ξ/a)), a = √(R h_d), k = √(R/h_d).
+    #[test]
+    fn dry_friction_hill_matches_the_closed_form() {
+        let (mill, lub) = dry_mill();
+        let gap = RollGap::<8>::new(&mill, &lub).unwrap();
+        let (r, hd, ye) = (mill.roll_radius_m, mill.exit_thickness_m, mill.entry_thickness_m);
+        let a = libm::sqrt(r * hd);
+        let k = libm::sqrt(r / hd);
+        let l = libm::sqrt(r * (ye - hd));
+        let xn = a * libm::tan(0.5 * (libm::atan(l / a) - libm::log(ye / hd) / k));
+        let st = gap.steady();
+        assert!((st.neutral_m - xn).abs() < 1e-9 * l, "{} vs {}", st.neutral_m, xn);
+        let s = mill.yield_stress_pa;
+        let p_exit = |x: f64| s * (1.0 + libm::log((hd + x * x / r) / hd) + k * libm::atan(x / a));
+        let p_entry = |x: f64| {
+            s * (1.0 - libm::log(ye / (hd + x * x / r)) + k * (libm::atan(l / a) - libm::atan(x / a)))
+        };
+        assert!((st.peak_pressure_pa - p_exit(xn)).abs() < 1e-9 * s);
+        // Rolling force by composite Simpson on the closed-form pressure.
+        let simpson = |f: &dyn Fn(f64) -> f64, a0: f64, b0: f64| {
+            let n = 20_000;
+            let h = (b0 - a0) / n as f64;
+            let mut acc = f(a0) + f(b0);
+            for i in 1..n {
+                acc += f(a0 + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+            }
+            acc * h / 3.0
+        };
+        let tan = |x: f64| x / libm::sqrt(r * r - x * x);
+        let fy = simpson(&|x| p_exit(x) - 0.5 * s * tan(x), 0.0, xn)
+            + simpson(&|x| p_entry(x) + 0.5 * s * tan(x), xn, l);
+        let want = mill.strip_width_m * fy;
+        assert!((st.forces.y_n / want - 1.0).abs() < 1e-9, "{} vs {}", st.forces.y_n, want);
+        let fx = simpson(&|x| -p_exit(x) * tan(x) - 0.5 * s, 0.0, xn)
+            + simpson(&|x| -p_entry(x) * tan(x) + 0.5 * s, xn, l);
+        assert!((st.forces.x_n / (mill.strip_width_m * fx) - 1.0).abs() < 1e-8);
+    }
+
+    #[test]
+    fn steady_state_is_continuous_and_kinematically_consistent() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let st = gap.steady();
+        assert!(st.forces.pressure_jump_pa.abs() < 1e-3 * 150.6e6 * 1e-6);
+        assert!(st.neutral_m > 0.0 && st.neutral_m < 0.0498);
+        // Forward slip: the strip leaves faster than the roll, enters slower.
+        assert!(st.exit_speed_m_s > 2.5 && st.entry_speed_m_s < 2.5);
+        // The friction hill: peak pressure above the flow stress.
+        assert!(st.peak_pressure_pa > 150.6e6);
+        // The rolling force is of the order σ·w·L (≈ 9.4 MN) and opens the gap.
+        assert!(st.forces.y_n > 9e6 && st.forces.y_n < 2e7, "{}", st.forces.y_n);
+    }
+
+    #[test]
+    fn force_is_invariant_under_horizontal_translation() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let mut s = gap.steady_state();
+        s.ydot_m_s = 0.01;
+        s.y_m = 1e-5;
+        let f0 = gap.forces(&s).unwrap();
+        s.x_m = 1e-3;
+        let f1 = gap.forces(&s).unwrap();
+        assert_eq!(f0, f1);
+    }
+
+    #[test]
+    fn quadrature_order_is_converged() {
+        let (mill, lub) = (Mill::default(), Lubrication::default());
+        let g8 = RollGap::<8>::new(&mill, &lub).unwrap();
+        let g64 = RollGap::<64>::new(&mill, &lub).unwrap();
+        for (y, yd, xd) in [(0.0, 0.0, 0.0), (2e-4, 0.1, 0.01), (-5e-4, -0.2, -0.02)] {
+            let mut s = g64.steady_state();
+            s.y_m = y;
+            s.ydot_m_s = yd;
+            s.xdot_m_s = xd;
+            let a = g8.forces(&s).unwrap();
+            let b = g64.forces(&s).unwrap();
+            assert!((a.y_n / b.y_n - 1.0).abs() < 1e-12, "{:?} vs {:?}", a, b);
+            assert!((a.x_n - b.x_n).abs() < 1e-10 * b.y_n.abs());
+        }
+    }
+
+    #[test]
+    fn domain_errors_instead_of_nan() {
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let mut s = gap.steady_state();
+        s.y_m = gap.lift_off_m();
+        assert!(matches!(gap.forces(&s), Err(ForceError::LossOfContact { .. })));
+        s.y_m = -5e-3;
+        assert!(matches!(gap.forces(&s), Err(ForceError::GapClosed { .. })));
+        s.y_m = 0.0;
+        s.film_m = 0.0;
+        assert!(matches!(gap.forces(&s), Err(ForceError::FilmCollapsed { .. })));
+        s.film_m = f64::NAN;
+        assert!(gap.forces(&s).is_err());
+    }
+
+    #[test]
+    fn too_little_dry_contact_skids() {
+        let lub = Lubrication {
+            contact_ratio: 0.05,
+            ..Lubrication::default()
+        };
+        let e = RollGap::<8>::new(&Mill::default(), &lub).unwrap_err();
+        assert!(matches!(e, ForceError::NoNeutralPoint { .. }));
+    }
+}

@@ -1,0 +1,675 @@
+//! The coupled vertical–horizontal plant (Eq. 31) at a fixed step.
+//!
+//! Two fidelities share one integrator:
+//! - [`Fidelity::Reduced`]: the paper's model, forces from the Taylor
+//!   coefficients of Eq. 27 (MODEL-NOTES typo 6 for the symbols):
+//!   ```text
+//!   ẍ + α1ẋ + ω1²x + β1y + ρ1ẏ + ς1δz + ξ1x³ + η1y³ = F1 cos Ω1t + u_x/m1
+//!   ÿ + α2ẏ + ω2²y + β2x + ρ2ẋ + ς2δz + ξ2x³ + η2y³ = F2 cos Ω2t + u_y/m1
+//!   ```
+//! - [`Fidelity::Full`]: Eq. 28 with the slab forces of [`RollGap`] at every
+//!   stage, m1ÿ + c2ẏ + k2y = Q_y(state) − Q_y0 + P2 cos Ω2t + u_y (and x alike),
+//!   so that the truncation of the paper can be judged.
+//!
+//! Both carry the film of Eq. 10, ż = θ(u_e + v_R + ẋ)/2 − φz.
+//!
+//! The integrator is ETDRK4 (Cox & Matthews 2002) on the split
+//! u' = L u + N(u, t) with L = diag(0, 0, 0, 0, −φ): for the mechanics (L = 0)
+//! it is exactly classical RK4, and the stiff film is integrated by its exact
+//! exponential with φ-function weights, so any step is stable and a constant
+//! source gives the exact steady film. Sub-steps run inside each control
+//! period; the actuator force is held over the period (zero-order hold).
+
+use crate::coefficients::{CoefficientError, Coefficients, ModalConstants, NotOscillatory};
+use crate::film::Film;
+use crate::force::{ForceError, GapState, RollGap};
+use crate::params::{Lubrication, Mill, ParamError};
+
+/// Which force model the plant integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fidelity {
+    /// Taylor coefficients (Eq. 27), the paper's model.
+    Reduced,
+    /// Slab forces (Eqs. 11–25) at every stage.
+    Full,
+}
+
+/// Scenario overrides of the Taylor coefficients; `None` means derived.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CoefficientOverrides {
+    /// a1..a7.
+    pub a: [Option<f64>; 7],
+    /// b1..b7.
+    pub b: [Option<f64>; 7],
+}
+
+impl CoefficientOverrides {
+    /// Whether any coefficient is overridden.
+    pub fn any(&self) -> bool {
+        self.a.iter().chain(self.b.iter()).any(Option::is_some)
+    }
+}
+
+/// Harmonic disturbance forces P cos((ω + σ)t) on each axis (Eq. 32).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Disturbance {
+    /// Horizontal amplitude P1.
+    pub p1_n: f64,
+    /// Vertical amplitude P2.
+    pub p2_n: f64,
+    /// Horizontal detuning σ1 = Ω1 − ω1.
+    pub sigma1_rad_s: f64,
+    /// Vertical detuning σ2 = Ω2 − ω2.
+    pub sigma2_rad_s: f64,
+}
+
+/// Everything the plant is built from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantSpec {
+    /// Stand (Table 1).
+    pub mill: Mill,
+    /// Emulsion and contact ratio.
+    pub lubrication: Lubrication,
+    /// Coefficient overrides (reduced model only).
+    pub overrides: CoefficientOverrides,
+    /// Disturbance.
+    pub disturbance: Disturbance,
+    /// Force model.
+    pub fidelity: Fidelity,
+    /// Control rate: one [`Plant::step`] per control period.
+    pub control_rate_hz: f64,
+    /// Plant sub-steps per control period.
+    pub substeps: u32,
+    /// Initial displacement from the equilibrium (x, y); velocities start at 0
+    /// and the film at its steady value.
+    pub initial_m: [f64; 2],
+}
+
+impl Default for PlantSpec {
+    fn default() -> Self {
+        Self {
+            mill: Mill::default(),
+            lubrication: Lubrication::default(),
+            overrides: CoefficientOverrides::default(),
+            disturbance: Disturbance::default(),
+            fidelity: Fidelity::Reduced,
+            control_rate_hz: 10_000.0,
+            substeps: 10,
+            initial_m: [0.0, 0.0],
+        }
+    }
+}
+
+/// Why a plant could not be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SetupError {
+    /// A parameter is out of range.
+    Param(ParamError),
+    /// The steady state has no solution.
+    Force(ForceError),
+    /// A coefficient could not be derived.
+    Coefficient(CoefficientError),
+    /// k + a1 or k + b2 is not positive.
+    NotOscillatory(NotOscillatory),
+    /// Overrides were given for the full model, which does not use them.
+    OverrideWithFull {
+        /// The first overridden key.
+        key: &'static str,
+    },
+}
+
+impl core::fmt::Display for SetupError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Param(e) => write!(f, "{e}"),
+            Self::Force(e) => write!(f, "{e}"),
+            Self::Coefficient(e) => write!(f, "{e}"),
+            Self::NotOscillatory(e) => write!(
+                f,
+                "{}: the linear stiffness k + {} = {:e} N/m must be > 0",
+                e.key,
+                &e.key[6..],
+                e.stiffness_n_m
+            ),
+            Self::OverrideWithFull { key } => write!(
+                f,
+                "{key} overrides a Taylor coefficient, which only the reduced model uses; with sim.model = \"full\" the force comes from the slab equations"
+            ),
+        }
+    }
+}
+
+impl From<ParamError> for SetupError {
+    fn from(e: ParamError) -> Self {
+        Self::Param(e)
+    }
+}
+impl From<ForceError> for SetupError {
+    fn from(e: ForceError) -> Self {
+        Self::Force(e)
+    }
+}
+impl From<CoefficientError> for SetupError {
+    fn from(e: CoefficientError) -> Self {
+        Self::Coefficient(e)
+    }
+}
+
+/// The linearised stand: steady state, coefficients in use, modal constants.
+#[derive(Clone, Copy, Debug)]
+pub struct Model {
+    /// Stand parameters.
+    pub mill: Mill,
+    /// Force model with its steady state.
+    pub gap: RollGap,
+    /// Coefficients derived from the force model, before overrides.
+    pub derived: Coefficients,
+    /// Coefficients in use (derived, with the overrides applied).
+    pub coefficients: Coefficients,
+    /// Per-mass constants of Eq. 31 from `coefficients`.
+    pub modal: ModalConstants,
+}
+
+impl Model {
+    /// Solves the steady state, derives the coefficients, applies overrides.
+    pub fn new(mill: &Mill, lub: &Lubrication, overrides: &CoefficientOverrides) -> Result<Self, SetupError> {
+        let gap = RollGap::new(mill, lub)?;
+        let derived = Coefficients::derive(&gap)?;
+        let mut coefficients = derived;
+        for i in 0..7 {
+            if let Some(v) = overrides.a[i] {
+                coefficients.a[i] = v;
+            }
+            if let Some(v) = overrides.b[i] {
+                coefficients.b[i] = v;
+            }
+        }
+        let modal = ModalConstants::new(mill, &coefficients).map_err(SetupError::NotOscillatory)?;
+        Ok(Self {
+            mill: *mill,
+            gap,
+            derived,
+            coefficients,
+            modal,
+        })
+    }
+
+    /// Film constants.
+    pub fn film(&self) -> &Film {
+        self.gap.film()
+    }
+}
+
+/// The plant state: roll displacement from the equilibrium, velocity, film.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct State {
+    /// x_c.
+    pub x_m: f64,
+    /// ẋ_c.
+    pub xdot_m_s: f64,
+    /// y_c.
+    pub y_m: f64,
+    /// ẏ_c.
+    pub ydot_m_s: f64,
+    /// Entry film z_c (absolute).
+    pub film_m: f64,
+}
+
+/// A run-time failure of the plant, at a time, naming the signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantError {
+    /// Simulated time of the failing sub-step.
+    pub t_s: f64,
+    /// What went wrong.
+    pub kind: PlantErrorKind,
+}
+
+/// See [`PlantError`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantErrorKind {
+    /// A signal left the physical domain.
+    Domain {
+        /// Trace column of the signal.
+        signal: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range in words.
+        allowed: &'static str,
+    },
+    /// The force model failed (full fidelity).
+    Force(ForceError),
+}
+
+impl core::fmt::Display for PlantError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.kind {
+            PlantErrorKind::Domain {
+                signal,
+                value,
+                allowed,
+            } => write!(
+                f,
+                "plant left its domain at t = {:.6} s: {signal} = {value:e} ({allowed})",
+                self.t_s
+            ),
+            PlantErrorKind::Force(e) => write!(f, "force model failed at t = {:.6} s: {e}", self.t_s),
+        }
+    }
+}
+
+/// ETDRK4 weights of the film for one sub-step h, with c = −φ.
+#[derive(Clone, Copy, Debug)]
+struct FilmWeights {
+    /// e^{ch/2}, e^{ch}.
+    half: f64,
+    full: f64,
+    /// (e^{ch/2} − 1)/c.
+    q: f64,
+    /// Final-stage weights of N(u_n), N(a)+N(b), N(c).
+    f1: f64,
+    f2: f64,
+    f3: f64,
+}
+
+impl FilmWeights {
+    fn new(phi: f64, h: f64) -> Self {
+        let z = -phi * h;
+        let (p1, p2, p3) = phi_functions(z);
+        let (q1, _, _) = phi_functions(0.5 * z);
+        Self {
+            half: libm::exp(0.5 * z),
+            full: libm::exp(z),
+            q: 0.5 * h * q1,
+            f1: h * (p1 - 3.0 * p2 + 4.0 * p3),
+            f2: 2.0 * h * (p2 - 2.0 * p3),
+            f3: h * (4.0 * p3 - p2),
+        }
+    }
+}
+
+/// φ1, φ2, φ3 of the exponential integrators, accurate for every z ≤ 0.
+fn phi_functions(z: f64) -> (f64, f64, f64) {
+    if libm::fabs(z) < 1.0 {
+        // φ_k(z) = Σ z^j/(j+k)!; 30 terms reach round-off for |z| < 1.
+        let mut s = [0.0f64; 3];
+        for (k, slot) in s.iter_mut().enumerate() {
+            let mut term = 1.0;
+            for i in 1..=(k + 1) {
+                term /= i as f64;
+            }
+            let mut acc = 0.0;
+            for j in 0..30 {
+                acc += term;
+                term *= z / (j + k + 2) as f64;
+            }
+            *slot = acc;
+        }
+        (s[0], s[1], s[2])
+    } else {
+        let p1 = libm::expm1(z) / z;
+        let p2 = (p1 - 1.0) / z;
+        let p3 = (p2 - 0.5) / z;
+        (p1, p2, p3)
+    }
+}
+
+/// Time derivative of the mechanical state and the film source θū.
+#[derive(Clone, Copy, Default)]
+struct Rate {
+    xdot: f64,
+    xddot: f64,
+    ydot: f64,
+    yddot: f64,
+    film_source: f64,
+}
+
+/// The plant, advanced one control period at a time.
+#[derive(Clone, Debug)]
+pub struct Plant {
+    model: Model,
+    fidelity: Fidelity,
+    state: State,
+    /// Control periods completed.
+    tick: u64,
+    substeps: u32,
+    period_s: f64,
+    h_s: f64,
+    weights: FilmWeights,
+    /// Disturbance: acceleration amplitude, drive frequency, phase offset.
+    drive: [(f64, f64, f64); 2],
+    /// Forces of the steady state, subtracted in the full model (Eq. 29).
+    q0: [f64; 2],
+    film_steady_m: f64,
+}
+
+impl Plant {
+    /// Builds the model and places the plant at its equilibrium, displaced by
+    /// `spec.initial_m`.
+    pub fn new(spec: &PlantSpec) -> Result<Self, SetupError> {
+        if spec.fidelity == Fidelity::Full {
+            let names = crate::coefficients::A_NAMES.iter().zip(spec.overrides.a.iter());
+            let names = names.chain(crate::coefficients::B_NAMES.iter().zip(spec.overrides.b.iter()));
+            if let Some((name, _)) = names.into_iter().find(|(_, v)| v.is_some()) {
+                return Err(SetupError::OverrideWithFull {
+                    key: override_key(name),
+                });
+            }
+        }
+        let model = Model::new(&spec.mill, &spec.lubrication, &spec.overrides)?;
+        Self::from_model(&model, spec)
+    }
+
+    /// Builds a plant from an already derived model (sweeps reuse one model).
+    pub fn from_model(model: &Model, spec: &PlantSpec) -> Result<Self, SetupError> {
+        let rate_ok = spec.control_rate_hz.is_finite() && spec.control_rate_hz > 0.0;
+        if !rate_ok {
+            return Err(SetupError::Param(ParamError {
+                key: "sim.control_rate_hz",
+                value: spec.control_rate_hz,
+                allowed: "must be > 0 Hz",
+            }));
+        }
+        if spec.substeps == 0 {
+            return Err(SetupError::Param(ParamError {
+                key: "sim.plant_substeps",
+                value: 0.0,
+                allowed: "must be >= 1",
+            }));
+        }
+        let period = 1.0 / spec.control_rate_hz;
+        let h = period / spec.substeps as f64;
+        let st = model.gap.steady();
+        let m = model.mill.mass_kg;
+        let d = &spec.disturbance;
+        let plant = Self {
+            model: *model,
+            fidelity: spec.fidelity,
+            state: State {
+                x_m: spec.initial_m[0],
+                y_m: spec.initial_m[1],
+                film_m: st.film_m,
+                ..State::default()
+            },
+            tick: 0,
+            substeps: spec.substeps,
+            period_s: period,
+            h_s: h,
+            weights: FilmWeights::new(model.film().phi_1_s, h),
+            drive: [
+                (d.p1_n / m, model.modal.omega1_rad_s + d.sigma1_rad_s, 0.0),
+                (d.p2_n / m, model.modal.omega2_rad_s + d.sigma2_rad_s, 0.0),
+            ],
+            q0: [st.forces.x_n, st.forces.y_n],
+            film_steady_m: st.film_m,
+        };
+        plant.check(0.0, &plant.state.clone()).map_err(|e| match e.kind {
+            PlantErrorKind::Force(f) => SetupError::Force(f),
+            PlantErrorKind::Domain { value, .. } => SetupError::Param(ParamError {
+                key: "sim.initial_y_m",
+                value,
+                allowed: "must lie inside the roll gap, (−y_d/2, (y_e − y_d)/2)",
+            }),
+        })?;
+        Ok(plant)
+    }
+
+    /// The model in use.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Control periods completed.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time, computed from the tick count (no accumulated round-off).
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.period_s
+    }
+
+    /// Control period.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// Drive frequency Ω of axis 0 (horizontal) or 1 (vertical).
+    pub fn drive_rad_s(&self, axis: usize) -> f64 {
+        self.drive[axis].1
+    }
+
+    /// Changes the detuning of one axis (0 horizontal, 1 vertical) keeping the
+    /// drive phase continuous at the current time, as a frequency sweep does.
+    pub fn set_detuning(&mut self, axis: usize, sigma_rad_s: f64) {
+        let omega = if axis == 0 {
+            self.model.modal.omega1_rad_s
+        } else {
+            self.model.modal.omega2_rad_s
+        };
+        let t = self.time_s();
+        let (amp, old, phase) = self.drive[axis];
+        let new = omega + sigma_rad_s;
+        self.drive[axis] = (amp, new, phase + (old - new) * t);
+    }
+
+    /// Advances one control period with the actuator forces `u_n` = (u_x, u_y)
+    /// held constant.
+    pub fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {
+        let base = self.time_s();
+        for j in 0..self.substeps {
+            let t = base + j as f64 * self.h_s;
+            self.substep(t, u_n)?;
+        }
+        self.tick += 1;
+        Ok(())
+    }
+
+    fn substep(&mut self, t: f64, u: [f64; 2]) -> Result<(), PlantError> {
+        let h = self.h_s;
+        let w = self.weights;
+        let s0 = self.state;
+        let mech = |s: &State, r: &Rate, dt: f64| State {
+            x_m: s.x_m + dt * r.xdot,
+            xdot_m_s: s.xdot_m_s + dt * r.xddot,
+            y_m: s.y_m + dt * r.ydot,
+            ydot_m_s: s.ydot_m_s + dt * r.yddot,
+            film_m: 0.0,
+        };
+        let k1 = self.rate(t, &s0, u)?;
+        let mut a = mech(&s0, &k1, 0.5 * h);
+        a.film_m = w.half * s0.film_m + w.q * k1.film_source;
+        let k2 = self.rate(t + 0.5 * h, &a, u)?;
+        let mut b = mech(&s0, &k2, 0.5 * h);
+        b.film_m = w.half * s0.film_m + w.q * k2.film_source;
+        let k3 = self.rate(t + 0.5 * h, &b, u)?;
+        let mut c = mech(&s0, &k3, h);
+        c.film_m = w.half * a.film_m + w.q * (2.0 * k3.film_source - k1.film_source);
+        let k4 = self.rate(t + h, &c, u)?;
+        let sixth = h / 6.0;
+        let next = State {
+            x_m: s0.x_m + sixth * (k1.xdot + 2.0 * (k2.xdot + k3.xdot) + k4.xdot),
+            xdot_m_s: s0.xdot_m_s + sixth * (k1.xddot + 2.0 * (k2.xddot + k3.xddot) + k4.xddot),
+            y_m: s0.y_m + sixth * (k1.ydot + 2.0 * (k2.ydot + k3.ydot) + k4.ydot),
+            ydot_m_s: s0.ydot_m_s + sixth * (k1.yddot + 2.0 * (k2.yddot + k3.yddot) + k4.yddot),
+            film_m: w.full * s0.film_m
+                + w.f1 * k1.film_source
+                + w.f2 * (k2.film_source + k3.film_source)
+                + w.f3 * k4.film_source,
+        };
+        self.check(t + h, &next)?;
+        self.state = next;
+        Ok(())
+    }
+
+    /// Keeps the state inside the roll gap, with a positive film, and finite.
+    fn check(&self, t: f64, s: &State) -> Result<(), PlantError> {
+        let domain = |signal, value, allowed| PlantError {
+            t_s: t,
+            kind: PlantErrorKind::Domain {
+                signal,
+                value,
+                allowed,
+            },
+        };
+        let lift = self.model.gap.lift_off_m();
+        let close = -0.5 * self.model.mill.exit_thickness_m;
+        if !(s.y_m < lift && s.y_m > close) {
+            return Err(domain("y_m", s.y_m, "roll must stay in contact: -y_d/2 < y < (y_e - y_d)/2"));
+        }
+        if !(s.film_m > 0.0 && s.film_m.is_finite()) {
+            return Err(domain("z_m", s.film_m, "film thickness must stay > 0"));
+        }
+        for (signal, v) in [("x_m", s.x_m), ("xdot_m_s", s.xdot_m_s), ("ydot_m_s", s.ydot_m_s)] {
+            if !v.is_finite() {
+                return Err(domain(signal, v, "diverged: must stay finite"));
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn rate(&self, t: f64, s: &State, u: [f64; 2]) -> Result<Rate, PlantError> {
+        let m = self.model.mill.mass_kg;
+        let [(f1, w1, ph1), (f2, w2, ph2)] = self.drive;
+        let d1 = if f1 != 0.0 { f1 * libm::cos(w1 * t + ph1) } else { 0.0 };
+        let d2 = if f2 != 0.0 { f2 * libm::cos(w2 * t + ph2) } else { 0.0 };
+        let (ax, ay) = match self.fidelity {
+            Fidelity::Reduced => {
+                let c = &self.model.modal;
+                let (x, y) = (s.x_m, s.y_m);
+                let (x3, y3) = (x * x * x, y * y * y);
+                let dz = s.film_m - self.film_steady_m;
+                let ax = -c.alpha1_1_s * s.xdot_m_s
+                    - c.omega1_rad_s * c.omega1_rad_s * x
+                    - c.beta1 * y
+                    - c.rho1 * s.ydot_m_s
+                    - c.varsigma1 * dz
+                    - c.xi1 * x3
+                    - c.eta1 * y3;
+                let ay = -c.alpha2_1_s * s.ydot_m_s
+                    - c.omega2_rad_s * c.omega2_rad_s * y
+                    - c.beta2 * x
+                    - c.rho2 * s.xdot_m_s
+                    - c.varsigma2 * dz
+                    - c.xi2 * x3
+                    - c.eta2 * y3;
+                (ax, ay)
+            }
+            Fidelity::Full => {
+                let mill = &self.model.mill;
+                let q = self
+                    .model
+                    .gap
+                    .forces(&GapState {
+                        x_m: s.x_m,
+                        y_m: s.y_m,
+                        xdot_m_s: s.xdot_m_s,
+                        ydot_m_s: s.ydot_m_s,
+                        film_m: s.film_m,
+                    })
+                    .map_err(|e| PlantError {
+                        t_s: t,
+                        kind: PlantErrorKind::Force(e),
+                    })?;
+                let ax = (-mill.c1_n_s_m * s.xdot_m_s - mill.k1_n_m * s.x_m + (q.x_n - self.q0[0])) / m;
+                let ay = (-mill.c2_n_s_m * s.ydot_m_s - mill.k2_n_m * s.y_m + (q.y_n - self.q0[1])) / m;
+                (ax, ay)
+            }
+        };
+        let gap = &self.model.gap;
+        Ok(Rate {
+            xdot: s.xdot_m_s,
+            xddot: ax + d1 + u[0] / m,
+            ydot: s.ydot_m_s,
+            yddot: ay + d2 + u[1] / m,
+            film_source: gap.film().source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s),
+        })
+    }
+}
+
+/// Scenario key of a coefficient name.
+pub fn override_key(name: &str) -> &'static str {
+    const KEYS: [&str; 14] = [
+        "force.a1", "force.a2", "force.a3", "force.a4", "force.a5", "force.a6", "force.a7", "force.b1", "force.b2",
+        "force.b3", "force.b4", "force.b5", "force.b6", "force.b7",
+    ];
+    KEYS.iter().find(|k| &k[6..] == name).copied().unwrap_or("force.?")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phi_functions_are_continuous_across_the_series_switch() {
+        for z in [-0.999_999_9, -1.000_000_1] {
+            let (a, b, c) = phi_functions(z);
+            let (a2, b2, c2) = phi_functions(-1.0);
+            assert!((a - a2).abs() < 1e-6 && (b - b2).abs() < 1e-6 && (c - c2).abs() < 1e-6);
+        }
+        let (p1, p2, p3) = phi_functions(0.0);
+        assert!((p1 - 1.0).abs() < 1e-15 && (p2 - 0.5).abs() < 1e-15 && (p3 - 1.0 / 6.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn equilibrium_stays_put() {
+        let mut p = Plant::new(&PlantSpec::default()).unwrap();
+        for _ in 0..1000 {
+            p.step([0.0, 0.0]).unwrap();
+        }
+        let s = p.state();
+        assert!(s.y_m.abs() < 1e-15 && s.x_m.abs() < 1e-15);
+        assert!((s.film_m / p.film_steady_m - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn full_model_equilibrium_stays_put() {
+        let spec = PlantSpec {
+            fidelity: Fidelity::Full,
+            ..PlantSpec::default()
+        };
+        let mut p = Plant::new(&spec).unwrap();
+        for _ in 0..200 {
+            p.step([0.0, 0.0]).unwrap();
+        }
+        assert!(p.state().y_m.abs() < 1e-12, "{:?}", p.state());
+    }
+
+    #[test]
+    fn leaving_the_gap_is_an_error_naming_the_signal() {
+        let spec = PlantSpec {
+            initial_m: [0.0, 2.9e-3],
+            ..PlantSpec::default()
+        };
+        let mut p = Plant::new(&spec).unwrap();
+        // A large static push opens the gap beyond lift-off.
+        let mut err = None;
+        for _ in 0..2000 {
+            if let Err(e) = p.step([0.0, 1e9]) {
+                err = Some(e);
+                break;
+            }
+        }
+        let e = err.expect("the roll must lift off");
+        assert!(matches!(e.kind, PlantErrorKind::Domain { signal: "y_m", .. }));
+        assert!(e.t_s > 0.0);
+    }
+
+    #[test]
+    fn overrides_with_full_model_are_refused() {
+        let mut spec = PlantSpec {
+            fidelity: Fidelity::Full,
+            ..PlantSpec::default()
+        };
+        spec.overrides.b[6] = Some(1.87e16);
+        assert_eq!(
+            Plant::new(&spec).unwrap_err(),
+            SetupError::OverrideWithFull { key: "force.b7" }
+        );
+    }
+}

@@ -1,1 +1,5 @@
-fn main() {}
+//! `mill-host`: see `mill-host --help`.
+
+fn main() {
+    std::process::exit(host::cli::main());
+}

@@ -91,12 +91,20 @@ pub enum ForceError {
         /// Film thickness.
         film_m: f64,
     },
-    /// Roll or strip speed reversed: v_R + ẋ_c ≤ 0 or u(ξ) ≤ 0.
-    SpeedReversed {
+    /// The roll surface speed v_R + ẋ_c is not positive.
+    RollSpeedReversed {
         /// Horizontal roll velocity.
         xdot_m_s: f64,
+    },
+    /// The strip speed at the entry or the exit is not positive: the roll
+    /// moves vertically faster than the mass flow can follow (Eq. 13).
+    StripSpeedReversed {
+        /// `true` at the entry (closing roll), `false` at the exit (opening roll).
+        at_entry: bool,
         /// Vertical roll velocity.
         ydot_m_s: f64,
+        /// Horizontal roll velocity.
+        xdot_m_s: f64,
     },
     /// A non-finite input or result.
     NonFinite,
@@ -119,9 +127,18 @@ impl core::fmt::Display for ForceError {
                 "roll lifted off the strip: y_c = {y_m:e} m reaches (y_e - y_d)/2"
             ),
             Self::FilmCollapsed { film_m } => write!(f, "film thickness z_c = {film_m:e} m is not positive"),
-            Self::SpeedReversed { xdot_m_s, ydot_m_s } => write!(
+            Self::RollSpeedReversed { xdot_m_s } => write!(
                 f,
-                "roll or strip speed reversed (x_dot = {xdot_m_s:e} m/s, y_dot = {ydot_m_s:e} m/s)"
+                "roll surface speed v_R + xdot_m_s is not positive (xdot_m_s = {xdot_m_s:.4e} m/s)"
+            ),
+            Self::StripSpeedReversed {
+                at_entry,
+                ydot_m_s,
+                xdot_m_s,
+            } => write!(
+                f,
+                "strip speed at the {} reversed: ydot_m_s = {ydot_m_s:.4e} m/s (xdot_m_s = {xdot_m_s:.4e} m/s) is beyond what the mass flow can follow (Eq. 13)",
+                if at_entry { "entry" } else { "exit" }
             ),
             Self::NonFinite => write!(f, "non-finite value in the force model"),
             Self::NoNeutralPoint { contact_ratio } => write!(
@@ -295,10 +312,7 @@ impl<const N: usize> RollGap<N> {
         }
         let roll_surface = self.roll_speed + s.xdot_m_s; // Eq. 2
         if roll_surface <= 0.0 {
-            return Err(ForceError::SpeedReversed {
-                xdot_m_s: s.xdot_m_s,
-                ydot_m_s: s.ydot_m_s,
-            });
+            return Err(ForceError::RollSpeedReversed { xdot_m_s: s.xdot_m_s });
         }
         Ok(Kinematics {
             exit_gap,
@@ -417,10 +431,12 @@ impl<const N: usize> RollGap<N> {
         let inv_r = 1.0 / self.radius;
         let hn = k.gap(xn, inv_r);
         let entry_speed = k.speed(k.length, self.entry, xn, hn);
-        if !(entry_speed > 0.0 && k.speed(0.0, k.exit_gap, xn, hn) > 0.0) {
-            return Err(ForceError::SpeedReversed {
-                xdot_m_s: k.xdot,
+        let exit_speed = k.speed(0.0, k.exit_gap, xn, hn);
+        if !(entry_speed > 0.0 && exit_speed > 0.0) {
+            return Err(ForceError::StripSpeedReversed {
+                at_entry: !(entry_speed > 0.0),
                 ydot_m_s: k.ydot,
+                xdot_m_s: k.xdot,
             });
         }
         let fluid = self.fluid(&k, xn, hn);

@@ -1,0 +1,529 @@
+//! The command line: parsing, dispatch, output, exit codes.
+//!
+//! Exit codes: 0 success; 1 the run failed (plant left its domain, an output
+//! could not be written); 2 bad input (usage, scenario syntax, unknown key,
+//! out-of-range or non-physical value). Errors are one line on stderr.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::{json, Value};
+
+use shared::coefficients::{A_NAMES, B_NAMES};
+use shared::plant::{Fidelity, Model};
+use shared::resonance::PrimaryResonance;
+
+use crate::output::AtomicFile;
+use crate::scenario::{InputError, Kind, Scenario, KEYS};
+use crate::sim::{self, Direction, RunError};
+
+/// Exit code of a failed run.
+pub const EXIT_RUN_FAILED: i32 = 1;
+/// Exit code of bad input.
+pub const EXIT_BAD_INPUT: i32 = 2;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "mill-host",
+    version,
+    about = "Controller-in-the-loop simulator of rolling-mill chatter (1780 hot strip mill, mixed lubrication)",
+    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct Common {
+    /// Scenario file (TOML); the built-in 1780-mill scenario when absent.
+    #[arg(long, global = true, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// Override one scenario key, e.g. --set force.b7=1.87e16 (repeatable; see `mill-host keys`).
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Axis {
+    Vertical,
+    Horizontal,
+}
+
+impl Axis {
+    fn index(self) -> usize {
+        match self {
+            Self::Horizontal => 0,
+            Self::Vertical => 1,
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Self::Horizontal => "horizontal",
+            Self::Vertical => "vertical",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Link {
+    /// The plant and the controller in one process.
+    Inproc,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The main job: the default scenario at the vertical primary resonance, with a summary table and an output folder.
+    #[command(after_help = "Example:\n  mill-host run --out-dir runs/today")]
+    Run {
+        /// Output folder (default: runs/run-YYYYMMDD-HHMMSS).
+        #[arg(long, value_name = "DIR")]
+        out_dir: Option<PathBuf>,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// One time-domain run; prints a JSON summary with the trace digest.
+    #[command(after_help = "Example:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full")]
+    Simulate {
+        /// Transport between plant and controller.
+        #[arg(long, value_enum, default_value_t = Link::Inproc)]
+        link: Link,
+        /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s); the digest is computed either way.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The equilibrium and the Taylor coefficients a1..a7, b1..b7 (Eq. 27) derived from the force model.
+    #[command(after_help = "Example:\n  mill-host coefficients --json --set lubrication.contact_ratio=0.7")]
+    Coefficients {
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Amplitude–frequency curve of the primary resonance (Eq. 43): every real root, with its stability.
+    #[command(after_help = "Example:\n  mill-host afc --axis vertical --sigma=-20:60:401 --set force.b7=1.87e16 --out afc.csv")]
+    Afc {
+        /// Which axis.
+        #[arg(long, value_enum)]
+        axis: Axis,
+        /// Detuning range MIN:MAX:N in rad/s (write --sigma=-20:60:401 for a negative MIN).
+        #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+        sigma: String,
+        /// CSV sigma_rad_s,amplitude_m,stable, one row per real root.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The same curve by time-domain simulation, the detuning stepped up and down (jumps and hysteresis).
+    #[command(after_help = "Example:\n  mill-host sweep --axis vertical --sigma=-10:50:31 --set force.b7=1.87e16 --out sweep.csv")]
+    Sweep {
+        /// Which axis.
+        #[arg(long, value_enum)]
+        axis: Axis,
+        /// Detuning range MIN:MAX:N in rad/s.
+        #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+        sigma: String,
+        /// CSV sigma_rad_s,direction,amplitude_m.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Lists every scenario key with its range.
+    Keys,
+}
+
+/// Runs the command line; returns the exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_BAD_INPUT } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match dispatch(cli.command) {
+        Ok(()) => 0,
+        Err(RunError::Input(e)) => {
+            eprintln!("error: {e}");
+            EXIT_BAD_INPUT
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            EXIT_RUN_FAILED
+        }
+    }
+}
+
+fn load(common: &Common) -> Result<Scenario, InputError> {
+    Scenario::load(common.scenario.as_deref(), &common.sets)
+}
+
+fn dispatch(cmd: Command) -> Result<(), RunError> {
+    match cmd {
+        Command::Run { out_dir, common } => run(&load(&common)?, out_dir),
+        Command::Simulate { link: _, out, common } => {
+            let sc = load(&common)?;
+            check_out(out.as_deref())?;
+            let summary = sim::simulate_inproc(&sc, out.as_deref())?;
+            print_json(&simulate_json(&sc, &summary, out.as_deref()));
+            Ok(())
+        }
+        Command::Coefficients { json, common } => {
+            let sc = load(&common)?;
+            let model = sim::build_model(&sc.plant)?;
+            let v = coefficients_json(&sc, &model);
+            if json {
+                print_json(&v);
+            } else {
+                print_coefficients(&model, &sc);
+            }
+            Ok(())
+        }
+        Command::Afc {
+            axis,
+            sigma,
+            out,
+            common,
+        } => {
+            let sc = load(&common)?;
+            let sigmas = parse_range(&sigma)?;
+            check_out(Some(&out))?;
+            let model = sim::build_model(&sc.plant)?;
+            let r = resonance(&sc, &model, axis)?;
+            let mut csv = String::from("sigma_rad_s,amplitude_m,stable\n");
+            let mut rows = 0;
+            for s in &sigmas {
+                for b in r.roots(*s) {
+                    csv.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+                    rows += 1;
+                }
+            }
+            AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+            print_json(&json!({
+                "axis": axis.name(),
+                "out": out.display().to_string(),
+                "rows": rows,
+                "omega_rad_s": r.omega_rad_s,
+                "alpha_1_s": r.alpha_1_s,
+                "cubic_1_m2_s2": r.cubic_1_m2_s2,
+                "forcing_m_s2": r.forcing_m_s2,
+                "peak": r.peak().map(|p| json!({"sigma_rad_s": p.sigma_rad_s, "amplitude_m": p.amplitude_m})),
+                "jump_points": jump_json(&r),
+            }));
+            Ok(())
+        }
+        Command::Sweep {
+            axis,
+            sigma,
+            out,
+            common,
+        } => {
+            let sc = load(&common)?;
+            let sigmas = parse_range(&sigma)?;
+            check_out(Some(&out))?;
+            let model = sim::build_model(&sc.plant)?;
+            let r = resonance(&sc, &model, axis)?;
+            let points = sim::sweep(&sc, axis.index(), &sigmas)?;
+            let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
+            for p in &points {
+                csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
+            }
+            AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+            let step = |d| {
+                sim::largest_step(&points, d).map(|(s0, s1, a0, a1)| {
+                    json!({"from_sigma_rad_s": s0, "to_sigma_rad_s": s1, "from_amplitude_m": a0, "to_amplitude_m": a1})
+                })
+            };
+            print_json(&json!({
+                "axis": axis.name(),
+                "out": out.display().to_string(),
+                "points": points.len(),
+                "largest_step_up": step(Direction::Up),
+                "largest_step_down": step(Direction::Down),
+                "analytic_jump_points": jump_json(&r),
+                "settle_s": sc.settle_s,
+                "measure_s": sc.measure_s,
+            }));
+            Ok(())
+        }
+        Command::Keys => {
+            for k in KEYS {
+                let range = match k.kind {
+                    Kind::Real { min, max, open_min } => {
+                        format!("{}{min:e}, {max:e}]", if open_min { "(" } else { "[" })
+                    }
+                    Kind::Integer { min, max } => format!("[{min}, {max}]"),
+                    Kind::Choice(w) => w.join("|"),
+                };
+                println!("{:<38} {:<24} {}", k.name, range, k.help);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn print_json(v: &Value) {
+    let mut out = std::io::stdout().lock();
+    let _ = serde_json::to_writer_pretty(&mut out, v);
+    let _ = writeln!(out);
+}
+
+fn write_error(path: &Path, e: std::io::Error) -> RunError {
+    RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
+}
+
+/// Fails early, before any work, when an output's folder does not exist.
+fn check_out(out: Option<&Path>) -> Result<(), InputError> {
+    if let Some(p) = out {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(InputError(format!(
+                "--out {}: folder {} does not exist",
+                p.display(),
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `MIN:MAX:N` → N evenly spaced values.
+pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
+    let bad = |why: &str| InputError(format!("--sigma {text:?}: {why}; expected MIN:MAX:N, e.g. --sigma=-20:60:401"));
+    let parts: Vec<&str> = text.split(':').collect();
+    if parts.len() != 3 {
+        return Err(bad("three fields needed"));
+    }
+    let min: f64 = parts[0].trim().parse().map_err(|_| bad("MIN is not a number"))?;
+    let max: f64 = parts[1].trim().parse().map_err(|_| bad("MAX is not a number"))?;
+    let n: usize = parts[2].trim().parse().map_err(|_| bad("N is not a whole number"))?;
+    if !(min.is_finite() && max.is_finite()) || min.abs() > 1e4 || max.abs() > 1e4 {
+        return Err(bad("MIN and MAX must be finite, within ±1e4 rad/s"));
+    }
+    if max < min {
+        return Err(bad("MAX must be >= MIN"));
+    }
+    if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
+        return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
+    }
+    Ok((0..n)
+        .map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 })
+        .collect())
+}
+
+/// Eq. 43 for one axis of the scenario.
+fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryResonance, InputError> {
+    let c = &model.modal;
+    let m = sc.plant.mill.mass_kg;
+    let d = &sc.plant.disturbance;
+    let r = match axis {
+        Axis::Vertical => PrimaryResonance {
+            alpha_1_s: c.alpha2_1_s,
+            omega_rad_s: c.omega2_rad_s,
+            cubic_1_m2_s2: c.eta2,
+            forcing_m_s2: d.p2_n / m,
+        },
+        Axis::Horizontal => PrimaryResonance {
+            alpha_1_s: c.alpha1_1_s,
+            omega_rad_s: c.omega1_rad_s,
+            cubic_1_m2_s2: c.xi1,
+            forcing_m_s2: d.p1_n / m,
+        },
+    };
+    if r.forcing_m_s2 == 0.0 {
+        let key = if axis == Axis::Vertical { "disturbance.p2_n" } else { "disturbance.p1_n" };
+        return Err(InputError(format!(
+            "{key} = 0: the {} response is identically zero; set e.g. --set {key}=5e5",
+            axis.name()
+        )));
+    }
+    Ok(r)
+}
+
+fn jump_json(r: &PrimaryResonance) -> Value {
+    match r.jump_points() {
+        Some(j) => json!(j
+            .iter()
+            .map(|p| json!({"sigma_rad_s": p.sigma_rad_s, "amplitude_m": p.amplitude_m}))
+            .collect::<Vec<_>>()),
+        None => Value::Null,
+    }
+}
+
+fn overridden(sc: &Scenario) -> Vec<String> {
+    let o = &sc.plant.overrides;
+    A_NAMES
+        .iter()
+        .zip(o.a.iter())
+        .chain(B_NAMES.iter().zip(o.b.iter()))
+        .filter(|(_, v)| v.is_some())
+        .map(|(n, _)| format!("force.{n}"))
+        .collect()
+}
+
+fn coefficients_json(sc: &Scenario, model: &Model) -> Value {
+    let st = model.gap.steady();
+    let c = &model.modal;
+    let m = &model.mill;
+    json!({
+        "equilibrium": {
+            "x_c0_m": st.x_c0_m,
+            "y_c0_m": st.y_c0_m,
+            "neutral_point_m": st.neutral_m,
+            "entry_speed_m_s": st.entry_speed_m_s,
+            "exit_speed_m_s": st.exit_speed_m_s,
+            "rolling_force_n": st.forces.y_n,
+            "horizontal_force_n": st.forces.x_n,
+            "peak_pressure_pa": st.peak_pressure_pa,
+        },
+        "a": model.coefficients.a,
+        "b": model.coefficients.b,
+        "derived_a": model.derived.a,
+        "derived_b": model.derived.b,
+        "overridden": overridden(sc),
+        "omega1_rad_s": c.omega1_rad_s,
+        "omega2_rad_s": c.omega2_rad_s,
+        "alpha1_1_s": c.alpha1_1_s,
+        "alpha2_1_s": c.alpha2_1_s,
+        "zeta1": c.alpha1_1_s / (2.0 * c.omega1_rad_s),
+        "zeta2": c.alpha2_1_s / (2.0 * c.omega2_rad_s),
+        "xi1": c.xi1,
+        "eta2": c.eta2,
+        "film_thickness_m": st.film_m,
+        "phi_1_s": model.film().phi_1_s,
+        "theta_rad": model.film().theta_rad,
+        "mass_kg": m.mass_kg,
+    })
+}
+
+fn print_coefficients(model: &Model, sc: &Scenario) {
+    let st = model.gap.steady();
+    let c = &model.modal;
+    let over = overridden(sc);
+    println!("Equilibrium (Eq. 29)");
+    println!("  rolling force Q_y      {:>12.4e} N", st.forces.y_n);
+    println!("  horizontal force Q_x   {:>12.4e} N", st.forces.x_n);
+    println!("  y_c0, x_c0             {:>12.4e} m, {:.4e} m", st.y_c0_m, st.x_c0_m);
+    println!("  neutral point ξn       {:>12.4e} m", st.neutral_m);
+    println!("  entry, exit speed      {:>12.4} m/s, {:.4} m/s", st.entry_speed_m_s, st.exit_speed_m_s);
+    println!("  film z_c*, φ           {:>12.4e} m, {:.4e} 1/s", st.film_m, model.film().phi_1_s);
+    println!("Coefficients (Eq. 27; F = -Q)");
+    for (i, name) in A_NAMES.iter().chain(B_NAMES.iter()).enumerate() {
+        let (used, derived) = if i < 7 {
+            (model.coefficients.a[i], model.derived.a[i])
+        } else {
+            (model.coefficients.b[i - 7], model.derived.b[i - 7])
+        };
+        let mark = if over.iter().any(|o| o.ends_with(name)) {
+            format!("  (override; derived {derived:.4e})")
+        } else {
+            String::new()
+        };
+        println!("  {name}  {used:>12.4e}{mark}");
+    }
+    println!("Modal (Eq. 31, per unit mass)");
+    println!("  ω1, ω2  {:.2} rad/s, {:.2} rad/s", c.omega1_rad_s, c.omega2_rad_s);
+    println!("  α1, α2  {:.4} 1/s, {:.4} 1/s", c.alpha1_1_s, c.alpha2_1_s);
+    println!("  ξ1, η2  {:.4e}, {:.4e} 1/(m²s²)", c.xi1, c.eta2);
+}
+
+fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Value {
+    json!({
+        "digest": s.digest,
+        "complete": true,
+        "link": "inproc",
+        "model": if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+        "samples": s.samples,
+        "duration_s": s.duration_s,
+        "out": out.map(|p| p.display().to_string()),
+        "x_amplitude_m": s.x.amplitude(),
+        "y_amplitude_m": s.y.amplitude(),
+        "poincare_y_spread_m": s.y.strobe_spread(),
+        "poincare_x_spread_m": s.x.strobe_spread(),
+        "peak_y_m": s.peak_y_m,
+    })
+}
+
+/// `runs/run-YYYYMMDD-HHMMSS` in UTC.
+fn default_run_dir() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    PathBuf::from(format!(
+        "runs/run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    ))
+}
+
+fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
+    let dir = out_dir.unwrap_or_else(default_run_dir);
+    let model = sim::build_model(&sc.plant)?;
+    let r = resonance(sc, &model, Axis::Vertical)?;
+    std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
+    let trace_path = dir.join("trace.csv");
+    let summary = sim::simulate_inproc(sc, Some(&trace_path))?;
+    let sigma = sc.plant.disturbance.sigma2_rad_s;
+    let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
+    for i in 0..=400 {
+        let s = -40.0 + 0.25 * i as f64;
+        for b in r.roots(s) {
+            afc.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+        }
+    }
+    AtomicFile::write_all(&dir.join("afc.csv"), &afc).map_err(|e| write_error(&dir, e))?;
+    let analytic: Vec<f64> = r.roots(sigma).iter().filter(|b| b.stable).map(|b| b.amplitude_m).collect();
+    let coeffs = coefficients_json(sc, &model);
+    let sim_json = simulate_json(sc, &summary, Some(&trace_path));
+    let doc = json!({
+        "scenario": "built-in 1780 mill, vertical primary resonance",
+        "coefficients": coeffs,
+        "simulate": sim_json,
+        "analytic_stable_amplitudes_m": analytic,
+        "controller": "off",
+    });
+    let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
+    AtomicFile::write_all(&dir.join("summary.json"), &text).map_err(|e| write_error(&dir, e))?;
+    let c = &model.modal;
+    println!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n);
+    println!("  plant             {} model, {} Hz control, {} sub-steps, {} s", if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" }, sc.plant.control_rate_hz, sc.plant.substeps, sc.duration_s);
+    println!("  ω2, α2            {:.2} rad/s ({:.2} Hz), {:.3} 1/s (ζ2 = {:.4})", c.omega2_rad_s, c.omega2_rad_s / std::f64::consts::TAU, c.alpha2_1_s, c.alpha2_1_s / (2.0 * c.omega2_rad_s));
+    println!("  steady amplitude  {:.4e} m simulated, {} analytic (Eq. 43)", summary.y.amplitude(), analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / "));
+    println!("  Poincaré spread   {:.2e} m (0 = single-period motion)", summary.y.strobe_spread());
+    println!("  controller        off (suppression laws: see README, issue 3)");
+    println!("  outputs           {}/{{trace.csv, afc.csv, summary.json}}", dir.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges() {
+        assert_eq!(parse_range("-1:1:3").unwrap(), vec![-1.0, 0.0, 1.0]);
+        assert_eq!(parse_range("2:2:1").unwrap(), vec![2.0]);
+        for bad in ["1:0:3", "0:1", "a:1:2", "0:1:0", "0:1:1", "0:nan:3", "0:1:2.5"] {
+            assert!(parse_range(bad).is_err(), "{bad}");
+        }
+    }
+}

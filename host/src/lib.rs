@@ -1,0 +1,9 @@
+//! `mill-host`: the plant process and the command line of the mill simulator.
+//!
+//! The model itself lives in the `no_std` crate `shared`; this crate reads
+//! scenarios, runs the plant, and writes traces and curves.
+
+pub mod cli;
+pub mod output;
+pub mod scenario;
+pub mod sim;

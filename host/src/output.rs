@@ -1,0 +1,217 @@
+//! Output files: written under a temporary name and renamed when complete,
+//! so that a failed run never leaves a file that looks complete.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+
+/// A file that appears under its name only on [`AtomicFile::commit`].
+pub struct AtomicFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    /// Opens `.NAME.tmp-PID` beside `path`.
+    pub fn create(path: &Path) -> io::Result<Self> {
+        let name = path
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "output path has no file name"))?;
+        let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+        let file = File::create(&tmp)?;
+        Ok(Self {
+            path: path.to_owned(),
+            tmp,
+            out: Some(BufWriter::new(file)),
+        })
+    }
+
+    /// The writer.
+    pub fn out(&mut self) -> &mut BufWriter<File> {
+        self.out.as_mut().expect("an AtomicFile is written only before commit")
+    }
+
+    /// Flushes and renames to the final name.
+    pub fn commit(self) -> io::Result<PathBuf> {
+        let path = self.path.clone();
+        self.commit_as(&path)
+    }
+
+    /// Flushes and renames to `target` instead (an incomplete trace).
+    pub fn commit_as(mut self, target: &Path) -> io::Result<PathBuf> {
+        if let Some(out) = self.out.take() {
+            let file = out.into_inner().map_err(|e| e.into_error())?;
+            file.sync_all()?;
+        }
+        std::fs::rename(&self.tmp, target)?;
+        Ok(target.to_owned())
+    }
+
+    /// Writes a whole text file atomically.
+    pub fn write_all(path: &Path, text: &str) -> io::Result<()> {
+        let mut f = Self::create(path)?;
+        f.out().write_all(text.as_bytes())?;
+        f.commit().map(|_| ())
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// `trace.csv` → `trace.incomplete.csv`: where a failed run's rows go.
+pub fn incomplete_path(path: &Path) -> PathBuf {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    path.with_file_name(format!("{stem}.incomplete{ext}"))
+}
+
+/// The SHA-256 of a trace: its header, then every value's IEEE-754 bits in
+/// little-endian order. The text formatting does not enter, only the bits.
+#[derive(Clone)]
+pub struct TraceDigest(Sha256);
+
+impl TraceDigest {
+    /// Starts a digest for these columns.
+    pub fn new(columns: &[&str]) -> Self {
+        let mut h = Sha256::new();
+        h.update(columns.join(",").as_bytes());
+        Self(h)
+    }
+
+    /// Adds one row.
+    pub fn row(&mut self, values: &[f64]) {
+        for v in values {
+            self.0.update(v.to_le_bytes());
+        }
+    }
+
+    /// `sha256:` and the hex digest.
+    pub fn finish(self) -> String {
+        let bytes = self.0.finalize();
+        let mut s = String::from("sha256:");
+        for b in bytes {
+            s.push_str(&format!("{b:02x}"));
+        }
+        s
+    }
+}
+
+/// A CSV trace with its digest, written atomically when `path` is given.
+pub struct Trace {
+    file: Option<AtomicFile>,
+    digest: TraceDigest,
+    rows: u64,
+    width: usize,
+}
+
+impl Trace {
+    /// Writes the header; `path` `None` computes the digest only.
+    pub fn create(path: Option<&Path>, columns: &[&str]) -> io::Result<Self> {
+        let mut file = path.map(AtomicFile::create).transpose()?;
+        if let Some(f) = file.as_mut() {
+            writeln!(f.out(), "{}", columns.join(","))?;
+        }
+        Ok(Self {
+            file,
+            digest: TraceDigest::new(columns),
+            rows: 0,
+            width: columns.len(),
+        })
+    }
+
+    /// Appends a row; every value must be finite (no NaN ever reaches a file).
+    pub fn row(&mut self, values: &[f64]) -> io::Result<()> {
+        debug_assert_eq!(values.len(), self.width);
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("non-finite value in trace column {i}"),
+            ));
+        }
+        self.digest.row(values);
+        self.rows += 1;
+        if let Some(f) = self.file.as_mut() {
+            let out = f.out();
+            for (i, v) in values.iter().enumerate() {
+                if i > 0 {
+                    out.write_all(b",")?;
+                }
+                // Shortest round-trip form: the file holds the exact bits.
+                write!(out, "{v:?}")?;
+            }
+            out.write_all(b"\n")?;
+        }
+        Ok(())
+    }
+
+    /// Rows written.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Commits the file under its name; returns the digest.
+    pub fn finish(self) -> io::Result<String> {
+        if let Some(f) = self.file {
+            f.commit()?;
+        }
+        Ok(self.digest.finish())
+    }
+
+    /// Keeps what was written under the `.incomplete` name; returns that path.
+    pub fn abandon(self) -> io::Result<Option<PathBuf>> {
+        match self.file {
+            Some(f) => {
+                let target = incomplete_path(&f.path);
+                f.commit_as(&target).map(Some)
+            }
+            None => Ok(None),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nothing_appears_before_commit_and_drop_cleans_up() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.csv");
+        {
+            let mut f = AtomicFile::create(&p).unwrap();
+            f.out().write_all(b"x").unwrap();
+            assert!(!p.exists());
+        }
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn digest_depends_on_bits_not_on_text() {
+        let mut a = TraceDigest::new(&["t"]);
+        a.row(&[0.1 + 0.2]);
+        let mut b = TraceDigest::new(&["t"]);
+        b.row(&[0.3]);
+        assert_ne!(a.finish(), b.finish());
+    }
+
+    #[test]
+    fn incomplete_name() {
+        assert_eq!(incomplete_path(Path::new("/x/trace.csv")), PathBuf::from("/x/trace.incomplete.csv"));
+        assert_eq!(incomplete_path(Path::new("t")), PathBuf::from("t.incomplete"));
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut t = Trace::create(Some(&dir.path().join("t.csv")), &["a"]).unwrap();
+        assert!(t.row(&[f64::NAN]).is_err());
+    }
+}

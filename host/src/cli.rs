@@ -84,7 +84,9 @@ enum Command {
         common: Common,
     },
     /// One time-domain run; prints a JSON summary with the trace digest.
-    #[command(after_help = "Example:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full")]
+    #[command(
+        after_help = "Example:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full"
+    )]
     Simulate {
         /// Transport between plant and controller.
         #[arg(long, value_enum, default_value_t = Link::Inproc)]
@@ -105,7 +107,9 @@ enum Command {
         common: Common,
     },
     /// Amplitude–frequency curve of the primary resonance (Eq. 43): every real root, with its stability.
-    #[command(after_help = "Example:\n  mill-host afc --axis vertical --sigma=-20:60:401 --set force.b7=1.87e16 --out afc.csv")]
+    #[command(
+        after_help = "Example:\n  mill-host afc --axis vertical --sigma=-20:60:401 --set force.b7=1.87e16 --out afc.csv"
+    )]
     Afc {
         /// Which axis.
         #[arg(long, value_enum)]
@@ -120,7 +124,9 @@ enum Command {
         common: Common,
     },
     /// The same curve by time-domain simulation, the detuning stepped up and down (jumps and hysteresis).
-    #[command(after_help = "Example:\n  mill-host sweep --axis vertical --sigma=-10:50:31 --set force.b7=1.87e16 --out sweep.csv")]
+    #[command(
+        after_help = "Example:\n  mill-host sweep --axis vertical --sigma=-10:50:31 --set force.b7=1.87e16 --out sweep.csv"
+    )]
     Sweep {
         /// Which axis.
         #[arg(long, value_enum)]
@@ -142,10 +148,20 @@ enum Command {
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print(); // --help, --version
+            return 0;
+        }
         Err(e) => {
-            let code = if e.use_stderr() { EXIT_BAD_INPUT } else { 0 };
-            let _ = e.print();
-            return code;
+            // One line: clap's message without the usage block.
+            let text = e.to_string();
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .collect();
+            eprintln!("{}", line.join(" "));
+            return EXIT_BAD_INPUT;
         }
     };
     match dispatch(cli.command) {
@@ -186,12 +202,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             }
             Ok(())
         }
-        Command::Afc {
-            axis,
-            sigma,
-            out,
-            common,
-        } => {
+        Command::Afc { axis, sigma, out, common } => {
             let sc = load(&common)?;
             let sigmas = parse_range(&sigma)?;
             check_out(Some(&out))?;
@@ -219,12 +230,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             }));
             Ok(())
         }
-        Command::Sweep {
-            axis,
-            sigma,
-            out,
-            common,
-        } => {
+        Command::Sweep { axis, sigma, out, common } => {
             let sc = load(&common)?;
             let sigmas = parse_range(&sigma)?;
             check_out(Some(&out))?;
@@ -284,11 +290,7 @@ fn check_out(out: Option<&Path>) -> Result<(), InputError> {
     if let Some(p) = out {
         let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
-            return Err(InputError(format!(
-                "--out {}: folder {} does not exist",
-                p.display(),
-                dir.display()
-            )));
+            return Err(InputError(format!("--out {}: folder {} does not exist", p.display(), dir.display())));
         }
     }
     Ok(())
@@ -313,9 +315,7 @@ pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
     if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
         return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
     }
-    Ok((0..n)
-        .map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 })
-        .collect())
+    Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
 }
 
 /// Eq. 43 for one axis of the scenario.
@@ -453,9 +453,7 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
 
 /// `runs/run-YYYYMMDD-HHMMSS` in UTC.
 fn default_run_dir() -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let (days, rem) = (secs / 86_400, secs % 86_400);
     // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
     let z = days as i64 + 719_468;
@@ -467,12 +465,7 @@ fn default_run_dir() -> PathBuf {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    PathBuf::from(format!(
-        "runs/run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    ))
+    PathBuf::from(format!("runs/run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60))
 }
 
 fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
@@ -504,10 +497,29 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
     let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
     AtomicFile::write_all(&dir.join("summary.json"), &text).map_err(|e| write_error(&dir, e))?;
     let c = &model.modal;
-    println!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n);
-    println!("  plant             {} model, {} Hz control, {} sub-steps, {} s", if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" }, sc.plant.control_rate_hz, sc.plant.substeps, sc.duration_s);
-    println!("  ω2, α2            {:.2} rad/s ({:.2} Hz), {:.3} 1/s (ζ2 = {:.4})", c.omega2_rad_s, c.omega2_rad_s / std::f64::consts::TAU, c.alpha2_1_s, c.alpha2_1_s / (2.0 * c.omega2_rad_s));
-    println!("  steady amplitude  {:.4e} m simulated, {} analytic (Eq. 43)", summary.y.amplitude(), analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / "));
+    println!(
+        "mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)",
+        sc.plant.disturbance.p2_n
+    );
+    println!(
+        "  plant             {} model, {} Hz control, {} sub-steps, {} s",
+        if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+        sc.plant.control_rate_hz,
+        sc.plant.substeps,
+        sc.duration_s
+    );
+    println!(
+        "  ω2, α2            {:.2} rad/s ({:.2} Hz), {:.3} 1/s (ζ2 = {:.4})",
+        c.omega2_rad_s,
+        c.omega2_rad_s / std::f64::consts::TAU,
+        c.alpha2_1_s,
+        c.alpha2_1_s / (2.0 * c.omega2_rad_s)
+    );
+    println!(
+        "  steady amplitude  {:.4e} m simulated, {} analytic (Eq. 43)",
+        summary.y.amplitude(),
+        analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
+    );
     println!("  Poincaré spread   {:.2e} m (0 = single-period motion)", summary.y.strobe_spread());
     println!("  controller        off (suppression laws: see README, issue 3)");
     println!("  outputs           {}/{{trace.csv, afc.csv, summary.json}}", dir.display());

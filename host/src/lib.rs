@@ -1,3 +1,5 @@
+// `!(x > 0.0)` is meant: it rejects NaN along with the non-positive.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 //! `mill-host`: the plant process and the command line of the mill simulator.
 //!
 //! The model itself lives in the `no_std` crate `shared`; this crate reads

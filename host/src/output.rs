@@ -22,11 +22,7 @@ impl AtomicFile {
             .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "output path has no file name"))?;
         let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
         let file = File::create(&tmp)?;
-        Ok(Self {
-            path: path.to_owned(),
-            tmp,
-            out: Some(BufWriter::new(file)),
-        })
+        Ok(Self { path: path.to_owned(), tmp, out: Some(BufWriter::new(file)) })
     }
 
     /// The writer.
@@ -119,22 +115,14 @@ impl Trace {
         if let Some(f) = file.as_mut() {
             writeln!(f.out(), "{}", columns.join(","))?;
         }
-        Ok(Self {
-            file,
-            digest: TraceDigest::new(columns),
-            rows: 0,
-            width: columns.len(),
-        })
+        Ok(Self { file, digest: TraceDigest::new(columns), rows: 0, width: columns.len() })
     }
 
     /// Appends a row; every value must be finite (no NaN ever reaches a file).
     pub fn row(&mut self, values: &[f64]) -> io::Result<()> {
         debug_assert_eq!(values.len(), self.width);
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidData,
-                format!("non-finite value in trace column {i}"),
-            ));
+            return Err(io::Error::new(io::ErrorKind::InvalidData, format!("non-finite value in trace column {i}")));
         }
         self.digest.row(values);
         self.rows += 1;

@@ -43,30 +43,19 @@ pub struct Key {
 }
 
 const fn pos(max: f64) -> Kind {
-    Kind::Real {
-        min: 0.0,
-        max,
-        open_min: true,
-    }
+    Kind::Real { min: 0.0, max, open_min: true }
 }
 const fn nonneg(max: f64) -> Kind {
-    Kind::Real {
-        min: 0.0,
-        max,
-        open_min: false,
-    }
+    Kind::Real { min: 0.0, max, open_min: false }
 }
 const fn real(min: f64, max: f64) -> Kind {
-    Kind::Real {
-        min,
-        max,
-        open_min: false,
-    }
+    Kind::Real { min, max, open_min: false }
 }
 const COEFF: Kind = real(-1e22, 1e22);
 
 /// Every key a scenario may set. The defaults are in `shared::params` (Table 1
 /// plus the documented assumptions) and [`Scenario::default`].
+#[rustfmt::skip]
 pub const KEYS: &[Key] = &[
     Key { name: "mill.mass_kg", kind: pos(1e8), help: "equivalent work-roll mass m1" },
     Key { name: "mill.entry_thickness_m", kind: pos(0.5), help: "strip entry thickness y_e" },
@@ -145,13 +134,7 @@ impl Default for Scenario {
     fn default() -> Self {
         let mut plant = PlantSpec::default();
         plant.disturbance.p2_n = 7.7e5;
-        Self {
-            plant,
-            duration_s: 2.0,
-            record_every: 1,
-            settle_s: 1.5,
-            measure_s: 0.2,
-        }
+        Self { plant, duration_s: 2.0, record_every: 1, settle_s: 1.5, measure_s: 0.2 }
     }
 }
 
@@ -167,9 +150,8 @@ impl Scenario {
     pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self, InputError> {
         let mut s = Self::default();
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path).map_err(|e| {
-                InputError(format!("cannot read scenario file {}: {}", path.display(), io_reason(&e)))
-            })?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| InputError(format!("cannot read scenario file {}: {}", path.display(), io_reason(&e))))?;
             s.apply_toml(&text, &path.display().to_string())?;
         }
         for set in sets {
@@ -182,16 +164,12 @@ impl Scenario {
     pub fn apply_toml(&mut self, text: &str, origin: &str) -> Result<(), InputError> {
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
             let (line, col) = e.span().map(|r| line_col(text, r.start)).unwrap_or((1, 1));
-            InputError(format!(
-                "{origin}:{line}:{col}: invalid TOML: {}",
-                e.message().replace('\n', " ")
-            ))
+            InputError(format!("{origin}:{line}:{col}: invalid TOML: {}", e.message().replace('\n', " ")))
         })?;
         let mut flat = Vec::new();
         flatten("", &toml::Value::Table(table), &mut flat);
         for (key, value) in flat {
-            self.apply(&key, &value)
-                .map_err(|e| InputError(format!("{origin}: {}", e.0)))?;
+            self.apply(&key, &value).map_err(|e| InputError(format!("{origin}: {}", e.0)))?;
         }
         Ok(())
     }
@@ -322,10 +300,7 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) 
 
 /// ", did you mean `x`?" for the nearest known key, if it is close enough.
 fn suggestion(key: &str) -> String {
-    let best = KEYS
-        .iter()
-        .map(|k| (strsim::jaro_winkler(key, k.name), k.name))
-        .max_by(|a, b| a.0.total_cmp(&b.0));
+    let best = KEYS.iter().map(|k| (strsim::jaro_winkler(key, k.name), k.name)).max_by(|a, b| a.0.total_cmp(&b.0));
     match best {
         Some((score, name)) if score > 0.7 => format!(", did you mean `{name}`?"),
         _ => String::from("; see `mill-host keys` for the list"),
@@ -394,8 +369,7 @@ mod tests {
     #[test]
     fn file_then_sets_in_order() {
         let mut s = Scenario::default();
-        s.apply_toml("[force]\nb7 = 1.87e16\n[sim]\nmodel = \"reduced\"\nplant_substeps = 4\n", "f")
-            .unwrap();
+        s.apply_toml("[force]\nb7 = 1.87e16\n[sim]\nmodel = \"reduced\"\nplant_substeps = 4\n", "f").unwrap();
         s.apply_set("force.b7=-1.87e16").unwrap();
         assert_eq!(s.plant.overrides.b[6], Some(-1.87e16));
         assert_eq!(s.plant.substeps, 4);

@@ -201,14 +201,7 @@ pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, 
     }
     let samples = trace.rows();
     let digest = trace.finish().map_err(|e| io(out, e))?;
-    Ok(RunSummary {
-        digest,
-        samples,
-        duration_s: plant.time_s(),
-        x,
-        y,
-        peak_y_m: peak_y,
-    })
+    Ok(RunSummary { digest, samples, duration_s: plant.time_s(), x, y, peak_y_m: peak_y })
 }
 
 /// Sweep direction.
@@ -260,19 +253,13 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
             plant.set_detuning(axis, sigma);
             let mut w = Window::new();
             for k in 0..(settle + measure) {
-                plant
-                    .step([0.0, 0.0])
-                    .map_err(|error| RunError::Plant { error, partial: None })?;
+                plant.step([0.0, 0.0]).map_err(|error| RunError::Plant { error, partial: None })?;
                 if k >= settle {
                     let s = plant.state();
                     w.add(if axis == 0 { s.x_m } else { s.y_m });
                 }
             }
-            points.push(SweepPoint {
-                sigma_rad_s: sigma,
-                direction: dir,
-                amplitude_m: w.amplitude(),
-            });
+            points.push(SweepPoint { sigma_rad_s: sigma, direction: dir, amplitude_m: w.amplitude() });
         }
         Ok(points)
     };

@@ -133,10 +133,7 @@ fn derivative(
             let (p2, p1) = (probe(var, 2.0 * h)?, probe(var, h)?);
             let (m1, m2) = (probe(var, -h)?, probe(var, -2.0 * h)?);
             let d = 2.0 * h * h * h;
-            Ok((
-                (p2.0 - 2.0 * p1.0 + 2.0 * m1.0 - m2.0) / d,
-                (p2.1 - 2.0 * p1.1 + 2.0 * m1.1 - m2.1) / d,
-            ))
+            Ok(((p2.0 - 2.0 * p1.0 + 2.0 * m1.0 - m2.0) / d, (p2.1 - 2.0 * p1.1 + 2.0 * m1.1 - m2.1) / d))
         }
     };
     // Both stencils have an h² leading error: one Richardson step removes it.
@@ -173,18 +170,10 @@ fn derivative(
     }
     let (value, change) = best;
     if change.0 >= FD_TOLERANCE || !value.0.is_finite() {
-        return Err(CoefficientError::NotConverged {
-            name: names.0,
-            value: value.0,
-            change: change.0,
-        });
+        return Err(CoefficientError::NotConverged { name: names.0, value: value.0, change: change.0 });
     }
     if change.1 >= FD_TOLERANCE || !value.1.is_finite() {
-        return Err(CoefficientError::NotConverged {
-            name: names.1,
-            value: value.1,
-            change: change.1,
-        });
+        return Err(CoefficientError::NotConverged { name: names.1, value: value.1, change: change.1 });
     }
     Ok(value)
 }
@@ -238,16 +227,10 @@ impl ModalConstants {
         let kx = mill.k1_n_m + c.a[0];
         let ky = mill.k2_n_m + c.b[1];
         if !(kx > 0.0) {
-            return Err(NotOscillatory {
-                key: "force.a1",
-                stiffness_n_m: kx,
-            });
+            return Err(NotOscillatory { key: "force.a1", stiffness_n_m: kx });
         }
         if !(ky > 0.0) {
-            return Err(NotOscillatory {
-                key: "force.b2",
-                stiffness_n_m: ky,
-            });
+            return Err(NotOscillatory { key: "force.b2", stiffness_n_m: ky });
         }
         Ok(Self {
             alpha1_1_s: (mill.c1_n_s_m + c.a[2]) / m,

@@ -29,10 +29,7 @@ impl Film {
         let g = lub.pressure_viscosity_1_pa;
         let phi = theta * theta * (-libm::expm1(-g * (mill.yield_stress_pa - mill.back_tension_pa)))
             / (6.0 * g * lub.viscosity_pa_s);
-        Self {
-            theta_rad: theta,
-            phi_1_s: phi,
-        }
+        Self { theta_rad: theta, phi_1_s: phi }
     }
 
     /// Right-hand side θ·ū of Eq. 10 without the decay term.

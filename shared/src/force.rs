@@ -344,11 +344,7 @@ impl<const N: usize> RollGap<N> {
         let atan_l = libm::atan(k.length / a);
         let dry0 = self.back_tension + self.sigma * libm::log(self.entry / k.exit_gap);
         let ls = self.lambda * self.sigma;
-        let mut xn = if self.lambda > 0.0 {
-            a * libm::tan(0.5 * (atan_l - dry0 / (ls * kk)))
-        } else {
-            0.5 * k.length
-        };
+        let mut xn = if self.lambda > 0.0 { a * libm::tan(0.5 * (atan_l - dry0 / (ls * kk))) } else { 0.5 * k.length };
         xn = xn.clamp(0.0, k.length);
         if self.lambda >= 1.0 {
             return Ok((xn, 0.0));
@@ -408,7 +404,7 @@ impl<const N: usize> RollGap<N> {
             let dp = (self.sigma * 2.0 * s * inv_r - 2.0 * tau) / h; // Eq. 22
             let r = libm::sqrt(r2 - s * s);
             let tan = s / r; // Eq. 23
-            // ∫_s^ξn tan φ dξ = r(s) − r(ξn), written without cancellation.
+                             // ∫_s^ξn tan φ dξ = r(s) − r(ξn), written without cancellation.
             let g = (xn * xn - s * s) / (r + r_pivot);
             let w = weight * half;
             z.p += w * dp * (xn - s);
@@ -484,10 +480,8 @@ impl<const N: usize> RollGap<N> {
     fn solve_steady(&mut self, mill: &Mill) -> Result<(), ForceError> {
         // The film depends on u_e, and u_e on the neutral point, which the film
         // shifts only through the weak fluid shear: a fixed point in a few steps.
-        let mut state = GapState {
-            film_m: self.film.steady(self.roll_speed, self.roll_speed, 0.0),
-            ..GapState::default()
-        };
+        let mut state =
+            GapState { film_m: self.film.steady(self.roll_speed, self.roll_speed, 0.0), ..GapState::default() };
         let mut result = self.evaluate(&state)?;
         for _ in 0..50 {
             let film = self.film.steady(result.2, self.roll_speed, 0.0);
@@ -501,9 +495,7 @@ impl<const N: usize> RollGap<N> {
         let (forces, peak, entry_speed) = result;
         let l = libm::sqrt(self.radius * (self.entry - self.exit));
         if forces.neutral_m <= 0.0 || forces.neutral_m >= l {
-            return Err(ForceError::NoNeutralPoint {
-                contact_ratio: self.lambda,
-            });
+            return Err(ForceError::NoNeutralPoint { contact_ratio: self.lambda });
         }
         self.steady = Steady {
             entry_speed_m_s: entry_speed,
@@ -520,10 +512,7 @@ impl<const N: usize> RollGap<N> {
 
     /// The steady state as a [`GapState`] (zero displacement, steady film).
     pub fn steady_state(&self) -> GapState {
-        GapState {
-            film_m: self.steady.film_m,
-            ..GapState::default()
-        }
+        GapState { film_m: self.steady.film_m, ..GapState::default() }
     }
 }
 
@@ -532,10 +521,7 @@ mod tests {
     use super::*;
 
     fn dry_mill() -> (Mill, Lubrication) {
-        let lub = Lubrication {
-            contact_ratio: 1.0,
-            ..Lubrication::default()
-        };
+        let lub = Lubrication { contact_ratio: 1.0, ..Lubrication::default() };
         (Mill::default(), lub)
     }
 
@@ -554,9 +540,8 @@ mod tests {
         assert!((st.neutral_m - xn).abs() < 1e-9 * l, "{} vs {}", st.neutral_m, xn);
         let s = mill.yield_stress_pa;
         let p_exit = |x: f64| s * (1.0 + libm::log((hd + x * x / r) / hd) + k * libm::atan(x / a));
-        let p_entry = |x: f64| {
-            s * (1.0 - libm::log(ye / (hd + x * x / r)) + k * (libm::atan(l / a) - libm::atan(x / a)))
-        };
+        let p_entry =
+            |x: f64| s * (1.0 - libm::log(ye / (hd + x * x / r)) + k * (libm::atan(l / a) - libm::atan(x / a)));
         assert!((st.peak_pressure_pa - p_exit(xn)).abs() < 1e-9 * s);
         // Rolling force by composite Simpson on the closed-form pressure.
         let simpson = |f: &dyn Fn(f64) -> f64, a0: f64, b0: f64| {
@@ -569,12 +554,12 @@ mod tests {
             acc * h / 3.0
         };
         let tan = |x: f64| x / libm::sqrt(r * r - x * x);
-        let fy = simpson(&|x| p_exit(x) - 0.5 * s * tan(x), 0.0, xn)
-            + simpson(&|x| p_entry(x) + 0.5 * s * tan(x), xn, l);
+        let fy =
+            simpson(&|x| p_exit(x) - 0.5 * s * tan(x), 0.0, xn) + simpson(&|x| p_entry(x) + 0.5 * s * tan(x), xn, l);
         let want = mill.strip_width_m * fy;
         assert!((st.forces.y_n / want - 1.0).abs() < 1e-9, "{} vs {}", st.forces.y_n, want);
-        let fx = simpson(&|x| -p_exit(x) * tan(x) - 0.5 * s, 0.0, xn)
-            + simpson(&|x| -p_entry(x) * tan(x) + 0.5 * s, xn, l);
+        let fx =
+            simpson(&|x| -p_exit(x) * tan(x) - 0.5 * s, 0.0, xn) + simpson(&|x| -p_entry(x) * tan(x) + 0.5 * s, xn, l);
         assert!((st.forces.x_n / (mill.strip_width_m * fx) - 1.0).abs() < 1e-8);
     }
 
@@ -638,10 +623,7 @@ mod tests {
 
     #[test]
     fn too_little_dry_contact_skids() {
-        let lub = Lubrication {
-            contact_ratio: 0.05,
-            ..Lubrication::default()
-        };
+        let lub = Lubrication { contact_ratio: 0.05, ..Lubrication::default() };
         let e = RollGap::<8>::new(&Mill::default(), &lub).unwrap_err();
         assert!(matches!(e, ForceError::NoNeutralPoint { .. }));
     }

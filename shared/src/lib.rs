@@ -9,6 +9,8 @@
 //! paper is listed in `docs/model.md`.
 #![no_std]
 #![deny(missing_docs)]
+// `!(x > 0.0)` is meant: it rejects NaN along with the non-positive.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod coefficients;
 pub mod film;

@@ -65,11 +65,7 @@ pub struct Lubrication {
 
 impl Default for Lubrication {
     fn default() -> Self {
-        Self {
-            viscosity_pa_s: 0.42,
-            pressure_viscosity_1_pa: 2e-8,
-            contact_ratio: 0.5,
-        }
+        Self { viscosity_pa_s: 0.42, pressure_viscosity_1_pa: 2e-8, contact_ratio: 0.5 }
     }
 }
 
@@ -94,11 +90,7 @@ fn check(key: &'static str, value: f64, ok: bool, allowed: &'static str) -> Resu
     if value.is_finite() && ok {
         Ok(())
     } else {
-        Err(ParamError {
-            key,
-            value,
-            allowed,
-        })
+        Err(ParamError { key, value, allowed })
     }
 }
 
@@ -107,24 +99,14 @@ impl Mill {
     pub fn validate(&self) -> Result<(), ParamError> {
         let m = self;
         check("mill.mass_kg", m.mass_kg, m.mass_kg > 0.0, "must be > 0 kg")?;
-        check(
-            "mill.entry_thickness_m",
-            m.entry_thickness_m,
-            m.entry_thickness_m > 0.0,
-            "must be > 0 m",
-        )?;
+        check("mill.entry_thickness_m", m.entry_thickness_m, m.entry_thickness_m > 0.0, "must be > 0 m")?;
         check(
             "mill.exit_thickness_m",
             m.exit_thickness_m,
             m.exit_thickness_m > 0.0 && m.exit_thickness_m < m.entry_thickness_m,
             "must be > 0 m and below mill.entry_thickness_m (the stand must reduce the strip)",
         )?;
-        check(
-            "mill.roll_radius_m",
-            m.roll_radius_m,
-            m.roll_radius_m > 0.0,
-            "must be > 0 m",
-        )?;
+        check("mill.roll_radius_m", m.roll_radius_m, m.roll_radius_m > 0.0, "must be > 0 m")?;
         // The bite length sqrt(R Δh) must stay well inside the roll (tan θ of Eq. 23).
         check(
             "mill.roll_radius_m",
@@ -132,30 +114,15 @@ impl Mill {
             m.entry_thickness_m - m.exit_thickness_m < 0.25 * m.roll_radius_m,
             "must exceed 4 × (entry − exit thickness): the bite angle must stay below 30°",
         )?;
-        check(
-            "mill.roll_speed_m_s",
-            m.roll_speed_m_s,
-            m.roll_speed_m_s > 0.0,
-            "must be > 0 m/s",
-        )?;
-        check(
-            "mill.yield_stress_pa",
-            m.yield_stress_pa,
-            m.yield_stress_pa > 0.0,
-            "must be > 0 Pa",
-        )?;
+        check("mill.roll_speed_m_s", m.roll_speed_m_s, m.roll_speed_m_s > 0.0, "must be > 0 m/s")?;
+        check("mill.yield_stress_pa", m.yield_stress_pa, m.yield_stress_pa > 0.0, "must be > 0 Pa")?;
         check(
             "mill.back_tension_pa",
             m.back_tension_pa,
             m.back_tension_pa >= 0.0 && m.back_tension_pa < m.yield_stress_pa,
             "must be in [0, mill.yield_stress_pa)",
         )?;
-        check(
-            "mill.strip_width_m",
-            m.strip_width_m,
-            m.strip_width_m > 0.0,
-            "must be > 0 m",
-        )?;
+        check("mill.strip_width_m", m.strip_width_m, m.strip_width_m > 0.0, "must be > 0 m")?;
         check("mill.k1_n_m", m.k1_n_m, m.k1_n_m > 0.0, "must be > 0 N/m")?;
         check("mill.k2_n_m", m.k2_n_m, m.k2_n_m > 0.0, "must be > 0 N/m")?;
         check("mill.c1_n_s_m", m.c1_n_s_m, m.c1_n_s_m >= 0.0, "must be >= 0 N·s/m")?;
@@ -173,12 +140,7 @@ impl Lubrication {
     /// Checks every field for range.
     pub fn validate(&self) -> Result<(), ParamError> {
         let l = self;
-        check(
-            "lubrication.viscosity_pa_s",
-            l.viscosity_pa_s,
-            l.viscosity_pa_s > 0.0,
-            "must be > 0 Pa·s",
-        )?;
+        check("lubrication.viscosity_pa_s", l.viscosity_pa_s, l.viscosity_pa_s > 0.0, "must be > 0 Pa·s")?;
         check(
             "lubrication.pressure_viscosity_1_pa",
             l.pressure_viscosity_1_pa,

@@ -185,13 +185,7 @@ impl Model {
             }
         }
         let modal = ModalConstants::new(mill, &coefficients).map_err(SetupError::NotOscillatory)?;
-        Ok(Self {
-            mill: *mill,
-            gap,
-            derived,
-            coefficients,
-            modal,
-        })
+        Ok(Self { mill: *mill, gap, derived, coefficients, modal })
     }
 
     /// Film constants.
@@ -243,15 +237,9 @@ pub enum PlantErrorKind {
 impl core::fmt::Display for PlantError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self.kind {
-            PlantErrorKind::Domain {
-                signal,
-                value,
-                allowed,
-            } => write!(
-                f,
-                "plant left its domain at t = {:.6} s: {signal} = {value:e} ({allowed})",
-                self.t_s
-            ),
+            PlantErrorKind::Domain { signal, value, allowed } => {
+                write!(f, "plant left its domain at t = {:.6} s: {signal} = {value:e} ({allowed})", self.t_s)
+            }
             PlantErrorKind::Force(e) => write!(f, "force model failed at t = {:.6} s: {e}", self.t_s),
         }
     }
@@ -350,9 +338,7 @@ impl Plant {
             let names = crate::coefficients::A_NAMES.iter().zip(spec.overrides.a.iter());
             let names = names.chain(crate::coefficients::B_NAMES.iter().zip(spec.overrides.b.iter()));
             if let Some((name, _)) = names.into_iter().find(|(_, v)| v.is_some()) {
-                return Err(SetupError::OverrideWithFull {
-                    key: override_key(name),
-                });
+                return Err(SetupError::OverrideWithFull { key: override_key(name) });
             }
         }
         let model = Model::new(&spec.mill, &spec.lubrication, &spec.overrides)?;
@@ -384,12 +370,7 @@ impl Plant {
         let plant = Self {
             model: *model,
             fidelity: spec.fidelity,
-            state: State {
-                x_m: spec.initial_m[0],
-                y_m: spec.initial_m[1],
-                film_m: st.film_m,
-                ..State::default()
-            },
+            state: State { x_m: spec.initial_m[0], y_m: spec.initial_m[1], film_m: st.film_m, ..State::default() },
             tick: 0,
             substeps: spec.substeps,
             period_s: period,
@@ -446,11 +427,7 @@ impl Plant {
     /// Changes the detuning of one axis (0 horizontal, 1 vertical) keeping the
     /// drive phase continuous at the current time, as a frequency sweep does.
     pub fn set_detuning(&mut self, axis: usize, sigma_rad_s: f64) {
-        let omega = if axis == 0 {
-            self.model.modal.omega1_rad_s
-        } else {
-            self.model.modal.omega2_rad_s
-        };
+        let omega = if axis == 0 { self.model.modal.omega1_rad_s } else { self.model.modal.omega2_rad_s };
         let t = self.time_s();
         let (amp, old, phase) = self.drive[axis];
         let new = omega + sigma_rad_s;
@@ -508,14 +485,8 @@ impl Plant {
 
     /// Keeps the state inside the roll gap, with a positive film, and finite.
     fn check(&self, t: f64, s: &State) -> Result<(), PlantError> {
-        let domain = |signal, value, allowed| PlantError {
-            t_s: t,
-            kind: PlantErrorKind::Domain {
-                signal,
-                value,
-                allowed,
-            },
-        };
+        let domain =
+            |signal, value, allowed| PlantError { t_s: t, kind: PlantErrorKind::Domain { signal, value, allowed } };
         let lift = self.model.gap.lift_off_m();
         let close = -0.5 * self.model.mill.exit_thickness_m;
         if !(s.y_m < lift && s.y_m > close) {
@@ -572,10 +543,7 @@ impl Plant {
                         ydot_m_s: s.ydot_m_s,
                         film_m: s.film_m,
                     })
-                    .map_err(|e| PlantError {
-                        t_s: t,
-                        kind: PlantErrorKind::Force(e),
-                    })?;
+                    .map_err(|e| PlantError { t_s: t, kind: PlantErrorKind::Force(e) })?;
                 let ax = (-mill.c1_n_s_m * s.xdot_m_s - mill.k1_n_m * s.x_m + (q.x_n - self.q0[0])) / m;
                 let ay = (-mill.c2_n_s_m * s.ydot_m_s - mill.k2_n_m * s.y_m + (q.y_n - self.q0[1])) / m;
                 (ax, ay)
@@ -629,10 +597,7 @@ mod tests {
 
     #[test]
     fn full_model_equilibrium_stays_put() {
-        let spec = PlantSpec {
-            fidelity: Fidelity::Full,
-            ..PlantSpec::default()
-        };
+        let spec = PlantSpec { fidelity: Fidelity::Full, ..PlantSpec::default() };
         let mut p = Plant::new(&spec).unwrap();
         for _ in 0..200 {
             p.step([0.0, 0.0]).unwrap();
@@ -642,10 +607,7 @@ mod tests {
 
     #[test]
     fn leaving_the_gap_is_an_error_naming_the_signal() {
-        let spec = PlantSpec {
-            initial_m: [0.0, 2.9e-3],
-            ..PlantSpec::default()
-        };
+        let spec = PlantSpec { initial_m: [0.0, 2.9e-3], ..PlantSpec::default() };
         let mut p = Plant::new(&spec).unwrap();
         // A large static push opens the gap beyond lift-off.
         let mut err = None;
@@ -662,14 +624,8 @@ mod tests {
 
     #[test]
     fn overrides_with_full_model_are_refused() {
-        let mut spec = PlantSpec {
-            fidelity: Fidelity::Full,
-            ..PlantSpec::default()
-        };
+        let mut spec = PlantSpec { fidelity: Fidelity::Full, ..PlantSpec::default() };
         spec.overrides.b[6] = Some(1.87e16);
-        assert_eq!(
-            Plant::new(&spec).unwrap_err(),
-            SetupError::OverrideWithFull { key: "force.b7" }
-        );
+        assert_eq!(Plant::new(&spec).unwrap_err(), SetupError::OverrideWithFull { key: "force.b7" });
     }
 }

@@ -88,10 +88,7 @@ impl PrimaryResonance {
             return None;
         }
         let a = libm::fabs(self.forcing_m_s2) / (self.alpha_1_s * self.omega_rad_s);
-        Some(JumpPoint {
-            sigma_rad_s: self.backbone_sigma(a),
-            amplitude_m: a,
-        })
+        Some(JumpPoint { sigma_rad_s: self.backbone_sigma(a), amplitude_m: a })
     }
 
     /// Every real root a > 0 of Eq. 43 at detuning σ, smallest first.
@@ -180,16 +177,9 @@ impl PrimaryResonance {
         let xmax = 4.0 * c / (a * a);
         let x1 = bisect(q, 0.0, xm, q(0.0));
         let x2 = bisect(q, xm, xmax, q(xm));
-        let point = |x: f64| JumpPoint {
-            sigma_rad_s: k * x + c / (2.0 * k * x * x),
-            amplitude_m: libm::sqrt(x),
-        };
+        let point = |x: f64| JumpPoint { sigma_rad_s: k * x + c / (2.0 * k * x * x), amplitude_m: libm::sqrt(x) };
         let (p1, p2) = (point(x1), point(x2));
-        Some(if p1.sigma_rad_s <= p2.sigma_rad_s {
-            [p1, p2]
-        } else {
-            [p2, p1]
-        })
+        Some(if p1.sigma_rad_s <= p2.sigma_rad_s { [p1, p2] } else { [p2, p1] })
     }
 }
 
@@ -198,10 +188,7 @@ fn push_root(out: &mut Vec<Branch, 3>, r: &PrimaryResonance, x: f64, sigma: f64)
     if out.last().is_some_and(|b| b.amplitude_m == a) {
         return;
     }
-    let _ = out.push(Branch {
-        amplitude_m: a,
-        stable: r.is_stable(a, sigma),
-    });
+    let _ = out.push(Branch { amplitude_m: a, stable: r.is_stable(a, sigma) });
 }
 
 /// Bisection to round-off on a bracketing interval; deterministic.
@@ -260,15 +247,12 @@ mod tests {
 
     #[test]
     fn linear_limit_is_the_harmonic_oscillator() {
-        let r = PrimaryResonance {
-            cubic_1_m2_s2: 0.0,
-            ..jump_case()
-        };
+        let r = PrimaryResonance { cubic_1_m2_s2: 0.0, ..jump_case() };
         for sigma in [-40.0, -3.0, 0.0, 2.5, 17.0] {
             let roots = r.roots(sigma);
             assert_eq!(roots.len(), 1);
-            let want = r.forcing_m_s2
-                / (2.0 * r.omega_rad_s * libm::sqrt(sigma * sigma + 0.25 * r.alpha_1_s * r.alpha_1_s));
+            let want =
+                r.forcing_m_s2 / (2.0 * r.omega_rad_s * libm::sqrt(sigma * sigma + 0.25 * r.alpha_1_s * r.alpha_1_s));
             assert!((roots[0].amplitude_m / want - 1.0).abs() < 1e-12);
             assert!(roots[0].stable);
         }
@@ -304,27 +288,18 @@ mod tests {
     fn jump_threshold_matches_the_model_notes() {
         // MODEL-NOTES §2: three-valued once the peak exceeds about 0.33 mm.
         let base = jump_case();
-        let at_peak = |a: f64| PrimaryResonance {
-            forcing_m_s2: a * base.alpha_1_s * base.omega_rad_s,
-            ..base
-        };
+        let at_peak = |a: f64| PrimaryResonance { forcing_m_s2: a * base.alpha_1_s * base.omega_rad_s, ..base };
         assert!(at_peak(0.32e-3).jump_points().is_none());
         assert!(at_peak(0.34e-3).jump_points().is_some());
         // With b7 = 1.87e14 the same peak stays single-valued up to about 3.3 mm.
-        let weak = |a: f64| PrimaryResonance {
-            cubic_1_m2_s2: 1.87e14 / 1.44e5,
-            ..at_peak(a)
-        };
+        let weak = |a: f64| PrimaryResonance { cubic_1_m2_s2: 1.87e14 / 1.44e5, ..at_peak(a) };
         assert!(weak(3.2e-3).jump_points().is_none());
         assert!(weak(3.4e-3).jump_points().is_some());
     }
 
     #[test]
     fn softening_bends_the_other_way() {
-        let r = PrimaryResonance {
-            cubic_1_m2_s2: -jump_case().cubic_1_m2_s2,
-            ..jump_case()
-        };
+        let r = PrimaryResonance { cubic_1_m2_s2: -jump_case().cubic_1_m2_s2, ..jump_case() };
         let peak = r.peak().unwrap();
         assert!(peak.sigma_rad_s < 0.0);
         let [lo, hi] = r.jump_points().unwrap();
@@ -333,10 +308,7 @@ mod tests {
 
     #[test]
     fn negative_damping_has_no_stable_branch() {
-        let r = PrimaryResonance {
-            alpha_1_s: -1.0,
-            ..jump_case()
-        };
+        let r = PrimaryResonance { alpha_1_s: -1.0, ..jump_case() };
         for sigma in [-10.0, 0.0, 10.0, 40.0] {
             assert!(r.roots(sigma).iter().all(|b| !b.stable));
         }

@@ -1,0 +1,216 @@
+//! The command-line contracts of DESIGN.md, end to end through the binary.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn mill(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mill-host")).args(args).output().expect("mill-host runs")
+}
+
+fn ok_json(args: &[&str]) -> Value {
+    let out = mill(args);
+    assert!(out.status.success(), "{args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+/// Exit code 2, exactly one line on stderr, naming `needle`.
+fn bad_input(args: &[&str], needle: &str) {
+    let out = mill(args);
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains(needle), "{args:?}: {err}");
+    assert!(!err.contains("panicked"));
+}
+
+fn csv(path: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path).unwrap().lines().map(|l| l.split(',').map(str::to_owned).collect()).collect()
+}
+
+#[test]
+fn coefficients_json_has_the_contract_keys() {
+    let v = ok_json(&["coefficients", "--json"]);
+    for key in
+        ["omega1_rad_s", "omega2_rad_s", "alpha1_1_s", "alpha2_1_s", "xi1", "eta2", "film_thickness_m", "phi_1_s"]
+    {
+        assert!(v[key].is_number(), "{key}");
+    }
+    assert_eq!(v["a"].as_array().unwrap().len(), 7);
+    assert_eq!(v["b"].as_array().unwrap().len(), 7);
+    assert!(v["equilibrium"]["rolling_force_n"].as_f64().unwrap() > 1e7);
+    let v = ok_json(&["coefficients", "--json", "--set", "force.b7=1.87e16"]);
+    assert_eq!(v["b"][6].as_f64(), Some(1.87e16));
+    assert_eq!(v["overridden"][0], "force.b7");
+    assert_ne!(v["derived_b"][6].as_f64(), Some(1.87e16));
+}
+
+#[test]
+fn afc_writes_every_real_root_with_its_stability() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("afc.csv");
+    let v = ok_json(&[
+        "afc",
+        "--axis",
+        "vertical",
+        "--sigma=-10:40:51",
+        "--set",
+        "force.b7=1.87e16",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let rows = csv(&out);
+    assert_eq!(rows[0], ["sigma_rad_s", "amplitude_m", "stable"]);
+    let jumps = v["jump_points"].as_array().unwrap();
+    let (lo, hi) = (jumps[0]["sigma_rad_s"].as_f64().unwrap(), jumps[1]["sigma_rad_s"].as_f64().unwrap());
+    for sigma in [15.0, 18.0] {
+        assert!(sigma > lo && sigma < hi);
+        let at: Vec<_> = rows[1..].iter().filter(|r| r[0].parse::<f64>().unwrap() == sigma).collect();
+        assert_eq!(at.len(), 3, "three roots at σ = {sigma}");
+        assert_eq!(at.iter().filter(|r| r[2] == "false").count(), 1, "one unstable");
+    }
+    assert_eq!(v["rows"].as_u64().unwrap() as usize, rows.len() - 1);
+}
+
+#[test]
+fn sweep_shows_the_jump_and_hysteresis_of_eq43() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep.csv");
+    let v = ok_json(&[
+        "sweep",
+        "--axis",
+        "vertical",
+        "--sigma=0:30:16",
+        "--set",
+        "force.b7=1.87e16",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let jumps = v["analytic_jump_points"].as_array().unwrap();
+    let (lo, hi) = (jumps[0]["sigma_rad_s"].as_f64().unwrap(), jumps[1]["sigma_rad_s"].as_f64().unwrap());
+    // Sweeping up, the response falls off the upper branch at the right
+    // saddle-node; sweeping down it jumps up at the left one.
+    let up = &v["largest_step_up"];
+    assert!(up["from_sigma_rad_s"].as_f64().unwrap() <= hi && up["to_sigma_rad_s"].as_f64().unwrap() >= hi);
+    assert!(up["from_amplitude_m"].as_f64().unwrap() > 3.0 * up["to_amplitude_m"].as_f64().unwrap());
+    let down = &v["largest_step_down"];
+    assert!(down["from_sigma_rad_s"].as_f64().unwrap() >= lo && down["to_sigma_rad_s"].as_f64().unwrap() <= lo);
+    // Hysteresis: inside (lo, hi) the two directions sit on different branches,
+    // each within 3 % of a stable root of Eq. 43.
+    let afc = dir.path().join("afc.csv");
+    ok_json(&[
+        "afc",
+        "--axis",
+        "vertical",
+        "--sigma=0:30:16",
+        "--set",
+        "force.b7=1.87e16",
+        "--out",
+        afc.to_str().unwrap(),
+    ]);
+    let roots = csv(&afc);
+    for row in &csv(&out)[1..] {
+        let sigma: f64 = row[0].parse().unwrap();
+        let a: f64 = row[2].parse().unwrap();
+        let stable: Vec<f64> = roots[1..]
+            .iter()
+            .filter(|r| r[0].parse::<f64>().unwrap() == sigma && r[2] == "true")
+            .map(|r| r[1].parse().unwrap())
+            .collect();
+        // Right after a jump the new branch is still being reached (slow
+        // dynamics near a saddle-node): those points are not judged.
+        if (sigma - lo).abs() < 2.5 || (sigma - hi).abs() < 2.5 {
+            continue;
+        }
+        let nearest = stable.iter().map(|s| (a / s - 1.0).abs()).fold(f64::INFINITY, f64::min);
+        assert!(nearest < 0.03, "σ = {sigma} {}: {a:e} vs {stable:?}", row[1]);
+        if sigma > lo + 2.0 && sigma < hi - 2.0 {
+            let expect_high = row[1] == "up";
+            let high = stable.iter().cloned().fold(0.0, f64::max);
+            assert_eq!((a / high - 1.0).abs() < 0.03, expect_high, "σ = {sigma} {}", row[1]);
+        }
+    }
+}
+
+#[test]
+fn simulate_is_deterministic_and_the_digest_does_not_depend_on_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace.csv");
+    let args = ["simulate", "--link", "inproc", "--set", "sim.duration_s=0.2"];
+    let mut with_file = args.to_vec();
+    with_file.extend(["--out", out.to_str().unwrap()]);
+    let a = ok_json(&with_file);
+    let b = ok_json(&args);
+    assert_eq!(a["digest"], b["digest"]);
+    assert!(a["digest"].as_str().unwrap().starts_with("sha256:"));
+    let rows = csv(&out);
+    assert_eq!(rows[0][..4], ["t_s", "x_m", "y_m", "z_m"]);
+    assert_eq!(rows.len() as u64 - 1, a["samples"].as_u64().unwrap());
+    let c = ok_json(&["simulate", "--set", "sim.duration_s=0.2", "--set", "disturbance.p2_n=7.7001e5"]);
+    assert_ne!(a["digest"], c["digest"]);
+}
+
+/// Figs. 4–5: at the defaults the steady motion is single-period, a Poincaré
+/// section of one point.
+#[test]
+fn default_motion_is_single_period() {
+    let v = ok_json(&["simulate", "--set", "sim.duration_s=4"]);
+    let a = v["y_amplitude_m"].as_f64().unwrap();
+    let spread = v["poincare_y_spread_m"].as_f64().unwrap();
+    assert!(a > 1e-4);
+    assert!(spread < 1e-4 * a, "spread {spread:e} of amplitude {a:e}");
+}
+
+#[test]
+fn run_writes_its_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let out = mill(&["run", "--out-dir", run.to_str().unwrap(), "--set", "sim.duration_s=0.5"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["trace.csv", "afc.csv", "summary.json"] {
+        assert!(run.join(f).is_file(), "{f}");
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("steady amplitude"), "{text}");
+}
+
+#[test]
+fn bad_input_is_one_line_exit_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.csv");
+    let o = out.to_str().unwrap();
+    let broken = dir.path().join("broken.toml");
+    std::fs::write(&broken, "[mill]\nmass_kg = \n").unwrap();
+    let b = broken.to_str().unwrap();
+    bad_input(&["simulate", "--scenario", b, "--out", o], "broken.toml:2:");
+    bad_input(&["simulate", "--set", "mill.mas_kg=1", "--out", o], "did you mean `mill.mass_kg`");
+    bad_input(&["simulate", "--set", "mill.mass_kg=-1", "--out", o], "mill.mass_kg = -1");
+    bad_input(&["simulate", "--set", "mill.exit_thickness_m=0.02", "--out", o], "mill.exit_thickness_m");
+    bad_input(&["simulate", "--set", "lubrication.contact_ratio=1.2", "--out", o], "must be in [0e0, 1e0]");
+    bad_input(&["simulate", "--set", "lubrication.contact_ratio=0.05", "--out", o], "no neutral point");
+    bad_input(&["simulate", "--set", "disturbance.p2_n=nan", "--out", o], "disturbance.p2_n = nan");
+    bad_input(&["simulate", "--set", "sim.model=full", "--set", "force.b7=1", "--out", o], "force.b7");
+    bad_input(&["simulate", "--scenario", "/no/such.toml", "--out", o], "/no/such.toml");
+    bad_input(&["simulate", "--set", "force.b2=-2e11", "--out", o], "force.b2");
+    bad_input(&["afc", "--axis", "vertical", "--sigma", "1:0:3", "--out", o], "MAX must be >= MIN");
+    bad_input(&["afc", "--axis", "horizontal", "--sigma=0:1:3", "--out", o], "disturbance.p1_n = 0");
+    bad_input(&["afc", "--axis", "sideways", "--sigma=0:1:3", "--out", o], "sideways");
+    bad_input(&["simulate", "--out", "/no/such/dir/t.csv"], "does not exist");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "only the scenario file");
+}
+
+#[test]
+fn a_failed_run_keeps_its_rows_as_incomplete_and_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.csv");
+    let o = mill(&["simulate", "--set", "sim.model=full", "--set", "sim.duration_s=1", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("ydot_m_s") && err.contains("t = "), "{err}");
+    assert!(!out.exists(), "no file that looks complete");
+    let partial = dir.path().join("t.incomplete.csv");
+    let rows = csv(&partial);
+    assert!(rows.len() > 100);
+    assert!(rows.iter().flatten().all(|v| !v.contains("NaN") && !v.contains("inf")));
+}

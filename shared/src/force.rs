@@ -69,7 +69,9 @@ pub struct GapForces {
     pub y_n: f64,
     /// Neutral point ξ_n = x_n − x_c.
     pub neutral_m: f64,
-    /// Pressure mismatch p_exit(ξ_n) − p_entry(ξ_n); zero in the steady state.
+    /// Pressure mismatch p_exit(ξ_n) − p_entry(ξ_n) at the last Newton iterate
+    /// (a bound on the final one); large only where ξ_n is clamped to an end
+    /// of the zone (full slip one way).
     pub pressure_jump_pa: f64,
 }
 
@@ -420,8 +422,8 @@ impl<const N: usize> RollGap<N> {
         self.evaluate(state).map(|(f, _, _)| f)
     }
 
-    /// Forces, the neutral-point pressure and the entry speed at `state`.
-    fn evaluate(&self, state: &GapState) -> Result<(GapForces, f64, f64), ForceError> {
+    /// Forces, the kinematics and the entry speed at `state`.
+    fn evaluate(&self, state: &GapState) -> Result<(GapForces, Kinematics, f64), ForceError> {
         let k = self.kinematics(state)?;
         let (xn, mismatch) = self.neutral_point(&k)?;
         let inv_r = 1.0 / self.radius;
@@ -456,14 +458,19 @@ impl<const N: usize> RollGap<N> {
         if !(forces.x_n.is_finite() && forces.y_n.is_finite()) {
             return Err(ForceError::NonFinite);
         }
-        // Peak pressure: the exit branch at ξn, σ + σ ln(h_n/h_d) + λσk atan(ξn/a)
-        // − ∫_0^ξn 2τ_b/h (dry part closed, fluid part by quadrature).
+        Ok((forces, k, entry_speed))
+    }
+
+    /// Peak pressure: the exit branch at ξn, σ + σ ln(h_n/h_d) + λσk·atan(ξn/a)
+    /// − ∫_0^ξn 2τ_b/h (dry part in closed form, fluid part by quadrature).
+    fn peak_pressure(&self, k: &Kinematics, xn: f64) -> f64 {
+        let hn = k.gap(xn, 1.0 / self.radius);
         let a = libm::sqrt(self.radius * k.exit_gap);
-        let peak = exit_p
+        let fluid = self.fluid(k, xn, hn);
+        self.sigma
             + self.sigma * libm::log(hn / k.exit_gap)
             + self.lambda * self.sigma * (self.radius / a) * libm::atan(xn / a)
-            - self.fluid_pressure(&k, 0.0, xn, xn, hn, fluid);
-        Ok((forces, peak, entry_speed))
+            - self.fluid_pressure(k, 0.0, xn, xn, hn, fluid)
     }
 
     /// ∫_a^b 2τ_b/h dξ: the fluid part of the pressure rise over [a, b].
@@ -492,7 +499,8 @@ impl<const N: usize> RollGap<N> {
                 break;
             }
         }
-        let (forces, peak, entry_speed) = result;
+        let (forces, kin, entry_speed) = result;
+        let peak = self.peak_pressure(&kin, forces.neutral_m);
         let l = libm::sqrt(self.radius * (self.entry - self.exit));
         if forces.neutral_m <= 0.0 || forces.neutral_m >= l {
             return Err(ForceError::NoNeutralPoint { contact_ratio: self.lambda });

@@ -438,15 +438,29 @@ impl Plant {
     /// held constant.
     pub fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {
         let base = self.time_s();
+        // The drive phasors: one sincos per period, then exact rotations by
+        // Ω·h/2 to each stage time (RK4 stages sit at t, t + h/2, t + h).
+        let mut phasor = [(0.0, 0.0); 2];
+        let mut half_turn = [(1.0, 0.0); 2];
+        for (axis, &(_, omega, phase)) in self.drive.iter().enumerate() {
+            phasor[axis] = libm::sincos(omega * base + phase);
+            half_turn[axis] = libm::sincos(0.5 * omega * self.h_s);
+        }
         for j in 0..self.substeps {
             let t = base + j as f64 * self.h_s;
-            self.substep(t, u_n)?;
+            let start = phasor;
+            let half = rotate(start, half_turn);
+            let end = rotate(half, half_turn);
+            let amp = |p: [(f64, f64); 2]| [self.drive[0].0 * p[0].1, self.drive[1].0 * p[1].1];
+            self.substep(t, u_n, [amp(start), amp(half), amp(end)])?;
+            phasor = end;
         }
         self.tick += 1;
         Ok(())
     }
 
-    fn substep(&mut self, t: f64, u: [f64; 2]) -> Result<(), PlantError> {
+    /// One ETDRK4 step; `drive` holds the disturbance at t, t + h/2, t + h.
+    fn substep(&mut self, t: f64, u: [f64; 2], drive: [[f64; 2]; 3]) -> Result<(), PlantError> {
         let h = self.h_s;
         let w = self.weights;
         let s0 = self.state;
@@ -457,16 +471,16 @@ impl Plant {
             ydot_m_s: s.ydot_m_s + dt * r.yddot,
             film_m: 0.0,
         };
-        let k1 = self.rate(t, &s0, u)?;
+        let k1 = self.rate(t, &s0, u, drive[0])?;
         let mut a = mech(&s0, &k1, 0.5 * h);
         a.film_m = w.half * s0.film_m + w.q * k1.film_source;
-        let k2 = self.rate(t + 0.5 * h, &a, u)?;
+        let k2 = self.rate(t + 0.5 * h, &a, u, drive[1])?;
         let mut b = mech(&s0, &k2, 0.5 * h);
         b.film_m = w.half * s0.film_m + w.q * k2.film_source;
-        let k3 = self.rate(t + 0.5 * h, &b, u)?;
+        let k3 = self.rate(t + 0.5 * h, &b, u, drive[1])?;
         let mut c = mech(&s0, &k3, h);
         c.film_m = w.half * a.film_m + w.q * (2.0 * k3.film_source - k1.film_source);
-        let k4 = self.rate(t + h, &c, u)?;
+        let k4 = self.rate(t + h, &c, u, drive[2])?;
         let sixth = h / 6.0;
         let next = State {
             x_m: s0.x_m + sixth * (k1.xdot + 2.0 * (k2.xdot + k3.xdot) + k4.xdot),
@@ -503,12 +517,12 @@ impl Plant {
         Ok(())
     }
 
+    /// Derivatives at `s`; `drive` is the disturbance acceleration F·cos(Ωt + φ)
+    /// of each axis at the stage time.
     #[inline]
-    fn rate(&self, t: f64, s: &State, u: [f64; 2]) -> Result<Rate, PlantError> {
+    fn rate(&self, t: f64, s: &State, u: [f64; 2], drive: [f64; 2]) -> Result<Rate, PlantError> {
         let m = self.model.mill.mass_kg;
-        let [(f1, w1, ph1), (f2, w2, ph2)] = self.drive;
-        let d1 = if f1 != 0.0 { f1 * libm::cos(w1 * t + ph1) } else { 0.0 };
-        let d2 = if f2 != 0.0 { f2 * libm::cos(w2 * t + ph2) } else { 0.0 };
+        let [d1, d2] = drive;
         let (ax, ay) = match self.fidelity {
             Fidelity::Reduced => {
                 let c = &self.model.modal;
@@ -558,6 +572,13 @@ impl Plant {
             film_source: gap.film().source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s),
         })
     }
+}
+
+/// Rotates each (sin, cos) phasor by the angle whose (sin, cos) is `by`.
+#[inline]
+fn rotate(p: [(f64, f64); 2], by: [(f64, f64); 2]) -> [(f64, f64); 2] {
+    let r = |(s, c): (f64, f64), (bs, bc): (f64, f64)| (s * bc + c * bs, c * bc - s * bs);
+    [r(p[0], by[0]), r(p[1], by[1])]
 }
 
 /// Scenario key of a coefficient name.

@@ -46,12 +46,8 @@ fn force(c: &mut Criterion) {
 
 fn afc(c: &mut Criterion) {
     let m = 1.44e5;
-    let r = PrimaryResonance {
-        alpha_1_s: 7.0,
-        omega_rad_s: 1128.9,
-        cubic_1_m2_s2: 1.87e16 / m,
-        forcing_m_s2: 7.7e5 / m,
-    };
+    let r =
+        PrimaryResonance { alpha_1_s: 7.0, omega_rad_s: 1128.9, cubic_1_m2_s2: 1.87e16 / m, forcing_m_s2: 7.7e5 / m };
     c.bench_function("afc_1000_points", |b| {
         b.iter(|| {
             let mut n = 0;

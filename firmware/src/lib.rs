@@ -1,2 +1,16 @@
-//! The chatter-suppression controller, written against embedded-hal 1.0 traits.
+//! The chatter-suppression controller as it runs on a board, written against
+//! embedded-hal 1.0: an SPI ADC for the sensors ([`drivers::Ads131m04`]), an
+//! SPI DAC for the actuator command ([`drivers::Dac8560`]), two digital inputs
+//! (the supervisory enable and an interlock), one [`controller::Controller::step`]
+//! per control tick. No allocation, no panic on a bad sample.
+//!
+//! [`board::VirtualBoard`] backs the devices with the frames of the link; the
+//! host runs it in-process, and `mill-firmware` across processes.
 #![no_std]
+#![deny(missing_docs)]
+
+pub mod board;
+pub mod controller;
+pub mod drivers;
+
+pub use controller::{BoardConfig, Controller, TickReport};

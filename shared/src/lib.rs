@@ -13,9 +13,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod coefficients;
+pub mod control;
+pub mod devices;
 pub mod film;
 pub mod force;
 pub mod params;
 pub mod plant;
 pub mod quadrature;
 pub mod resonance;
+pub mod wire;

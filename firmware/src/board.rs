@@ -1,0 +1,147 @@
+//! The virtual board: the controller's SPI devices and input pins backed by
+//! the frames of the link, so that the same controller code runs in-process,
+//! across processes, and (with real drivers' devices) on the board.
+
+use core::convert::Infallible;
+
+use embedded_hal::digital::{ErrorType as PinErrorType, InputPin};
+use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
+
+use shared::control::ConfigError;
+use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
+use shared::wire::{ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_FAULT};
+
+use crate::controller::{BoardConfig, Controller, TickReport};
+
+/// An ADC whose conversions arrive in sensor frames. Read twice without a new
+/// frame, it answers like the real device: the same data with DRDY clear.
+#[derive(Default)]
+pub struct FrameAdc {
+    bytes: [u8; ADC_FRAME_LEN],
+    fresh: bool,
+}
+
+impl FrameAdc {
+    /// A new conversion has arrived.
+    pub fn load(&mut self, bytes: &[u8; ADC_FRAME_LEN]) {
+        self.bytes = *bytes;
+        self.fresh = true;
+    }
+
+    fn shift_out(&mut self) -> [u8; ADC_FRAME_LEN] {
+        let out = self.bytes;
+        if self.fresh {
+            self.fresh = false;
+            // Later reads of the same conversion: DRDY clear, CRC recomputed
+            // as the device does. A frame that failed its CRC stays as it is.
+            if let Ok(mut f) = AdcFrame::decode(&self.bytes) {
+                f.status &= !STATUS_DRDY;
+                self.bytes = f.encode();
+            }
+        }
+        out
+    }
+}
+
+impl ErrorType for FrameAdc {
+    type Error = Infallible;
+}
+
+impl SpiDevice for FrameAdc {
+    fn transaction(&mut self, operations: &mut [Operation<'_, u8>]) -> Result<(), Infallible> {
+        let out = self.shift_out();
+        for op in operations {
+            match op {
+                Operation::Read(buf) | Operation::Transfer(buf, _) | Operation::TransferInPlace(buf) => {
+                    let n = buf.len().min(ADC_FRAME_LEN);
+                    buf[..n].copy_from_slice(&out[..n]);
+                }
+                Operation::Write(_) | Operation::DelayNs(_) => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A DAC whose last write goes into the actuator frame.
+#[derive(Default)]
+pub struct FrameDac {
+    last: [u8; DAC_FRAME_LEN],
+}
+
+impl FrameDac {
+    /// The last write.
+    pub fn last(&self) -> [u8; DAC_FRAME_LEN] {
+        self.last
+    }
+}
+
+impl ErrorType for FrameDac {
+    type Error = Infallible;
+}
+
+impl SpiDevice for FrameDac {
+    fn transaction(&mut self, operations: &mut [Operation<'_, u8>]) -> Result<(), Infallible> {
+        for op in operations {
+            if let Operation::Write(buf) = op {
+                let n = buf.len().min(DAC_FRAME_LEN);
+                self.last[..n].copy_from_slice(&buf[..n]);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A digital input set from a status bit of the sensor frame.
+#[derive(Default)]
+pub struct FlagPin(pub bool);
+
+impl PinErrorType for FlagPin {
+    type Error = Infallible;
+}
+
+impl InputPin for FlagPin {
+    fn is_high(&mut self) -> Result<bool, Infallible> {
+        Ok(self.0)
+    }
+    fn is_low(&mut self) -> Result<bool, Infallible> {
+        Ok(!self.0)
+    }
+}
+
+/// The controller on its virtual board.
+pub struct VirtualBoard {
+    controller: Controller<FrameAdc, FrameDac, FlagPin, FlagPin>,
+    seq: u32,
+}
+
+impl VirtualBoard {
+    /// Builds the board around a controller.
+    pub fn new(config: BoardConfig) -> Result<Self, ConfigError> {
+        // The devices live inside the controller; the board reaches them
+        // through `with_devices`, as an interrupt handler would own them.
+        let controller =
+            Controller::new(FrameAdc::default(), FrameDac::default(), FlagPin(false), FlagPin(false), config)?;
+        Ok(Self { controller, seq: 0 })
+    }
+
+    /// One tick: the sensor frame's bytes and pins in, the actuator frame out.
+    pub fn tick(&mut self, frame: &SensorFrame) -> (ActuatorFrame, TickReport) {
+        self.controller.devices_mut(|adc, _, en, il| {
+            adc.load(&frame.adc);
+            en.0 = frame.status & SENSOR_ENABLE != 0;
+            il.0 = frame.status & SENSOR_EXT_FAULT != 0;
+        });
+        let report = self.controller.step();
+        let mut dac = [0u8; DAC_FRAME_LEN];
+        self.controller.devices_mut(|_, d, _, _| dac = d.last());
+        let out = ActuatorFrame { seq: self.seq, tick: frame.tick, status: report.status, dac };
+        self.seq = self.seq.wrapping_add(1);
+        (out, report)
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<FrameAdc, FrameDac, FlagPin, FlagPin> {
+        &self.controller
+    }
+}

@@ -1,0 +1,163 @@
+//! The controller as it runs on the board: one [`Controller::step`] per
+//! control tick reads the ADC, runs the damping law, writes the DAC.
+//!
+//! A bad sample (bus error, CRC, stale, out of range) never panics: it is
+//! counted, the last good measurement is held, and beyond
+//! `bad_sample_tolerance` consecutive bad samples the fault latches and the
+//! law ramps its force to zero (the safe state). The latch clears when the
+//! enable input goes low (the operator disarms), so that re-enabling is a
+//! deliberate, bumpless act.
+
+use embedded_hal::digital::InputPin;
+use embedded_hal::spi::SpiDevice;
+use serde::{Deserialize, Serialize};
+
+use shared::control::{ConfigError, Law, LawConfig, LawOutput, Measurement};
+use shared::devices::{code_to_si, ADC_CHANNELS, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY};
+use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_EXT_FAULT, ACT_FAULT, ACT_LIMITED};
+
+use crate::drivers::{AdcReadError, Ads131m04, Dac8560};
+
+/// The board's configuration, designed on the host.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoardConfig {
+    /// The damping law.
+    pub law: LawConfig,
+    /// Full scale of each ADC channel, SI (must match the plant's sensor chain).
+    pub adc_full_scale: [f32; ADC_CHANNELS],
+    /// Force of DAC code 0xFFFF.
+    pub dac_full_scale_n: f32,
+    /// Consecutive bad samples held before the fault latches (0: the first).
+    pub bad_sample_tolerance: u16,
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TickReport {
+    /// The law's output.
+    pub law: LawOutput,
+    /// `ACT_*` status bits for the actuator frame.
+    pub status: u16,
+    /// The measurement the law was given (held on a bad sample).
+    pub measurement: Measurement,
+}
+
+/// The controller: drivers, inputs, law, fault state.
+pub struct Controller<ADC, DAC, EN, IL> {
+    adc: Ads131m04<ADC>,
+    dac: Dac8560<DAC>,
+    enable: EN,
+    interlock: IL,
+    law: Law,
+    config: BoardConfig,
+    last_good: Measurement,
+    bad_run: u16,
+    latched: bool,
+}
+
+impl<ADC, DAC, EN, IL> Controller<ADC, DAC, EN, IL>
+where
+    ADC: SpiDevice,
+    DAC: SpiDevice,
+    EN: InputPin,
+    IL: InputPin,
+{
+    /// Builds the controller; refuses a configuration the law cannot run.
+    pub fn new(adc: ADC, dac: DAC, enable: EN, interlock: IL, config: BoardConfig) -> Result<Self, ConfigError> {
+        Ok(Self {
+            adc: Ads131m04::new(adc),
+            dac: Dac8560::new(dac, config.dac_full_scale_n),
+            enable,
+            interlock,
+            law: Law::new(config.law)?,
+            config,
+            last_good: Measurement::default(),
+            bad_run: 0,
+            latched: false,
+        })
+    }
+
+    /// One control tick.
+    pub fn step(&mut self) -> TickReport {
+        let mut status = 0u16;
+        let fs = self.config.adc_full_scale;
+        let sample = match self.adc.read() {
+            Ok(frame) => {
+                let used = [CH_PROBE_Y, CH_ACCEL_Y];
+                if frame.status & STATUS_DRDY != STATUS_DRDY {
+                    status |= ACT_ADC_STALE;
+                }
+                if used.iter().any(|&c| frame.codes[c] >= CODE_MAX || frame.codes[c] <= CODE_MIN) {
+                    status |= ACT_ADC_RANGE;
+                }
+                Some(Measurement {
+                    y_m: code_to_si(frame.codes[CH_PROBE_Y], fs[CH_PROBE_Y]),
+                    ydd_m_s2: code_to_si(frame.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y]),
+                })
+            }
+            Err(AdcReadError::Crc) | Err(AdcReadError::Bus(_)) => {
+                status |= ACT_ADC_CRC;
+                None
+            }
+        };
+        let bad = status & (ACT_ADC_CRC | ACT_ADC_STALE | ACT_ADC_RANGE) != 0;
+        let measurement = match sample {
+            Some(m) if !bad => {
+                self.bad_run = 0;
+                self.last_good = m;
+                m
+            }
+            _ => {
+                self.bad_run = self.bad_run.saturating_add(1);
+                if self.bad_run > self.config.bad_sample_tolerance {
+                    self.latched = true;
+                }
+                self.last_good
+            }
+        };
+        // A pin that cannot be read is the safe reading: disabled, interlocked.
+        let enabled = self.enable.is_high().unwrap_or(false);
+        let interlock = self.interlock.is_high().unwrap_or(true);
+        if interlock {
+            status |= ACT_EXT_FAULT;
+            self.latched = true;
+        }
+        if !enabled && !interlock && !bad {
+            self.latched = false;
+        }
+        let out = self.law.step(&measurement, enabled, self.latched);
+        if self.dac.write_force(out.force_n).is_err() {
+            self.latched = true;
+        }
+        if self.latched {
+            status |= ACT_FAULT;
+        }
+        if out.limited {
+            status |= ACT_LIMITED;
+        }
+        if out.ramp > 0.0 {
+            status |= ACT_ACTIVE;
+        }
+        TickReport { law: out, status, measurement }
+    }
+
+    /// Whether the fault is latched.
+    pub fn fault_latched(&self) -> bool {
+        self.latched
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BoardConfig {
+        &self.config
+    }
+
+    /// Access to the devices, as the board support code owns them.
+    pub fn devices_mut<R>(&mut self, f: impl FnOnce(&mut ADC, &mut DAC, &mut EN, &mut IL) -> R) -> R {
+        f(self.adc.spi_mut(), self.dac.spi_mut(), &mut self.enable, &mut self.interlock)
+    }
+
+    /// Gives the devices back (tests inspect the mocks).
+    pub fn release(self) -> (ADC, DAC, EN, IL) {
+        (self.adc.release(), self.dac.release(), self.enable, self.interlock)
+    }
+}

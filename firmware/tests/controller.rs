@@ -1,0 +1,209 @@
+//! The controller driven through embedded-hal-mock: the exact SPI and pin
+//! transactions of a tick, and every fault path.
+
+use embedded_hal::spi::{ErrorKind, ErrorType, Operation, SpiDevice};
+use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinTx};
+use embedded_hal_mock::eh1::spi::{Mock as Spi, Transaction as SpiTx};
+use embedded_hal_mock::eh1::MockError;
+
+use firmware::drivers::ADC_READ_COMMAND;
+use firmware::{BoardConfig, Controller};
+use shared::control::{LawConfig, LawKind};
+use shared::devices::{dac_encode, AdcFrame, CODE_MAX, STATUS_DRDY, STATUS_WLENGTH_24};
+use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_EXT_FAULT, ACT_FAULT};
+
+const FS: [f32; 4] = [2.5e-3, 1000.0, 1e-3, 500.0];
+
+fn config(kind: LawKind, tolerance: u16) -> BoardConfig {
+    BoardConfig {
+        law: LawConfig {
+            kind,
+            velocity_gain_n_s_m: 1e7,
+            delay_gain_n_m: 1e9,
+            delay_samples: 0,
+            washout_hz: 0.0,
+            dc_reject_hz: 0.0,
+            ramp_s: 0.0,
+            fault_ramp_s: 0.0,
+            ..LawConfig::default()
+        },
+        adc_full_scale: FS,
+        dac_full_scale_n: 1.5e6,
+        bad_sample_tolerance: tolerance,
+    }
+}
+
+fn adc_bytes(y_m: f64, status: u16) -> Vec<u8> {
+    let code = (y_m / f64::from(FS[0]) * 8_388_608.0).round() as i32;
+    AdcFrame { status, codes: [code, 0, 0, 0] }.encode().to_vec()
+}
+
+fn good(y_m: f64) -> Vec<u8> {
+    adc_bytes(y_m, STATUS_WLENGTH_24 | STATUS_DRDY)
+}
+
+/// The ADC transaction of one tick, answering `response`.
+fn adc_tx(response: Vec<u8>) -> Vec<SpiTx<u8>> {
+    vec![SpiTx::transaction_start(), SpiTx::transfer(ADC_READ_COMMAND.to_vec(), response), SpiTx::transaction_end()]
+}
+
+fn dac_tx(force_n: f32) -> Vec<SpiTx<u8>> {
+    vec![SpiTx::transaction_start(), SpiTx::write_vec(dac_encode(force_n, 1.5e6).to_vec()), SpiTx::transaction_end()]
+}
+
+fn pins(ticks: &[(bool, bool)]) -> (Pin, Pin) {
+    let level = |b: bool| if b { State::High } else { State::Low };
+    let en: Vec<_> = ticks.iter().map(|t| PinTx::get(level(t.0))).collect();
+    let il: Vec<_> = ticks.iter().map(|t| PinTx::get(level(t.1))).collect();
+    (Pin::new(&en), Pin::new(&il))
+}
+
+/// Every expectation was met, no more, no less.
+fn finish(c: Controller<Spi<u8>, Spi<u8>, Pin, Pin>) {
+    let (mut adc, mut dac, mut en, mut il) = c.release();
+    adc.done();
+    dac.done();
+    en.done();
+    il.done();
+}
+
+#[test]
+fn one_tick_is_one_adc_transfer_two_pin_reads_and_one_dac_write() {
+    // Delayed law with no delay: u = g·y, so the DAC code follows the probe.
+    let y = 1e-4;
+    let mut adc_ex = adc_tx(good(0.0));
+    adc_ex.extend(adc_tx(good(y)));
+    let mut dac_ex = dac_tx(0.0);
+    // First tick primes the washout (0); the second applies g·(y − y0).
+    let code_y = (y / f64::from(FS[0]) * 8_388_608.0).round() as f32 * (FS[0] / 8_388_608.0);
+    dac_ex.extend(dac_tx(1e9 * code_y));
+    let (en, il) = pins(&[(true, false), (true, false)]);
+    let mut c =
+        Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::DelayedDisplacement, 0)).unwrap();
+    let r0 = c.step();
+    let r1 = c.step();
+    assert_eq!(r0.law.force_n, 0.0);
+    assert!((r1.law.force_n - 1e5).abs() < 10.0, "{}", r1.law.force_n);
+    assert_eq!(r1.status & ACT_FAULT, 0);
+    assert_ne!(r1.status & ACT_ACTIVE, 0);
+    finish(c);
+}
+
+#[test]
+fn crc_error_latches_the_fault_and_commands_zero() {
+    let mut bad = good(1e-4);
+    bad[4] ^= 0x01;
+    let mut adc_ex = adc_tx(good(0.0));
+    adc_ex.extend(adc_tx(bad));
+    let mut dac_ex = dac_tx(0.0);
+    dac_ex.extend(dac_tx(0.0));
+    let (en, il) = pins(&[(true, false), (true, false)]);
+    let mut c =
+        Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::DelayedDisplacement, 0)).unwrap();
+    c.step();
+    let r = c.step();
+    assert_eq!(r.status & (ACT_ADC_CRC | ACT_FAULT), ACT_ADC_CRC | ACT_FAULT);
+    assert_eq!(r.law.force_n, 0.0);
+    assert!(c.fault_latched());
+    finish(c);
+}
+
+#[test]
+fn stale_and_out_of_range_samples_are_faults() {
+    for (bytes, flag) in [
+        (adc_bytes(1e-4, STATUS_WLENGTH_24), ACT_ADC_STALE),
+        (
+            AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [CODE_MAX, 0, 0, 0] }.encode().to_vec(),
+            ACT_ADC_RANGE,
+        ),
+    ] {
+        let adc_ex = adc_tx(bytes);
+        let dac_ex = dac_tx(0.0);
+        let (en, il) = pins(&[(true, false)]);
+        let mut c =
+            Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::DelayedDisplacement, 0))
+                .unwrap();
+        let r = c.step();
+        assert_eq!(r.status & (flag | ACT_FAULT), flag | ACT_FAULT, "{flag:#x}");
+        finish(c);
+    }
+}
+
+#[test]
+fn tolerated_bad_samples_hold_the_last_good_measurement() {
+    let mut bad = good(3e-4);
+    bad[16] ^= 0xFF;
+    let mut adc_ex = adc_tx(good(1e-4));
+    adc_ex.extend(adc_tx(bad.clone()));
+    adc_ex.extend(adc_tx(bad.clone()));
+    adc_ex.extend(adc_tx(bad));
+    let mut dac_ex = Vec::new();
+    for _ in 0..4 {
+        dac_ex.extend(dac_tx(0.0));
+    }
+    let (en, il) = pins(&[(true, false); 4]);
+    let mut c = Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::Off, 2)).unwrap();
+    let first = c.step().measurement;
+    for tick in 1..4 {
+        let r = c.step();
+        assert_eq!(r.measurement, first, "held");
+        assert_eq!(r.status & ACT_FAULT != 0, tick == 3, "latched only past the tolerance (tick {tick})");
+    }
+    finish(c);
+}
+
+/// A bus that always fails.
+struct DeadBus;
+impl ErrorType for DeadBus {
+    type Error = ErrorKind;
+}
+impl SpiDevice for DeadBus {
+    fn transaction(&mut self, _: &mut [Operation<'_, u8>]) -> Result<(), ErrorKind> {
+        Err(ErrorKind::Other)
+    }
+}
+
+#[test]
+fn a_dead_bus_is_a_fault_not_a_panic() {
+    let (en, il) = pins(&[(true, false)]);
+    let mut c = Controller::new(DeadBus, DeadBus, en, il, config(LawKind::Velocity, 0)).unwrap();
+    let r = c.step();
+    assert_ne!(r.status & ACT_ADC_CRC, 0);
+    assert!(c.fault_latched());
+    let (_, _, mut en, mut il) = c.release();
+    en.done();
+    il.done();
+}
+
+#[test]
+fn interlock_and_unreadable_pins_go_safe_and_disarming_clears_the_latch() {
+    let mut adc_ex = Vec::new();
+    let mut dac_ex = Vec::new();
+    for _ in 0..4 {
+        adc_ex.extend(adc_tx(good(0.0)));
+        dac_ex.extend(dac_tx(0.0));
+    }
+    let level = |b: bool| if b { State::High } else { State::Low };
+    let en = Pin::new(&[
+        PinTx::get(level(true)),
+        PinTx::get(level(true)),
+        PinTx::get(level(false)),
+        PinTx::get(level(true)),
+    ]);
+    let il = Pin::new(&[
+        PinTx::get(level(true)),                                                             // interlock
+        PinTx::get(State::High).with_error(MockError::Io(std::io::ErrorKind::NotConnected)), // unreadable
+        PinTx::get(level(false)),
+        PinTx::get(level(false)),
+    ]);
+    let mut c = Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::Off, 0)).unwrap();
+    let r = c.step();
+    assert_eq!(r.status & (ACT_EXT_FAULT | ACT_FAULT), ACT_EXT_FAULT | ACT_FAULT);
+    let r = c.step();
+    assert_ne!(r.status & ACT_FAULT, 0, "an unreadable interlock is an interlock");
+    let r = c.step();
+    assert_eq!(r.status & ACT_FAULT, 0, "disarmed: the latch clears");
+    let r = c.step();
+    assert_eq!(r.status & ACT_FAULT, 0, "re-armed cleanly");
+    finish(c);
+}

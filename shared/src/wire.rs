@@ -1,0 +1,170 @@
+//! The wire format between the plant and the board: one sensor frame and one
+//! actuator frame per control tick, postcard-encoded into a fixed buffer and
+//! followed by a CRC-32 (ISO-HDLC) of the encoded bytes, little-endian. The
+//! same bytes would go over a serial or CAN-FD link to a real board.
+//!
+//! A sensor frame carries the ADC's own SPI bytes, so that the board's ADC
+//! driver reads on the virtual board exactly what it would read on the real
+//! one; an actuator frame carries the DAC write.
+
+use crc::{Crc, CRC_32_ISO_HDLC};
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use crate::devices::{ADC_FRAME_LEN, DAC_FRAME_LEN};
+
+/// Capacity of an encoded frame (postcard bytes + 4 CRC bytes).
+pub const WIRE_MAX: usize = 64;
+
+const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+
+/// Sensor frame status: the supervisory enable of the damper (the mill's PLC).
+pub const SENSOR_ENABLE: u16 = 1 << 0;
+/// Sensor frame status: an external interlock asks for the safe state.
+pub const SENSOR_EXT_FAULT: u16 = 1 << 1;
+/// Sensor frame status: the host is stopping; the board goes safe and exits.
+pub const SENSOR_STOP: u16 = 1 << 2;
+
+/// Actuator frame status: a fault is latched (safe state).
+pub const ACT_FAULT: u16 = 1 << 0;
+/// Actuator frame status: the last ADC frame failed its CRC.
+pub const ACT_ADC_CRC: u16 = 1 << 1;
+/// Actuator frame status: the last ADC frame was stale (DRDY clear).
+pub const ACT_ADC_STALE: u16 = 1 << 2;
+/// Actuator frame status: a channel was at full scale (clipped).
+pub const ACT_ADC_RANGE: u16 = 1 << 3;
+/// Actuator frame status: the command was clipped by a limit.
+pub const ACT_LIMITED: u16 = 1 << 4;
+/// Actuator frame status: the law is ramped in (ramp > 0).
+pub const ACT_ACTIVE: u16 = 1 << 5;
+/// Actuator frame status: the external interlock was seen.
+pub const ACT_EXT_FAULT: u16 = 1 << 6;
+
+/// Plant → board, once per tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SensorFrame {
+    /// Sequence number, +1 per frame.
+    pub seq: u32,
+    /// Plant tick the samples belong to.
+    pub tick: u64,
+    /// `SENSOR_*` bits.
+    pub status: u16,
+    /// The ADC's SPI bytes for this tick.
+    pub adc: [u8; ADC_FRAME_LEN],
+}
+
+/// Board → plant, once per tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ActuatorFrame {
+    /// Sequence number, +1 per frame.
+    pub seq: u32,
+    /// Plant tick of the sensor frame this answers.
+    pub tick: u64,
+    /// `ACT_*` bits.
+    pub status: u16,
+    /// The DAC write of this tick.
+    pub dac: [u8; DAC_FRAME_LEN],
+}
+
+/// Why bytes were refused as a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WireError {
+    /// Fewer bytes than a CRC.
+    TooShort {
+        /// Bytes received.
+        len: usize,
+    },
+    /// The CRC does not match.
+    Crc {
+        /// CRC in the frame.
+        received: u32,
+        /// CRC of the bytes.
+        computed: u32,
+    },
+    /// The bytes are not a frame of this type.
+    Malformed,
+    /// Bytes left over after the frame.
+    Trailing {
+        /// How many.
+        extra: usize,
+    },
+    /// The frame does not fit [`WIRE_MAX`].
+    Overflow,
+}
+
+impl core::fmt::Display for WireError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::TooShort { len } => write!(f, "frame of {len} bytes is shorter than its CRC"),
+            Self::Crc { received, computed } => {
+                write!(f, "frame CRC {received:08x} does not match {computed:08x}")
+            }
+            Self::Malformed => write!(f, "frame bytes do not decode"),
+            Self::Trailing { extra } => write!(f, "{extra} bytes after the frame"),
+            Self::Overflow => write!(f, "frame exceeds {WIRE_MAX} bytes"),
+        }
+    }
+}
+
+/// Encodes `frame` and its CRC into `buf`; returns the length.
+pub fn encode<T: Serialize>(frame: &T, buf: &mut [u8; WIRE_MAX]) -> Result<usize, WireError> {
+    let n = postcard::to_slice(frame, &mut buf[..WIRE_MAX - 4]).map_err(|_| WireError::Overflow)?.len();
+    let crc = CRC32.checksum(&buf[..n]);
+    buf[n..n + 4].copy_from_slice(&crc.to_le_bytes());
+    Ok(n + 4)
+}
+
+/// Checks the CRC and decodes; never panics on any input.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
+    if bytes.len() < 4 {
+        return Err(WireError::TooShort { len: bytes.len() });
+    }
+    let (body, tail) = bytes.split_at(bytes.len() - 4);
+    let received = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
+    let computed = CRC32.checksum(body);
+    if received != computed {
+        return Err(WireError::Crc { received, computed });
+    }
+    let (frame, rest) = postcard::take_from_bytes::<T>(body).map_err(|_| WireError::Malformed)?;
+    if !rest.is_empty() {
+        return Err(WireError::Trailing { extra: rest.len() });
+    }
+    Ok(frame)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sensor() -> SensorFrame {
+        SensorFrame { seq: 7, tick: 1 << 40, status: SENSOR_ENABLE, adc: [0xA5; ADC_FRAME_LEN] }
+    }
+
+    #[test]
+    fn frames_round_trip() {
+        let mut buf = [0u8; WIRE_MAX];
+        let n = encode(&sensor(), &mut buf).unwrap();
+        assert_eq!(decode::<SensorFrame>(&buf[..n]), Ok(sensor()));
+        let a = ActuatorFrame { seq: u32::MAX, tick: u64::MAX, status: ACT_FAULT | ACT_LIMITED, dac: [0, 0x80, 0] };
+        let n = encode(&a, &mut buf).unwrap();
+        assert_eq!(decode::<ActuatorFrame>(&buf[..n]), Ok(a));
+    }
+
+    #[test]
+    fn every_corruption_is_a_typed_error() {
+        let mut buf = [0u8; WIRE_MAX];
+        let n = encode(&sensor(), &mut buf).unwrap();
+        for i in 0..n {
+            for bit in 0..8 {
+                let mut b = buf;
+                b[i] ^= 1 << bit;
+                assert!(decode::<SensorFrame>(&b[..n]).is_err(), "byte {i} bit {bit}");
+            }
+        }
+        assert_eq!(decode::<SensorFrame>(&buf[..3]), Err(WireError::TooShort { len: 3 }));
+        // A valid CRC over bytes that are not a frame.
+        let mut junk = [0xFFu8; 12];
+        let crc = CRC32.checksum(&junk[..8]);
+        junk[8..].copy_from_slice(&crc.to_le_bytes());
+        assert_eq!(decode::<SensorFrame>(&junk), Err(WireError::Malformed));
+    }
+}

@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::{json, Value};
 
 use shared::coefficients::{A_NAMES, B_NAMES};
+use shared::control::LawKind;
 use shared::plant::{Fidelity, Model};
 use shared::resonance::PrimaryResonance;
 
@@ -435,6 +436,18 @@ fn print_coefficients(model: &Model, sc: &Scenario) {
 }
 
 fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Value {
+    let law = &s.design.board.law;
+    let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+    let margins = sim::build_model(&sc.plant).ok().map(|m| crate::design::margins(&s.design, &m));
+    let margins_json = margins.map(|g| {
+        json!({
+            "gain_margin_db": finite(g.gain_margin_db()),
+            "gain_margin_hz": finite(g.gain_margin_hz),
+            "phase_margin_deg": finite(g.phase_margin_deg),
+            "crossover_hz": finite(g.crossover_hz),
+            "delay_margin_s": finite(g.delay_margin_s),
+        })
+    });
     json!({
         "digest": s.digest,
         "complete": true,
@@ -448,7 +461,42 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
         "poincare_y_spread_m": s.y.strobe_spread(),
         "poincare_x_spread_m": s.x.strobe_spread(),
         "peak_y_m": s.peak_y_m,
+        "controller": {
+            "law": law_name(law.kind),
+            "velocity_gain_n_s_m": law.velocity_gain_n_s_m,
+            "delay_gain_n_m": law.delay_gain_n_m,
+            "delay_s": if law.kind == LawKind::DelayedDisplacement {
+                json!(f64::from(law.delay_samples) * f64::from(law.period_s))
+            } else {
+                Value::Null
+            },
+            "observer_gains": law.observer_gains,
+            "target_damping_ratio": s.design.target_damping_ratio,
+            "loop_lag_deg": s.design.loop_lag_rad.to_degrees(),
+            "force_limit_n": law.force_limit_n,
+            "margins": if law.kind == LawKind::Off { Value::Null } else { json!(margins_json) },
+        },
+        "actuator": {
+            "kind": sc.actuator.kind_name(),
+            "force_limit_n": s.design.actuator.force_limit_n,
+            "bandwidth_hz": s.design.actuator.bandwidth_hz,
+            "delay_samples": s.design.actuator.delay_samples,
+        },
+        "peak_force_n": s.peak_force_n,
+        "peak_command_n": s.peak_command_n,
+        "limited_ticks": s.limited_ticks,
+        "fault_ticks": s.fault_ticks,
+        "status_seen": s.status_seen,
     })
+}
+
+/// Scenario word of a law.
+pub fn law_name(kind: LawKind) -> &'static str {
+    match kind {
+        LawKind::Off => "off",
+        LawKind::Velocity => "velocity",
+        LawKind::DelayedDisplacement => "delayed-displacement",
+    }
 }
 
 /// `runs/run-YYYYMMDD-HHMMSS` in UTC.
@@ -472,9 +520,18 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
     let dir = out_dir.unwrap_or_else(default_run_dir);
     let model = sim::build_model(&sc.plant)?;
     let r = resonance(sc, &model, Axis::Vertical)?;
+    // Control off, then on: the scenario's law, or velocity feedback when it names none.
+    let mut off = sc.clone();
+    off.controller.law = LawKind::Off;
+    let mut on = sc.clone();
+    if on.controller.law == LawKind::Off {
+        on.controller.law = LawKind::Velocity;
+    }
     std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
-    let trace_path = dir.join("trace.csv");
-    let summary = sim::simulate_inproc(sc, Some(&trace_path))?;
+    let started = std::time::Instant::now();
+    let s_off = sim::simulate_inproc(&off, Some(&dir.join("trace-off.csv")))?;
+    let s_on = sim::simulate_inproc(&on, Some(&dir.join("trace-on.csv")))?;
+    let wall = started.elapsed().as_secs_f64();
     let sigma = sc.plant.disturbance.sigma2_rad_s;
     let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
     for i in 0..=400 {
@@ -485,44 +542,85 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
     }
     AtomicFile::write_all(&dir.join("afc.csv"), &afc).map_err(|e| write_error(&dir, e))?;
     let analytic: Vec<f64> = r.roots(sigma).iter().filter(|b| b.stable).map(|b| b.amplitude_m).collect();
-    let coeffs = coefficients_json(sc, &model);
-    let sim_json = simulate_json(sc, &summary, Some(&trace_path));
+    let suppression_db = 20.0 * (s_on.y.amplitude() / s_off.y.amplitude()).log10();
+    let g = crate::design::margins(&s_on.design, &model);
+    let ticks = (s_off.samples + s_on.samples) as f64;
     let doc = json!({
         "scenario": "built-in 1780 mill, vertical primary resonance",
-        "coefficients": coeffs,
-        "simulate": sim_json,
+        "link": "inproc",
+        "coefficients": coefficients_json(sc, &model),
+        "off": simulate_json(&off, &s_off, Some(&dir.join("trace-off.csv"))),
+        "on": simulate_json(&on, &s_on, Some(&dir.join("trace-on.csv"))),
         "analytic_stable_amplitudes_m": analytic,
-        "controller": "off",
+        "suppression_db": suppression_db,
+        "wall_time_per_tick_us": 1e6 * wall / ticks,
     });
     let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
     AtomicFile::write_all(&dir.join("summary.json"), &text).map_err(|e| write_error(&dir, e))?;
     let c = &model.modal;
+    let law = &s_on.design.board.law;
     println!(
         "mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)",
         sc.plant.disturbance.p2_n
     );
     println!(
-        "  plant             {} model, {} Hz control, {} sub-steps, {} s",
+        "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",
         if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
         sc.plant.control_rate_hz,
         sc.plant.substeps,
         sc.duration_s
     );
     println!(
-        "  ω2, α2            {:.2} rad/s ({:.2} Hz), {:.3} 1/s (ζ2 = {:.4})",
+        "  mode               ω2 = {:.2} rad/s ({:.2} Hz), ζ2 = {:.4}; Eq. 43 amplitude {}",
         c.omega2_rad_s,
         c.omega2_rad_s / std::f64::consts::TAU,
-        c.alpha2_1_s,
-        c.alpha2_1_s / (2.0 * c.omega2_rad_s)
-    );
-    println!(
-        "  steady amplitude  {:.4e} m simulated, {} analytic (Eq. 43)",
-        summary.y.amplitude(),
+        c.alpha2_1_s / (2.0 * c.omega2_rad_s),
         analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
     );
-    println!("  Poincaré spread   {:.2e} m (0 = single-period motion)", summary.y.strobe_spread());
-    println!("  controller        off (suppression laws: see README, issue 3)");
-    println!("  outputs           {}/{{trace.csv, afc.csv, summary.json}}", dir.display());
+    println!(
+        "  controller         {} law ({}), {} actuator, firmware in-process over the frame codec",
+        law_name(law.kind),
+        match law.kind {
+            LawKind::Velocity => format!("c_a = {:.3e} N·s/m", law.velocity_gain_n_s_m),
+            LawKind::DelayedDisplacement => format!(
+                "g = {:.3e} N/m, τ = {:.2} ms",
+                law.delay_gain_n_m,
+                1e3 * f64::from(law.delay_samples) * f64::from(law.period_s)
+            ),
+            LawKind::Off => String::new(),
+        },
+        on.actuator.kind_name()
+    );
+    println!("                     control off        control on");
+    println!(
+        "  steady amplitude   {:<18} {:<18} {:+.1} dB",
+        format!("{:.4e} m", s_off.y.amplitude()),
+        format!("{:.4e} m", s_on.y.amplitude()),
+        suppression_db
+    );
+    println!(
+        "  peak force         {:<18} {:<18} limit {:.2e} N",
+        format!("{:.3e} N", s_off.peak_force_n),
+        format!("{:.3e} N", s_on.peak_force_n),
+        s_on.design.actuator.force_limit_n
+    );
+    println!(
+        "  Poincaré spread    {:<18} {:<18} (0: single-period)",
+        format!("{:.2e} m", s_off.y.strobe_spread()),
+        format!("{:.2e} m", s_on.y.strobe_spread())
+    );
+    println!(
+        "  margins            gain {:.1} dB at {:.0} Hz, phase {:.0}° at {:.0} Hz",
+        g.gain_margin_db(),
+        g.gain_margin_hz,
+        g.phase_margin_deg,
+        g.crossover_hz
+    );
+    println!(
+        "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",
+        1e6 * wall / ticks
+    );
+    println!("  outputs            {}/{{trace-off.csv, trace-on.csv, afc.csv, summary.json}}", dir.display());
     Ok(())
 }
 

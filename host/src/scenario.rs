@@ -6,6 +6,8 @@
 use std::fmt;
 use std::path::Path;
 
+use shared::control::{Estimator, LawKind};
+use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::plant::{Fidelity, PlantSpec};
 
 /// What a key accepts.
@@ -98,6 +100,35 @@ pub const KEYS: &[Key] = &[
     Key { name: "sim.initial_x_m", kind: real(-0.01, 0.01), help: "initial horizontal displacement" },
     Key { name: "sim.initial_y_m", kind: real(-0.01, 0.01), help: "initial vertical displacement" },
     Key { name: "sweep.settle_s", kind: pos(60.0), help: "time to settle at each detuning of a sweep" },
+    Key { name: "controller.law", kind: Kind::Choice(&["off", "velocity", "delayed-displacement"]), help: "damping law of the firmware" },
+    Key { name: "controller.target_damping_ratio", kind: pos(0.5), help: "design the gain for this ζ of the vertical mode (default 0.08 velocity, 0.012 delayed)" },
+    Key { name: "controller.velocity_gain_n_s_m", kind: real(-1e10, 1e10), help: "velocity gain c_a, instead of the design" },
+    Key { name: "controller.delay_gain_n_m", kind: real(-1e12, 1e12), help: "delayed-displacement gain g, instead of the design" },
+    Key { name: "controller.delay_s", kind: nonneg(0.05), help: "delay τ (default: quarter period less the loop's lag)" },
+    Key { name: "controller.estimator", kind: Kind::Choice(&["observer", "differentiator"]), help: "velocity from probe + accelerometer, or probe alone" },
+    Key { name: "controller.observer_hz", kind: pos(5000.0), help: "observer bandwidth when the sensor noise is zero (else Kalman)" },
+    Key { name: "controller.differentiator_hz", kind: pos(50_000.0), help: "differentiator bandwidth" },
+    Key { name: "controller.washout_hz", kind: nonneg(100.0), help: "displacement washout of the delayed law" },
+    Key { name: "controller.dc_reject_hz", kind: nonneg(100.0), help: "DC rejection of the command (0: off)" },
+    Key { name: "controller.force_limit_n", kind: pos(1e8), help: "command limit (default: the actuator's)" },
+    Key { name: "controller.rate_limit_n_s", kind: pos(1e13), help: "command rate limit" },
+    Key { name: "controller.ramp_s", kind: nonneg(10.0), help: "bumpless enable/disable ramp" },
+    Key { name: "controller.fault_ramp_s", kind: nonneg(10.0), help: "ramp to zero force on a fault (safe state)" },
+    Key { name: "controller.enable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes high at this time" },
+    Key { name: "controller.disable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes low at this time" },
+    Key { name: "controller.interlock_at_s", kind: nonneg(3600.0), help: "an external interlock (fault) from this time" },
+    Key { name: "controller.bad_sample_tolerance", kind: Kind::Integer { min: 0, max: 1000 }, help: "bad ADC samples held before the fault latches" },
+    Key { name: "actuator.kind", kind: Kind::Choice(&["piezo", "hydraulic"]), help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)" },
+    Key { name: "actuator.force_limit_n", kind: pos(1e8), help: "stall force (piezo 1.5e6, hydraulic 4.8e6)" },
+    Key { name: "actuator.bandwidth_hz", kind: pos(1e5), help: "corner (piezo 1000) or natural frequency (hydraulic 250)" },
+    Key { name: "actuator.damping_ratio", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "hydraulic resonance damping (0.5), < 1" },
+    Key { name: "actuator.delay_samples", kind: Kind::Integer { min: 0, max: 64 }, help: "transport delay (piezo 1, hydraulic 2)" },
+    Key { name: "sensor.probe_noise_m", kind: nonneg(1e-3), help: "displacement probe noise, rms (both axes; default 0.2e-6)" },
+    Key { name: "sensor.accel_noise_m_s2", kind: nonneg(100.0), help: "accelerometer noise, rms (both axes; default 0.05)" },
+    Key { name: "sensor.probe_range_m", kind: pos(0.1), help: "vertical probe full scale, ± (default 2.5e-3)" },
+    Key { name: "sensor.accel_range_m_s2", kind: pos(1e5), help: "vertical accelerometer full scale, ± (default 1000)" },
+    Key { name: "sensor.adc_bits", kind: Kind::Integer { min: 8, max: 24 }, help: "effective ADC resolution" },
+    Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
     Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
 ];
 
@@ -126,6 +157,129 @@ pub struct Scenario {
     pub settle_s: f64,
     /// Sweep: measuring time per detuning.
     pub measure_s: f64,
+    /// The firmware's law and its timing of enable and interlock.
+    pub controller: ControllerSpec,
+    /// The actuator: a kind and the overrides of its defaults.
+    pub actuator: ActuatorSpec,
+    /// The sensor chain (noise, ranges, resolution, seed).
+    pub sensor: SensorConfig,
+}
+
+/// The controller as the scenario describes it; the gains are designed from
+/// the model when not given ([`crate::design`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSpec {
+    /// Law.
+    pub law: LawKind,
+    /// Target ζ of the vertical mode for the gain design.
+    pub target_damping_ratio: Option<f64>,
+    /// c_a given directly.
+    pub velocity_gain_n_s_m: Option<f64>,
+    /// g given directly.
+    pub delay_gain_n_m: Option<f64>,
+    /// τ given directly.
+    pub delay_s: Option<f64>,
+    /// Velocity estimator.
+    pub estimator: Estimator,
+    /// Observer bandwidth without noise figures.
+    pub observer_hz: f64,
+    /// Differentiator bandwidth.
+    pub differentiator_hz: f64,
+    /// Washout of the delayed law.
+    pub washout_hz: f64,
+    /// DC rejection of the command.
+    pub dc_reject_hz: f64,
+    /// Command limit; default the actuator's.
+    pub force_limit_n: Option<f64>,
+    /// Command rate limit.
+    pub rate_limit_n_s: f64,
+    /// Enable/disable ramp.
+    pub ramp_s: f64,
+    /// Fault ramp.
+    pub fault_ramp_s: f64,
+    /// Enable from this time.
+    pub enable_at_s: f64,
+    /// Disable from this time.
+    pub disable_at_s: Option<f64>,
+    /// External interlock from this time.
+    pub interlock_at_s: Option<f64>,
+    /// Bad samples held before the fault latches.
+    pub bad_sample_tolerance: u16,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        Self {
+            law: LawKind::Off,
+            target_damping_ratio: None,
+            velocity_gain_n_s_m: None,
+            delay_gain_n_m: None,
+            delay_s: None,
+            estimator: Estimator::Observer,
+            observer_hz: 50.0,
+            differentiator_hz: 2000.0,
+            washout_hz: 5.0,
+            dc_reject_hz: 2.0,
+            force_limit_n: None,
+            rate_limit_n_s: 1e10,
+            ramp_s: 0.05,
+            fault_ramp_s: 0.01,
+            enable_at_s: 0.0,
+            disable_at_s: None,
+            interlock_at_s: None,
+            bad_sample_tolerance: 0,
+        }
+    }
+}
+
+/// The actuator: its kind gives the defaults, each field may override them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ActuatorSpec {
+    /// Hydraulic when set, piezo-assisted otherwise.
+    pub hydraulic: bool,
+    /// Stall force.
+    pub force_limit_n: Option<f64>,
+    /// Bandwidth.
+    pub bandwidth_hz: Option<f64>,
+    /// Hydraulic damping ratio.
+    pub damping_ratio: Option<f64>,
+    /// Transport delay.
+    pub delay_samples: Option<u16>,
+}
+
+impl ActuatorSpec {
+    /// The actuator configuration (the DAC spans the force limit).
+    pub fn resolve(&self) -> ActuatorConfig {
+        let mut c = if self.hydraulic { ActuatorConfig::hydraulic() } else { ActuatorConfig::piezo() };
+        if let Some(v) = self.force_limit_n {
+            c.force_limit_n = v;
+        }
+        c.dac_full_scale_n = c.force_limit_n;
+        if let Some(v) = self.bandwidth_hz {
+            c.bandwidth_hz = v;
+        }
+        if let Some(v) = self.damping_ratio {
+            c.damping_ratio = v;
+        }
+        if let Some(v) = self.delay_samples {
+            c.delay_samples = v;
+        }
+        c
+    }
+
+    /// `piezo` or `hydraulic`.
+    pub fn kind_name(&self) -> &'static str {
+        match self.resolve().kind {
+            ActuatorKind::Piezo => "piezo",
+            ActuatorKind::Hydraulic => "hydraulic",
+        }
+    }
+}
+
+/// Default sensor chain: an eddy-current probe of 0.2 µm rms noise and a
+/// chock accelerometer of 0.05 m/s² rms (`docs/control.md`).
+pub fn default_sensor() -> SensorConfig {
+    SensorConfig { noise_rms: [0.2e-6, 0.05, 0.2e-6, 0.05], ..SensorConfig::default() }
 }
 
 impl Default for Scenario {
@@ -134,7 +288,16 @@ impl Default for Scenario {
     fn default() -> Self {
         let mut plant = PlantSpec::default();
         plant.disturbance.p2_n = 7.7e5;
-        Self { plant, duration_s: 2.0, record_every: 1, settle_s: 1.5, measure_s: 0.2 }
+        Self {
+            plant,
+            duration_s: 2.0,
+            record_every: 1,
+            settle_s: 1.5,
+            measure_s: 0.2,
+            controller: ControllerSpec::default(),
+            actuator: ActuatorSpec::default(),
+            sensor: default_sensor(),
+        }
     }
 }
 
@@ -201,10 +364,27 @@ impl Scenario {
         let m = &mut p.mill;
         let real = match v {
             Value::Real(x) => x,
+            Value::Integer(i) if key == "sensor.seed" => {
+                self.sensor.seed = i as u64; // every bit of it, not through f64
+                return;
+            }
             Value::Integer(i) => i as f64,
             Value::Word(w) => {
-                if key == "sim.model" {
-                    p.fidelity = if w == "full" { Fidelity::Full } else { Fidelity::Reduced };
+                match key {
+                    "sim.model" => p.fidelity = if w == "full" { Fidelity::Full } else { Fidelity::Reduced },
+                    "controller.law" => {
+                        self.controller.law = match w.as_str() {
+                            "velocity" => LawKind::Velocity,
+                            "delayed-displacement" => LawKind::DelayedDisplacement,
+                            _ => LawKind::Off,
+                        }
+                    }
+                    "controller.estimator" => {
+                        self.controller.estimator =
+                            if w == "differentiator" { Estimator::Differentiator } else { Estimator::Observer }
+                    }
+                    "actuator.kind" => self.actuator.hydraulic = w == "hydraulic",
+                    _ => {}
                 }
                 return;
             }
@@ -246,6 +426,31 @@ impl Scenario {
             "sim.initial_y_m" => p.initial_m[1] = real,
             "sweep.settle_s" => self.settle_s = real,
             "sweep.measure_s" => self.measure_s = real,
+            "controller.target_damping_ratio" => self.controller.target_damping_ratio = Some(real),
+            "controller.velocity_gain_n_s_m" => self.controller.velocity_gain_n_s_m = Some(real),
+            "controller.delay_gain_n_m" => self.controller.delay_gain_n_m = Some(real),
+            "controller.delay_s" => self.controller.delay_s = Some(real),
+            "controller.observer_hz" => self.controller.observer_hz = real,
+            "controller.differentiator_hz" => self.controller.differentiator_hz = real,
+            "controller.washout_hz" => self.controller.washout_hz = real,
+            "controller.dc_reject_hz" => self.controller.dc_reject_hz = real,
+            "controller.force_limit_n" => self.controller.force_limit_n = Some(real),
+            "controller.rate_limit_n_s" => self.controller.rate_limit_n_s = real,
+            "controller.ramp_s" => self.controller.ramp_s = real,
+            "controller.fault_ramp_s" => self.controller.fault_ramp_s = real,
+            "controller.enable_at_s" => self.controller.enable_at_s = real,
+            "controller.disable_at_s" => self.controller.disable_at_s = Some(real),
+            "controller.interlock_at_s" => self.controller.interlock_at_s = Some(real),
+            "controller.bad_sample_tolerance" => self.controller.bad_sample_tolerance = real as u16,
+            "actuator.force_limit_n" => self.actuator.force_limit_n = Some(real),
+            "actuator.bandwidth_hz" => self.actuator.bandwidth_hz = Some(real),
+            "actuator.damping_ratio" => self.actuator.damping_ratio = Some(real),
+            "actuator.delay_samples" => self.actuator.delay_samples = Some(real as u16),
+            "sensor.probe_noise_m" => (self.sensor.noise_rms[0], self.sensor.noise_rms[2]) = (real, real),
+            "sensor.accel_noise_m_s2" => (self.sensor.noise_rms[1], self.sensor.noise_rms[3]) = (real, real),
+            "sensor.probe_range_m" => self.sensor.full_scale[0] = real,
+            "sensor.accel_range_m_s2" => self.sensor.full_scale[1] = real,
+            "sensor.adc_bits" => self.sensor.bits = real as u8,
             // Every key of KEYS is handled above; a new key without a field is
             // caught by the test `every_key_is_stored`.
             _ => {}
@@ -333,7 +538,7 @@ mod tests {
             let mut s = Scenario::default();
             let value = match key.kind {
                 Kind::Real { min, max, .. } => toml::Value::Float(min + 0.3141 * (max - min)),
-                Kind::Integer { min, .. } => toml::Value::Integer(min + 1),
+                Kind::Integer { min, .. } => toml::Value::Integer(min + 2),
                 Kind::Choice(w) => toml::Value::String(w[w.len() - 1].to_owned()),
             };
             let before = s.clone();

@@ -3,13 +3,18 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use firmware::board::VirtualBoard;
+use shared::devices::{code_to_si, dac_decode, ActuatorModel, SensorModel, CH_ACCEL_Y, CH_PROBE_Y};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
+use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
 
+use crate::design::{design, Design};
 use crate::output::Trace;
 use crate::scenario::{InputError, Scenario};
 
 /// Trace columns of a run, in order.
-pub const TRACE_COLUMNS: &[&str] = &["t_s", "x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s"];
+pub const TRACE_COLUMNS: &[&str] =
+    &["t_s", "x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "u_y_n", "u_cmd_n", "y_meas_m", "ydd_meas_m_s2", "status"];
 
 /// Why a run did not complete.
 #[derive(Debug)]
@@ -25,6 +30,8 @@ pub enum RunError {
     },
     /// An output could not be written.
     Io(String),
+    /// The link between plant and board failed.
+    Link(String),
 }
 
 impl fmt::Display for RunError {
@@ -39,6 +46,7 @@ impl fmt::Display for RunError {
                 Ok(())
             }
             Self::Io(e) => write!(f, "{e}"),
+            Self::Link(e) => write!(f, "link: {e}"),
         }
     }
 }
@@ -138,6 +146,18 @@ pub struct RunSummary {
     pub y: Window,
     /// Largest |y| over the whole run.
     pub peak_y_m: f64,
+    /// Largest |applied actuator force| over the run.
+    pub peak_force_n: f64,
+    /// Largest |force command| over the run.
+    pub peak_command_n: f64,
+    /// Ticks whose command was clipped by a limit.
+    pub limited_ticks: u64,
+    /// Ticks with the fault latched.
+    pub fault_ticks: u64,
+    /// OR of every actuator status seen.
+    pub status_seen: u16,
+    /// The controller design.
+    pub design: Design,
 }
 
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
@@ -148,44 +168,199 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
     (2.0 * s3 - 3.0 * s2 + 1.0) * y0 + (s3 - 2.0 * s2 + s) * h * d0 + (-2.0 * s3 + 3.0 * s2) * y1 + (s3 - s2) * h * d1
 }
 
-/// One run in-process with the controller off; trace to `out` if given.
-pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, RunError> {
-    let mut plant = build_plant(&sc.plant)?;
+/// A transport between the plant and the board: one sensor frame's bytes
+/// in, one actuator frame's bytes out.
+pub trait Link {
+    /// Exchanges the frames of one tick.
+    fn exchange(&mut self, sensor: &[u8], actuator: &mut [u8; WIRE_MAX]) -> Result<usize, String>;
+}
+
+/// The board in this process: the same frames and codec, no transport.
+pub struct Inproc {
+    board: VirtualBoard,
+}
+
+impl Inproc {
+    /// The board of a design.
+    pub fn new(design: &Design) -> Result<Self, InputError> {
+        let board = VirtualBoard::new(design.board).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
+        Ok(Self { board })
+    }
+}
+
+impl Link for Inproc {
+    fn exchange(&mut self, sensor: &[u8], actuator: &mut [u8; WIRE_MAX]) -> Result<usize, String> {
+        let frame: SensorFrame = wire::decode(sensor).map_err(|e| format!("board refused a sensor frame: {e}"))?;
+        let (out, _) = self.board.tick(&frame);
+        wire::encode(&out, actuator).map_err(|e| e.to_string())
+    }
+}
+
+/// One tick's record.
+#[derive(Clone, Copy, Debug)]
+pub struct Tick {
+    /// The trace row (columns of [`TRACE_COLUMNS`]).
+    pub row: [f64; 11],
+    /// Actuator status bits.
+    pub status: u16,
+}
+
+/// The plant, its sensors and actuator, and the board behind a link.
+pub struct ClosedLoop<L> {
+    plant: Plant,
+    sensors: SensorModel,
+    actuator: ActuatorModel,
+    link: L,
+    design: Design,
+    seq: u32,
+    applied_n: f64,
+    enable: (u64, u64),
+    interlock: u64,
+    sensor_buf: [u8; WIRE_MAX],
+    actuator_buf: [u8; WIRE_MAX],
+}
+
+impl<L: Link> ClosedLoop<L> {
+    /// Builds the loop of a scenario around `link`.
+    pub fn new(sc: &Scenario, model: &Model, design: Design, link: L) -> Result<Self, InputError> {
+        let plant = Plant::from_model(model, &sc.plant).map_err(setup_error)?;
+        let t = plant.period_s();
+        let actuator = ActuatorModel::new(design.actuator, t)
+            .ok_or_else(|| InputError("actuator: configuration outside the model".into()))?;
+        let tick_at = |s: f64| (s * sc.plant.control_rate_hz).round() as u64;
+        let c = &sc.controller;
+        Ok(Self {
+            plant,
+            sensors: SensorModel::new(sc.sensor),
+            actuator,
+            link,
+            design,
+            seq: 0,
+            applied_n: 0.0,
+            enable: (tick_at(c.enable_at_s), c.disable_at_s.map_or(u64::MAX, tick_at)),
+            interlock: c.interlock_at_s.map_or(u64::MAX, tick_at),
+            sensor_buf: [0; WIRE_MAX],
+            actuator_buf: [0; WIRE_MAX],
+        })
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The plant, to change its drive (sweeps).
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        &mut self.plant
+    }
+
+    /// The design in use.
+    pub fn design(&self) -> &Design {
+        &self.design
+    }
+
+    /// One control tick: sample, exchange frames, actuate, integrate.
+    pub fn step(&mut self) -> Result<Tick, RunError> {
+        let plant_error = |error| RunError::Plant { error, partial: None };
+        let k = self.plant.tick();
+        let s = *self.plant.state();
+        // The chock accelerometer sees the acceleration just before the
+        // command of this tick takes over (the force of the last period).
+        let [xdd, ydd] = self.plant.acceleration([0.0, self.applied_n]).map_err(plant_error)?;
+        let adc = self.sensors.sample([s.y_m, ydd, s.x_m, xdd]);
+        let mut status = 0;
+        if k >= self.enable.0 && k < self.enable.1 {
+            status |= SENSOR_ENABLE;
+        }
+        if k >= self.interlock {
+            status |= SENSOR_EXT_FAULT;
+        }
+        let frame = SensorFrame { seq: self.seq, tick: k, status, adc: adc.encode() };
+        self.seq = self.seq.wrapping_add(1);
+        let n = wire::encode(&frame, &mut self.sensor_buf).map_err(|e| RunError::Link(e.to_string()))?;
+        let m = self.link.exchange(&self.sensor_buf[..n], &mut self.actuator_buf).map_err(RunError::Link)?;
+        let reply: ActuatorFrame = wire::decode(&self.actuator_buf[..m])
+            .map_err(|e| RunError::Link(format!("plant refused an actuator frame: {e}")))?;
+        if reply.tick != k {
+            return Err(RunError::Link(format!("actuator frame for tick {} arrived at tick {k}", reply.tick)));
+        }
+        let command = dac_decode(&reply.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
+        let applied = self.actuator.step(command);
+        let t = self.plant.time_s();
+        self.plant.step([0.0, applied]).map_err(plant_error)?;
+        self.applied_n = applied;
+        let fs = self.sensors.config().full_scale;
+        Ok(Tick {
+            row: [
+                t,
+                s.x_m,
+                s.y_m,
+                s.film_m,
+                s.xdot_m_s,
+                s.ydot_m_s,
+                applied,
+                command,
+                f64::from(code_to_si(adc.codes[CH_PROBE_Y], fs[CH_PROBE_Y] as f32)),
+                f64::from(code_to_si(adc.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y] as f32)),
+                f64::from(reply.status),
+            ],
+            status: reply.status,
+        })
+    }
+}
+
+/// Builds the in-process loop of a scenario.
+pub fn inproc_loop(sc: &Scenario) -> Result<ClosedLoop<Inproc>, InputError> {
+    let model = build_model(&sc.plant)?;
+    let d = design(sc, &model)?;
+    ClosedLoop::new(sc, &model, d, Inproc::new(&d)?)
+}
+
+/// One closed-loop run; trace to `out` if given.
+pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path>) -> Result<RunSummary, RunError> {
     let mut trace = Trace::create(out, TRACE_COLUMNS).map_err(|e| io(out, e))?;
     let periods = sc.periods(sc.duration_s);
     let steady_from = periods - periods / 4;
     let (mut x, mut y) = (Window::new(), Window::new());
-    let mut peak_y: f64 = 0.0;
+    let (mut peak_y, mut peak_u, mut peak_cmd) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut limited, mut faults, mut seen) = (0u64, 0u64, 0u16);
     // Strobe at the vertical drive period (or horizontal when only it is driven).
     let axis = if sc.plant.disturbance.p2_n == 0.0 && sc.plant.disturbance.p1_n != 0.0 { 0 } else { 1 };
-    let drive_period = std::f64::consts::TAU / plant.drive_rad_s(axis);
-    let dt = plant.period_s();
-    let row = |p: &Plant| {
-        let s = p.state();
-        [p.time_s(), s.x_m, s.y_m, s.film_m, s.xdot_m_s, s.ydot_m_s]
-    };
-    trace.row(&row(&plant)).map_err(|e| io(out, e))?;
+    let drive_period = std::f64::consts::TAU / lp.plant().drive_rad_s(axis);
+    let dt = lp.plant().period_s();
     for k in 0..periods {
-        let before = *plant.state();
-        let t0 = plant.time_s();
-        if let Err(error) = plant.step([0.0, 0.0]) {
-            let partial = trace.abandon().map_err(|e| io(out, e))?;
-            return Err(RunError::Plant { error, partial });
-        }
-        let s = *plant.state();
-        peak_y = peak_y.max(s.y_m.abs());
+        let tick = match lp.step() {
+            Ok(t) => t,
+            Err(RunError::Plant { error, .. }) => {
+                let partial = trace.abandon().map_err(|e| io(out, e))?;
+                return Err(RunError::Plant { error, partial });
+            }
+            Err(e) => {
+                let _ = trace.abandon();
+                return Err(e);
+            }
+        };
+        let r = tick.row;
+        peak_u = peak_u.max(r[6].abs());
+        peak_cmd = peak_cmd.max(r[7].abs());
+        limited += u64::from(tick.status & wire::ACT_LIMITED != 0);
+        faults += u64::from(tick.status & wire::ACT_FAULT != 0);
+        seen |= tick.status;
+        let after = *lp.plant().state();
+        peak_y = peak_y.max(after.y_m.abs());
         if k >= steady_from {
-            x.add(s.x_m);
-            y.add(s.y_m);
+            x.add(after.x_m);
+            y.add(after.y_m);
+            let t0 = r[0];
             // Every drive period that ends inside (t0, t0 + dt]: a Poincaré point.
             let n0 = (t0 / drive_period).floor() as u64;
             let n1 = ((t0 + dt) / drive_period).floor() as u64;
             for n in (n0 + 1)..=n1 {
                 let frac = (n as f64 * drive_period - t0) / dt;
                 let (a, da, b, db) = if axis == 1 {
-                    (before.y_m, before.ydot_m_s, s.y_m, s.ydot_m_s)
+                    (r[2], r[5], after.y_m, after.ydot_m_s)
                 } else {
-                    (before.x_m, before.xdot_m_s, s.x_m, s.xdot_m_s)
+                    (r[1], r[4], after.x_m, after.xdot_m_s)
                 };
                 let v = hermite(a, da, b, db, dt, frac);
                 if axis == 1 {
@@ -195,13 +370,31 @@ pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, 
                 }
             }
         }
-        if (k + 1) % sc.record_every as u64 == 0 {
-            trace.row(&row(&plant)).map_err(|e| io(out, e))?;
+        if k % u64::from(sc.record_every) == 0 {
+            trace.row(&r).map_err(|e| io(out, e))?;
         }
     }
     let samples = trace.rows();
     let digest = trace.finish().map_err(|e| io(out, e))?;
-    Ok(RunSummary { digest, samples, duration_s: plant.time_s(), x, y, peak_y_m: peak_y })
+    Ok(RunSummary {
+        digest,
+        samples,
+        duration_s: lp.plant().time_s(),
+        x,
+        y,
+        peak_y_m: peak_y,
+        peak_force_n: peak_u,
+        peak_command_n: peak_cmd,
+        limited_ticks: limited,
+        fault_ticks: faults,
+        status_seen: seen,
+        design: *lp.design(),
+    })
+}
+
+/// One run in-process; trace to `out` if given.
+pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop(sc, inproc_loop(sc)?, out)
 }
 
 /// Sweep direction.
@@ -240,6 +433,7 @@ pub struct SweepPoint {
 /// each direction follows its branch until the branch ends.
 pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
     let model = build_model(&sc.plant)?;
+    let d = design(sc, &model)?;
     let settle = sc.periods(sc.settle_s);
     let measure = sc.periods(sc.measure_s);
     let one = |dir: Direction| -> Result<Vec<SweepPoint>, RunError> {
@@ -247,15 +441,15 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
             Direction::Up => sigmas.to_vec(),
             Direction::Down => sigmas.iter().rev().copied().collect(),
         };
-        let mut plant = Plant::from_model(&model, &sc.plant).map_err(|e| RunError::Input(setup_error(e)))?;
+        let mut lp = ClosedLoop::new(sc, &model, d, Inproc::new(&d)?)?;
         let mut points = Vec::with_capacity(order.len());
         for sigma in order {
-            plant.set_detuning(axis, sigma);
+            lp.plant_mut().set_detuning(axis, sigma);
             let mut w = Window::new();
             for k in 0..(settle + measure) {
-                plant.step([0.0, 0.0]).map_err(|error| RunError::Plant { error, partial: None })?;
+                lp.step()?;
                 if k >= settle {
-                    let s = plant.state();
+                    let s = lp.plant().state();
                     w.add(if axis == 0 { s.x_m } else { s.y_m });
                 }
             }

@@ -228,8 +228,11 @@ impl OutputStage {
         let limit = c.force_limit_n;
         let clipped = wanted.clamp(-limit, limit);
         let max_step = c.rate_limit_n_s * t;
-        let out = self.last + (clipped - self.last).clamp(-max_step, max_step);
-        let limited = out != wanted;
+        let change = clipped - self.last;
+        let rate_limited = change.abs() > max_step;
+        // Not `last + change`: that need not round back to `clipped`.
+        let out = if rate_limited { self.last + max_step.copysign(change) } else { clipped };
+        let limited = rate_limited || clipped != wanted;
         // Anti-windup by conditional integration: the mean is not updated
         // while the output is limited, so saturation cannot wind it up.
         if !limited && c.dc_reject_hz > 0.0 {

@@ -434,6 +434,22 @@ impl Plant {
         self.drive[axis] = (amp, new, phase + (old - new) * t);
     }
 
+    /// Accelerations (ẍ, ÿ) now, with actuator forces `u_n`: what a chock
+    /// accelerometer reads.
+    pub fn acceleration(&self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
+        let t = self.time_s();
+        let drive = [0, 1].map(|i| {
+            let (amp, omega, phase) = self.drive[i];
+            if amp != 0.0 {
+                amp * libm::cos(omega * t + phase)
+            } else {
+                0.0
+            }
+        });
+        let r = self.rate(t, &self.state, u_n, drive)?;
+        Ok([r.xddot, r.yddot])
+    }
+
     /// Advances one control period with the actuator forces `u_n` = (u_x, u_y)
     /// held constant.
     pub fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {

@@ -1,0 +1,254 @@
+//! From a scenario and its model to the board's configuration: the gain and
+//! delay design of the damping laws (rules in `docs/control.md`).
+
+use firmware::BoardConfig;
+use shared::control::{design_delay_gain, design_observer, design_velocity_gain, LawConfig, LawKind};
+use shared::devices::{ActuatorConfig, ActuatorKind};
+use shared::plant::Model;
+
+use crate::scenario::{InputError, Scenario};
+
+/// Default target damping ratio of the velocity law.
+pub const VELOCITY_TARGET_ZETA: f64 = 0.08;
+/// Default target damping ratio of the delayed-displacement law.
+pub const DELAY_TARGET_ZETA: f64 = 0.012;
+
+/// The designed controller and the numbers behind it.
+#[derive(Clone, Copy, Debug)]
+pub struct Design {
+    /// What the board runs.
+    pub board: BoardConfig,
+    /// The plant-side actuator.
+    pub actuator: ActuatorConfig,
+    /// Phase lag of the loop at ω2 (transport delay, hold, actuator), rad.
+    pub loop_lag_rad: f64,
+    /// Target ζ used (if a gain was designed).
+    pub target_damping_ratio: Option<f64>,
+}
+
+/// Phase lag of the actuator at ω: first order atan(ω/ω_c); second order
+/// atan2(2ζr, 1 − r²).
+pub fn actuator_lag(a: &ActuatorConfig, omega: f64) -> f64 {
+    let wc = std::f64::consts::TAU * a.bandwidth_hz;
+    match a.kind {
+        ActuatorKind::Piezo => (omega / wc).atan(),
+        ActuatorKind::Hydraulic => {
+            let r = omega / wc;
+            (2.0 * a.damping_ratio * r).atan2(1.0 - r * r)
+        }
+    }
+}
+
+/// Designs the board's configuration for `sc` on `model`.
+pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
+    let c = &sc.controller;
+    let actuator = sc.actuator.resolve();
+    let t = 1.0 / sc.plant.control_rate_hz;
+    let (m, w, alpha) = (model.mill.mass_kg, model.modal.omega2_rad_s, model.modal.alpha2_1_s);
+    // The command of sample k acts after the transport delay, held for a
+    // period (half a period of lag on average), through the actuator.
+    let lag = w * t * (f64::from(actuator.delay_samples) + 0.5) + actuator_lag(&actuator, w);
+    let zeta0 = alpha / (2.0 * w);
+    let target = |default: f64| -> Result<f64, InputError> {
+        let z = c.target_damping_ratio.unwrap_or(default);
+        if z <= zeta0 {
+            return Err(InputError(format!(
+                "controller.target_damping_ratio = {z}: must exceed the mode's own ζ2 = {zeta0:.5}"
+            )));
+        }
+        Ok(z)
+    };
+    let mut law = LawConfig {
+        kind: c.law,
+        period_s: t as f32,
+        estimator: c.estimator,
+        differentiator_hz: c.differentiator_hz as f32,
+        washout_hz: c.washout_hz as f32,
+        dc_reject_hz: c.dc_reject_hz as f32,
+        force_limit_n: c.force_limit_n.unwrap_or(actuator.force_limit_n) as f32,
+        rate_limit_n_s: c.rate_limit_n_s as f32,
+        ramp_s: c.ramp_s as f32,
+        fault_ramp_s: c.fault_ramp_s as f32,
+        ..LawConfig::default()
+    };
+    let noise = sc.sensor.noise_rms;
+    let [l1, l2] = design_observer(t, noise[0], noise[1], c.observer_hz);
+    law.observer_gains = [l1 as f32, l2 as f32];
+    let mut used_target = None;
+    match c.law {
+        LawKind::Off => {}
+        LawKind::Velocity => {
+            law.velocity_gain_n_s_m = match c.velocity_gain_n_s_m {
+                Some(g) => g,
+                None => {
+                    let z = target(VELOCITY_TARGET_ZETA)?;
+                    used_target = Some(z);
+                    // The loop's lag leaves cos(lag) of this as damping; the
+                    // rule does not boost the gain for it, which would trade
+                    // the gain margin away (measured: the hydraulic loop, 72°
+                    // of lag, goes unstable at 1/cos(72°) = 3.2×).
+                    design_velocity_gain(m, w, alpha, z)
+                }
+            } as f32;
+        }
+        LawKind::DelayedDisplacement => {
+            // Best delay: the loop's total phase a quarter period (maximum damping).
+            let tau = c.delay_s.unwrap_or(((std::f64::consts::FRAC_PI_2 - lag) / w).max(0.0));
+            let samples = (tau / t).round();
+            if samples > shared::control::MAX_DELAY_SAMPLES as f64 {
+                return Err(InputError(format!(
+                    "controller.delay_s = {tau}: the delay line holds at most {} samples ({:.4} s at this rate)",
+                    shared::control::MAX_DELAY_SAMPLES,
+                    shared::control::MAX_DELAY_SAMPLES as f64 * t
+                )));
+            }
+            law.delay_samples = samples as u16;
+            law.delay_gain_n_m = match c.delay_gain_n_m {
+                Some(g) => g,
+                None => {
+                    let z = target(DELAY_TARGET_ZETA)?;
+                    used_target = Some(z);
+                    let phase_tau = samples * t + lag / w;
+                    let g = design_delay_gain(m, w, alpha, z, phase_tau);
+                    if g == 0.0 {
+                        return Err(InputError(format!(
+                            "controller.delay_s = {tau}: the loop phase ω2τ + lag is a multiple of π, the delayed law adds no damping"
+                        )));
+                    }
+                    g
+                }
+            } as f32;
+        }
+    }
+    let fs = sc.sensor.full_scale;
+    let board = BoardConfig {
+        law,
+        adc_full_scale: [fs[0] as f32, fs[1] as f32, fs[2] as f32, fs[3] as f32],
+        dac_full_scale_n: actuator.dac_full_scale_n as f32,
+        bad_sample_tolerance: c.bad_sample_tolerance,
+    };
+    shared::control::Law::new(board.law).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
+    if shared::devices::ActuatorModel::new(actuator, t).is_none() {
+        return Err(InputError(
+            "actuator: the configuration is outside the model (hydraulic damping_ratio must be in (0, 1))".into(),
+        ));
+    }
+    Ok(Design { board, actuator, loop_lag_rad: lag, target_damping_ratio: used_target })
+}
+
+/// Stability margins of the vertical loop, from its frequency response.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Margins {
+    /// Factor by which the gain may grow before the loop is unstable
+    /// (infinite when the phase never crosses −180°).
+    pub gain_margin: f64,
+    /// Frequency of that phase crossing.
+    pub gain_margin_hz: f64,
+    /// Smallest phase margin over the gain crossovers (180° if none).
+    pub phase_margin_deg: f64,
+    /// Frequency of that crossover.
+    pub crossover_hz: f64,
+    /// Extra delay the loop tolerates: phase margin / crossover frequency.
+    pub delay_margin_s: f64,
+}
+
+impl Margins {
+    /// Gain margin in dB.
+    pub fn gain_margin_db(&self) -> f64 {
+        20.0 * self.gain_margin.log10()
+    }
+}
+
+/// Open-loop frequency response L(jω) = C·A·D·G of the vertical mode with
+/// the law: G = 1/(k2 + b2 − mω² + j(c2 + b4)ω), the actuator A, the delay D
+/// of the transport and the hold, and the law C (u = −C·y).
+pub fn loop_response(d: &Design, model: &Model, omega: f64) -> (f64, f64) {
+    type C = (f64, f64);
+    let mul = |a: C, b: C| (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0);
+    let div = |a: C, b: C| {
+        let n = b.0 * b.0 + b.1 * b.1;
+        ((a.0 * b.0 + a.1 * b.1) / n, (a.1 * b.0 - a.0 * b.1) / n)
+    };
+    let m = model.mill.mass_kg;
+    let w = omega;
+    let g = div((1.0, 0.0), (m * (model.modal.omega2_rad_s.powi(2) - w * w), m * model.modal.alpha2_1_s * w));
+    let a = &d.actuator;
+    let wc = std::f64::consts::TAU * a.bandwidth_hz;
+    let act = match a.kind {
+        ActuatorKind::Piezo => div((1.0, 0.0), (1.0, w / wc)),
+        ActuatorKind::Hydraulic => div((wc * wc, 0.0), (wc * wc - w * w, 2.0 * a.damping_ratio * wc * w)),
+    };
+    let law = &d.board.law;
+    let t = f64::from(law.period_s);
+    let delay = |s: f64| ((w * s).cos(), -(w * s).sin());
+    let transport = delay((f64::from(a.delay_samples) + 0.5) * t);
+    let c = match law.kind {
+        LawKind::Off => (0.0, 0.0),
+        LawKind::Velocity => {
+            let est = match law.estimator {
+                shared::control::Estimator::Observer => (0.0, w),
+                shared::control::Estimator::Differentiator => {
+                    let wd = std::f64::consts::TAU * f64::from(law.differentiator_hz);
+                    div((0.0, w), (1.0, w / wd))
+                }
+            };
+            mul((f64::from(law.velocity_gain_n_s_m), 0.0), est)
+        }
+        LawKind::DelayedDisplacement => {
+            let ww = std::f64::consts::TAU * f64::from(law.washout_hz);
+            let washout = div((0.0, w), (ww, w));
+            let tau = delay(f64::from(law.delay_samples) * t);
+            mul((-f64::from(law.delay_gain_n_m), 0.0), mul(tau, washout))
+        }
+    };
+    mul(mul(c, act), mul(transport, g))
+}
+
+/// Gain and phase margins over 0.1 Hz .. Nyquist (the continuous-time loop
+/// with the delays exact; valid well below Nyquist, where the mode is).
+pub fn margins(d: &Design, model: &Model) -> Margins {
+    let nyquist = 0.5 / f64::from(d.board.law.period_s);
+    let n = 40_000;
+    let (lo, hi) = (0.1f64.ln(), nyquist.ln());
+    let mut out = Margins {
+        gain_margin: f64::INFINITY,
+        gain_margin_hz: f64::NAN,
+        phase_margin_deg: 180.0,
+        crossover_hz: f64::NAN,
+        delay_margin_s: f64::INFINITY,
+    };
+    let at = |i: usize| {
+        let f = (lo + (hi - lo) * i as f64 / n as f64).exp();
+        let l = loop_response(d, model, std::f64::consts::TAU * f);
+        (f, l)
+    };
+    let mut prev = at(0);
+    for i in 1..=n {
+        let cur = at(i);
+        let ((f0, l0), (f1, l1)) = (prev, cur);
+        // Phase crossing: L real and negative.
+        if (l0.1 < 0.0) != (l1.1 < 0.0) {
+            let s = l0.1 / (l0.1 - l1.1);
+            let re = l0.0 + s * (l1.0 - l0.0);
+            if re < 0.0 && 1.0 / -re < out.gain_margin {
+                out.gain_margin = 1.0 / -re;
+                out.gain_margin_hz = f0 + s * (f1 - f0);
+            }
+        }
+        // Gain crossover: |L| = 1.
+        let (m0, m1) = (l0.0.hypot(l0.1), l1.0.hypot(l1.1));
+        if (m0 < 1.0) != (m1 < 1.0) {
+            let s = (1.0 - m0) / (m1 - m0);
+            let f = f0 + s * (f1 - f0);
+            let (re, im) = (l0.0 + s * (l1.0 - l0.0), l0.1 + s * (l1.1 - l0.1));
+            let pm = 180.0 - im.atan2(re).abs().to_degrees();
+            if pm < out.phase_margin_deg {
+                out.phase_margin_deg = pm;
+                out.crossover_hz = f;
+                out.delay_margin_s = pm.to_radians() / (std::f64::consts::TAU * f);
+            }
+        }
+        prev = cur;
+    }
+    out
+}

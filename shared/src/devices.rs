@@ -18,8 +18,10 @@
 //!   everywhere), quantisation to `bits`, clipping at full scale.
 //! - **Actuator model**: transport delay in samples, then the actuator's
 //!   dynamics (piezo-assisted: first-order lag; hydraulic gap cylinder:
-//!   second-order), then its force limit. Exact discretisation at the control
-//!   period; the force is held over the period.
+//!   second-order), then its force limit. The dynamics are discretised
+//!   exactly at an eighth of the control period and the plant receives the
+//!   period's average force, so that a demand of tick k acts over
+//!   [t_(k+d), t_(k+d+1)] as DESIGN.md has it, with no hidden extra lag.
 
 use crc::{Crc, CRC_16_IBM_3740};
 use heapless::Deque;
@@ -256,6 +258,9 @@ impl ActuatorConfig {
 /// Longest transport delay, in control periods.
 pub const MAX_ACTUATOR_DELAY: usize = 64;
 
+/// Sub-steps of the actuator per control period (for the period average).
+const ACTUATOR_SUBSTEPS: usize = 8;
+
 /// The actuator: delay line, exact-discretised dynamics, force limit.
 #[derive(Clone, Debug)]
 pub struct ActuatorModel {
@@ -267,9 +272,10 @@ pub struct ActuatorModel {
 }
 
 impl ActuatorModel {
-    /// Discretises the dynamics at `period_s`; `None` if the configuration is
+    /// Discretises the dynamics at `period_s`/8; `None` if the configuration is
     /// outside the model (ζ ∉ (0, 1) for the hydraulic one, delay too long).
     pub fn new(config: ActuatorConfig, period_s: f64) -> Option<Self> {
+        let period_s = period_s / ACTUATOR_SUBSTEPS as f64;
         if config.delay_samples as usize > MAX_ACTUATOR_DELAY
             || !(config.bandwidth_hz > 0.0 && config.force_limit_n > 0.0 && config.dac_full_scale_n > 0.0)
         {
@@ -309,19 +315,24 @@ impl ActuatorModel {
         &self.config
     }
 
-    /// Takes the demand of this period, returns the force applied over it.
+    /// Takes the demand of this tick; returns the average force over the
+    /// coming period (the demand of `delay_samples` ticks ago drives it).
     pub fn step(&mut self, demand_n: f64) -> f64 {
         let _ = self.queue.push_back(demand_n);
         let u = self.queue.pop_front().unwrap_or(0.0);
-        // The force over this period is the state at its start (zero-order
-        // hold of the actuator output); then advance to the next period.
-        let out = self.state[0].clamp(-self.config.force_limit_n, self.config.force_limit_n);
-        let [x, v] = self.state;
-        self.state = [
-            self.phi[0][0] * x + self.phi[0][1] * v + self.gamma[0] * u,
-            self.phi[1][0] * x + self.phi[1][1] * v + self.gamma[1] * u,
-        ];
-        out
+        // Trapezoidal average of the exact sub-step outputs.
+        let limit = self.config.force_limit_n;
+        let mut sum = 0.5 * self.state[0].clamp(-limit, limit);
+        for i in 0..ACTUATOR_SUBSTEPS {
+            let [x, v] = self.state;
+            self.state = [
+                self.phi[0][0] * x + self.phi[0][1] * v + self.gamma[0] * u,
+                self.phi[1][0] * x + self.phi[1][1] * v + self.gamma[1] * u,
+            ];
+            let w = if i + 1 == ACTUATOR_SUBSTEPS { 0.5 } else { 1.0 };
+            sum += w * self.state[0].clamp(-limit, limit);
+        }
+        sum / ACTUATOR_SUBSTEPS as f64
     }
 }
 
@@ -378,19 +389,17 @@ mod tests {
             for o in out.iter_mut() {
                 *o = a.step(1e5);
             }
-            // Nothing before the delay and one period of hold has passed.
-            for o in out.iter().take(cfg.delay_samples as usize + 1) {
-                assert_eq!(*o, 0.0);
-            }
+            // Nothing before the transport delay, then the response begins.
+            let d = cfg.delay_samples as usize;
+            assert!(out[..d].iter().all(|&o| o == 0.0) && out[d] > 0.0, "{:?}", cfg.kind);
             assert!((out[2999] / 1e5 - 1.0).abs() < 1e-9, "{:?}", cfg.kind);
         }
-        // Piezo: one time constant 1/(2π·1 kHz) reaches 1 − 1/e.
-        let mut a = ActuatorModel::new(ActuatorConfig { delay_samples: 0, ..ActuatorConfig::piezo() }, 1e-6).unwrap();
-        let mut last = 0.0;
-        for _ in 0..=159 {
-            last = a.step(1.0);
-        }
-        assert!((last - (1.0 - (-1.0f64).exp())).abs() < 0.01, "{last}");
+        // Piezo, no delay: the first period's average of 1 − exp(−t/τc),
+        // τc = 1/(2π·1 kHz), is 1 − τc(1 − e^(−T/τc))/T.
+        let mut a = ActuatorModel::new(ActuatorConfig { delay_samples: 0, ..ActuatorConfig::piezo() }, t).unwrap();
+        let tc = 1.0 / (core::f64::consts::TAU * 1000.0);
+        let want = 1.0 - tc * (1.0 - libm::exp(-t / tc)) / t;
+        assert!((a.step(1.0) - want).abs() < 2e-3, "trapezoid of 8 exact samples");
         // The force limit holds.
         let mut a = ActuatorModel::new(ActuatorConfig::piezo(), t).unwrap();
         for _ in 0..100 {

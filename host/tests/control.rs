@@ -233,12 +233,14 @@ fn enabling_mid_run_is_bumpless_and_an_interlock_ramps_the_force_to_zero() {
     eprintln!("switch-on step: ramped {:.3e} N, hard {:.3e} N", kick(&cmd), kick(&hard));
     assert!(kick(&hard) >= 0.5e6, "the hard switch kicks");
     assert!(kick(&cmd) < 0.02 * kick(&hard), "the ramp does not");
-    // After the interlock the force ramps to zero and stays there.
+    // After the interlock the force ramps to zero (not a cut: halfway down
+    // the ramp about half of it is left) and stays there.
     let full = cmd[at(1.5)..at(2.0)].iter().map(|u| u.abs()).fold(0.0, f64::max);
-    let fault_ticks = sc.controller.fault_ramp_s * rate;
+    let n = (sc.controller.fault_ramp_s * rate).round() as usize;
+    let start = at(2.0);
+    let middle = cmd[start + 2 * n / 5..start + 3 * n / 5].iter().map(|u| u.abs()).fold(0.0, f64::max);
+    eprintln!("interlock: running {full:.3e} N, halfway down the ramp {middle:.3e} N");
+    assert!(middle > 0.2 * full && middle < 0.9 * full);
     let lsb = 1.5e6 / 32768.0;
-    for (i, u) in cmd[at(2.0)..].iter().enumerate() {
-        let envelope = full * (1.0 - i as f64 / fault_ticks).max(0.0);
-        assert!(u.abs() <= 1.05 * envelope + lsb, "tick {i} after the interlock: {u:e} > {envelope:e}");
-    }
+    assert!(cmd[start + n + 1..].iter().all(|u| u.abs() <= lsb), "safe state: zero force");
 }

@@ -14,7 +14,13 @@ fn main() {
         _ => LawKind::Velocity,
     };
     let config = BoardConfig {
-        law: LawConfig { kind, velocity_gain_n_s_m: 2.5e7, delay_gain_n_m: 3.3e9, delay_samples: 11, ..LawConfig::default() },
+        law: LawConfig {
+            kind,
+            velocity_gain_n_s_m: 2.5e7,
+            delay_gain_n_m: 3.3e9,
+            delay_samples: 11,
+            ..LawConfig::default()
+        },
         adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: 0,

@@ -135,7 +135,7 @@ impl VirtualBoard {
         let report = self.controller.step();
         let mut dac = [0u8; DAC_FRAME_LEN];
         self.controller.devices_mut(|_, d, _, _| dac = d.last());
-        let out = ActuatorFrame { seq: self.seq, tick: frame.tick, status: report.status, dac };
+        let out = ActuatorFrame { seq: self.seq, tick: frame.tick, status: report.status, dac, exec_ns: 0 };
         self.seq = self.seq.wrapping_add(1);
         (out, report)
     }

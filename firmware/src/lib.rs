@@ -12,5 +12,7 @@
 pub mod board;
 pub mod controller;
 pub mod drivers;
+#[cfg(feature = "std")]
+pub mod ipc;
 
 pub use controller::{BoardConfig, Controller, TickReport};

@@ -1,8 +1,10 @@
 //! The command line: parsing, dispatch, output, exit codes.
 //!
 //! Exit codes: 0 success; 1 the run failed (plant left its domain, an output
-//! could not be written); 2 bad input (usage, scenario syntax, unknown key,
-//! out-of-range or non-physical value). Errors are one line on stderr.
+//! could not be written, too many overruns); 2 bad input (usage, scenario
+//! syntax, unknown key, out-of-range or non-physical value); 3 the peer failed
+//! (the firmware process died, hung or fell silent). Errors are one line on
+//! stderr.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,21 +17,25 @@ use shared::control::LawKind;
 use shared::plant::{Fidelity, Model};
 use shared::resonance::PrimaryResonance;
 
+use crate::link::{percentile_us, LinkOptions, LinkStats, Pacing};
 use crate::output::AtomicFile;
 use crate::scenario::{InputError, Kind, Scenario, KEYS};
 use crate::sim::{self, Direction, RunError};
+use firmware::ipc::WaitMode;
 
 /// Exit code of a failed run.
 pub const EXIT_RUN_FAILED: i32 = 1;
 /// Exit code of bad input.
 pub const EXIT_BAD_INPUT: i32 = 2;
+/// Exit code of a failed peer (the firmware died, hung or fell silent).
+pub const EXIT_PEER_FAILED: i32 = 3;
 
 #[derive(Parser, Debug)]
 #[command(
     name = "mill-host",
     version,
     about = "Controller-in-the-loop simulator of rolling-mill chatter (1780 hot strip mill, mixed lubrication)",
-    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input."
+    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input, 3 firmware process failed."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -68,9 +74,73 @@ impl Axis {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-enum Link {
-    /// The plant and the controller in one process.
+enum LinkKind {
+    /// The plant and the firmware in one process, through the same frames.
     Inproc,
+    /// The firmware as its own process (`mill-firmware`), over iceoryx2.
+    Ipc,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum PacingArg {
+    /// Wait for every answer: bit-identical to in-process.
+    Lockstep,
+    /// Absolute deadlines at the control rate; late answers are overruns.
+    Realtime,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum WaitArg {
+    /// Busy-poll (dedicated cores).
+    Poll,
+    /// Block on iceoryx2 events (shared machines).
+    Event,
+}
+
+/// How the firmware is reached.
+#[derive(clap::Args, Debug, Clone)]
+struct LinkArgs {
+    /// Transport between plant and firmware.
+    #[arg(long, value_enum, default_value_t = LinkKind::Inproc)]
+    link: LinkKind,
+    /// Pacing of an ipc run.
+    #[arg(long, value_enum, default_value_t = PacingArg::Lockstep)]
+    pacing: PacingArg,
+    /// How both ends wait for a frame.
+    #[arg(long, value_enum, default_value_t = WaitArg::Poll)]
+    wait: WaitArg,
+    /// Do not pin host and firmware to CPUs 0 and 1.
+    #[arg(long)]
+    no_pin: bool,
+    /// iceoryx2 prefix of the run's resources.
+    #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+    ipc_prefix: String,
+    /// Run id: the services are mill/<RUN_ID>/… (default: generated).
+    #[arg(long, value_name = "RUN_ID")]
+    run_id: Option<String>,
+}
+
+impl LinkArgs {
+    fn options(&self, sc: &Scenario) -> Result<Option<LinkOptions>, InputError> {
+        if self.link == LinkKind::Inproc {
+            if self.pacing == PacingArg::Realtime {
+                return Err(InputError("--pacing realtime needs --link ipc: in-process runs are lockstep".into()));
+            }
+            return Ok(None);
+        }
+        if let Some(id) = &self.run_id {
+            if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                return Err(InputError(format!("--run-id {id:?}: use letters, digits, '-' and '_'")));
+            }
+        }
+        let mut o = sc.link.clone();
+        o.pacing = if self.pacing == PacingArg::Realtime { Pacing::Realtime } else { Pacing::Lockstep };
+        o.wait = if self.wait == WaitArg::Event { WaitMode::Event } else { WaitMode::Poll };
+        o.pin = !self.no_pin;
+        o.prefix = self.ipc_prefix.clone();
+        o.run_id = self.run_id.clone();
+        Ok(Some(o))
+    }
 }
 
 #[derive(Subcommand, Debug)]
@@ -81,6 +151,18 @@ enum Command {
         /// Output folder (default: runs/run-YYYYMMDD-HHMMSS).
         #[arg(long, value_name = "DIR")]
         out_dir: Option<PathBuf>,
+        /// Run the firmware in this process instead of over iceoryx2.
+        #[arg(long)]
+        inproc: bool,
+        /// Wait mode of the iceoryx2 link.
+        #[arg(long, value_enum, default_value_t = WaitArg::Poll)]
+        wait: WaitArg,
+        /// Do not pin host and firmware to CPUs 0 and 1.
+        #[arg(long)]
+        no_pin: bool,
+        /// iceoryx2 prefix of the run's resources.
+        #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+        ipc_prefix: String,
         #[command(flatten)]
         common: Common,
     },
@@ -89,9 +171,8 @@ enum Command {
         after_help = "Example:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full"
     )]
     Simulate {
-        /// Transport between plant and controller.
-        #[arg(long, value_enum, default_value_t = Link::Inproc)]
-        link: Link,
+        #[command(flatten)]
+        link: LinkArgs,
         /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s); the digest is computed either way.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
@@ -171,6 +252,10 @@ pub fn main() -> i32 {
             eprintln!("error: {e}");
             EXIT_BAD_INPUT
         }
+        Err(e @ RunError::Peer { .. }) => {
+            eprintln!("error: {e}");
+            EXIT_PEER_FAILED
+        }
         Err(e) => {
             eprintln!("error: {e}");
             EXIT_RUN_FAILED
@@ -184,11 +269,24 @@ fn load(common: &Common) -> Result<Scenario, InputError> {
 
 fn dispatch(cmd: Command) -> Result<(), RunError> {
     match cmd {
-        Command::Run { out_dir, common } => run(&load(&common)?, out_dir),
-        Command::Simulate { link: _, out, common } => {
+        Command::Run { out_dir, inproc, wait, no_pin, ipc_prefix, common } => {
             let sc = load(&common)?;
+            let link = LinkArgs {
+                link: if inproc { LinkKind::Inproc } else { LinkKind::Ipc },
+                pacing: PacingArg::Lockstep,
+                wait,
+                no_pin,
+                ipc_prefix,
+                run_id: None,
+            };
+            let opts = link.options(&sc)?;
+            run(&sc, out_dir, opts)
+        }
+        Command::Simulate { link, out, common } => {
+            let sc = load(&common)?;
+            let opts = link.options(&sc)?;
             check_out(out.as_deref())?;
-            let summary = sim::simulate_inproc(&sc, out.as_deref())?;
+            let summary = simulate(&sc, opts, out.as_deref())?;
             print_json(&simulate_json(&sc, &summary, out.as_deref()));
             Ok(())
         }
@@ -448,10 +546,21 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
             "delay_margin_s": finite(g.delay_margin_s),
         })
     });
+    let (overruns, p99) = match &s.link {
+        Some(l) => {
+            let mut lat = l.latency_ns.clone();
+            lat.sort_unstable();
+            (json!(l.overruns), json!(percentile_us(&lat, 99.0)))
+        }
+        None => (Value::Null, Value::Null),
+    };
     json!({
         "digest": s.digest,
         "complete": true,
-        "link": "inproc",
+        "link": s.link_name,
+        "overruns": overruns,
+        "p99_us": p99,
+        "timing": s.link.as_ref().map(|l| stats_json(sc, l)),
         "model": if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
         "samples": s.samples,
         "duration_s": s.duration_s,
@@ -490,6 +599,43 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
     })
 }
 
+/// One run over the chosen link.
+fn simulate(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
+    match opts {
+        None => sim::simulate_inproc(sc, out),
+        Some(o) => sim::simulate_ipc(sc, o, out),
+    }
+}
+
+/// Latency and execution statistics of an ipc run.
+fn stats_json(sc: &Scenario, link: &LinkStats) -> Value {
+    let dist = |v: &[u32]| {
+        let mut s = v.to_vec();
+        s.sort_unstable();
+        json!({
+            "p50_us": percentile_us(&s, 50.0),
+            "p99_us": percentile_us(&s, 99.0),
+            "p99_9_us": percentile_us(&s, 99.9),
+            "max_us": percentile_us(&s, 100.0),
+            "count": s.len(),
+        })
+    };
+    let mut lat = link.latency_ns.clone();
+    lat.sort_unstable();
+    json!({
+        "ticks": link.ticks,
+        "overruns": link.overruns,
+        "grace_overruns": link.grace_overruns,
+        "grace_s": sc.link.grace_s,
+        "response_budget_us": 1e6 * sc.link.response_budget / sc.plant.control_rate_hz,
+        "latency_us": dist(&link.latency_ns),
+        "p99_us": percentile_us(&lat, 99.0),
+        "host_exec_us": dist(&link.host_exec_ns),
+        "firmware_exec_us": dist(&link.firmware_exec_ns),
+        "firmware_pid": link.firmware_pid,
+    })
+}
+
 /// Scenario word of a law.
 pub fn law_name(kind: LawKind) -> &'static str {
     match kind {
@@ -516,7 +662,7 @@ fn default_run_dir() -> PathBuf {
     PathBuf::from(format!("runs/run-{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60))
 }
 
-fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
+fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
     let dir = out_dir.unwrap_or_else(default_run_dir);
     let model = sim::build_model(&sc.plant)?;
     let r = resonance(sc, &model, Axis::Vertical)?;
@@ -529,8 +675,8 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
     }
     std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
     let started = std::time::Instant::now();
-    let s_off = sim::simulate_inproc(&off, Some(&dir.join("trace-off.csv")))?;
-    let s_on = sim::simulate_inproc(&on, Some(&dir.join("trace-on.csv")))?;
+    let s_off = simulate(&off, link.clone(), Some(&dir.join("trace-off.csv")))?;
+    let s_on = simulate(&on, link.clone(), Some(&dir.join("trace-on.csv")))?;
     let wall = started.elapsed().as_secs_f64();
     let sigma = sc.plant.disturbance.sigma2_rad_s;
     let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
@@ -547,7 +693,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
     let ticks = (s_off.samples + s_on.samples) as f64;
     let doc = json!({
         "scenario": "built-in 1780 mill, vertical primary resonance",
-        "link": "inproc",
+        "link": s_on.link_name,
         "coefficients": coefficients_json(sc, &model),
         "off": simulate_json(&off, &s_off, Some(&dir.join("trace-off.csv"))),
         "on": simulate_json(&on, &s_on, Some(&dir.join("trace-on.csv"))),
@@ -577,8 +723,12 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
         c.alpha2_1_s / (2.0 * c.omega2_rad_s),
         analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
     );
+    let transport = match &s_on.link {
+        Some(l) => format!("mill-firmware process (pid {}) over iceoryx2, lockstep", l.firmware_pid),
+        None => "firmware in-process over the frame codec".to_string(),
+    };
     println!(
-        "  controller         {} law ({}), {} actuator, firmware in-process over the frame codec",
+        "  controller         {} law ({}), {} actuator, {transport}",
         law_name(law.kind),
         match law.kind {
             LawKind::Velocity => format!("c_a = {:.3e} N·s/m", law.velocity_gain_n_s_m),
@@ -616,10 +766,36 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>) -> Result<(), RunError> {
         g.phase_margin_deg,
         g.crossover_hz
     );
-    println!(
-        "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",
-        1e6 * wall / ticks
-    );
+    match &s_on.link {
+        Some(l) => {
+            let sorted = |v: &[u32]| {
+                let mut s = v.to_vec();
+                s.sort_unstable();
+                s
+            };
+            let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));
+            println!(
+                "  round trip         p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.1} µs over {} ticks",
+                percentile_us(&lat, 50.0),
+                percentile_us(&lat, 99.0),
+                percentile_us(&lat, 99.9),
+                percentile_us(&lat, 100.0),
+                l.ticks
+            );
+            println!(
+                "  execution          host p50 {:.2} µs (p99 {:.2}), firmware p50 {:.2} µs (p99 {:.2}); {:.2} µs per tick in all",
+                percentile_us(&hx, 50.0),
+                percentile_us(&hx, 99.0),
+                percentile_us(&fx, 50.0),
+                percentile_us(&fx, 99.0),
+                1e6 * wall / ticks
+            );
+        }
+        None => println!(
+            "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",
+            1e6 * wall / ticks
+        ),
+    }
     println!("  outputs            {}/{{trace-off.csv, trace-on.csv, afc.csv, summary.json}}", dir.display());
     Ok(())
 }

@@ -7,6 +7,7 @@
 
 pub mod cli;
 pub mod design;
+pub mod link;
 pub mod output;
 pub mod scenario;
 pub mod sim;

@@ -10,6 +10,8 @@ use shared::control::{Estimator, LawKind};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::plant::{Fidelity, PlantSpec};
 
+use crate::link::LinkOptions;
+
 /// What a key accepts.
 #[derive(Clone, Copy, Debug)]
 pub enum Kind {
@@ -128,6 +130,12 @@ pub const KEYS: &[Key] = &[
     Key { name: "sensor.probe_range_m", kind: pos(0.1), help: "vertical probe full scale, ± (default 2.5e-3)" },
     Key { name: "sensor.accel_range_m_s2", kind: pos(1e5), help: "vertical accelerometer full scale, ± (default 1000)" },
     Key { name: "sensor.adc_bits", kind: Kind::Integer { min: 8, max: 24 }, help: "effective ADC resolution" },
+    Key { name: "link.timeout_s", kind: Kind::Real { min: 0.01, max: 3600.0, open_min: false }, help: "lockstep: longest wait for an answer (watchdog), and start-up" },
+    Key { name: "link.response_budget", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "realtime: share of the period an answer may take" },
+    Key { name: "link.grace_s", kind: nonneg(60.0), help: "realtime: start-up period whose overruns are counted apart" },
+    Key { name: "link.max_overruns", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "realtime: overruns after the grace period that abort the run" },
+    Key { name: "link.watchdog_periods", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "realtime: consecutive overruns that declare the firmware hung" },
+    Key { name: "link.telemetry_every", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks per telemetry sample for outside taps (0: off)" },
     Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
     Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
 ];
@@ -163,6 +171,8 @@ pub struct Scenario {
     pub actuator: ActuatorSpec,
     /// The sensor chain (noise, ranges, resolution, seed).
     pub sensor: SensorConfig,
+    /// The link's timing rules (the transport itself is chosen on the command line).
+    pub link: LinkOptions,
 }
 
 /// The controller as the scenario describes it; the gains are designed from
@@ -297,6 +307,7 @@ impl Default for Scenario {
             controller: ControllerSpec::default(),
             actuator: ActuatorSpec::default(),
             sensor: default_sensor(),
+            link: LinkOptions::default(),
         }
     }
 }
@@ -446,6 +457,12 @@ impl Scenario {
             "actuator.bandwidth_hz" => self.actuator.bandwidth_hz = Some(real),
             "actuator.damping_ratio" => self.actuator.damping_ratio = Some(real),
             "actuator.delay_samples" => self.actuator.delay_samples = Some(real as u16),
+            "link.timeout_s" => self.link.timeout_s = real,
+            "link.response_budget" => self.link.response_budget = real,
+            "link.grace_s" => self.link.grace_s = real,
+            "link.max_overruns" => self.link.max_overruns = real as u64,
+            "link.watchdog_periods" => self.link.watchdog_periods = real as u32,
+            "link.telemetry_every" => self.link.telemetry_every = real as u32,
             "sensor.probe_noise_m" => (self.sensor.noise_rms[0], self.sensor.noise_rms[2]) = (real, real),
             "sensor.accel_noise_m_s2" => (self.sensor.noise_rms[1], self.sensor.noise_rms[3]) = (real, real),
             "sensor.probe_range_m" => self.sensor.full_scale[0] = real,

@@ -4,11 +4,13 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use firmware::board::VirtualBoard;
+use firmware::ipc::Telemetry;
 use shared::devices::{code_to_si, dac_decode, ActuatorModel, SensorModel, CH_ACCEL_Y, CH_PROBE_Y};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
 use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
 
 use crate::design::{design, Design};
+use crate::link::{IpcLink, Link, LinkError, LinkOptions, LinkStats, Reply};
 use crate::output::Trace;
 use crate::scenario::{InputError, Scenario};
 
@@ -30,8 +32,25 @@ pub enum RunError {
     },
     /// An output could not be written.
     Io(String),
-    /// The link between plant and board failed.
+    /// The link between plant and board failed on this side.
     Link(String),
+    /// The peer (firmware) failed: died, hung, fell silent.
+    Peer {
+        /// What happened, naming the firmware.
+        message: String,
+        /// Where the rows written so far were kept.
+        partial: Option<PathBuf>,
+    },
+}
+
+impl From<LinkError> for RunError {
+    fn from(e: LinkError) -> Self {
+        if e.peer {
+            Self::Peer { message: e.message, partial: None }
+        } else {
+            Self::Link(e.message)
+        }
+    }
 }
 
 impl fmt::Display for RunError {
@@ -47,6 +66,13 @@ impl fmt::Display for RunError {
             }
             Self::Io(e) => write!(f, "{e}"),
             Self::Link(e) => write!(f, "link: {e}"),
+            Self::Peer { message, partial } => {
+                write!(f, "{message}")?;
+                if let Some(p) = partial {
+                    write!(f, "; the trace so far is in {} (incomplete)", p.display())?;
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -158,6 +184,10 @@ pub struct RunSummary {
     pub status_seen: u16,
     /// The controller design.
     pub design: Design,
+    /// Transport name.
+    pub link_name: &'static str,
+    /// Timing of a paced inter-process run.
+    pub link: Option<LinkStats>,
 }
 
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
@@ -166,13 +196,6 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
     let s2 = s * s;
     let s3 = s2 * s;
     (2.0 * s3 - 3.0 * s2 + 1.0) * y0 + (s3 - 2.0 * s2 + s) * h * d0 + (-2.0 * s3 + 3.0 * s2) * y1 + (s3 - s2) * h * d1
-}
-
-/// A transport between the plant and the board: one sensor frame's bytes
-/// in, one actuator frame's bytes out.
-pub trait Link {
-    /// Exchanges the frames of one tick.
-    fn exchange(&mut self, sensor: &[u8], actuator: &mut [u8; WIRE_MAX]) -> Result<usize, String>;
 }
 
 /// The board in this process: the same frames and codec, no transport.
@@ -189,12 +212,22 @@ impl Inproc {
 }
 
 impl Link for Inproc {
-    fn exchange(&mut self, sensor: &[u8], actuator: &mut [u8; WIRE_MAX]) -> Result<usize, String> {
-        let frame: SensorFrame = wire::decode(sensor).map_err(|e| format!("board refused a sensor frame: {e}"))?;
+    fn exchange(&mut self, sensor: &[u8], _tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError> {
+        let local = |message: String| LinkError { message, peer: false };
+        let frame: SensorFrame =
+            wire::decode(sensor).map_err(|e| local(format!("board refused a sensor frame: {e}")))?;
         let (out, _) = self.board.tick(&frame);
-        wire::encode(&out, actuator).map_err(|e| e.to_string())
+        wire::encode(&out, actuator).map(Reply::Frame).map_err(|e| local(e.to_string()))
+    }
+
+    fn name(&self) -> &'static str {
+        "inproc"
     }
 }
+
+/// Trace status bit set by the host: no answer in time, the previous command
+/// was held (realtime overrun). The board's bits are below it.
+pub const STATUS_HELD: u16 = 1 << 15;
 
 /// One tick's record.
 #[derive(Clone, Copy, Debug)]
@@ -214,6 +247,7 @@ pub struct ClosedLoop<L> {
     design: Design,
     seq: u32,
     applied_n: f64,
+    held: (f64, u16),
     enable: (u64, u64),
     interlock: u64,
     sensor_buf: [u8; WIRE_MAX],
@@ -237,6 +271,7 @@ impl<L: Link> ClosedLoop<L> {
             design,
             seq: 0,
             applied_n: 0.0,
+            held: (0.0, 0),
             enable: (tick_at(c.enable_at_s), c.disable_at_s.map_or(u64::MAX, tick_at)),
             interlock: c.interlock_at_s.map_or(u64::MAX, tick_at),
             sensor_buf: [0; WIRE_MAX],
@@ -259,6 +294,11 @@ impl<L: Link> ClosedLoop<L> {
         &self.design
     }
 
+    /// The link.
+    pub fn link_mut(&mut self) -> &mut L {
+        &mut self.link
+    }
+
     /// One control tick: sample, exchange frames, actuate, integrate.
     pub fn step(&mut self) -> Result<Tick, RunError> {
         let plant_error = |error| RunError::Plant { error, partial: None };
@@ -278,13 +318,20 @@ impl<L: Link> ClosedLoop<L> {
         let frame = SensorFrame { seq: self.seq, tick: k, status, adc: adc.encode() };
         self.seq = self.seq.wrapping_add(1);
         let n = wire::encode(&frame, &mut self.sensor_buf).map_err(|e| RunError::Link(e.to_string()))?;
-        let m = self.link.exchange(&self.sensor_buf[..n], &mut self.actuator_buf).map_err(RunError::Link)?;
-        let reply: ActuatorFrame = wire::decode(&self.actuator_buf[..m])
-            .map_err(|e| RunError::Link(format!("plant refused an actuator frame: {e}")))?;
-        if reply.tick != k {
-            return Err(RunError::Link(format!("actuator frame for tick {} arrived at tick {k}", reply.tick)));
-        }
-        let command = dac_decode(&reply.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
+        let (command, board_status) = match self.link.exchange(&self.sensor_buf[..n], k, &mut self.actuator_buf)? {
+            Reply::Frame(m) => {
+                let reply: ActuatorFrame = wire::decode(&self.actuator_buf[..m])
+                    .map_err(|e| RunError::Link(format!("plant refused an actuator frame: {e}")))?;
+                if reply.tick != k {
+                    return Err(RunError::Link(format!("actuator frame for tick {} arrived at tick {k}", reply.tick)));
+                }
+                let command = dac_decode(&reply.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
+                (command, reply.status)
+            }
+            // Overrun: the previous command is held (the DAC keeps its value).
+            Reply::Missed => (self.held.0, self.held.1 | STATUS_HELD),
+        };
+        self.held = (command, board_status & !STATUS_HELD);
         let applied = self.actuator.step(command);
         let t = self.plant.time_s();
         self.plant.step([0.0, applied]).map_err(plant_error)?;
@@ -302,9 +349,9 @@ impl<L: Link> ClosedLoop<L> {
                 command,
                 f64::from(code_to_si(adc.codes[CH_PROBE_Y], fs[CH_PROBE_Y] as f32)),
                 f64::from(code_to_si(adc.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y] as f32)),
-                f64::from(reply.status),
+                f64::from(board_status),
             ],
-            status: reply.status,
+            status: board_status,
         })
     }
 }
@@ -318,6 +365,7 @@ pub fn inproc_loop(sc: &Scenario) -> Result<ClosedLoop<Inproc>, InputError> {
 
 /// One closed-loop run; trace to `out` if given.
 pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    let telemetry_every = u64::from(sc.link.telemetry_every);
     let mut trace = Trace::create(out, TRACE_COLUMNS).map_err(|e| io(out, e))?;
     let periods = sc.periods(sc.duration_s);
     let steady_from = periods - periods / 4;
@@ -332,8 +380,13 @@ pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path
         let tick = match lp.step() {
             Ok(t) => t,
             Err(RunError::Plant { error, .. }) => {
+                let _ = lp.link_mut().finish();
                 let partial = trace.abandon().map_err(|e| io(out, e))?;
                 return Err(RunError::Plant { error, partial });
+            }
+            Err(RunError::Peer { message, .. }) => {
+                let partial = trace.abandon().map_err(|e| io(out, e))?;
+                return Err(RunError::Peer { message, partial });
             }
             Err(e) => {
                 let _ = trace.abandon();
@@ -373,7 +426,23 @@ pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path
         if k % u64::from(sc.record_every) == 0 {
             trace.row(&r).map_err(|e| io(out, e))?;
         }
+        if telemetry_every > 0 && k % telemetry_every == 0 {
+            lp.link_mut().telemetry(&Telemetry {
+                tick: k,
+                t_s: r[0],
+                x_m: r[1],
+                y_m: r[2],
+                z_m: r[3],
+                xdot_m_s: r[4],
+                ydot_m_s: r[5],
+                u_y_n: r[6],
+                u_cmd_n: r[7],
+                status: u32::from(tick.status),
+                _reserved: 0,
+            });
+        }
     }
+    let link = lp.link_mut().finish()?;
     let samples = trace.rows();
     let digest = trace.finish().map_err(|e| io(out, e))?;
     Ok(RunSummary {
@@ -389,12 +458,27 @@ pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path
         fault_ticks: faults,
         status_seen: seen,
         design: *lp.design(),
+        link_name: lp.link_mut().name(),
+        link,
     })
 }
 
 /// One run in-process; trace to `out` if given.
 pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, RunError> {
     run_loop(sc, inproc_loop(sc)?, out)
+}
+
+/// Builds the loop of a scenario with the firmware in its own process.
+pub fn ipc_loop(sc: &Scenario, opts: LinkOptions) -> Result<ClosedLoop<IpcLink>, RunError> {
+    let model = build_model(&sc.plant)?;
+    let d = design(sc, &model)?;
+    let link = IpcLink::start(&d.board, sc.plant.control_rate_hz, sc.periods(sc.duration_s), opts)?;
+    Ok(ClosedLoop::new(sc, &model, d, link)?)
+}
+
+/// One run with the firmware in its own process; trace to `out` if given.
+pub fn simulate_ipc(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop(sc, ipc_loop(sc, opts)?, out)
 }
 
 /// Sweep direction.

@@ -63,6 +63,8 @@ pub struct ActuatorFrame {
     pub status: u16,
     /// The DAC write of this tick.
     pub dac: [u8; DAC_FRAME_LEN],
+    /// The board's execution time for this tick, ns (0 when not measured).
+    pub exec_ns: u32,
 }
 
 /// Why bytes were refused as a frame.
@@ -144,7 +146,13 @@ mod tests {
         let mut buf = [0u8; WIRE_MAX];
         let n = encode(&sensor(), &mut buf).unwrap();
         assert_eq!(decode::<SensorFrame>(&buf[..n]), Ok(sensor()));
-        let a = ActuatorFrame { seq: u32::MAX, tick: u64::MAX, status: ACT_FAULT | ACT_LIMITED, dac: [0, 0x80, 0] };
+        let a = ActuatorFrame {
+            seq: u32::MAX,
+            tick: u64::MAX,
+            status: ACT_FAULT | ACT_LIMITED,
+            dac: [0, 0x80, 0],
+            exec_ns: 1234,
+        };
         let n = encode(&a, &mut buf).unwrap();
         assert_eq!(decode::<ActuatorFrame>(&buf[..n]), Ok(a));
     }

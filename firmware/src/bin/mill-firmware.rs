@@ -1,0 +1,149 @@
+//! `mill-firmware`: the controller core on a virtual board whose SPI ADC, SPI
+//! DAC and input pins are backed by iceoryx2 frames from `mill-host`.
+//!
+//! Started by `mill-host` (`simulate --link ipc`, `run`), not by hand:
+//!
+//! ```text
+//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event] [--cpu N] [--host-timeout-ms MS]
+//! ```
+//!
+//! It answers every sensor frame with an actuator frame. It goes to its safe
+//! state (zero force) and exits when the host says stop (exit 0), when the
+//! host process is gone (exit 3), or when no frame arrives within the host
+//! timeout while the host is not seen alive (exit 3). Bad input: exit 2.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use firmware::board::VirtualBoard;
+use firmware::ipc::{self, Endpoint, Role, WaitMode};
+use firmware::BoardConfig;
+use shared::devices::dac_encode;
+use shared::wire::{self, ActuatorFrame, SensorFrame, ACT_FAULT, SENSOR_STOP, WIRE_MAX};
+
+/// The tick number of the frame that says "ready".
+pub const READY_TICK: u64 = u64::MAX;
+
+struct Args {
+    prefix: String,
+    run_id: String,
+    config: BoardConfig,
+    wait: WaitMode,
+    cpu: Option<usize>,
+    host_timeout: Duration,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut it = std::env::args().skip(1);
+    let (mut prefix, mut run_id, mut config, mut wait, mut cpu) = (None, None, None, WaitMode::Poll, None);
+    let mut host_timeout = Duration::from_secs(2);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--prefix" => prefix = Some(value()?),
+            "--run-id" => run_id = Some(value()?),
+            "--config" => {
+                let v = value()?;
+                let bytes = ipc::from_hex(&v).ok_or("--config: not hex")?;
+                config = Some(postcard::from_bytes::<BoardConfig>(&bytes).map_err(|e| format!("--config: {e}"))?);
+            }
+            "--wait" => {
+                wait = match value()?.as_str() {
+                    "poll" => WaitMode::Poll,
+                    "event" => WaitMode::Event,
+                    other => return Err(format!("--wait {other}: must be poll or event")),
+                }
+            }
+            "--cpu" => cpu = Some(value()?.parse().map_err(|_| "--cpu: not a CPU number")?),
+            "--host-timeout-ms" => {
+                host_timeout = Duration::from_millis(value()?.parse().map_err(|_| "--host-timeout-ms: not a number")?)
+            }
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok(Args {
+        prefix: prefix.ok_or("--prefix is required")?,
+        run_id: run_id.ok_or("--run-id is required")?,
+        config: config.ok_or("--config is required")?,
+        wait,
+        cpu,
+        host_timeout,
+    })
+}
+
+fn main() -> ExitCode {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("mill-firmware: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match serve(&args) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("mill-firmware: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn send(ep: &Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
+    let mut buf = [0u8; WIRE_MAX];
+    let n = wire::encode(frame, &mut buf).map_err(|e| e.to_string())?;
+    ep.send(&buf[..n])
+}
+
+fn serve(args: &Args) -> Result<u8, String> {
+    ipc::quiet();
+    if let Some(cpu) = args.cpu {
+        ipc::pin_to_cpu(cpu)?;
+    }
+    let parent = std::os::unix::process::parent_id();
+    let config = ipc::config(&args.prefix)?;
+    ipc::cleanup_dead_nodes(&config);
+    let ep = Endpoint::open(&config, &args.run_id, Role::Firmware, args.wait)?;
+    let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
+    // Tell the host we are up: an actuator frame for the READY tick.
+    let safe = ActuatorFrame {
+        seq: 0,
+        tick: READY_TICK,
+        status: ACT_FAULT,
+        dac: dac_encode(0.0, args.config.dac_full_scale_n),
+        exec_ns: 0,
+    };
+    send(&ep, &safe)?;
+    let mut buf = [0u8; WIRE_MAX];
+    let mut last_frame = Instant::now();
+    loop {
+        let deadline = Instant::now() + Duration::from_millis(20);
+        let Some(n) = ep.recv_until(&mut buf, deadline)? else {
+            // Silence: is the host still there?
+            if std::os::unix::process::parent_id() != parent {
+                eprintln!("mill-firmware: host process gone; safe state, exiting");
+                return Ok(3);
+            }
+            if last_frame.elapsed() > args.host_timeout {
+                // A host that keeps a silent link open past the timeout is
+                // treated as gone: the board must not hold a command forever.
+                eprintln!("mill-firmware: no frame for {:?}; safe state, exiting", args.host_timeout);
+                return Ok(3);
+            }
+            continue;
+        };
+        last_frame = Instant::now();
+        let frame: SensorFrame = match wire::decode(&buf[..n]) {
+            Ok(f) => f,
+            // A corrupt frame has no trustworthy tick to answer: drop it; the
+            // host counts the missing answer.
+            Err(_) => continue,
+        };
+        if frame.status & SENSOR_STOP != 0 {
+            return Ok(0);
+        }
+        let started = Instant::now();
+        let (mut out, _) = board.tick(&frame);
+        out.exec_ns = started.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32;
+        send(&ep, &out)?;
+    }
+}

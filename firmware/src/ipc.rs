@@ -1,0 +1,290 @@
+//! The inter-process transport over iceoryx2 shared memory, used by both
+//! ends: `mill-host` (the plant) and `mill-firmware` (the board).
+//!
+//! Per run, under the iceoryx2 prefix of the run (default `mill_`; tests use
+//! their own so that parallel runs never meet), the services are
+//!
+//! | service | pattern | direction | payload |
+//! |---|---|---|---|
+//! | `mill/<run>/sensor` | publish-subscribe | host → firmware | [`WireSample`] (a postcard + CRC sensor frame) |
+//! | `mill/<run>/actuator` | publish-subscribe | firmware → host | [`WireSample`] (an actuator frame) |
+//! | `mill/<run>/sensor-event`, `mill/<run>/actuator-event` | event | paired with the above | wake-ups for the event wait |
+//! | `mill/<run>/telemetry` | publish-subscribe | host → outside taps | [`Telemetry`], `#[repr(C)]`, type name `MillTelemetry` |
+//!
+//! Two wait modes: busy-polling (default, dedicated cores) and event-based
+//! (shared machines): the sender notifies the paired event service after each
+//! sample, the receiver blocks on it.
+
+extern crate std;
+
+use core::time::Duration;
+use std::format;
+use std::string::{String, ToString};
+use std::time::Instant;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use shared::wire::WIRE_MAX;
+
+/// One frame's bytes as a shared-memory sample.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("MillWireFrame")]
+pub struct WireSample {
+    /// Bytes used.
+    pub len: u32,
+    /// The encoded frame (postcard + CRC-32).
+    pub bytes: [u8; WIRE_MAX],
+}
+
+/// What an outside tap sees each (decimated) tick.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("MillTelemetry")]
+pub struct Telemetry {
+    /// Plant tick.
+    pub tick: u64,
+    /// Simulated time.
+    pub t_s: f64,
+    /// Horizontal roll displacement.
+    pub x_m: f64,
+    /// Vertical roll displacement.
+    pub y_m: f64,
+    /// Entry film thickness.
+    pub z_m: f64,
+    /// Horizontal velocity.
+    pub xdot_m_s: f64,
+    /// Vertical velocity.
+    pub ydot_m_s: f64,
+    /// Applied actuator force.
+    pub u_y_n: f64,
+    /// Commanded actuator force.
+    pub u_cmd_n: f64,
+    /// Actuator frame status bits.
+    pub status: u32,
+    /// Reserved (keeps the layout 8-byte aligned).
+    pub _reserved: u32,
+}
+
+/// How a receiver waits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Spin on the subscriber (dedicated cores).
+    Poll,
+    /// Block on the paired event service.
+    Event,
+}
+
+impl WaitMode {
+    /// Command-line word.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Poll => "poll",
+            Self::Event => "event",
+        }
+    }
+}
+
+/// Which end of the link.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// The plant: publishes sensor frames, receives actuator frames.
+    Host,
+    /// The board: the other way round.
+    Firmware,
+}
+
+/// Default iceoryx2 prefix of the simulator's resources.
+pub const DEFAULT_PREFIX: &str = "mill_";
+
+/// The iceoryx2 configuration with the run's prefix.
+pub fn config(prefix: &str) -> Result<Config, String> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| format!("iceoryx2 prefix {prefix:?} is not a file name: {e:?}"))?;
+    Ok(config)
+}
+
+/// Removes the resources of dead nodes under the prefix (a run killed
+/// earlier); returns how many nodes were cleaned.
+pub fn cleanup_dead_nodes(config: &Config) -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Quiet iceoryx2's log (it warns about the missing config file).
+pub fn quiet() {
+    set_log_level(LogLevel::Error);
+}
+
+fn service_name(run_id: &str, leaf: &str) -> Result<ServiceName, String> {
+    let name = format!("mill/{run_id}/{leaf}");
+    ServiceName::new(&name).map_err(|e| format!("service name {name:?}: {e:?}"))
+}
+
+/// One end of the link: a publisher and a subscriber, with the paired
+/// notifier and listener.
+pub struct Endpoint {
+    node: Node<ipc::Service>,
+    publisher: Publisher<ipc::Service, WireSample, ()>,
+    subscriber: Subscriber<ipc::Service, WireSample, ()>,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+    wait: WaitMode,
+}
+
+impl Endpoint {
+    /// Opens (or creates) the run's services and this end's ports.
+    pub fn open(config: &Config, run_id: &str, role: Role, wait: WaitMode) -> Result<Self, String> {
+        let e = |what: &str| {
+            let what = what.to_string();
+            move |err: &dyn core::fmt::Debug| format!("iceoryx2: {what}: {err:?}")
+        };
+        let node_name = match role {
+            Role::Host => "mill-host",
+            Role::Firmware => "mill-firmware",
+        };
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(node_name).map_err(|x| e("node name")(&x))?)
+            .config(config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|x| e("node")(&x))?;
+        let pubsub = |leaf: &str| {
+            node.service_builder(&service_name(run_id, leaf)?)
+                .publish_subscribe::<WireSample>()
+                .subscriber_max_buffer_size(16)
+                .history_size(0)
+                .max_publishers(1)
+                .max_subscribers(2)
+                .open_or_create()
+                .map_err(|x| e(leaf)(&x))
+        };
+        let event = |leaf: &str| {
+            node.service_builder(&service_name(run_id, leaf)?).event().open_or_create().map_err(|x| e(leaf)(&x))
+        };
+        let (out_leaf, in_leaf) = match role {
+            Role::Host => ("sensor", "actuator"),
+            Role::Firmware => ("actuator", "sensor"),
+        };
+        let publisher = pubsub(out_leaf)?.publisher_builder().create().map_err(|x| e("publisher")(&x))?;
+        let subscriber = pubsub(in_leaf)?.subscriber_builder().create().map_err(|x| e("subscriber")(&x))?;
+        let notifier =
+            event(&format!("{out_leaf}-event"))?.notifier_builder().create().map_err(|x| e("notifier")(&x))?;
+        let listener =
+            event(&format!("{in_leaf}-event"))?.listener_builder().create().map_err(|x| e("listener")(&x))?;
+        Ok(Self { node, publisher, subscriber, notifier, listener, wait })
+    }
+
+    /// The node (its config names the prefix).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// Publishes one frame's bytes (and wakes the peer in event mode).
+    pub fn send(&self, bytes: &[u8]) -> Result<(), String> {
+        let mut sample = WireSample { len: bytes.len().min(WIRE_MAX) as u32, bytes: [0; WIRE_MAX] };
+        sample.bytes[..sample.len as usize].copy_from_slice(&bytes[..sample.len as usize]);
+        let loaned = self.publisher.loan_uninit().map_err(|x| format!("iceoryx2: loan: {x:?}"))?;
+        loaned.write_payload(sample).send().map_err(|x| format!("iceoryx2: send: {x:?}"))?;
+        if self.wait == WaitMode::Event {
+            self.notifier.notify().map_err(|x| format!("iceoryx2: notify: {x:?}"))?;
+        }
+        Ok(())
+    }
+
+    /// The next frame, if one is there.
+    pub fn try_recv(&self, out: &mut [u8; WIRE_MAX]) -> Result<Option<usize>, String> {
+        match self.subscriber.receive().map_err(|x| format!("iceoryx2: receive: {x:?}"))? {
+            Some(sample) => {
+                let n = (sample.len as usize).min(WIRE_MAX);
+                out[..n].copy_from_slice(&sample.bytes[..n]);
+                Ok(Some(n))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Waits for the next frame until `deadline`; `None` when it passed.
+    pub fn recv_until(&self, out: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, String> {
+        loop {
+            if let Some(n) = self.try_recv(out)? {
+                return Ok(Some(n));
+            }
+            match self.wait {
+                WaitMode::Poll => {
+                    // Reading the clock costs ~20 ns; check it every 64 polls.
+                    for _ in 0..64 {
+                        if let Some(n) = self.try_recv(out)? {
+                            return Ok(Some(n));
+                        }
+                        core::hint::spin_loop();
+                    }
+                    if Instant::now() >= deadline {
+                        return Ok(None);
+                    }
+                }
+                WaitMode::Event => {
+                    let now = Instant::now();
+                    if now >= deadline {
+                        return Ok(None);
+                    }
+                    let slice = (deadline - now).min(Duration::from_millis(5));
+                    self.listener.timed_wait(|_| {}, slice).map_err(|x| format!("iceoryx2: wait: {x:?}"))?;
+                }
+            }
+        }
+    }
+}
+
+/// CPUs online on the machine (not the process's affinity mask, which
+/// pinning narrows: a second run in the same process must still see two).
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if n > 0 {
+        n as usize
+    } else {
+        1
+    }
+}
+
+/// Pins the calling process to one CPU.
+pub fn pin_to_cpu(cpu: usize) -> Result<(), String> {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it;
+    // sched_setaffinity reads `size` bytes of it for the calling process.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("cannot pin to CPU {cpu}: {}", std::io::Error::last_os_error()))
+    }
+}
+
+/// Encodes bytes as lower-case hex (the board configuration on the command line).
+pub fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Decodes [`to_hex`].
+pub fn from_hex(text: &str) -> Option<std::vec::Vec<u8>> {
+    if !text.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..text.len()).step_by(2).map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok()).collect()
+}

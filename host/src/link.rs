@@ -1,0 +1,501 @@
+//! The plant's side of the inter-process link: starts `mill-firmware`, paces
+//! the ticks, watches the peer, and measures.
+//!
+//! Timing rules, all here:
+//! - **lockstep**: the host waits for actuator frame k before it integrates
+//!   period k, at most `link.timeout_s`; the run depends on nothing but the
+//!   scenario.
+//! - **realtime**: tick k starts at t0 + k·T (sleep while it is more than 1 ms
+//!   away, waking 0.5 ms early, then spin: at 10 kHz the host spins). The actuator frame must arrive within `link.response_budget`·T of
+//!   the tick's start; a frame that does not is an **overrun**: the previous
+//!   command is held, the late frame is discarded when it comes. Overruns in
+//!   the first `link.grace_s` are counted apart; past it, more than
+//!   `link.max_overruns` abort the run.
+//! - **watchdog**: a child that exits is noticed at the next wait (its status
+//!   is polled every 10 ms); a silent one after `link.watchdog_periods`
+//!   consecutive overruns (realtime) or `link.timeout_s` (lockstep).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use firmware::ipc::{self, Endpoint, Role, Telemetry, WaitMode};
+use firmware::BoardConfig;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_STOP, WIRE_MAX};
+
+/// The tick of the firmware's "ready" frame.
+const READY_TICK: u64 = u64::MAX;
+/// Realtime: sleep towards a tick only when it is further away than this…
+const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
+/// …and wake this early, to spin the rest.
+const SLEEP_MARGIN: Duration = Duration::from_micros(500);
+
+/// How ticks are paced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pacing {
+    /// Wait for every answer.
+    Lockstep,
+    /// Absolute deadlines at the control rate.
+    Realtime,
+}
+
+impl Pacing {
+    /// Command-line word.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Lockstep => "lockstep",
+            Self::Realtime => "realtime",
+        }
+    }
+}
+
+/// Link settings (scenario keys `link.*` and command-line flags).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkOptions {
+    /// Pacing.
+    pub pacing: Pacing,
+    /// Wait mode of both ends.
+    pub wait: WaitMode,
+    /// Pin host to CPU 0 and firmware to CPU 1 (when there are two).
+    pub pin: bool,
+    /// iceoryx2 prefix.
+    pub prefix: String,
+    /// Run id (service namespace); generated when `None`.
+    pub run_id: Option<String>,
+    /// Lockstep answer timeout, and the start-up timeout.
+    pub timeout_s: f64,
+    /// Realtime: share of the period an answer may take.
+    pub response_budget: f64,
+    /// Realtime: start-up grace period.
+    pub grace_s: f64,
+    /// Realtime: overruns allowed after the grace period.
+    pub max_overruns: u64,
+    /// Realtime: consecutive overruns that make the firmware "silent".
+    pub watchdog_periods: u32,
+    /// Telemetry decimation (ticks per sample; 0: off).
+    pub telemetry_every: u32,
+}
+
+impl Default for LinkOptions {
+    fn default() -> Self {
+        Self {
+            pacing: Pacing::Lockstep,
+            wait: WaitMode::Poll,
+            pin: true,
+            prefix: ipc::DEFAULT_PREFIX.to_string(),
+            run_id: None,
+            timeout_s: 5.0,
+            response_budget: 0.5,
+            grace_s: 0.1,
+            max_overruns: 1000,
+            watchdog_periods: 500,
+            telemetry_every: 10,
+        }
+    }
+}
+
+/// `<pid>-<nanoseconds>` in hex: unique per run on a machine.
+pub fn default_run_id() -> String {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    format!("{:x}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
+}
+
+/// What a link answers for one tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reply {
+    /// The actuator frame's bytes (length in the buffer).
+    Frame(usize),
+    /// No answer in time (realtime): hold the previous command.
+    Missed,
+}
+
+/// A link failure; `peer` when the other process failed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LinkError {
+    /// One line naming what failed.
+    pub message: String,
+    /// The peer (firmware) failed, not this process.
+    pub peer: bool,
+}
+
+impl LinkError {
+    fn local(message: String) -> Self {
+        Self { message, peer: false }
+    }
+}
+
+/// Measurements of a paced run.
+#[derive(Clone, Debug, Default)]
+pub struct LinkStats {
+    /// Send → answer, per tick that got one, ns.
+    pub latency_ns: Vec<u32>,
+    /// Host work between an answer and the next send, ns.
+    pub host_exec_ns: Vec<u32>,
+    /// Firmware tick time as it reports it, ns.
+    pub firmware_exec_ns: Vec<u32>,
+    /// Overruns after the grace period.
+    pub overruns: u64,
+    /// Overruns during the grace period.
+    pub grace_overruns: u64,
+    /// Ticks exchanged.
+    pub ticks: u64,
+    /// Firmware process id.
+    pub firmware_pid: u32,
+}
+
+/// Percentile (nearest rank) of a sample, in µs.
+pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil().max(1.0) as usize;
+    f64::from(sorted[rank.min(sorted.len()) - 1]) / 1000.0
+}
+
+/// A transport between the plant and the board.
+pub trait Link {
+    /// Sends tick `tick`'s sensor frame, returns the answer.
+    fn exchange(&mut self, sensor: &[u8], tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError>;
+
+    /// Publishes one telemetry sample for outside taps (if the link has them).
+    fn telemetry(&mut self, _sample: &Telemetry) {}
+
+    /// Ends the run: the peer is told to stop and is reaped.
+    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
+        Ok(None)
+    }
+
+    /// Transport name for summaries.
+    fn name(&self) -> &'static str;
+}
+
+/// Finds `mill-firmware` beside this executable, or builds it with cargo
+/// (a fresh clone run through `cargo run -p host` has not built it yet).
+pub fn firmware_binary() -> Result<PathBuf, LinkError> {
+    if let Ok(p) = std::env::var("MILL_FIRMWARE") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().map_err(|e| LinkError::local(format!("cannot locate mill-host: {e}")))?;
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    // Integration tests run from target/<profile>/deps.
+    let candidates = [dir.join("mill-firmware"), dir.join("../mill-firmware")];
+    if let Some(p) = candidates.iter().find(|p| p.is_file()) {
+        return Ok(p.clone());
+    }
+    let release = !exe.to_string_lossy().contains("/debug/");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    eprintln!("mill-host: building mill-firmware (first use) …");
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(&workspace).args(["build", "-q", "-p", "firmware", "--bin", "mill-firmware"]);
+    if release {
+        cmd.arg("--release");
+    }
+    let status = cmd.status().map_err(|e| {
+        LinkError::local(format!("mill-firmware not found beside {} and cargo failed to start: {e}", exe.display()))
+    })?;
+    if !status.success() {
+        return Err(LinkError::local("building mill-firmware failed (see the cargo output above)".into()));
+    }
+    candidates.into_iter().find(|p| p.is_file()).ok_or_else(|| {
+        LinkError::local(format!("mill-firmware built but not found beside {}; set MILL_FIRMWARE", exe.display()))
+    })
+}
+
+/// The link to a `mill-firmware` child over iceoryx2.
+pub struct IpcLink {
+    ep: Endpoint,
+    telemetry: Option<Publisher<iceoryx2::service::ipc::Service, Telemetry, ()>>,
+    child: Option<Child>,
+    opts: LinkOptions,
+    period: Duration,
+    t0: Option<Instant>,
+    last_answer: Option<Instant>,
+    next_child_check: Instant,
+    misses_in_a_row: u32,
+    grace_ticks: u64,
+    stats: LinkStats,
+}
+
+impl IpcLink {
+    /// Cleans stale resources, opens the services, starts the firmware and
+    /// waits for its "ready" frame.
+    pub fn start(
+        board: &BoardConfig,
+        control_rate_hz: f64,
+        ticks: u64,
+        mut opts: LinkOptions,
+    ) -> Result<Self, LinkError> {
+        ipc::quiet();
+        let run_id = opts.run_id.get_or_insert_with(default_run_id).clone();
+        let two_cores = ipc::online_cpus() >= 2;
+        let pin = opts.pin && two_cores;
+        if pin {
+            ipc::pin_to_cpu(0).map_err(LinkError::local)?;
+        }
+        let config = ipc::config(&opts.prefix).map_err(LinkError::local)?;
+        ipc::cleanup_dead_nodes(&config);
+        let ep = Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
+        let telemetry = if opts.telemetry_every > 0 {
+            let name = format!("mill/{run_id}/telemetry");
+            let service = ep
+                .node()
+                .service_builder(&ServiceName::new(&name).map_err(|e| LinkError::local(format!("{name}: {e:?}")))?)
+                .publish_subscribe::<Telemetry>()
+                .open_or_create()
+                .map_err(|e| LinkError::local(format!("iceoryx2: telemetry service: {e:?}")))?;
+            Some(
+                service
+                    .publisher_builder()
+                    .create()
+                    .map_err(|e| LinkError::local(format!("iceoryx2: telemetry publisher: {e:?}")))?,
+            )
+        } else {
+            None
+        };
+        let binary = firmware_binary()?;
+        let mut bytes = [0u8; 256];
+        let config_bytes =
+            postcard::to_slice(board, &mut bytes).map_err(|e| LinkError::local(format!("board config: {e}")))?;
+        let mut cmd = Command::new(&binary);
+        cmd.args(["--prefix", &opts.prefix, "--run-id", &run_id, "--config", &ipc::to_hex(config_bytes)])
+            .args(["--wait", opts.wait.as_str()])
+            .args(["--host-timeout-ms", &format!("{}", (opts.timeout_s * 1000.0).max(500.0) as u64)])
+            .stdin(Stdio::null());
+        if pin {
+            cmd.args(["--cpu", "1"]);
+        }
+        let child = cmd.spawn().map_err(|e| LinkError::local(format!("cannot start {}: {e}", binary.display())))?;
+        let period = Duration::from_secs_f64(1.0 / control_rate_hz);
+        let n = ticks as usize;
+        let mut link = Self {
+            ep,
+            telemetry,
+            stats: LinkStats {
+                latency_ns: Vec::with_capacity(n),
+                host_exec_ns: Vec::with_capacity(n),
+                firmware_exec_ns: Vec::with_capacity(n),
+                firmware_pid: child.id(),
+                ..LinkStats::default()
+            },
+            child: Some(child),
+            grace_ticks: (opts.grace_s * control_rate_hz).round() as u64,
+            opts,
+            period,
+            t0: None,
+            last_answer: None,
+            next_child_check: Instant::now(),
+            misses_in_a_row: 0,
+        };
+        // Start-up: the firmware's ready frame.
+        let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
+        let mut buf = [0u8; WIRE_MAX];
+        loop {
+            link.check_child()?;
+            match link.ep.recv_until(&mut buf, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
+                Ok(Some(n)) => {
+                    if matches!(wire::decode::<ActuatorFrame>(&buf[..n]), Ok(f) if f.tick == READY_TICK) {
+                        break;
+                    }
+                }
+                Ok(None) if Instant::now() >= deadline => {
+                    let pid = link.stats.firmware_pid;
+                    return Err(link.fail(format!(
+                        "mill-firmware (pid {pid}) did not come up within {:.0} s",
+                        link.opts.timeout_s.max(10.0)
+                    )));
+                }
+                Ok(None) => {}
+                Err(e) => return Err(link.fail(e)),
+            }
+        }
+        Ok(link)
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &str {
+        self.opts.run_id.as_deref().unwrap_or_default()
+    }
+
+    /// Statistics so far.
+    pub fn stats(&self) -> &LinkStats {
+        &self.stats
+    }
+
+    /// Kills and reaps the child, returns the error to report.
+    fn fail(&mut self, message: String) -> LinkError {
+        self.reap(Duration::ZERO);
+        LinkError { message, peer: true }
+    }
+
+    /// Whether the child is still running; an error naming it if not.
+    fn check_child(&mut self) -> Result<(), LinkError> {
+        if let Some(child) = self.child.as_mut() {
+            if let Ok(Some(status)) = child.try_wait() {
+                let pid = child.id();
+                self.child = None;
+                return Err(LinkError { message: format!("mill-firmware (pid {pid}) exited: {status}"), peer: true });
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits for the child up to `grace`, then kills it; always reaps.
+    fn reap(&mut self, grace: Duration) {
+        if let Some(mut child) = self.child.take() {
+            let until = Instant::now() + grace;
+            while Instant::now() < until {
+                if let Ok(Some(_)) = child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
+    /// Receives tick `tick`'s answer until `deadline`, dropping stale ones.
+    fn answer(&mut self, tick: u64, buf: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, LinkError> {
+        loop {
+            // Poll the child's status every 10 ms while waiting.
+            let now = Instant::now();
+            if now >= self.next_child_check {
+                self.check_child()?;
+                self.next_child_check = now + Duration::from_millis(10);
+            }
+            let slice = deadline.min(self.next_child_check);
+            match self.ep.recv_until(buf, slice).map_err(LinkError::local)? {
+                Some(n) => match wire::decode::<ActuatorFrame>(&buf[..n]) {
+                    Ok(f) if f.tick == tick => {
+                        self.stats.firmware_exec_ns.push(f.exec_ns);
+                        return Ok(Some(n));
+                    }
+                    // A late answer to an earlier tick (realtime), or a frame
+                    // that does not decode: not this tick's answer.
+                    _ => continue,
+                },
+                None if slice >= deadline => return Ok(None),
+                None => {}
+            }
+        }
+    }
+}
+
+impl Link for IpcLink {
+    fn exchange(&mut self, sensor: &[u8], tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError> {
+        let start = match self.opts.pacing {
+            Pacing::Lockstep => Instant::now(),
+            Pacing::Realtime => {
+                let t0 = *self.t0.get_or_insert_with(|| Instant::now() + Duration::from_millis(1));
+                let target = t0 + self.period.mul_f64(tick as f64);
+                // Sleep only when the wake-up latency of the OS (tens of µs,
+                // more on a loaded machine) cannot make the tick late; at
+                // 10 kHz that means spinning on the dedicated core.
+                let now = Instant::now();
+                if target > now + SLEEP_THRESHOLD {
+                    std::thread::sleep(target - now - SLEEP_MARGIN);
+                }
+                while Instant::now() < target {
+                    std::hint::spin_loop();
+                }
+                target
+            }
+        };
+        let sent = Instant::now();
+        if let Some(last) = self.last_answer {
+            self.stats.host_exec_ns.push((sent - last).as_nanos().min(u128::from(u32::MAX)) as u32);
+        }
+        if let Err(e) = self.ep.send(sensor) {
+            return Err(self.fail(format!("sending to mill-firmware: {e}")));
+        }
+        self.stats.ticks += 1;
+        let deadline = match self.opts.pacing {
+            Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
+            Pacing::Realtime => start + self.period.mul_f64(self.opts.response_budget),
+        };
+        let got = self.answer(tick, actuator, deadline);
+        let got = match got {
+            Ok(g) => g,
+            Err(e) => return Err(self.fail(e.message)),
+        };
+        match got {
+            Some(n) => {
+                let now = Instant::now();
+                self.stats.latency_ns.push((now - sent).as_nanos().min(u128::from(u32::MAX)) as u32);
+                self.last_answer = Some(now);
+                self.misses_in_a_row = 0;
+                Ok(Reply::Frame(n))
+            }
+            None if self.opts.pacing == Pacing::Lockstep => {
+                let pid = self.stats.firmware_pid;
+                Err(self.fail(format!(
+                    "mill-firmware (pid {pid}) did not answer tick {tick} within {} s (hung or silent)",
+                    self.opts.timeout_s
+                )))
+            }
+            None => {
+                self.last_answer = Some(Instant::now());
+                self.misses_in_a_row += 1;
+                if tick < self.grace_ticks {
+                    self.stats.grace_overruns += 1;
+                } else {
+                    self.stats.overruns += 1;
+                }
+                let pid = self.stats.firmware_pid;
+                if self.misses_in_a_row >= self.opts.watchdog_periods {
+                    self.check_child().map_err(|e| self.fail(e.message))?;
+                    return Err(self.fail(format!(
+                        "mill-firmware (pid {pid}) silent for {} control periods at tick {tick} (hung)",
+                        self.misses_in_a_row
+                    )));
+                }
+                if self.stats.overruns > self.opts.max_overruns {
+                    return Err(LinkError::local(format!(
+                        "{} overruns after the {} s grace period exceed link.max_overruns = {}; the machine cannot hold {:.0} Hz",
+                        self.stats.overruns,
+                        self.opts.grace_s,
+                        self.opts.max_overruns,
+                        1.0 / self.period.as_secs_f64()
+                    )));
+                }
+                Ok(Reply::Missed)
+            }
+        }
+    }
+
+    fn telemetry(&mut self, sample: &Telemetry) {
+        if let Some(p) = &self.telemetry {
+            if let Ok(s) = p.loan_uninit() {
+                let _ = s.write_payload(*sample).send();
+            }
+        }
+    }
+
+    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
+        let stop = SensorFrame {
+            seq: u32::MAX,
+            tick: READY_TICK,
+            status: SENSOR_STOP,
+            adc: [0; shared::devices::ADC_FRAME_LEN],
+        };
+        let mut buf = [0u8; WIRE_MAX];
+        if let Ok(n) = wire::encode(&stop, &mut buf) {
+            let _ = self.ep.send(&buf[..n]);
+        }
+        self.reap(Duration::from_secs(2));
+        Ok(Some(std::mem::take(&mut self.stats)))
+    }
+
+    fn name(&self) -> &'static str {
+        "ipc"
+    }
+}
+
+impl Drop for IpcLink {
+    fn drop(&mut self) {
+        self.reap(Duration::ZERO);
+    }
+}

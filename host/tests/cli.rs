@@ -166,13 +166,16 @@ fn default_motion_is_single_period() {
 fn run_writes_its_folder() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    let out = mill(&["run", "--out-dir", run.to_str().unwrap(), "--set", "sim.duration_s=0.5"]);
+    let prefix = format!("milltest_cli_{}_", std::process::id());
+    let out =
+        mill(&["run", "--out-dir", run.to_str().unwrap(), "--set", "sim.duration_s=0.5", "--ipc-prefix", &prefix]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for f in ["trace-off.csv", "trace-on.csv", "afc.csv", "summary.json"] {
         assert!(run.join(f).is_file(), "{f}");
     }
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("steady amplitude") && text.contains("dB"), "{text}");
+    assert!(text.contains("mill-firmware process") && text.contains("round trip"), "over iceoryx2: {text}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert!(summary["suppression_db"].as_f64().unwrap() < -20.0, "{}", summary["suppression_db"]);
 }

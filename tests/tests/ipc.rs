@@ -1,0 +1,251 @@
+//! Host and firmware as two processes over iceoryx2: determinism against the
+//! in-process loop, real time, process faults and recovery, isolation, and
+//! the Python telemetry tap.
+//!
+//! The tests of this file take one lock: spinning runs must not share the two
+//! cores with each other.
+
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use firmware::ipc::WaitMode;
+use host::link::{LinkOptions, Pacing};
+use host::scenario::Scenario;
+use host::sim::{simulate_inproc, simulate_ipc};
+use tests::{alive, binary, pids_with, signal, Prefix};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn scenario(sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scenario::load(None, &sets).unwrap()
+}
+
+/// The scenario's link rules with this test's prefix, pacing and wait.
+fn opts_for(sc: &Scenario, prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {
+    LinkOptions { pacing, wait, prefix: prefix.0.clone(), ..sc.link.clone() }
+}
+
+fn opts(prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {
+    opts_for(&Scenario::default(), prefix, pacing, wait)
+}
+
+#[test]
+fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    for law in ["off", "velocity", "delayed-displacement"] {
+        let law_set = format!("controller.law={law}");
+        let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.3", &law_set]);
+        let inproc = simulate_inproc(&sc, None).unwrap();
+        let ipc = simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+        assert_eq!(inproc.digest, ipc.digest, "{law}");
+        let stats = ipc.link.unwrap();
+        assert_eq!(stats.ticks, 3000);
+        assert_eq!(stats.latency_ns.len(), 3000);
+    }
+    // The event wait changes how the ends wait, not what they compute.
+    let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity"]);
+    let inproc = simulate_inproc(&sc, None).unwrap();
+    let ipc = simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Event), None).unwrap();
+    assert_eq!(inproc.digest, ipc.digest, "event wait");
+}
+
+#[test]
+fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    // A 2 s run at 10 kHz on the pinned cores: its distribution, for the record.
+    let sc = scenario(&[
+        "sim.duration_s=2",
+        "controller.law=velocity",
+        "link.max_overruns=20000",
+        "link.watchdog_periods=20000",
+    ]);
+    let run = simulate_ipc(&sc, opts_for(&sc, &prefix, Pacing::Realtime, WaitMode::Poll), None).unwrap();
+    let s = run.link.unwrap();
+    let mut lat = s.latency_ns.clone();
+    lat.sort_unstable();
+    let p = |q| host::link::percentile_us(&lat, q);
+    eprintln!(
+        "realtime 10 kHz, 20,000 ticks: overruns {} (+{} in the grace period), latency p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.0} µs",
+        s.overruns,
+        s.grace_overruns,
+        p(50.0),
+        p(99.0),
+        p(99.9),
+        p(100.0)
+    );
+    assert_eq!(s.ticks, 20_000);
+    assert_eq!(lat.len() as u64 + s.overruns + s.grace_overruns, 20_000, "every tick answered or counted");
+    // Short runs until one has no overrun (this VM steals its vCPUs for
+    // milliseconds at a time): that one must equal lockstep bit for bit.
+    let short = scenario(&["sim.duration_s=0.02", "controller.law=velocity", "link.response_budget=0.9"]);
+    let lockstep = simulate_inproc(&short, None).unwrap().digest;
+    let mut clean = None;
+    for _ in 0..20 {
+        let r = simulate_ipc(&short, opts_for(&short, &prefix, Pacing::Realtime, WaitMode::Poll), None).unwrap();
+        let st = r.link.unwrap();
+        if st.overruns + st.grace_overruns == 0 {
+            clean = Some(r.digest);
+            break;
+        }
+        assert_ne!(r.digest, lockstep, "overruns hold commands: the digest must show it");
+    }
+    assert_eq!(clean.expect("one of 20 short runs without overruns"), lockstep);
+}
+
+/// Starts `mill-host simulate --link ipc` as a child and waits for its firmware.
+fn start_host(prefix: &Prefix, run_id: &str, out: &std::path::Path, extra: &[&str]) -> (std::process::Child, u32) {
+    let mut cmd = Command::new(binary("mill-host"));
+    cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", run_id])
+        .args(["--out", out.to_str().unwrap(), "--set", "sim.duration_s=60"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut child = cmd.spawn().unwrap();
+    let started = Instant::now();
+    loop {
+        if let Some(&pid) = pids_with(&["mill-firmware", run_id]).first() {
+            std::thread::sleep(Duration::from_millis(300)); // mid-run
+            return (child, pid);
+        }
+        if started.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the firmware never started");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn a_killed_firmware_is_noticed_named_and_an_immediate_rerun_works() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace.csv");
+    let (child, fw) = start_host(&prefix, "killed", &out, &[]);
+    let killed = Instant::now();
+    signal(fw, libc::SIGKILL);
+    let result = child.wait_with_output().unwrap();
+    let noticed = killed.elapsed();
+    let err = String::from_utf8_lossy(&result.stderr);
+    eprintln!("noticed after {noticed:?}: {err}");
+    assert_eq!(result.status.code(), Some(3), "{err}");
+    assert!(err.contains(&format!("mill-firmware (pid {fw})")), "{err}");
+    assert!(noticed < Duration::from_secs(2), "{noticed:?}");
+    assert!(!out.exists() && dir.path().join("trace.incomplete.csv").exists(), "partial trace kept and marked");
+    // The dead node's resources are cleaned by the next run, which just works.
+    let sc = scenario(&["sim.duration_s=0.05"]);
+    simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+}
+
+#[test]
+fn a_hung_firmware_is_noticed_within_the_lockstep_timeout() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let (child, fw) = start_host(&prefix, "hung", &dir.path().join("t.csv"), &["--set", "link.timeout_s=1"]);
+    let stopped = Instant::now();
+    signal(fw, libc::SIGSTOP);
+    let result = child.wait_with_output().unwrap();
+    let noticed = stopped.elapsed();
+    let err = String::from_utf8_lossy(&result.stderr);
+    eprintln!("noticed after {noticed:?}: {err}");
+    assert_eq!(result.status.code(), Some(3), "{err}");
+    assert!(err.contains("did not answer") && err.contains(&format!("pid {fw}")), "{err}");
+    assert!(noticed < Duration::from_secs(3));
+    signal(fw, libc::SIGCONT);
+    let t = Instant::now();
+    while alive(fw) && t.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!alive(fw), "the host killed and reaped its hung firmware");
+}
+
+#[test]
+fn the_firmware_goes_safe_and_exits_when_the_host_disappears() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let (child, fw) = start_host(&prefix, "orphan", &dir.path().join("t.csv"), &[]);
+    let t = Instant::now();
+    signal(child.id(), libc::SIGKILL);
+    let _ = child.wait_with_output(); // returns when the firmware, holding the stderr pipe too, is gone
+    while alive(fw) && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    eprintln!("firmware gone {:?} after its host", t.elapsed());
+    assert!(!alive(fw), "the orphaned firmware must exit");
+    // And the next run cleans up after both and works.
+    let sc = scenario(&["sim.duration_s=0.05"]);
+    simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let a = scenario(&["sim.duration_s=0.1", "controller.law=velocity"]);
+    let b = scenario(&["sim.duration_s=0.1", "controller.law=delayed-displacement", "force.b7=1.87e16"]);
+    let (da, db) = (simulate_inproc(&a, None).unwrap().digest, simulate_inproc(&b, None).unwrap().digest);
+    // Four processes on two cores: the event wait, unpinned.
+    let o = || LinkOptions { pin: false, ..opts(&prefix, Pacing::Lockstep, WaitMode::Event) };
+    let (ra, rb) = std::thread::scope(|s| {
+        let ta = s.spawn(|| simulate_ipc(&a, o(), None).map(|r| r.digest));
+        let tb = s.spawn(|| simulate_ipc(&b, o(), None).map(|r| r.digest));
+        (ta.join().unwrap(), tb.join().unwrap())
+    });
+    assert_eq!(ra.unwrap(), da);
+    assert_eq!(rb.unwrap(), db);
+}
+
+#[test]
+fn the_python_tap_receives_live_samples() {
+    let _g = serial();
+    let have = Command::new("python3").args(["-c", "import iceoryx2"]).status().is_ok_and(|s| s.success());
+    if !have {
+        assert!(
+            std::env::var_os("MILL_REQUIRE_PYTHON_TAP").is_none(),
+            "the iceoryx2 Python package is required here (pip install -r examples/requirements-tap.txt)"
+        );
+        eprintln!("skipped: the iceoryx2 Python package is not installed (CI installs it)");
+        return;
+    }
+    let prefix = Prefix::unique();
+    let tap_script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/telemetry_tap.py");
+    let tap = Command::new("python3")
+        .arg(&tap_script)
+        .args(["--prefix", &prefix.0, "--run-id", "tapped", "--samples", "20", "--timeout", "20"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let host = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "ipc", "--pacing", "realtime", "--ipc-prefix", &prefix.0, "--run-id", "tapped"])
+        .args([
+            "--set",
+            "sim.duration_s=5",
+            "--set",
+            "link.max_overruns=1000000",
+            "--set",
+            "link.watchdog_periods=100000",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let tapped = tap.wait_with_output().unwrap();
+    let ran = host.wait_with_output().unwrap();
+    let lines = String::from_utf8_lossy(&tapped.stdout);
+    eprintln!("tap: {}", lines.lines().take(3).collect::<Vec<_>>().join(" | "));
+    assert!(tapped.status.success(), "tap: {}", String::from_utf8_lossy(&tapped.stderr));
+    assert!(lines.lines().count() >= 20);
+    assert!(ran.status.success(), "host: {}", String::from_utf8_lossy(&ran.stderr));
+}

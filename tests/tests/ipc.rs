@@ -101,6 +101,8 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
 }
 
 /// Starts `mill-host simulate --link ipc` as a child and waits for its firmware.
+/// The child is returned to the caller, who waits on it.
+#[allow(clippy::zombie_processes)]
 fn start_host(prefix: &Prefix, run_id: &str, out: &std::path::Path, extra: &[&str]) -> (std::process::Child, u32) {
     let mut cmd = Command::new(binary("mill-host"));
     cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", run_id])

@@ -222,6 +222,24 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Every scenario of scenarios/ against its golden digest in golden/ (in parallel).
+    #[command(
+        after_help = "Examples:\n  mill-host regress\n  mill-host regress --bless      # after a deliberate change\n  mill-host regress --threads 1"
+    )]
+    Regress {
+        /// Write the golden files from this run instead of checking.
+        #[arg(long)]
+        bless: bool,
+        /// Worker threads (default: the CPUs).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Folder of the scenarios.
+        #[arg(long, value_name = "DIR", default_value = "scenarios")]
+        scenarios: PathBuf,
+        /// Folder of the golden files.
+        #[arg(long, value_name = "DIR", default_value = "golden")]
+        golden: PathBuf,
+    },
     /// Lists every scenario key with its range.
     Keys,
 }
@@ -358,6 +376,53 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             }));
             Ok(())
         }
+        Command::Regress { bless, threads, scenarios, golden } => {
+            let cases = crate::regress::cases(&scenarios)?;
+            if threads == Some(0) {
+                return Err(InputError("--threads 0: need at least one worker".into()).into());
+            }
+            if bless {
+                std::fs::create_dir_all(&golden).map_err(|e| write_error(&golden, e))?;
+            } else if !golden.is_dir() {
+                return Err(InputError(format!(
+                    "{}: no golden folder (run `mill-host regress --bless` first)",
+                    golden.display()
+                ))
+                .into());
+            }
+            let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let started = std::time::Instant::now();
+            let outcomes = crate::regress::regress(&cases, &golden, bless, n);
+            let mut failed = Vec::new();
+            for o in &outcomes {
+                let (word, detail) = match &o.verdict {
+                    crate::regress::Verdict::Pass => ("pass", String::new()),
+                    crate::regress::Verdict::Blessed => ("blessed", String::new()),
+                    crate::regress::Verdict::Fail(why) => {
+                        failed.push(o.name.clone());
+                        ("FAIL", format!("  {why}"))
+                    }
+                };
+                println!(
+                    "{:<24} {:<8} {:>6.2} s  {}{detail}",
+                    o.name,
+                    word,
+                    o.seconds,
+                    &o.digest.get(..23).unwrap_or("")
+                );
+            }
+            println!(
+                "{} scenarios, {} failed, {:.2} s on {n} worker(s)",
+                outcomes.len(),
+                failed.len(),
+                started.elapsed().as_secs_f64()
+            );
+            if failed.is_empty() {
+                Ok(())
+            } else {
+                Err(RunError::Mismatch(format!("regression failed: {}", failed.join(", "))))
+            }
+        }
         Command::Keys => {
             for k in KEYS {
                 let range = match k.kind {
@@ -366,6 +431,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                     }
                     Kind::Integer { min, max } => format!("[{min}, {max}]"),
                     Kind::Choice(w) => w.join("|"),
+                    Kind::Range => "\"MIN:MAX:N\"".into(),
                 };
                 println!("{:<38} {:<24} {}", k.name, range, k.help);
             }
@@ -395,26 +461,9 @@ fn check_out(out: Option<&Path>) -> Result<(), InputError> {
     Ok(())
 }
 
-/// `MIN:MAX:N` → N evenly spaced values.
+/// `--sigma MIN:MAX:N` → N evenly spaced values.
 pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
-    let bad = |why: &str| InputError(format!("--sigma {text:?}: {why}; expected MIN:MAX:N, e.g. --sigma=-20:60:401"));
-    let parts: Vec<&str> = text.split(':').collect();
-    if parts.len() != 3 {
-        return Err(bad("three fields needed"));
-    }
-    let min: f64 = parts[0].trim().parse().map_err(|_| bad("MIN is not a number"))?;
-    let max: f64 = parts[1].trim().parse().map_err(|_| bad("MAX is not a number"))?;
-    let n: usize = parts[2].trim().parse().map_err(|_| bad("N is not a whole number"))?;
-    if !(min.is_finite() && max.is_finite()) || min.abs() > 1e4 || max.abs() > 1e4 {
-        return Err(bad("MIN and MAX must be finite, within ±1e4 rad/s"));
-    }
-    if max < min {
-        return Err(bad("MAX must be >= MIN"));
-    }
-    if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
-        return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
-    }
-    Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
+    crate::scenario::parse_range(text).map_err(|e| InputError(format!("--sigma {}", e.0)))
 }
 
 /// Eq. 43 for one axis of the scenario.
@@ -626,6 +675,7 @@ fn stats_json(sc: &Scenario, link: &LinkStats) -> Value {
         "ticks": link.ticks,
         "overruns": link.overruns,
         "grace_overruns": link.grace_overruns,
+        "late_answers": link.late_answers,
         "grace_s": sc.link.grace_s,
         "response_budget_us": 1e6 * sc.link.response_budget / sc.plant.control_rate_hz,
         "latency_us": dist(&link.latency_ns),

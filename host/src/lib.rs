@@ -9,5 +9,6 @@ pub mod cli;
 pub mod design;
 pub mod link;
 pub mod output;
+pub mod regress;
 pub mod scenario;
 pub mod sim;

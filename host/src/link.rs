@@ -76,6 +76,8 @@ pub struct LinkOptions {
     pub watchdog_periods: u32,
     /// Telemetry decimation (ticks per sample; 0: off).
     pub telemetry_every: u32,
+    /// Fault injection: the firmware sleeps this long in every tick.
+    pub firmware_delay_us: u32,
 }
 
 impl Default for LinkOptions {
@@ -92,6 +94,7 @@ impl Default for LinkOptions {
             max_overruns: 1000,
             watchdog_periods: 500,
             telemetry_every: 10,
+            firmware_delay_us: 0,
         }
     }
 }
@@ -129,8 +132,11 @@ impl LinkError {
 /// Measurements of a paced run.
 #[derive(Clone, Debug, Default)]
 pub struct LinkStats {
-    /// Send → answer, per tick that got one, ns.
+    /// Send → answer, per answered tick, in time or late (a late answer is
+    /// measured when it arrives and is discarded), ns.
     pub latency_ns: Vec<u32>,
+    /// Answers that came after their deadline (realtime).
+    pub late_answers: u64,
     /// Host work between an answer and the next send, ns.
     pub host_exec_ns: Vec<u32>,
     /// Firmware tick time as it reports it, ns.
@@ -217,6 +223,8 @@ pub struct IpcLink {
     misses_in_a_row: u32,
     grace_ticks: u64,
     stats: LinkStats,
+    /// Send time of recent ticks, by tick % 64, to time late answers.
+    sent_at: [Option<(u64, Instant)>; 64],
 }
 
 impl IpcLink {
@@ -263,6 +271,7 @@ impl IpcLink {
         cmd.args(["--prefix", &opts.prefix, "--run-id", &run_id, "--config", &ipc::to_hex(config_bytes)])
             .args(["--wait", opts.wait.as_str()])
             .args(["--host-timeout-ms", &format!("{}", (opts.timeout_s * 1000.0).max(500.0) as u64)])
+            .args(["--tick-delay-us", &opts.firmware_delay_us.to_string()])
             .stdin(Stdio::null());
         if pin {
             cmd.args(["--cpu", "1"]);
@@ -288,6 +297,7 @@ impl IpcLink {
             last_answer: None,
             next_child_check: Instant::now(),
             misses_in_a_row: 0,
+            sent_at: [None; 64],
         };
         // Start-up: the firmware's ready frame.
         let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
@@ -373,8 +383,17 @@ impl IpcLink {
                         self.stats.firmware_exec_ns.push(f.exec_ns);
                         return Ok(Some(n));
                     }
-                    // A late answer to an earlier tick (realtime), or a frame
-                    // that does not decode: not this tick's answer.
+                    // A late answer to an earlier tick (realtime): timed and dropped.
+                    Ok(f) if f.tick < tick => {
+                        if let Some((t, at)) = self.sent_at[(f.tick % 64) as usize] {
+                            if t == f.tick {
+                                self.stats.latency_ns.push(at.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32);
+                                self.stats.late_answers += 1;
+                            }
+                        }
+                        continue;
+                    }
+                    // Not a frame of this run's answers.
                     _ => continue,
                 },
                 None if slice >= deadline => return Ok(None),
@@ -411,6 +430,7 @@ impl Link for IpcLink {
         if let Err(e) = self.ep.send(sensor) {
             return Err(self.fail(format!("sending to mill-firmware: {e}")));
         }
+        self.sent_at[(tick % 64) as usize] = Some((tick, sent));
         self.stats.ticks += 1;
         let deadline = match self.opts.pacing {
             Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),

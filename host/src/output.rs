@@ -100,10 +100,76 @@ impl TraceDigest {
     }
 }
 
+/// Rows per fingerprint block (10 ms at 10 kHz).
+pub const BLOCK_ROWS: usize = 100;
+
+/// Per-column FNV-1a hashes of consecutive blocks of rows: where two traces
+/// first differ (signal and time window) without keeping either trace.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Fingerprint {
+    /// Column names.
+    pub columns: Vec<String>,
+    /// Rows per block.
+    pub block_rows: usize,
+    /// One hash per column per block of `block_rows` rows.
+    pub blocks: Vec<Vec<u64>>,
+    /// First value of the first column (time) of each block.
+    pub block_start: Vec<f64>,
+}
+
+impl Fingerprint {
+    /// An empty fingerprint for about `rows` rows.
+    pub fn new(columns: &[&str], rows: usize, block_rows: usize) -> Self {
+        let block_rows = block_rows.max(1);
+        Self {
+            columns: columns.iter().map(|c| c.to_string()).collect(),
+            block_rows,
+            blocks: Vec::with_capacity(rows / block_rows + 1),
+            block_start: Vec::with_capacity(rows / block_rows + 1),
+        }
+    }
+
+    /// Adds row number `index`.
+    pub fn row(&mut self, index: u64, values: &[f64]) {
+        const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+        const PRIME: u64 = 0x0000_0100_0000_01b3;
+        if index as usize % self.block_rows == 0 {
+            self.blocks.push(vec![OFFSET; values.len()]);
+            self.block_start.push(values[0]);
+        }
+        if let Some(block) = self.blocks.last_mut() {
+            for (h, v) in block.iter_mut().zip(values) {
+                for b in v.to_le_bytes() {
+                    *h = (*h ^ u64::from(b)).wrapping_mul(PRIME);
+                }
+            }
+        }
+    }
+
+    /// The first (block start time, column) where `self` and `other` differ.
+    pub fn first_difference(&self, other: &Fingerprint) -> Option<(f64, String)> {
+        if self.columns != other.columns {
+            return Some((0.0, format!("columns ({} vs {})", self.columns.join(","), other.columns.join(","))));
+        }
+        for (i, (a, b)) in self.blocks.iter().zip(&other.blocks).enumerate() {
+            if let Some(c) = a.iter().zip(b).position(|(x, y)| x != y) {
+                return Some((self.block_start[i], self.columns[c].clone()));
+            }
+        }
+        if self.blocks.len() != other.blocks.len() {
+            let n = self.blocks.len().min(other.blocks.len());
+            let t = self.block_start.get(n).or(other.block_start.get(n)).copied().unwrap_or(0.0);
+            return Some((t, "length".into()));
+        }
+        None
+    }
+}
+
 /// A CSV trace with its digest, written atomically when `path` is given.
 pub struct Trace {
     file: Option<AtomicFile>,
     digest: TraceDigest,
+    fingerprint: Option<Fingerprint>,
     rows: u64,
     width: usize,
 }
@@ -115,7 +181,18 @@ impl Trace {
         if let Some(f) = file.as_mut() {
             writeln!(f.out(), "{}", columns.join(","))?;
         }
-        Ok(Self { file, digest: TraceDigest::new(columns), rows: 0, width: columns.len() })
+        Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })
+    }
+
+    /// Also keeps a [`Fingerprint`] of about `rows` rows (for `regress`).
+    pub fn with_fingerprint(mut self, columns: &[&str], rows: usize) -> Self {
+        self.fingerprint = Some(Fingerprint::new(columns, rows, BLOCK_ROWS));
+        self
+    }
+
+    /// The fingerprint so far, if kept.
+    pub fn take_fingerprint(&mut self) -> Option<Fingerprint> {
+        self.fingerprint.take()
     }
 
     /// Appends a row; every value must be finite (no NaN ever reaches a file).
@@ -125,6 +202,9 @@ impl Trace {
             return Err(io::Error::new(io::ErrorKind::InvalidData, format!("non-finite value in trace column {i}")));
         }
         self.digest.row(values);
+        if let Some(f) = self.fingerprint.as_mut() {
+            f.row(self.rows, values);
+        }
         self.rows += 1;
         if let Some(f) = self.file.as_mut() {
             let out = f.out();

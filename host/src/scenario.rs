@@ -33,6 +33,8 @@ pub enum Kind {
     },
     /// One of a set of words.
     Choice(&'static [&'static str]),
+    /// A range `MIN:MAX:N` (a string).
+    Range,
 }
 
 /// One scenario key.
@@ -136,8 +138,11 @@ pub const KEYS: &[Key] = &[
     Key { name: "link.max_overruns", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "realtime: overruns after the grace period that abort the run" },
     Key { name: "link.watchdog_periods", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "realtime: consecutive overruns that declare the firmware hung" },
     Key { name: "link.telemetry_every", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks per telemetry sample for outside taps (0: off)" },
+    Key { name: "fault.firmware_delay_us", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "fault injection: the firmware sleeps this long in every tick (ipc)" },
     Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
     Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
+    Key { name: "sweep.axis", kind: Kind::Choice(&["vertical", "horizontal"]), help: "axis of a scenario that is a sweep (for regress)" },
+    Key { name: "sweep.sigma_rad_s", kind: Kind::Range, help: "MIN:MAX:N: makes the scenario a detuning sweep (for regress)" },
 ];
 
 /// A bad input: one line, naming what is wrong and what is allowed.
@@ -173,6 +178,9 @@ pub struct Scenario {
     pub sensor: SensorConfig,
     /// The link's timing rules (the transport itself is chosen on the command line).
     pub link: LinkOptions,
+    /// When set, the scenario is a detuning sweep: axis (0 horizontal, 1
+    /// vertical) and the detunings.
+    pub sweep: Option<(usize, Vec<f64>)>,
 }
 
 /// The controller as the scenario describes it; the gains are designed from
@@ -308,6 +316,7 @@ impl Default for Scenario {
             actuator: ActuatorSpec::default(),
             sensor: default_sensor(),
             link: LinkOptions::default(),
+            sweep: None,
         }
     }
 }
@@ -317,6 +326,7 @@ enum Value {
     Real(f64),
     Integer(i64),
     Word(String),
+    Range(Vec<f64>),
 }
 
 impl Scenario {
@@ -374,6 +384,11 @@ impl Scenario {
         let p = &mut self.plant;
         let m = &mut p.mill;
         let real = match v {
+            Value::Range(sigmas) => {
+                let axis = self.sweep.as_ref().map_or(1, |s| s.0);
+                self.sweep = Some((axis, sigmas));
+                return;
+            }
             Value::Real(x) => x,
             Value::Integer(i) if key == "sensor.seed" => {
                 self.sensor.seed = i as u64; // every bit of it, not through f64
@@ -395,6 +410,11 @@ impl Scenario {
                             if w == "differentiator" { Estimator::Differentiator } else { Estimator::Observer }
                     }
                     "actuator.kind" => self.actuator.hydraulic = w == "hydraulic",
+                    "sweep.axis" => {
+                        let axis = if w == "horizontal" { 0 } else { 1 };
+                        let sigmas = self.sweep.take().map(|s| s.1).unwrap_or_default();
+                        self.sweep = Some((axis, sigmas));
+                    }
                     _ => {}
                 }
                 return;
@@ -463,6 +483,7 @@ impl Scenario {
             "link.max_overruns" => self.link.max_overruns = real as u64,
             "link.watchdog_periods" => self.link.watchdog_periods = real as u32,
             "link.telemetry_every" => self.link.telemetry_every = real as u32,
+            "fault.firmware_delay_us" => self.link.firmware_delay_us = real as u32,
             "sensor.probe_noise_m" => (self.sensor.noise_rms[0], self.sensor.noise_rms[2]) = (real, real),
             "sensor.accel_noise_m_s2" => (self.sensor.noise_rms[1], self.sensor.noise_rms[3]) = (real, real),
             "sensor.probe_range_m" => self.sensor.full_scale[0] = real,
@@ -505,7 +526,33 @@ fn check(spec: &Key, value: &toml::Value) -> Result<Value, InputError> {
             toml::Value::String(w) if words.contains(&w.as_str()) => Ok(Value::Word(w.clone())),
             _ => Err(InputError(format!("{name} = {shown}: must be one of {}", words.join(", ")))),
         },
+        Kind::Range => match value {
+            toml::Value::String(w) => parse_range(w).map(Value::Range).map_err(|e| InputError(format!("{name}: {e}"))),
+            _ => Err(InputError(format!("{name} = {shown}: must be a string \"MIN:MAX:N\""))),
+        },
     }
+}
+
+/// `MIN:MAX:N` → N evenly spaced values.
+pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
+    let bad = |why: &str| InputError(format!("{text:?}: {why}; expected MIN:MAX:N, e.g. -20:60:401"));
+    let parts: Vec<&str> = text.split(':').collect();
+    if parts.len() != 3 {
+        return Err(bad("three fields needed"));
+    }
+    let min: f64 = parts[0].trim().parse().map_err(|_| bad("MIN is not a number"))?;
+    let max: f64 = parts[1].trim().parse().map_err(|_| bad("MAX is not a number"))?;
+    let n: usize = parts[2].trim().parse().map_err(|_| bad("N is not a whole number"))?;
+    if !(min.is_finite() && max.is_finite()) || min.abs() > 1e4 || max.abs() > 1e4 {
+        return Err(bad("MIN and MAX must be finite, within ±1e4 rad/s"));
+    }
+    if max < min {
+        return Err(bad("MAX must be >= MIN"));
+    }
+    if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
+        return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
+    }
+    Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
@@ -557,6 +604,7 @@ mod tests {
                 Kind::Real { min, max, .. } => toml::Value::Float(min + 0.3141 * (max - min)),
                 Kind::Integer { min, .. } => toml::Value::Integer(min + 2),
                 Kind::Choice(w) => toml::Value::String(w[w.len() - 1].to_owned()),
+                Kind::Range => toml::Value::String("0:1:3".into()),
             };
             let before = s.clone();
             s.apply(key.name, &value).unwrap();

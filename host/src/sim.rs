@@ -11,7 +11,7 @@ use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_F
 
 use crate::design::{design, Design};
 use crate::link::{IpcLink, Link, LinkError, LinkOptions, LinkStats, Reply};
-use crate::output::Trace;
+use crate::output::{Fingerprint, Trace};
 use crate::scenario::{InputError, Scenario};
 
 /// Trace columns of a run, in order.
@@ -34,6 +34,8 @@ pub enum RunError {
     Io(String),
     /// The link between plant and board failed on this side.
     Link(String),
+    /// Regression cases did not match their golden fingerprints.
+    Mismatch(String),
     /// The peer (firmware) failed: died, hung, fell silent.
     Peer {
         /// What happened, naming the firmware.
@@ -66,6 +68,7 @@ impl fmt::Display for RunError {
             }
             Self::Io(e) => write!(f, "{e}"),
             Self::Link(e) => write!(f, "link: {e}"),
+            Self::Mismatch(e) => write!(f, "{e}"),
             Self::Peer { message, partial } => {
                 write!(f, "{message}")?;
                 if let Some(p) = partial {
@@ -188,6 +191,8 @@ pub struct RunSummary {
     pub link_name: &'static str,
     /// Timing of a paced inter-process run.
     pub link: Option<LinkStats>,
+    /// Block hashes of the trace, when asked for (`regress`).
+    pub fingerprint: Option<Fingerprint>,
 }
 
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
@@ -364,9 +369,22 @@ pub fn inproc_loop(sc: &Scenario) -> Result<ClosedLoop<Inproc>, InputError> {
 }
 
 /// One closed-loop run; trace to `out` if given.
-pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path>) -> Result<RunSummary, RunError> {
+pub fn run_loop<L: Link>(sc: &Scenario, lp: ClosedLoop<L>, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop_with(sc, lp, out, false)
+}
+
+/// [`run_loop`], keeping a [`Fingerprint`] of the trace when `fingerprint`.
+pub fn run_loop_with<L: Link>(
+    sc: &Scenario,
+    mut lp: ClosedLoop<L>,
+    out: Option<&Path>,
+    fingerprint: bool,
+) -> Result<RunSummary, RunError> {
     let telemetry_every = u64::from(sc.link.telemetry_every);
     let mut trace = Trace::create(out, TRACE_COLUMNS).map_err(|e| io(out, e))?;
+    if fingerprint {
+        trace = trace.with_fingerprint(TRACE_COLUMNS, sc.periods(sc.duration_s) as usize);
+    }
     let periods = sc.periods(sc.duration_s);
     let steady_from = periods - periods / 4;
     let (mut x, mut y) = (Window::new(), Window::new());
@@ -443,6 +461,7 @@ pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path
         }
     }
     let link = lp.link_mut().finish()?;
+    let fingerprint = trace.take_fingerprint();
     let samples = trace.rows();
     let digest = trace.finish().map_err(|e| io(out, e))?;
     Ok(RunSummary {
@@ -460,6 +479,7 @@ pub fn run_loop<L: Link>(sc: &Scenario, mut lp: ClosedLoop<L>, out: Option<&Path
         design: *lp.design(),
         link_name: lp.link_mut().name(),
         link,
+        fingerprint,
     })
 }
 

@@ -4,7 +4,7 @@
 //! Started by `mill-host` (`simulate --link ipc`, `run`), not by hand:
 //!
 //! ```text
-//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event] [--cpu N] [--host-timeout-ms MS]
+//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event] [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US]
 //! ```
 //!
 //! It answers every sensor frame with an actuator frame. It goes to its safe
@@ -31,12 +31,14 @@ struct Args {
     wait: WaitMode,
     cpu: Option<usize>,
     host_timeout: Duration,
+    tick_delay: Duration,
 }
 
 fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     let (mut prefix, mut run_id, mut config, mut wait, mut cpu) = (None, None, None, WaitMode::Poll, None);
     let mut host_timeout = Duration::from_secs(2);
+    let mut tick_delay = Duration::ZERO;
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
         match flag.as_str() {
@@ -58,6 +60,9 @@ fn parse() -> Result<Args, String> {
             "--host-timeout-ms" => {
                 host_timeout = Duration::from_millis(value()?.parse().map_err(|_| "--host-timeout-ms: not a number")?)
             }
+            "--tick-delay-us" => {
+                tick_delay = Duration::from_micros(value()?.parse().map_err(|_| "--tick-delay-us: not a number")?)
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -68,6 +73,7 @@ fn parse() -> Result<Args, String> {
         wait,
         cpu,
         host_timeout,
+        tick_delay,
     })
 }
 
@@ -143,6 +149,10 @@ fn serve(args: &Args) -> Result<u8, String> {
         }
         let started = Instant::now();
         let (mut out, _) = board.tick(&frame);
+        if !args.tick_delay.is_zero() {
+            // Fault injection (`fault.firmware_delay_us`): a board too slow for its rate.
+            std::thread::sleep(args.tick_delay);
+        }
         out.exec_ns = started.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32;
         send(&ep, &out)?;
     }

@@ -1,0 +1,236 @@
+//! Timing: deterministic cycle budgets by instruction count (callgrind), the
+//! real-time budget of a pinned 10 kHz run, and no allocation in a tick.
+//!
+//! `cargo test --release -p tests --test timing`. The tests of this file take
+//! one lock: the counting allocator and the pinned runs must be alone.
+//!
+//! ## Budgets, and where they come from
+//!
+//! The board is a Cortex-M4F at 168 MHz. At 10 kHz a tick is 100 µs, 16,800
+//! cycles, and the M4 retires about one instruction per cycle on this code
+//! (single-precision FPU): a tick may use 16,800 instructions. The controller
+//! step (ADC frame read and CRC, checks, law, output stage, DAC write) gets a
+//! quarter of it, **4,200**, leaving the rest to the SPI transfers, interrupts
+//! and the scheduler; encoding and decoding a frame get **1,000** each.
+//!
+//! The plant runs on the host. In a real-time tick the host has what the
+//! response budget leaves it, 50 µs; counting conservatively 3 instructions
+//! per ns (this machine retires 6.6–7.9 per ns on the plant), that is 150,000
+//! instructions: the full plant gets **150,000**, the reduced one a tenth,
+//! **15,000**. Counts are x86_64 instructions of the release build.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::process::Command;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+use firmware::board::VirtualBoard;
+use firmware::ipc::{self, Endpoint, Role, WaitMode};
+use host::link::{percentile_us, LinkOptions, Pacing};
+use host::scenario::Scenario;
+use host::sim::{inproc_loop, ipc_loop, simulate_ipc};
+use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
+use tests::{binary, Prefix};
+
+/// Counts every allocation of this test binary.
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards to the system allocator, only counting.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn scenario(sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scenario::load(None, &sets).unwrap()
+}
+
+/// Instructions collected inside `budget::part_*` for `n` calls.
+fn collected(part: &str, case: &str, n: u64) -> u64 {
+    let out = Command::new("valgrind")
+        .args(["--tool=callgrind", "--callgrind-out-file=/dev/null", "--toggle-collect=budget::part_*"])
+        .arg(binary("examples/budget"))
+        .args([part, case, &n.to_string()])
+        .output()
+        .expect("valgrind runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{part} {case}: {err}");
+    err.lines()
+        .find_map(|l| l.split("Collected :").nth(1))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no instruction count in: {err}"))
+}
+
+#[test]
+fn instruction_budgets_hold_and_counts_are_deterministic() {
+    let _g = serial();
+    if cfg!(debug_assertions) {
+        eprintln!("skipped: instruction budgets are for the release build (cargo test --release)");
+        return;
+    }
+    if Command::new("valgrind").arg("--version").output().is_err() {
+        assert!(std::env::var_os("CI").is_none(), "valgrind is required in CI (.ci/run installs it)");
+        eprintln!("skipped: valgrind not installed");
+        return;
+    }
+    let cases: [(&str, &str, u64); 7] = [
+        ("controller", "normal", 4_200),
+        ("controller", "saturated", 4_200),
+        ("controller", "fault", 4_200),
+        ("plant-reduced", "-", 15_000),
+        ("plant-full", "-", 150_000),
+        ("encode", "-", 1_000),
+        ("decode", "-", 1_000),
+    ];
+    let (n1, n2) = (500, 1_500);
+    for (part, case, budget) in cases {
+        // Per call, without the set-up: the difference of two run lengths.
+        let a = collected(part, case, n1);
+        let b = collected(part, case, n2);
+        let again = collected(part, case, n2);
+        assert_eq!(b, again, "{part} {case}: instruction count not repeatable");
+        let per_call = (b - a) as f64 / (n2 - n1) as f64;
+        eprintln!("{part:<14} {case:<10} {per_call:>10.1} instructions per call (budget {budget})");
+        assert!(per_call <= budget as f64, "{part} {case}: {per_call} > {budget}");
+    }
+}
+
+/// The real-time budget, set from repeated runs of a healthy build on these
+/// 2-vCPU machines (overruns 0.9–9.3 %, latency p50 2.1–2.4 µs, p99 41 µs to
+/// 1.1 ms, the tail set by the hypervisor's vCPU stalls): overruns ≤ 25 %,
+/// latency p50 ≤ 10 µs, p99 ≤ 5 ms. A firmware that sleeps in its tick
+/// (`fault.firmware_delay_us = 100`) misses it (measured: 80 % overruns,
+/// p50 1.7 ms).
+const MAX_OVERRUN_FRACTION: f64 = 0.25;
+const MAX_P50_US: f64 = 10.0;
+const MAX_P99_US: f64 = 5_000.0;
+
+fn realtime(extra: &[&str], prefix: &Prefix) -> (f64, f64, f64) {
+    let mut sets = vec![
+        "sim.duration_s=2.1",
+        "link.grace_s=0.1",
+        "controller.law=velocity",
+        "link.max_overruns=1000000",
+        "link.watchdog_periods=1000000",
+    ];
+    sets.extend_from_slice(extra);
+    let sc = scenario(&sets);
+    let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
+    let s = simulate_ipc(&sc, o, None).unwrap().link.unwrap();
+    let mut lat = s.latency_ns.clone();
+    lat.sort_unstable();
+    let counted = s.ticks - (0.1 * 10_000.0) as u64;
+    (s.overruns as f64 / counted as f64, percentile_us(&lat, 50.0), percentile_us(&lat, 99.0))
+}
+
+#[test]
+fn realtime_budget_on_two_pinned_cores_and_a_sleeping_tick_misses_it() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let (fraction, p50, p99) = realtime(&[], &prefix);
+    eprintln!("healthy: overruns {:.2} %, latency p50 {p50:.2} µs, p99 {p99:.1} µs", 100.0 * fraction);
+    assert!(fraction <= MAX_OVERRUN_FRACTION, "overruns {fraction}");
+    assert!(p50 <= MAX_P50_US && p99 <= MAX_P99_US, "p50 {p50} µs, p99 {p99} µs");
+    let (fraction, p50, p99) = realtime(&["fault.firmware_delay_us=100"], &prefix);
+    eprintln!("sleeping tick: overruns {:.2} %, latency p50 {p50:.2} µs, p99 {p99:.1} µs", 100.0 * fraction);
+    assert!(fraction > MAX_OVERRUN_FRACTION && p50 > MAX_P50_US, "the broken build must miss the budget");
+}
+
+fn allocations_during(mut f: impl FnMut()) -> u64 {
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    f();
+    ALLOCATIONS.load(Ordering::SeqCst) - before
+}
+
+/// No allocation in a tick: none at all in the project's code (the whole
+/// loop in-process: plant, sensors, codec, board, actuator), and on the
+/// iceoryx2 link exactly one per published sample, which iceoryx2 0.10 makes
+/// in `Publisher::loan_uninit` (an `Arc` for the loaned sample's shared
+/// state, `ChunkMutSharedState::new`); receiving allocates nothing. The test
+/// pins that number so that any allocation our side adds shows.
+#[test]
+fn no_allocation_in_a_tick_beyond_iceoryx2s_sample_loan() {
+    let _g = serial();
+    // The whole loop in-process: plant, sensors, codec, board, actuator.
+    let sc = scenario(&["controller.law=velocity", "sim.duration_s=2"]);
+    let mut lp = inproc_loop(&sc).unwrap();
+    for _ in 0..1000 {
+        lp.step().unwrap();
+    }
+    let n = allocations_during(|| {
+        for _ in 0..10_000 {
+            lp.step().unwrap();
+        }
+    });
+    assert_eq!(n, 0, "in-process loop: {n} allocations in 10,000 ticks");
+
+    // Both ends of the iceoryx2 link in this process: the host's send and
+    // receive, the firmware's receive, board tick and send.
+    let prefix = Prefix::unique();
+    let config = ipc::config(&prefix.0).unwrap();
+    let host = Endpoint::open(&config, "alloc", Role::Host, WaitMode::Poll).unwrap();
+    let fw = Endpoint::open(&config, "alloc", Role::Firmware, WaitMode::Poll).unwrap();
+    let model = host::sim::build_model(&sc.plant).unwrap();
+    let mut board = VirtualBoard::new(host::design::design(&sc, &model).unwrap().board).unwrap();
+    let adc = shared::devices::AdcFrame::default().encode();
+    let mut tick = |k: u64| {
+        let mut buf = [0u8; WIRE_MAX];
+        let frame = SensorFrame { seq: k as u32, tick: k, status: shared::wire::SENSOR_ENABLE, adc };
+        let n = wire::encode(&frame, &mut buf).unwrap();
+        host.send(&buf[..n]).unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
+        let m = fw.recv_until(&mut buf, deadline).unwrap().unwrap();
+        let f: SensorFrame = wire::decode(&buf[..m]).unwrap();
+        let (out, _) = board.tick(&f);
+        let m = wire::encode(&out, &mut buf).unwrap();
+        fw.send(&buf[..m]).unwrap();
+        let m = host.recv_until(&mut buf, deadline).unwrap().unwrap();
+        let a: ActuatorFrame = wire::decode(&buf[..m]).unwrap();
+        assert_eq!(a.tick, k);
+    };
+    for k in 0..100 {
+        tick(k);
+    }
+    let n = allocations_during(|| {
+        for k in 100..10_100 {
+            tick(k);
+        }
+    });
+    assert_eq!(n, 20_000, "iceoryx2 exchange: {n} allocations in 10,000 ticks of two sends each");
+
+    // The host's closed loop with the firmware as a process (telemetry off:
+    // each telemetry sample is one more loan).
+    let sc = scenario(&["controller.law=velocity", "sim.duration_s=2", "link.telemetry_every=0"]);
+    let o = LinkOptions { prefix: prefix.0.clone(), ..sc.link.clone() };
+    let mut lp = ipc_loop(&sc, o).unwrap();
+    for _ in 0..1000 {
+        lp.step().unwrap();
+    }
+    let n = allocations_during(|| {
+        for _ in 0..10_000 {
+            lp.step().unwrap();
+        }
+    });
+    assert_eq!(n, 10_000, "host loop over iceoryx2: {n} allocations in 10,000 ticks of one send each");
+}

@@ -133,7 +133,7 @@ impl Fingerprint {
     pub fn row(&mut self, index: u64, values: &[f64]) {
         const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
         const PRIME: u64 = 0x0000_0100_0000_01b3;
-        if index as usize % self.block_rows == 0 {
+        if (index as usize).is_multiple_of(self.block_rows) {
             self.blocks.push(vec![OFFSET; values.len()]);
             self.block_start.push(values[0]);
         }

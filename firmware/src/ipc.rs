@@ -6,14 +6,23 @@
 //!
 //! | service | pattern | direction | payload |
 //! |---|---|---|---|
-//! | `mill/<run>/sensor` | publish-subscribe | host → firmware | [`WireSample`] (a postcard + CRC sensor frame) |
-//! | `mill/<run>/actuator` | publish-subscribe | firmware → host | [`WireSample`] (an actuator frame) |
+//! | `mill/<run>/sensor` | blackboard, key 0 | host → firmware | [`WireSample`] (a postcard + CRC sensor frame) |
+//! | `mill/<run>/actuator` | blackboard, key 0 | firmware → host | [`WireSample`] (an actuator frame) |
 //! | `mill/<run>/sensor-event`, `mill/<run>/actuator-event` | event | paired with the above | wake-ups for the event wait |
 //! | `mill/<run>/telemetry` | publish-subscribe | host → outside taps | [`Telemetry`], `#[repr(C)]`, type name `MillTelemetry` |
 //!
+//! The frames go through blackboards, not publish-subscribe: a blackboard
+//! entry is updated in place by a lock-free single-writer store, while every
+//! publish-subscribe send of iceoryx2 0.10 allocates (an `Arc` per loaned
+//! sample), and a control tick must not allocate. One frame is in flight each
+//! way per tick, so the latest value is all the protocol needs: a reader sees
+//! a frame when the entry's generation changes; a frame overwritten before it
+//! was read (the reader fell behind in real time) is an overrun, which the
+//! host counts. The CRC of every frame would catch a torn read.
+//!
 //! Two wait modes: busy-polling (default, dedicated cores) and event-based
-//! (shared machines): the sender notifies the paired event service after each
-//! sample, the receiver blocks on it.
+//! (shared machines): the writer notifies the paired event service after each
+//! update, the reader blocks on it.
 
 extern crate std;
 
@@ -24,8 +33,8 @@ use std::time::Instant;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
+use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
 use shared::wire::WIRE_MAX;
 
@@ -133,19 +142,27 @@ fn service_name(run_id: &str, leaf: &str) -> Result<ServiceName, String> {
     ServiceName::new(&name).map_err(|e| format!("service name {name:?}: {e:?}"))
 }
 
-/// One end of the link: a publisher and a subscriber, with the paired
-/// notifier and listener.
+/// The key of the one entry of each frame blackboard.
+const FRAME_KEY: u64 = 0;
+
+/// One end of the link: a writer on its outgoing frame blackboard, a reader
+/// on the incoming one, with the paired notifier and listener.
 pub struct Endpoint {
-    node: Node<ipc::Service>,
-    publisher: Publisher<ipc::Service, WireSample, ()>,
-    subscriber: Subscriber<ipc::Service, WireSample, ()>,
+    // Entry handles before their ports: fields drop in order.
+    outgoing: EntryHandleMut<ipc::Service, u64, WireSample>,
+    incoming: EntryHandle<ipc::Service, u64, WireSample>,
+    last_seen: Option<BlackboardValue<WireSample>>,
+    _writer: Writer<ipc::Service, u64>,
+    _reader: Reader<ipc::Service, u64>,
     notifier: Notifier<ipc::Service>,
     listener: Listener<ipc::Service>,
     wait: WaitMode,
+    node: Node<ipc::Service>,
 }
 
 impl Endpoint {
-    /// Opens (or creates) the run's services and this end's ports.
+    /// The host creates the run's services, the firmware opens them; then
+    /// each opens this end's ports.
     pub fn open(config: &Config, run_id: &str, role: Role, wait: WaitMode) -> Result<Self, String> {
         let e = |what: &str| {
             let what = what.to_string();
@@ -161,30 +178,46 @@ impl Endpoint {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|x| e("node")(&x))?;
-        let pubsub = |leaf: &str| {
-            node.service_builder(&service_name(run_id, leaf)?)
-                .publish_subscribe::<WireSample>()
-                .subscriber_max_buffer_size(16)
-                .history_size(0)
-                .max_publishers(1)
-                .max_subscribers(2)
-                .open_or_create()
-                .map_err(|x| e(leaf)(&x))
+        let empty = WireSample { len: 0, bytes: [0; WIRE_MAX] };
+        let board = |leaf: &str| {
+            let name = service_name(run_id, leaf)?;
+            let builder = node.service_builder(&name);
+            match role {
+                Role::Host => builder
+                    .blackboard_creator::<u64>()
+                    .add::<WireSample>(FRAME_KEY, empty)
+                    .create()
+                    .map_err(|x| e(leaf)(&x)),
+                Role::Firmware => builder.blackboard_opener::<u64>().open().map_err(|x| e(leaf)(&x)),
+            }
         };
+        let (sensor, actuator) = (board("sensor")?, board("actuator")?);
         let event = |leaf: &str| {
             node.service_builder(&service_name(run_id, leaf)?).event().open_or_create().map_err(|x| e(leaf)(&x))
         };
-        let (out_leaf, in_leaf) = match role {
-            Role::Host => ("sensor", "actuator"),
-            Role::Firmware => ("actuator", "sensor"),
+        let (out_board, in_board, out_leaf, in_leaf) = match role {
+            Role::Host => (&sensor, &actuator, "sensor", "actuator"),
+            Role::Firmware => (&actuator, &sensor, "actuator", "sensor"),
         };
-        let publisher = pubsub(out_leaf)?.publisher_builder().create().map_err(|x| e("publisher")(&x))?;
-        let subscriber = pubsub(in_leaf)?.subscriber_builder().create().map_err(|x| e("subscriber")(&x))?;
+        let writer = out_board.writer_builder().create().map_err(|x| e("writer")(&x))?;
+        let reader = in_board.reader_builder().create().map_err(|x| e("reader")(&x))?;
+        let outgoing = writer.entry::<WireSample>(&FRAME_KEY).map_err(|x| e("writer entry")(&x))?;
+        let incoming = reader.entry::<WireSample>(&FRAME_KEY).map_err(|x| e("reader entry")(&x))?;
         let notifier =
             event(&format!("{out_leaf}-event"))?.notifier_builder().create().map_err(|x| e("notifier")(&x))?;
         let listener =
             event(&format!("{in_leaf}-event"))?.listener_builder().create().map_err(|x| e("listener")(&x))?;
-        Ok(Self { node, publisher, subscriber, notifier, listener, wait })
+        Ok(Self {
+            outgoing,
+            incoming,
+            last_seen: None,
+            _writer: writer,
+            _reader: reader,
+            notifier,
+            listener,
+            wait,
+            node,
+        })
     }
 
     /// The node (its config names the prefix).
@@ -192,32 +225,34 @@ impl Endpoint {
         &self.node
     }
 
-    /// Publishes one frame's bytes (and wakes the peer in event mode).
+    /// Writes one frame's bytes (and wakes the peer in event mode).
     pub fn send(&self, bytes: &[u8]) -> Result<(), String> {
         let mut sample = WireSample { len: bytes.len().min(WIRE_MAX) as u32, bytes: [0; WIRE_MAX] };
         sample.bytes[..sample.len as usize].copy_from_slice(&bytes[..sample.len as usize]);
-        let loaned = self.publisher.loan_uninit().map_err(|x| format!("iceoryx2: loan: {x:?}"))?;
-        loaned.write_payload(sample).send().map_err(|x| format!("iceoryx2: send: {x:?}"))?;
+        self.outgoing.update_with_copy(sample);
         if self.wait == WaitMode::Event {
             self.notifier.notify().map_err(|x| format!("iceoryx2: notify: {x:?}"))?;
         }
         Ok(())
     }
 
-    /// The next frame, if one is there.
-    pub fn try_recv(&self, out: &mut [u8; WIRE_MAX]) -> Result<Option<usize>, String> {
-        match self.subscriber.receive().map_err(|x| format!("iceoryx2: receive: {x:?}"))? {
-            Some(sample) => {
-                let n = (sample.len as usize).min(WIRE_MAX);
-                out[..n].copy_from_slice(&sample.bytes[..n]);
-                Ok(Some(n))
+    /// The incoming frame, if it changed since the last call.
+    pub fn try_recv(&mut self, out: &mut [u8; WIRE_MAX]) -> Result<Option<usize>, String> {
+        if let Some(last) = &self.last_seen {
+            if self.incoming.is_up_to_date(last) {
+                return Ok(None);
             }
-            None => Ok(None),
         }
+        let value = self.incoming.get();
+        let n = (value.len as usize).min(WIRE_MAX);
+        out[..n].copy_from_slice(&value.bytes[..n]);
+        self.last_seen = Some(value);
+        // The entry's initial value is empty: not a frame.
+        Ok(if n == 0 { None } else { Some(n) })
     }
 
     /// Waits for the next frame until `deadline`; `None` when it passed.
-    pub fn recv_until(&self, out: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, String> {
+    pub fn recv_until(&mut self, out: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, String> {
         loop {
             if let Some(n) = self.try_recv(out)? {
                 return Ok(Some(n));

@@ -82,7 +82,9 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
         p(100.0)
     );
     assert_eq!(s.ticks, 20_000);
-    assert_eq!(lat.len() as u64 + s.overruns + s.grace_overruns, 20_000, "every tick answered or counted");
+    // Every tick was answered in time or counted as an overrun; the latency
+    // sample also holds the late answers, timed when they arrived.
+    assert_eq!(lat.len() as u64 - s.late_answers + s.overruns + s.grace_overruns, 20_000, "every tick accounted for");
     // Short runs until one has no overrun (this VM steals its vCPUs for
     // milliseconds at a time): that one must equal lockstep bit for bit.
     let short = scenario(&["sim.duration_s=0.02", "controller.law=velocity", "link.response_budget=0.9"]);

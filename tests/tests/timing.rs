@@ -163,14 +163,14 @@ fn allocations_during(mut f: impl FnMut()) -> u64 {
     ALLOCATIONS.load(Ordering::SeqCst) - before
 }
 
-/// No allocation in a tick: none at all in the project's code (the whole
-/// loop in-process: plant, sensors, codec, board, actuator), and on the
-/// iceoryx2 link exactly one per published sample, which iceoryx2 0.10 makes
-/// in `Publisher::loan_uninit` (an `Arc` for the loaned sample's shared
-/// state, `ChunkMutSharedState::new`); receiving allocates nothing. The test
-/// pins that number so that any allocation our side adds shows.
+/// No allocation in a tick, on either side: the whole loop in-process
+/// (plant, sensors, codec, board, actuator), both ends of the iceoryx2 frame
+/// exchange in this process, and the host's loop with the firmware as a
+/// process. (Publish-subscribe would allocate an `Arc` per loaned sample in
+/// iceoryx2 0.10: the frames go through blackboards, see `firmware::ipc`.
+/// Telemetry is publish-subscribe, so it is off here: one loan per sample.)
 #[test]
-fn no_allocation_in_a_tick_beyond_iceoryx2s_sample_loan() {
+fn no_allocation_in_a_tick_on_either_side() {
     let _g = serial();
     // The whole loop in-process: plant, sensors, codec, board, actuator.
     let sc = scenario(&["controller.law=velocity", "sim.duration_s=2"]);
@@ -189,8 +189,8 @@ fn no_allocation_in_a_tick_beyond_iceoryx2s_sample_loan() {
     // receive, the firmware's receive, board tick and send.
     let prefix = Prefix::unique();
     let config = ipc::config(&prefix.0).unwrap();
-    let host = Endpoint::open(&config, "alloc", Role::Host, WaitMode::Poll).unwrap();
-    let fw = Endpoint::open(&config, "alloc", Role::Firmware, WaitMode::Poll).unwrap();
+    let mut host = Endpoint::open(&config, "alloc", Role::Host, WaitMode::Poll).unwrap();
+    let mut fw = Endpoint::open(&config, "alloc", Role::Firmware, WaitMode::Poll).unwrap();
     let model = host::sim::build_model(&sc.plant).unwrap();
     let mut board = VirtualBoard::new(host::design::design(&sc, &model).unwrap().board).unwrap();
     let adc = shared::devices::AdcFrame::default().encode();
@@ -217,7 +217,7 @@ fn no_allocation_in_a_tick_beyond_iceoryx2s_sample_loan() {
             tick(k);
         }
     });
-    assert_eq!(n, 20_000, "iceoryx2 exchange: {n} allocations in 10,000 ticks of two sends each");
+    assert_eq!(n, 0, "iceoryx2 exchange: {n} allocations in 10,000 ticks");
 
     // The host's closed loop with the firmware as a process (telemetry off:
     // each telemetry sample is one more loan).
@@ -232,5 +232,5 @@ fn no_allocation_in_a_tick_beyond_iceoryx2s_sample_loan() {
             lp.step().unwrap();
         }
     });
-    assert_eq!(n, 10_000, "host loop over iceoryx2: {n} allocations in 10,000 ticks of one send each");
+    assert_eq!(n, 0, "host loop over iceoryx2: {n} allocations in 10,000 ticks");
 }

@@ -108,7 +108,7 @@ fn serve(args: &Args) -> Result<u8, String> {
     let parent = std::os::unix::process::parent_id();
     let config = ipc::config(&args.prefix)?;
     ipc::cleanup_dead_nodes(&config);
-    let ep = Endpoint::open(&config, &args.run_id, Role::Firmware, args.wait)?;
+    let mut ep = Endpoint::open(&config, &args.run_id, Role::Firmware, args.wait)?;
     let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
     // Tell the host we are up: an actuator frame for the READY tick.
     let safe = ActuatorFrame {

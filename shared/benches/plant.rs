@@ -59,5 +59,25 @@ fn afc(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, plant_period, force, afc);
+fn codec(c: &mut Criterion) {
+    use shared::devices::AdcFrame;
+    use shared::wire::{self, SensorFrame, WIRE_MAX};
+    let frame = SensorFrame {
+        seq: 12345,
+        tick: 67890,
+        status: 1,
+        adc: AdcFrame { status: 0x010F, codes: [123456, -234567, 345, -456] }.encode(),
+    };
+    let mut buf = [0u8; WIRE_MAX];
+    let n = wire::encode(&frame, &mut buf).unwrap();
+    let bytes = buf;
+    let mut g = c.benchmark_group("wire");
+    g.bench_function("encode_sensor_frame", |b| b.iter(|| wire::encode(black_box(&frame), &mut buf).unwrap()));
+    g.bench_function("decode_sensor_frame", |b| {
+        b.iter(|| wire::decode::<SensorFrame>(black_box(&bytes[..n])).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, plant_period, force, afc, codec);
 criterion_main!(benches);

@@ -20,8 +20,8 @@
 //! **15,000**. Counts are x86_64 instructions of the release build.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::process::Command;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 use firmware::board::VirtualBoard;
@@ -32,22 +32,34 @@ use host::sim::{inproc_loop, ipc_loop, simulate_ipc};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 use tests::{binary, Prefix};
 
-/// Counts every allocation of this test binary.
+/// Counts the allocations of the thread that measures (the test harness
+/// prints from its own thread meanwhile).
 struct Counting;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static MEASURING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = MEASURING.try_with(|m| {
+        if m.get() {
+            let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
 
 // SAFETY: forwards to the system allocator, only counting.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new) }
     }
 }
@@ -157,10 +169,13 @@ fn realtime_budget_on_two_pinned_cores_and_a_sleeping_tick_misses_it() {
     assert!(fraction > MAX_OVERRUN_FRACTION && p50 > MAX_P50_US, "the broken build must miss the budget");
 }
 
+/// Allocations made by this thread while `f` runs.
 fn allocations_during(mut f: impl FnMut()) -> u64 {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    ALLOCATIONS.with(|a| a.set(0));
+    MEASURING.with(|m| m.set(true));
     f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+    MEASURING.with(|m| m.set(false));
+    ALLOCATIONS.with(|a| a.get())
 }
 
 /// No allocation in a tick, on either side: the whole loop in-process
@@ -172,6 +187,8 @@ fn allocations_during(mut f: impl FnMut()) -> u64 {
 #[test]
 fn no_allocation_in_a_tick_on_either_side() {
     let _g = serial();
+    // The counter sees an allocation of this thread.
+    assert_eq!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);
     // The whole loop in-process: plant, sensors, codec, board, actuator.
     let sc = scenario(&["controller.law=velocity", "sim.duration_s=2"]);
     let mut lp = inproc_loop(&sc).unwrap();

@@ -106,6 +106,9 @@ pub enum Role {
     Firmware,
 }
 
+/// The tick of the firmware's "ready" frame (and of the host's STOP frame).
+pub const READY_TICK: u64 = u64::MAX;
+
 /// Default iceoryx2 prefix of the simulator's resources.
 pub const DEFAULT_PREFIX: &str = "mill_";
 

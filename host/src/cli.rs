@@ -17,7 +17,7 @@ use shared::control::LawKind;
 use shared::plant::{Fidelity, Model};
 use shared::resonance::PrimaryResonance;
 
-use crate::link::{percentile_us, LinkOptions, LinkStats, Pacing};
+use crate::link::{percentile_us, sorted, LinkOptions, LinkStats, Pacing};
 use crate::output::AtomicFile;
 use crate::scenario::{InputError, Kind, Scenario, KEYS};
 use crate::sim::{self, Direction, RunError};
@@ -596,11 +596,7 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
         })
     });
     let (overruns, p99) = match &s.link {
-        Some(l) => {
-            let mut lat = l.latency_ns.clone();
-            lat.sort_unstable();
-            (json!(l.overruns), json!(percentile_us(&lat, 99.0)))
-        }
+        Some(l) => (json!(l.overruns), json!(percentile_us(&l.sorted_latency(), 99.0))),
         None => (Value::Null, Value::Null),
     };
     json!({
@@ -659,8 +655,7 @@ fn simulate(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Res
 /// Latency and execution statistics of an ipc run.
 fn stats_json(sc: &Scenario, link: &LinkStats) -> Value {
     let dist = |v: &[u32]| {
-        let mut s = v.to_vec();
-        s.sort_unstable();
+        let s = sorted(v);
         json!({
             "p50_us": percentile_us(&s, 50.0),
             "p99_us": percentile_us(&s, 99.0),
@@ -669,8 +664,7 @@ fn stats_json(sc: &Scenario, link: &LinkStats) -> Value {
             "count": s.len(),
         })
     };
-    let mut lat = link.latency_ns.clone();
-    lat.sort_unstable();
+    let lat = link.sorted_latency();
     json!({
         "ticks": link.ticks,
         "overruns": link.overruns,
@@ -818,11 +812,6 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     );
     match &s_on.link {
         Some(l) => {
-            let sorted = |v: &[u32]| {
-                let mut s = v.to_vec();
-                s.sort_unstable();
-                s
-            };
             let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));
             println!(
                 "  round trip         p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.1} µs over {} ticks",

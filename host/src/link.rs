@@ -19,14 +19,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use firmware::ipc::{self, Endpoint, Role, Telemetry, WaitMode};
+use firmware::ipc::{self, Endpoint, Role, Telemetry, WaitMode, READY_TICK};
 use firmware::BoardConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_STOP, WIRE_MAX};
 
-/// The tick of the firmware's "ready" frame.
-const READY_TICK: u64 = u64::MAX;
 /// Realtime: sleep towards a tick only when it is further away than this…
 const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
 /// …and wake this early, to spin the rest.
@@ -151,7 +149,21 @@ pub struct LinkStats {
     pub firmware_pid: u32,
 }
 
-/// Percentile (nearest rank) of a sample, in µs.
+impl LinkStats {
+    /// Response latencies, sorted (for percentiles).
+    pub fn sorted_latency(&self) -> Vec<u32> {
+        sorted(&self.latency_ns)
+    }
+}
+
+/// A copy of a sample, sorted.
+pub fn sorted(v: &[u32]) -> Vec<u32> {
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    s
+}
+
+/// Percentile (nearest rank) of a sorted sample, in µs.
 pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;

@@ -3,6 +3,22 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard};
+
+use host::scenario::Scenario;
+
+/// The built-in scenario with `sets` applied (`KEY=VALUE`).
+pub fn scenario(sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scenario::load(None, &sets).expect("valid scenario")
+}
+
+/// A lock for the tests of one binary that must run alone (spinning runs on
+/// the two cores, the counting allocator).
+pub fn serial() -> MutexGuard<'static, ()> {
+    static SERIAL: Mutex<()> = Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// `target/<profile>/NAME` beside the running test binary.
 pub fn binary(name: &str) -> PathBuf {

@@ -6,25 +6,13 @@
 //! cores with each other.
 
 use std::process::{Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use firmware::ipc::WaitMode;
 use host::link::{LinkOptions, Pacing};
 use host::scenario::Scenario;
 use host::sim::{simulate_inproc, simulate_ipc};
-use tests::{alive, binary, pids_with, signal, Prefix};
-
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn scenario(sets: &[&str]) -> Scenario {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scenario::load(None, &sets).unwrap()
-}
+use tests::{alive, binary, pids_with, scenario, serial, signal, Prefix};
 
 /// The scenario's link rules with this test's prefix, pacing and wait.
 fn opts_for(sc: &Scenario, prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {

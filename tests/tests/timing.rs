@@ -22,15 +22,13 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::process::Command;
-use std::sync::Mutex;
 
 use firmware::board::VirtualBoard;
 use firmware::ipc::{self, Endpoint, Role, WaitMode};
 use host::link::{percentile_us, LinkOptions, Pacing};
-use host::scenario::Scenario;
 use host::sim::{inproc_loop, ipc_loop, simulate_ipc};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
-use tests::{binary, Prefix};
+use tests::{binary, scenario, serial, Prefix};
 
 /// Counts the allocations of the thread that measures (the test harness
 /// prints from its own thread meanwhile).
@@ -66,17 +64,6 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn scenario(sets: &[&str]) -> Scenario {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scenario::load(None, &sets).unwrap()
-}
 
 /// Instructions collected inside `budget::part_*` for `n` calls.
 fn collected(part: &str, case: &str, n: u64) -> u64 {

@@ -16,13 +16,10 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use firmware::board::VirtualBoard;
-use firmware::ipc::{self, Endpoint, Role, WaitMode};
+use firmware::ipc::{self, Endpoint, Role, WaitMode, READY_TICK};
 use firmware::BoardConfig;
 use shared::devices::dac_encode;
 use shared::wire::{self, ActuatorFrame, SensorFrame, ACT_FAULT, SENSOR_STOP, WIRE_MAX};
-
-/// The tick number of the frame that says "ready".
-pub const READY_TICK: u64 = u64::MAX;
 
 struct Args {
     prefix: String,

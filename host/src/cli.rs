@@ -3,7 +3,8 @@
 //! Exit codes: 0 success; 1 the run failed (plant left its domain, an output
 //! could not be written, too many overruns); 2 bad input (usage, scenario
 //! syntax, unknown key, out-of-range or non-physical value); 3 the peer failed
-//! (the firmware process died, hung or fell silent). Errors are one line on
+//! (the firmware process died, hung or fell silent); 130 stopped by Ctrl-C or
+//! SIGTERM (the trace so far kept as incomplete). Errors are one line on
 //! stderr.
 
 use std::io::Write;
@@ -29,13 +30,15 @@ pub const EXIT_RUN_FAILED: i32 = 1;
 pub const EXIT_BAD_INPUT: i32 = 2;
 /// Exit code of a failed peer (the firmware died, hung or fell silent).
 pub const EXIT_PEER_FAILED: i32 = 3;
+/// Exit code of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
+pub const EXIT_INTERRUPTED: i32 = 130;
 
 #[derive(Parser, Debug)]
 #[command(
     name = "mill-host",
     version,
     about = "Controller-in-the-loop simulator of rolling-mill chatter (1780 hot strip mill, mixed lubrication)",
-    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input, 3 firmware process failed."
+    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input, 3 firmware process failed, 130 interrupted."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -264,8 +267,15 @@ pub fn main() -> i32 {
             return EXIT_BAD_INPUT;
         }
     };
+    // Ctrl-C and SIGTERM stop a run at the next tick: the trace so far is
+    // kept as NAME.incomplete.csv, the firmware is told to stop and reaped.
+    let _ = ctrlc::set_handler(|| sim::INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed));
     match dispatch(cli.command) {
         Ok(()) => 0,
+        Err(e @ RunError::Interrupted { .. }) => {
+            eprintln!("error: {e}");
+            EXIT_INTERRUPTED
+        }
         Err(RunError::Input(e)) => {
             eprintln!("error: {e}");
             EXIT_BAD_INPUT

@@ -36,6 +36,13 @@ pub enum RunError {
     Link(String),
     /// Regression cases did not match their golden fingerprints.
     Mismatch(String),
+    /// Stopped by Ctrl-C (SIGINT) or SIGTERM; the rows so far are kept.
+    Interrupted {
+        /// Simulated time reached.
+        t_s: f64,
+        /// Where the rows written so far were kept.
+        partial: Option<PathBuf>,
+    },
     /// The peer (firmware) failed: died, hung, fell silent.
     Peer {
         /// What happened, naming the firmware.
@@ -69,6 +76,13 @@ impl fmt::Display for RunError {
             Self::Io(e) => write!(f, "{e}"),
             Self::Link(e) => write!(f, "link: {e}"),
             Self::Mismatch(e) => write!(f, "{e}"),
+            Self::Interrupted { t_s, partial } => {
+                write!(f, "interrupted at t = {t_s:.4} s")?;
+                if let Some(p) = partial {
+                    write!(f, "; the trace so far is in {} (incomplete)", p.display())?;
+                }
+                Ok(())
+            }
             Self::Peer { message, partial } => {
                 write!(f, "{message}")?;
                 if let Some(p) = partial {
@@ -229,6 +243,10 @@ impl Link for Inproc {
         "inproc"
     }
 }
+
+/// Set by the signal handler of `mill-host` (Ctrl-C, SIGTERM); every run
+/// checks it once per tick and stops cleanly.
+pub static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Trace status bit set by the host: no answer in time, the previous command
 /// was held (realtime overrun). The board's bits are below it.
@@ -395,6 +413,11 @@ pub fn run_loop_with<L: Link>(
     let drive_period = std::f64::consts::TAU / lp.plant().drive_rad_s(axis);
     let dt = lp.plant().period_s();
     for k in 0..periods {
+        if INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
+            let _ = lp.link_mut().finish();
+            let partial = trace.abandon().map_err(|e| io(out, e))?;
+            return Err(RunError::Interrupted { t_s: lp.plant().time_s(), partial });
+        }
         let tick = match lp.step() {
             Ok(t) => t,
             Err(RunError::Plant { error, .. }) => {
@@ -548,6 +571,9 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
         let mut lp = ClosedLoop::new(sc, &model, d, Inproc::new(&d)?)?;
         let mut points = Vec::with_capacity(order.len());
         for sigma in order {
+            if INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(RunError::Interrupted { t_s: lp.plant().time_s(), partial: None });
+            }
             lp.plant_mut().set_detuning(axis, sigma);
             let mut w = Window::new();
             for k in 0..(settle + measure) {

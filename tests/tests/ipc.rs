@@ -181,6 +181,24 @@ fn the_firmware_goes_safe_and_exits_when_the_host_disappears() {
 }
 
 #[test]
+fn ctrl_c_stops_the_run_cleanly_with_the_partial_trace_flushed_and_marked() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace.csv");
+    let (child, fw) = start_host(&prefix, "interrupted", &out, &[]);
+    signal(child.id(), libc::SIGINT);
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted at t = "), "{err}");
+    assert!(!out.exists());
+    let partial = std::fs::read_to_string(dir.path().join("trace.incomplete.csv")).unwrap();
+    assert!(partial.lines().count() > 100 && partial.ends_with('\n'), "flushed, whole rows");
+    assert!(!alive(fw), "the firmware was stopped and reaped");
+}
+
+#[test]
 fn two_runs_at_once_do_not_interfere() {
     let _g = serial();
     let prefix = Prefix::unique();

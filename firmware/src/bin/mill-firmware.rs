@@ -99,6 +99,12 @@ fn send(ep: &Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
 
 fn serve(args: &Args) -> Result<u8, String> {
     ipc::quiet();
+    // Ctrl-C in a terminal signals the whole process group: the host stops
+    // the run (and this process) itself, with the trace flushed.
+    // SAFETY: installing SIG_IGN has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_IGN);
+    }
     if let Some(cpu) = args.cpu {
         ipc::pin_to_cpu(cpu)?;
     }

@@ -8,43 +8,14 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use firmware::board::VirtualBoard;
-use firmware::BoardConfig;
-use shared::control::{Law, LawConfig, LawKind, Measurement};
-use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
-use shared::wire::{SensorFrame, SENSOR_ENABLE};
-
-fn config(kind: LawKind) -> BoardConfig {
-    BoardConfig {
-        law: LawConfig {
-            kind,
-            velocity_gain_n_s_m: 2.5e7,
-            delay_gain_n_m: 3.3e9,
-            delay_samples: 11,
-            ..LawConfig::default()
-        },
-        adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
-        dac_full_scale_n: 1.5e6,
-        bad_sample_tolerance: 0,
-    }
-}
-
-fn frames() -> Vec<SensorFrame> {
-    (0..56u64)
-        .map(|k| {
-            let ph = k as f64 / 56.0 * std::f64::consts::TAU;
-            let y = (1e-4 * ph.sin() / 2.5e-3 * 8_388_608.0) as i32;
-            let a = (-127.0 * ph.sin() / 1000.0 * 8_388_608.0) as i32;
-            let adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
-            SensorFrame { seq: k as u32, tick: k, status: SENSOR_ENABLE, adc }
-        })
-        .collect()
-}
+use firmware::fixture::{board_config, sensor_frame, PERIOD_SAMPLES};
+use shared::control::{Law, LawKind, Measurement};
 
 fn step(c: &mut Criterion) {
-    let f = frames();
+    let f: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| sensor_frame(k, 1e-4)).collect();
     let mut g = c.benchmark_group("controller_tick");
     for (name, kind) in [("velocity", LawKind::Velocity), ("delayed", LawKind::DelayedDisplacement)] {
-        let mut board = VirtualBoard::new(config(kind)).unwrap();
+        let mut board = VirtualBoard::new(board_config(kind)).unwrap();
         let mut i = 0;
         g.bench_function(format!("board_tick_{name}"), |b| {
             b.iter(|| {
@@ -52,7 +23,7 @@ fn step(c: &mut Criterion) {
                 board.tick(black_box(&f[i]))
             })
         });
-        let mut law = Law::new(config(kind).law).unwrap();
+        let mut law = Law::new(board_config(kind).law).unwrap();
         let m: Vec<Measurement> = (0..56)
             .map(|k| {
                 let ph = k as f32 / 56.0 * std::f32::consts::TAU;

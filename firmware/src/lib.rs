@@ -12,6 +12,7 @@
 pub mod board;
 pub mod controller;
 pub mod drivers;
+pub mod fixture;
 #[cfg(feature = "std")]
 pub mod ipc;
 

@@ -8,11 +8,10 @@
 use std::hint::black_box;
 
 use firmware::board::VirtualBoard;
-use firmware::BoardConfig;
-use shared::control::{LawConfig, LawKind};
-use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
+use firmware::fixture::{board_config, sensor_frame, PERIOD_SAMPLES};
+use shared::control::LawKind;
 use shared::plant::{Fidelity, Plant, PlantSpec};
-use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ENABLE, WIRE_MAX};
+use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 #[inline(never)]
 fn part_controller(board: &mut VirtualBoard, frame: &SensorFrame) -> ActuatorFrame {
@@ -34,18 +33,15 @@ fn part_decode(bytes: &[u8]) -> SensorFrame {
     wire::decode(bytes).expect("valid")
 }
 
-/// Sensor frames of a 0.1 mm, 180 Hz vibration; `amplitude` scales it.
+/// The fixture's vibration frames, CRC-corrupted for the fault case.
 fn frames(amplitude: f64, corrupt: bool) -> Vec<SensorFrame> {
-    (0..56u64)
+    (0..PERIOD_SAMPLES as u64)
         .map(|k| {
-            let ph = k as f64 / 56.0 * std::f64::consts::TAU;
-            let y = (amplitude * ph.sin() / 2.5e-3 * 8_388_608.0) as i32;
-            let a = (-1.27e6 * amplitude * ph.sin() / 1000.0 * 8_388_608.0).clamp(-8e6, 8e6) as i32;
-            let mut adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
+            let mut f = sensor_frame(k, amplitude);
             if corrupt {
-                adc[5] ^= 0x40;
+                f.adc[5] ^= 0x40;
             }
-            SensorFrame { seq: k as u32, tick: k, status: SENSOR_ENABLE, adc }
+            f
         })
         .collect()
 }
@@ -57,24 +53,16 @@ fn main() {
     let n: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(10_000);
     match part {
         "controller" => {
-            let law = LawConfig {
-                kind: LawKind::Velocity,
-                velocity_gain_n_s_m: 2.5e7,
-                ramp_s: 0.0,
-                // Saturated: a small limit; the law's demand exceeds it every tick.
-                force_limit_n: if case == "saturated" { 1e3 } else { 1.5e6 },
-                ..LawConfig::default()
-            };
-            let config = BoardConfig {
-                law,
-                adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
-                dac_full_scale_n: 1.5e6,
-                bad_sample_tolerance: 0,
-            };
+            let mut config = board_config(LawKind::Velocity);
+            config.law.ramp_s = 0.0;
+            // Saturated: a small limit; the law's demand exceeds it every tick.
+            if case == "saturated" {
+                config.law.force_limit_n = 1e3;
+            }
             let mut board = VirtualBoard::new(config).expect("valid");
             let f = frames(1e-4, case == "fault");
             for k in 0..n {
-                black_box(part_controller(&mut board, &f[(k % 56) as usize]));
+                black_box(part_controller(&mut board, &f[k as usize % PERIOD_SAMPLES]));
             }
         }
         "plant-reduced" | "plant-full" => {
@@ -97,7 +85,7 @@ fn main() {
                 bytes.push(buf[..m].to_vec());
             }
             for k in 0..n {
-                let i = (k % 56) as usize;
+                let i = k as usize % PERIOD_SAMPLES;
                 if part == "encode" {
                     black_box(part_encode(&f[i], &mut buf));
                 } else {

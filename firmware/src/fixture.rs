@@ -1,0 +1,39 @@
+//! A fixed workload for benchmarks and instruction counts: the board of the
+//! 1780 mill's velocity or delayed law, and the sensor frames of a 0.1 mm,
+//! 180 Hz vertical vibration (56 samples per period at 10 kHz).
+
+use shared::control::{LawConfig, LawKind};
+use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
+use shared::wire::{SensorFrame, SENSOR_ENABLE};
+
+use crate::BoardConfig;
+
+/// Samples per period of the vibration.
+pub const PERIOD_SAMPLES: usize = 56;
+
+/// The board with the designed gains of the jump case (`docs/control.md`).
+pub fn board_config(kind: LawKind) -> BoardConfig {
+    BoardConfig {
+        law: LawConfig {
+            kind,
+            velocity_gain_n_s_m: 2.5e7,
+            delay_gain_n_m: 3.3e9,
+            delay_samples: 11,
+            ..LawConfig::default()
+        },
+        adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
+        dac_full_scale_n: 1.5e6,
+        bad_sample_tolerance: 0,
+    }
+}
+
+/// Sensor frame `k` of the vibration, of amplitude `amplitude_m` (its
+/// acceleration clipped at the accelerometer's full scale).
+pub fn sensor_frame(k: u64, amplitude_m: f64) -> SensorFrame {
+    let ph = (k % PERIOD_SAMPLES as u64) as f64 / PERIOD_SAMPLES as f64 * core::f64::consts::TAU;
+    let s = libm::sin(ph);
+    let y = (amplitude_m * s / 2.5e-3 * 8_388_608.0) as i32;
+    let a = (-1.27e6 * amplitude_m * s / 1000.0 * 8_388_608.0).clamp(-8e6, 8e6) as i32;
+    let adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
+    SensorFrame { seq: k as u32, tick: k, status: SENSOR_ENABLE, adc }
+}

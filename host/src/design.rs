@@ -208,7 +208,8 @@ pub fn loop_response(d: &Design, model: &Model, omega: f64) -> (f64, f64) {
 /// with the delays exact; valid well below Nyquist, where the mode is).
 pub fn margins(d: &Design, model: &Model) -> Margins {
     let nyquist = 0.5 / f64::from(d.board.law.period_s);
-    let n = 40_000;
+    // 850 points per decade: the crossings are interpolated linearly between them.
+    let n = 4_000;
     let (lo, hi) = (0.1f64.ln(), nyquist.ln());
     let mut out = Margins {
         gain_margin: f64::INFINITY,

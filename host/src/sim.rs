@@ -62,34 +62,21 @@ impl From<LinkError> for RunError {
     }
 }
 
+/// "; the trace so far is in NAME (incomplete)" when rows were kept.
+fn kept(partial: &Option<PathBuf>) -> String {
+    partial.as_ref().map_or_else(String::new, |p| format!("; the trace so far is in {} (incomplete)", p.display()))
+}
+
 impl fmt::Display for RunError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Input(e) => write!(f, "{e}"),
-            Self::Plant { error, partial } => {
-                write!(f, "{error}")?;
-                if let Some(p) = partial {
-                    write!(f, "; the trace so far is in {} (incomplete)", p.display())?;
-                }
-                Ok(())
-            }
+            Self::Plant { error, partial } => write!(f, "{error}{}", kept(partial)),
             Self::Io(e) => write!(f, "{e}"),
             Self::Link(e) => write!(f, "link: {e}"),
             Self::Mismatch(e) => write!(f, "{e}"),
-            Self::Interrupted { t_s, partial } => {
-                write!(f, "interrupted at t = {t_s:.4} s")?;
-                if let Some(p) = partial {
-                    write!(f, "; the trace so far is in {} (incomplete)", p.display())?;
-                }
-                Ok(())
-            }
-            Self::Peer { message, partial } => {
-                write!(f, "{message}")?;
-                if let Some(p) = partial {
-                    write!(f, "; the trace so far is in {} (incomplete)", p.display())?;
-                }
-                Ok(())
-            }
+            Self::Interrupted { t_s, partial } => write!(f, "interrupted at t = {t_s:.4} s{}", kept(partial)),
+            Self::Peer { message, partial } => write!(f, "{message}{}", kept(partial)),
         }
     }
 }

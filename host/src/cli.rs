@@ -680,6 +680,8 @@ fn stats_json(sc: &Scenario, link: &LinkStats) -> Value {
         "overruns": link.overruns,
         "grace_overruns": link.grace_overruns,
         "late_answers": link.late_answers,
+        "late_starts": link.late_starts,
+        "start_lag_us": dist(&link.start_lag_ns),
         "grace_s": sc.link.grace_s,
         "response_budget_us": 1e6 * sc.link.response_budget / sc.plant.control_rate_hz,
         "latency_us": dist(&link.latency_ns),

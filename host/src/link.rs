@@ -6,11 +6,18 @@
 //!   period k, at most `link.timeout_s`; the run depends on nothing but the
 //!   scenario.
 //! - **realtime**: tick k starts at t0 + k·T (sleep while it is more than 1 ms
-//!   away, waking 0.5 ms early, then spin: at 10 kHz the host spins). The actuator frame must arrive within `link.response_budget`·T of
-//!   the tick's start; a frame that does not is an **overrun**: the previous
+//!   away, waking 0.5 ms early, then spin: at 10 kHz the host spins). The
+//!   actuator frame must arrive within `link.response_budget`·T of the sensor
+//!   frame's send; a frame that does not is an **overrun**: the previous
 //!   command is held, the late frame is discarded when it comes. Overruns in
 //!   the first `link.grace_s` are counted apart; past it, more than
 //!   `link.max_overruns` abort the run.
+//! - **late start**: a tick the host sends more than one period after its
+//!   scheduled start (the host's core was taken from it) is a late start,
+//!   counted apart from the firmware's overruns: the simulator, not the
+//!   firmware, lost real time. The schedule is absolute, so the host catches
+//!   up by sending the ticks it owes back to back, each still answered
+//!   within its response budget.
 //! - **watchdog**: a child that exits is noticed at the next wait (its status
 //!   is polled every 10 ms); a silent one after `link.watchdog_periods`
 //!   consecutive overruns (realtime) or `link.timeout_s` (lockstep).
@@ -135,8 +142,13 @@ pub struct LinkStats {
     pub latency_ns: Vec<u32>,
     /// Answers that came after their deadline (realtime).
     pub late_answers: u64,
-    /// Host work between an answer and the next send, ns.
+    /// Host work between an answer and the next tick's wait (plant, sensor
+    /// model, codec, trace), ns.
     pub host_exec_ns: Vec<u32>,
+    /// Realtime: how late the host sent each tick after its scheduled start, ns.
+    pub start_lag_ns: Vec<u32>,
+    /// Realtime: ticks after the grace period sent more than one period late.
+    pub late_starts: u64,
     /// Firmware tick time as it reports it, ns.
     pub firmware_exec_ns: Vec<u32>,
     /// Overruns after the grace period.
@@ -154,6 +166,11 @@ impl LinkStats {
     pub fn sorted_latency(&self) -> Vec<u32> {
         sorted(&self.latency_ns)
     }
+}
+
+/// A duration as a sample, saturating at `u32::MAX` ns (4.3 s).
+fn nanos(d: Duration) -> u32 {
+    d.as_nanos().min(u128::from(u32::MAX)) as u32
 }
 
 /// A copy of a sample, sorted.
@@ -297,6 +314,7 @@ impl IpcLink {
             stats: LinkStats {
                 latency_ns: Vec::with_capacity(n),
                 host_exec_ns: Vec::with_capacity(n),
+                start_lag_ns: Vec::with_capacity(n),
                 firmware_exec_ns: Vec::with_capacity(n),
                 firmware_pid: child.id(),
                 ..LinkStats::default()
@@ -399,7 +417,7 @@ impl IpcLink {
                     Ok(f) if f.tick < tick => {
                         if let Some((t, at)) = self.sent_at[(f.tick % 64) as usize] {
                             if t == f.tick {
-                                self.stats.latency_ns.push(at.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32);
+                                self.stats.latency_ns.push(nanos(at.elapsed()));
                                 self.stats.late_answers += 1;
                             }
                         }
@@ -417,28 +435,29 @@ impl IpcLink {
 
 impl Link for IpcLink {
     fn exchange(&mut self, sensor: &[u8], tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError> {
-        let start = match self.opts.pacing {
-            Pacing::Lockstep => Instant::now(),
-            Pacing::Realtime => {
-                let t0 = *self.t0.get_or_insert_with(|| Instant::now() + Duration::from_millis(1));
-                let target = t0 + self.period.mul_f64(tick as f64);
-                // Sleep only when the wake-up latency of the OS (tens of µs,
-                // more on a loaded machine) cannot make the tick late; at
-                // 10 kHz that means spinning on the dedicated core.
-                let now = Instant::now();
-                if target > now + SLEEP_THRESHOLD {
-                    std::thread::sleep(target - now - SLEEP_MARGIN);
-                }
-                while Instant::now() < target {
-                    std::hint::spin_loop();
-                }
-                target
-            }
-        };
-        let sent = Instant::now();
+        let entered = Instant::now();
         if let Some(last) = self.last_answer {
-            self.stats.host_exec_ns.push((sent - last).as_nanos().min(u128::from(u32::MAX)) as u32);
+            self.stats.host_exec_ns.push(nanos(entered - last));
         }
+        if self.opts.pacing == Pacing::Realtime {
+            let t0 = *self.t0.get_or_insert_with(|| entered + Duration::from_millis(1));
+            let target = t0 + self.period.mul_f64(tick as f64);
+            // Sleep only when the wake-up latency of the OS (tens of µs,
+            // more on a loaded machine) cannot make the tick late; at
+            // 10 kHz that means spinning on the dedicated core.
+            if target > entered + SLEEP_THRESHOLD {
+                std::thread::sleep(target - entered - SLEEP_MARGIN);
+            }
+            while Instant::now() < target {
+                std::hint::spin_loop();
+            }
+            let lag = Instant::now() - target;
+            self.stats.start_lag_ns.push(nanos(lag));
+            if lag > self.period && tick >= self.grace_ticks {
+                self.stats.late_starts += 1;
+            }
+        }
+        let sent = Instant::now();
         if let Err(e) = self.ep.send(sensor) {
             return Err(self.fail(format!("sending to mill-firmware: {e}")));
         }
@@ -446,7 +465,7 @@ impl Link for IpcLink {
         self.stats.ticks += 1;
         let deadline = match self.opts.pacing {
             Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
-            Pacing::Realtime => start + self.period.mul_f64(self.opts.response_budget),
+            Pacing::Realtime => sent + self.period.mul_f64(self.opts.response_budget),
         };
         let got = self.answer(tick, actuator, deadline);
         let got = match got {
@@ -456,7 +475,7 @@ impl Link for IpcLink {
         match got {
             Some(n) => {
                 let now = Instant::now();
-                self.stats.latency_ns.push((now - sent).as_nanos().min(u128::from(u32::MAX)) as u32);
+                self.stats.latency_ns.push(nanos(now - sent));
                 self.last_answer = Some(now);
                 self.misses_in_a_row = 0;
                 Ok(Reply::Frame(n))

@@ -116,16 +116,35 @@ fn instruction_budgets_hold_and_counts_are_deterministic() {
 }
 
 /// The real-time budget, set from repeated runs of a healthy build on these
-/// 2-vCPU machines (overruns 0.9–9.3 %, latency p50 2.1–2.4 µs, p99 41 µs to
-/// 1.1 ms, the tail set by the hypervisor's vCPU stalls): overruns ≤ 25 %,
-/// latency p50 ≤ 10 µs, p99 ≤ 5 ms. A firmware that sleeps in its tick
-/// (`fault.firmware_delay_us = 100`) misses it (measured: 80 % overruns,
-/// p50 1.7 ms).
+/// 2-vCPU machines: firmware overruns 3.3–16.5 %, latency p50 1.5–1.9 µs,
+/// p99 11–88 µs (8 runs of 2 s, 2026-12-13). The tail is the hypervisor's:
+/// a bare spinning loop pinned to either vCPU loses 4–13 % of its time in
+/// gaps over 100 µs, up to 114 ms each, and a run that has more of them than
+/// usual can miss. So a healthy build must meet the budget in one of three
+/// runs; a firmware that sleeps in its tick (`fault.firmware_delay_us =
+/// 100`) misses it in every run, in every tick (measured: 99.99 % overruns,
+/// p50 243 µs).
 const MAX_OVERRUN_FRACTION: f64 = 0.25;
 const MAX_P50_US: f64 = 10.0;
 const MAX_P99_US: f64 = 5_000.0;
+const ATTEMPTS: usize = 3;
 
-fn realtime(extra: &[&str], prefix: &Prefix) -> (f64, f64, f64) {
+/// What a 2 s real-time run measured, past its grace period.
+#[derive(Debug)]
+struct Realtime {
+    overrun_fraction: f64,
+    late_start_fraction: f64,
+    p50_us: f64,
+    p99_us: f64,
+}
+
+impl Realtime {
+    fn meets_budget(&self) -> bool {
+        self.overrun_fraction <= MAX_OVERRUN_FRACTION && self.p50_us <= MAX_P50_US && self.p99_us <= MAX_P99_US
+    }
+}
+
+fn realtime(extra: &[&str], prefix: &Prefix) -> Realtime {
     let mut sets = vec![
         "sim.duration_s=2.1",
         "link.grace_s=0.1",
@@ -137,23 +156,46 @@ fn realtime(extra: &[&str], prefix: &Prefix) -> (f64, f64, f64) {
     let sc = scenario(&sets);
     let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
     let s = simulate_ipc(&sc, o, None).unwrap().link.unwrap();
-    let mut lat = s.latency_ns.clone();
-    lat.sort_unstable();
-    let counted = s.ticks - (0.1 * 10_000.0) as u64;
-    (s.overruns as f64 / counted as f64, percentile_us(&lat, 50.0), percentile_us(&lat, 99.0))
+    let lat = s.sorted_latency();
+    let counted = (s.ticks - (0.1 * 10_000.0) as u64) as f64;
+    let r = Realtime {
+        overrun_fraction: s.overruns as f64 / counted,
+        late_start_fraction: s.late_starts as f64 / counted,
+        p50_us: percentile_us(&lat, 50.0),
+        p99_us: percentile_us(&lat, 99.0),
+    };
+    eprintln!(
+        "{}: overruns {:.2} %, latency p50 {:.2} µs, p99 {:.1} µs (host late starts {:.2} %)",
+        if extra.is_empty() { "healthy".to_string() } else { extra.join(" ") },
+        100.0 * r.overrun_fraction,
+        r.p50_us,
+        r.p99_us,
+        100.0 * r.late_start_fraction
+    );
+    r
 }
 
 #[test]
 fn realtime_budget_on_two_pinned_cores_and_a_sleeping_tick_misses_it() {
     let _g = serial();
     let prefix = Prefix::unique();
-    let (fraction, p50, p99) = realtime(&[], &prefix);
-    eprintln!("healthy: overruns {:.2} %, latency p50 {p50:.2} µs, p99 {p99:.1} µs", 100.0 * fraction);
-    assert!(fraction <= MAX_OVERRUN_FRACTION, "overruns {fraction}");
-    assert!(p50 <= MAX_P50_US && p99 <= MAX_P99_US, "p50 {p50} µs, p99 {p99} µs");
-    let (fraction, p50, p99) = realtime(&["fault.firmware_delay_us=100"], &prefix);
-    eprintln!("sleeping tick: overruns {:.2} %, latency p50 {p50:.2} µs, p99 {p99:.1} µs", 100.0 * fraction);
-    assert!(fraction > MAX_OVERRUN_FRACTION && p50 > MAX_P50_US, "the broken build must miss the budget");
+    let mut healthy = Vec::new();
+    while healthy.len() < ATTEMPTS {
+        let r = realtime(&[], &prefix);
+        let met = r.meets_budget();
+        healthy.push(r);
+        if met {
+            break;
+        }
+    }
+    assert!(
+        healthy.last().is_some_and(Realtime::meets_budget),
+        "no healthy run of {ATTEMPTS} met the budget: {healthy:?}"
+    );
+    for _ in 0..ATTEMPTS {
+        let broken = realtime(&["fault.firmware_delay_us=100"], &prefix);
+        assert!(!broken.meets_budget(), "a sleeping tick must miss the budget: {broken:?}");
+    }
 }
 
 /// Allocations made by this thread while `f` runs.

@@ -1,18 +1,19 @@
 //! One controller tick: `cargo bench -p firmware --bench step`.
 //!
-//! `board_tick` is what the board does per tick (load the ADC bytes, read and
-//! check the frame, run the law, write the DAC); `law_only` is the damping law
+//! `board_tick` is what the board does per tick (check and decode the link
+//! frame, load the ADC bytes, read and check the ADC frame, run the law, write
+//! the DAC); `law_only` is the damping law
 //! without the drivers, the baseline of the same run.
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use firmware::board::VirtualBoard;
-use firmware::fixture::{board_config, sensor_frame, PERIOD_SAMPLES};
+use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
 use shared::control::{Law, LawKind, Measurement};
 
 fn step(c: &mut Criterion) {
-    let f: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| sensor_frame(k, 1e-4)).collect();
+    let f: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| link_frame(&sensor_frame(k, 1e-4))).collect();
     let mut g = c.benchmark_group("controller_tick");
     for (name, kind) in [("velocity", LawKind::Velocity), ("delayed", LawKind::DelayedDisplacement)] {
         let mut board = VirtualBoard::new(board_config(kind)).unwrap();
@@ -20,7 +21,7 @@ fn step(c: &mut Criterion) {
         g.bench_function(format!("board_tick_{name}"), |b| {
             b.iter(|| {
                 i = (i + 1) % f.len();
-                board.tick(black_box(&f[i]))
+                board.tick(i as u64, black_box(&f[i..=i]))
             })
         });
         let mut law = Law::new(board_config(kind).law).unwrap();

@@ -2,7 +2,7 @@
 //! `valgrind --tool=callgrind target/release/examples/ticks 100000`.
 
 use firmware::board::VirtualBoard;
-use firmware::fixture::{board_config, sensor_frame, PERIOD_SAMPLES};
+use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
 use shared::control::LawKind;
 
 fn main() {
@@ -12,10 +12,12 @@ fn main() {
         _ => LawKind::Velocity,
     };
     let mut board = VirtualBoard::new(board_config(kind)).expect("valid configuration");
-    let frames: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| sensor_frame(k, 1e-4)).collect();
+    let frames: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| link_frame(&sensor_frame(k, 1e-4))).collect();
     let mut acc = 0u64;
     for k in 0..n {
-        let (out, _) = board.tick(&frames[k as usize % PERIOD_SAMPLES]);
+        // The fixture's frame i belongs to tick i: the board's clock follows.
+        let i = k as usize % PERIOD_SAMPLES;
+        let (out, _) = board.tick(i as u64, &frames[i..=i]);
         acc = acc.wrapping_add(u64::from(out.dac[1]));
     }
     println!("{n} ticks, checksum {acc}");

@@ -7,9 +7,10 @@ use core::convert::Infallible;
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin};
 use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
 
+use shared::channel::{Frame, Receiver};
 use shared::control::ConfigError;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
-use shared::wire::{ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_FAULT};
+use shared::wire::{ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT};
 
 use crate::controller::{BoardConfig, Controller, TickReport};
 
@@ -109,9 +110,17 @@ impl InputPin for FlagPin {
     }
 }
 
-/// The controller on its virtual board.
+/// The controller on its virtual board, with the receiver of its sensor link.
+///
+/// Each tick the board's clock (the link's tick line) says which tick it is,
+/// and the link hands over what arrived. The receiver keeps that tick's
+/// frame ([`Receiver::accept`]); without one, the ADC has no new conversion
+/// and the controller reads a stale sample (DRDY clear), which it treats as
+/// any bad sample: hold, then the safe state after `bad_sample_tolerance`.
+/// The pins keep their last level.
 pub struct VirtualBoard {
     controller: Controller<FrameAdc, FrameDac, FlagPin, FlagPin>,
+    rx: Receiver,
     seq: u32,
 }
 
@@ -122,20 +131,23 @@ impl VirtualBoard {
         // through `with_devices`, as an interrupt handler would own them.
         let controller =
             Controller::new(FrameAdc::default(), FrameDac::default(), FlagPin(false), FlagPin(false), config)?;
-        Ok(Self { controller, seq: 0 })
+        Ok(Self { controller, rx: Receiver::default(), seq: 0 })
     }
 
-    /// One tick: the sensor frame's bytes and pins in, the actuator frame out.
-    pub fn tick(&mut self, frame: &SensorFrame) -> (ActuatorFrame, TickReport) {
-        self.controller.devices_mut(|adc, _, en, il| {
-            adc.load(&frame.adc);
-            en.0 = frame.status & SENSOR_ENABLE != 0;
-            il.0 = frame.status & SENSOR_EXT_FAULT != 0;
-        });
+    /// Tick `tick`: what the sensor link delivered in, the actuator frame out.
+    pub fn tick(&mut self, tick: u64, arrived: &[Frame]) -> (ActuatorFrame, TickReport) {
+        if let Some(frame) = self.rx.accept::<SensorFrame>(tick, arrived) {
+            self.controller.devices_mut(|adc, _, en, il| {
+                adc.load(&frame.adc);
+                en.0 = frame.status & SENSOR_ENABLE != 0;
+                // The amplifier's fault contact is in the interlock chain.
+                il.0 = frame.status & (SENSOR_EXT_FAULT | SENSOR_ACT_FAULT) != 0;
+            });
+        }
         let report = self.controller.step();
         let mut dac = [0u8; DAC_FRAME_LEN];
         self.controller.devices_mut(|_, d, _, _| dac = d.last());
-        let out = ActuatorFrame { seq: self.seq, tick: frame.tick, status: report.status, dac, exec_ns: 0 };
+        let out = ActuatorFrame { seq: self.seq, tick, status: report.status, dac, exec_ns: 0, rx: self.rx.counters() };
         self.seq = self.seq.wrapping_add(1);
         (out, report)
     }

@@ -1,7 +1,7 @@
 //! The controller as it runs on the board: one [`Controller::step`] per
 //! control tick reads the ADC, runs the damping law, writes the DAC.
 //!
-//! A bad sample (bus error, CRC, stale, out of range) never panics: it is
+//! A bad sample (bus error, CRC, stale, out of range, stuck) never panics: it is
 //! counted, the last good measurement is held, and beyond
 //! `bad_sample_tolerance` consecutive bad samples the fault latches and the
 //! law ramps its force to zero (the safe state). The latch clears when the
@@ -14,7 +14,9 @@ use serde::{Deserialize, Serialize};
 
 use shared::control::{ConfigError, Law, LawConfig, LawOutput, Measurement};
 use shared::devices::{code_to_si, ADC_CHANNELS, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY};
-use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_EXT_FAULT, ACT_FAULT, ACT_LIMITED};
+use shared::wire::{
+    ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT, ACT_LIMITED,
+};
 
 use crate::drivers::{AdcReadError, Ads131m04, Dac8560};
 
@@ -29,6 +31,10 @@ pub struct BoardConfig {
     pub dac_full_scale_n: f32,
     /// Consecutive bad samples held before the fault latches (0: the first).
     pub bad_sample_tolerance: u16,
+    /// Fresh samples with both used channels' codes unchanged that make the
+    /// sensor chain "stuck" (0: no check). A live sensor's noise moves its
+    /// code every sample; only a frozen chain repeats it.
+    pub stuck_samples: u16,
 }
 
 /// What one tick did.
@@ -52,6 +58,8 @@ pub struct Controller<ADC, DAC, EN, IL> {
     config: BoardConfig,
     last_good: Measurement,
     bad_run: u16,
+    last_codes: [i32; 2],
+    same_run: u16,
     latched: bool,
 }
 
@@ -73,6 +81,8 @@ where
             config,
             last_good: Measurement::default(),
             bad_run: 0,
+            last_codes: [i32::MIN; 2],
+            same_run: 0,
             latched: false,
         })
     }
@@ -90,6 +100,15 @@ where
                 if used.iter().any(|&c| frame.codes[c] >= CODE_MAX || frame.codes[c] <= CODE_MIN) {
                     status |= ACT_ADC_RANGE;
                 }
+                if status & ACT_ADC_STALE == 0 {
+                    let codes = used.map(|c| frame.codes[c]);
+                    self.same_run = if codes == self.last_codes { self.same_run.saturating_add(1) } else { 0 };
+                    self.last_codes = codes;
+                    let limit = self.config.stuck_samples;
+                    if limit > 0 && self.same_run >= limit {
+                        status |= ACT_ADC_STUCK;
+                    }
+                }
                 Some(Measurement {
                     y_m: code_to_si(frame.codes[CH_PROBE_Y], fs[CH_PROBE_Y]),
                     ydd_m_s2: code_to_si(frame.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y]),
@@ -100,7 +119,7 @@ where
                 None
             }
         };
-        let bad = status & (ACT_ADC_CRC | ACT_ADC_STALE | ACT_ADC_RANGE) != 0;
+        let bad = status & (ACT_ADC_CRC | ACT_ADC_STALE | ACT_ADC_RANGE | ACT_ADC_STUCK) != 0;
         let measurement = match sample {
             Some(m) if !bad => {
                 self.bad_run = 0;

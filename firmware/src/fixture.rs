@@ -2,9 +2,10 @@
 //! 1780 mill's velocity or delayed law, and the sensor frames of a 0.1 mm,
 //! 180 Hz vertical vibration (56 samples per period at 10 kHz).
 
+use shared::channel::Frame;
 use shared::control::{LawConfig, LawKind};
 use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
-use shared::wire::{SensorFrame, SENSOR_ENABLE};
+use shared::wire::{self, SensorFrame, SENSOR_ENABLE, WIRE_MAX};
 
 use crate::BoardConfig;
 
@@ -24,7 +25,16 @@ pub fn board_config(kind: LawKind) -> BoardConfig {
         adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: 0,
+        stuck_samples: 0,
     }
+}
+
+/// A sensor frame as the link carries it (postcard + CRC), for
+/// [`crate::board::VirtualBoard::tick`] at tick `frame.tick`.
+pub fn link_frame(frame: &SensorFrame) -> Frame {
+    let mut buf = [0u8; WIRE_MAX];
+    let n = wire::encode(frame, &mut buf).unwrap_or(0);
+    Frame::new(&buf[..n])
 }
 
 /// Sensor frame `k` of the vibration, of amplitude `amplitude_m` (its

@@ -6,8 +6,8 @@
 //!
 //! | service | pattern | direction | payload |
 //! |---|---|---|---|
-//! | `mill/<run>/sensor` | blackboard, key 0 | host → firmware | [`WireSample`] (a postcard + CRC sensor frame) |
-//! | `mill/<run>/actuator` | blackboard, key 0 | firmware → host | [`WireSample`] (an actuator frame) |
+//! | `mill/<run>/sensor` | blackboard, key 0 | host → firmware | [`WireSample`]: a tick and the sensor frames that arrived in it |
+//! | `mill/<run>/actuator` | blackboard, key 0 | firmware → host | [`WireSample`]: a tick and the actuator frame |
 //! | `mill/<run>/sensor-event`, `mill/<run>/actuator-event` | event | paired with the above | wake-ups for the event wait |
 //! | `mill/<run>/telemetry` | publish-subscribe | host → outside taps | [`Telemetry`], `#[repr(C)]`, type name `MillTelemetry` |
 //!
@@ -19,6 +19,12 @@
 //! a frame when the entry's generation changes; a frame overwritten before it
 //! was read (the reader fell behind in real time) is an overrun, which the
 //! host counts. The CRC of every frame would catch a torn read.
+//!
+//! A sample is an envelope: the tick (the line that clocks a board in a
+//! hardware-in-the-loop rig), what it is ([`Kind`]: data, the firmware's
+//! ready, the host's stop), and the frames the link delivered in that tick
+//! (none to [`BUNDLE_MAX`]; the injected faults of `shared::channel` act on
+//! these, never on the envelope).
 //!
 //! Two wait modes: busy-polling (default, dedicated cores) and event-based
 //! (shared machines): the writer notifies the paired event service after each
@@ -36,17 +42,52 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
+use shared::channel::{Bundle, Frame, BUNDLE_MAX};
 use shared::wire::WIRE_MAX;
 
-/// One frame's bytes as a shared-memory sample.
+/// One tick's envelope as a shared-memory sample.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
-#[type_name("MillWireFrame")]
+#[type_name("MillWireBundle")]
 pub struct WireSample {
-    /// Bytes used.
-    pub len: u32,
-    /// The encoded frame (postcard + CRC-32).
-    pub bytes: [u8; WIRE_MAX],
+    /// The tick.
+    pub tick: u64,
+    /// [`Kind`] as a number.
+    pub kind: u32,
+    /// Frames used.
+    pub count: u32,
+    /// Bytes used of each frame.
+    pub lens: [u32; BUNDLE_MAX],
+    /// The encoded frames (postcard + CRC-32).
+    pub bytes: [[u8; WIRE_MAX]; BUNDLE_MAX],
+}
+
+/// What an envelope is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// A control tick's frames.
+    Data = 1,
+    /// The firmware is up.
+    Ready = 2,
+    /// The host is stopping: the board goes safe and exits.
+    Stop = 3,
+}
+
+/// An envelope as received.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Delivery {
+    /// The tick.
+    pub tick: u64,
+    /// What it is.
+    pub kind: Kind,
+    /// The frames, in order of arrival.
+    pub frames: Bundle,
+}
+
+impl Default for Delivery {
+    fn default() -> Self {
+        Self { tick: 0, kind: Kind::Data, frames: Bundle::new() }
+    }
 }
 
 /// What an outside tap sees each (decimated) tick.
@@ -105,9 +146,6 @@ pub enum Role {
     /// The board: the other way round.
     Firmware,
 }
-
-/// The tick of the firmware's "ready" frame (and of the host's STOP frame).
-pub const READY_TICK: u64 = u64::MAX;
 
 /// Default iceoryx2 prefix of the simulator's resources.
 pub const DEFAULT_PREFIX: &str = "mill_";
@@ -181,7 +219,8 @@ impl Endpoint {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|x| e("node")(&x))?;
-        let empty = WireSample { len: 0, bytes: [0; WIRE_MAX] };
+        let empty =
+            WireSample { tick: 0, kind: 0, count: 0, lens: [0; BUNDLE_MAX], bytes: [[0; WIRE_MAX]; BUNDLE_MAX] };
         let board = |leaf: &str| {
             let name = service_name(run_id, leaf)?;
             let builder = node.service_builder(&name);
@@ -228,10 +267,20 @@ impl Endpoint {
         &self.node
     }
 
-    /// Writes one frame's bytes (and wakes the peer in event mode).
-    pub fn send(&self, bytes: &[u8]) -> Result<(), String> {
-        let mut sample = WireSample { len: bytes.len().min(WIRE_MAX) as u32, bytes: [0; WIRE_MAX] };
-        sample.bytes[..sample.len as usize].copy_from_slice(&bytes[..sample.len as usize]);
+    /// Writes one tick's envelope (and wakes the peer in event mode).
+    pub fn send(&self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String> {
+        let mut sample = WireSample {
+            tick,
+            kind: kind as u32,
+            count: frames.len().min(BUNDLE_MAX) as u32,
+            lens: [0; BUNDLE_MAX],
+            bytes: [[0; WIRE_MAX]; BUNDLE_MAX],
+        };
+        for (i, f) in frames.iter().take(BUNDLE_MAX).enumerate() {
+            let b = f.bytes();
+            sample.lens[i] = b.len() as u32;
+            sample.bytes[i][..b.len()].copy_from_slice(b);
+        }
         self.outgoing.update_with_copy(sample);
         if self.wait == WaitMode::Event {
             self.notifier.notify().map_err(|x| format!("iceoryx2: notify: {x:?}"))?;
@@ -239,44 +288,58 @@ impl Endpoint {
         Ok(())
     }
 
-    /// The incoming frame, if it changed since the last call.
-    pub fn try_recv(&mut self, out: &mut [u8; WIRE_MAX]) -> Result<Option<usize>, String> {
+    /// The incoming envelope into `out`, if it changed since the last call.
+    pub fn try_recv(&mut self, out: &mut Delivery) -> Result<bool, String> {
         if let Some(last) = &self.last_seen {
             if self.incoming.is_up_to_date(last) {
-                return Ok(None);
+                return Ok(false);
             }
         }
         let value = self.incoming.get();
-        let n = (value.len as usize).min(WIRE_MAX);
-        out[..n].copy_from_slice(&value.bytes[..n]);
+        let kind = match value.kind {
+            1 => Kind::Data,
+            2 => Kind::Ready,
+            3 => Kind::Stop,
+            // The entry's initial value (kind 0) is not an envelope.
+            _ => {
+                self.last_seen = Some(value);
+                return Ok(false);
+            }
+        };
+        out.tick = value.tick;
+        out.kind = kind;
+        out.frames.clear();
+        for i in 0..(value.count as usize).min(BUNDLE_MAX) {
+            let n = (value.lens[i] as usize).min(WIRE_MAX);
+            let _ = out.frames.push(Frame::new(&value.bytes[i][..n]));
+        }
         self.last_seen = Some(value);
-        // The entry's initial value is empty: not a frame.
-        Ok(if n == 0 { None } else { Some(n) })
+        Ok(true)
     }
 
-    /// Waits for the next frame until `deadline`; `None` when it passed.
-    pub fn recv_until(&mut self, out: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, String> {
+    /// Waits for the next envelope until `deadline`; `false` when it passed.
+    pub fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
         loop {
-            if let Some(n) = self.try_recv(out)? {
-                return Ok(Some(n));
+            if self.try_recv(out)? {
+                return Ok(true);
             }
             match self.wait {
                 WaitMode::Poll => {
                     // Reading the clock costs ~20 ns; check it every 64 polls.
                     for _ in 0..64 {
-                        if let Some(n) = self.try_recv(out)? {
-                            return Ok(Some(n));
+                        if self.try_recv(out)? {
+                            return Ok(true);
                         }
                         core::hint::spin_loop();
                     }
                     if Instant::now() >= deadline {
-                        return Ok(None);
+                        return Ok(false);
                     }
                 }
                 WaitMode::Event => {
                     let now = Instant::now();
                     if now >= deadline {
-                        return Ok(None);
+                        return Ok(false);
                     }
                     let slice = (deadline - now).min(Duration::from_millis(5));
                     self.listener.timed_wait(|_| {}, slice).map_err(|x| format!("iceoryx2: wait: {x:?}"))?;

@@ -10,7 +10,7 @@ use firmware::drivers::ADC_READ_COMMAND;
 use firmware::{BoardConfig, Controller};
 use shared::control::{LawConfig, LawKind};
 use shared::devices::{dac_encode, AdcFrame, CODE_MAX, STATUS_DRDY, STATUS_WLENGTH_24};
-use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_EXT_FAULT, ACT_FAULT};
+use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT};
 
 const FS: [f32; 4] = [2.5e-3, 1000.0, 1e-3, 500.0];
 
@@ -30,6 +30,7 @@ fn config(kind: LawKind, tolerance: u16) -> BoardConfig {
         adc_full_scale: FS,
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: tolerance,
+        stuck_samples: 0,
     }
 }
 
@@ -148,6 +149,29 @@ fn tolerated_bad_samples_hold_the_last_good_measurement() {
         let r = c.step();
         assert_eq!(r.measurement, first, "held");
         assert_eq!(r.status & ACT_FAULT != 0, tick == 3, "latched only past the tolerance (tick {tick})");
+    }
+    finish(c);
+}
+
+#[test]
+fn a_frozen_sensor_is_stuck_after_stuck_samples_repeats() {
+    // Fresh conversions (DRDY set) with the same codes: the 4th repeat of the
+    // first (3 = stuck_samples) is a bad sample, and with no tolerance it latches.
+    let mut adc_ex = Vec::new();
+    for _ in 0..5 {
+        adc_ex.extend(adc_tx(good(1e-4)));
+    }
+    let mut dac_ex = Vec::new();
+    for _ in 0..5 {
+        dac_ex.extend(dac_tx(0.0));
+    }
+    let (en, il) = pins(&[(true, false); 5]);
+    let cfg = BoardConfig { stuck_samples: 3, ..config(LawKind::Off, 0) };
+    let mut c = Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, cfg).unwrap();
+    for tick in 0..5 {
+        let r = c.step();
+        assert_eq!(r.status & ACT_ADC_STUCK != 0, tick >= 3, "stuck flag at tick {tick}");
+        assert_eq!(r.status & ACT_FAULT != 0, tick >= 3, "latched at tick {tick}");
     }
     finish(c);
 }

@@ -8,6 +8,19 @@ use shared::plant::Model;
 
 use crate::scenario::{InputError, Scenario};
 
+/// The stuck-sensor check by default: 50 unchanged samples (5 ms at 10 kHz)
+/// when the probe's noise moves its code every sample (rms ≥ 1 LSB; the chance
+/// that a live channel repeats its code 50 times is then below 1e-20), off
+/// otherwise: a noiseless simulated probe at rest repeats its code.
+pub fn default_stuck_samples(sensor: &shared::devices::SensorConfig) -> u16 {
+    let lsb = 2.0 * sensor.full_scale[0] / f64::from(1u32 << sensor.bits);
+    if sensor.noise_rms[0] >= lsb {
+        50
+    } else {
+        0
+    }
+}
+
 /// Default target damping ratio of the velocity law.
 pub const VELOCITY_TARGET_ZETA: f64 = 0.08;
 /// Default target damping ratio of the delayed-displacement law.
@@ -126,6 +139,7 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         adc_full_scale: [fs[0] as f32, fs[1] as f32, fs[2] as f32, fs[3] as f32],
         dac_full_scale_n: actuator.dac_full_scale_n as f32,
         bad_sample_tolerance: c.bad_sample_tolerance,
+        stuck_samples: c.stuck_samples.unwrap_or_else(|| default_stuck_samples(&sc.sensor)),
     };
     shared::control::Law::new(board.law).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
     if shared::devices::ActuatorModel::new(actuator, t).is_none() {

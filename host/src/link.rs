@@ -26,11 +26,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use firmware::ipc::{self, Endpoint, Role, Telemetry, WaitMode, READY_TICK};
+use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, Telemetry, WaitMode};
 use firmware::BoardConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_STOP, WIRE_MAX};
+use shared::channel::Frame;
+use shared::wire::{self, ActuatorFrame};
 
 /// Realtime: sleep towards a tick only when it is further away than this…
 const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
@@ -113,8 +114,8 @@ pub fn default_run_id() -> String {
 /// What a link answers for one tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reply {
-    /// The actuator frame's bytes (length in the buffer).
-    Frame(usize),
+    /// The board's actuator frame.
+    Frame(Frame),
     /// No answer in time (realtime): hold the previous command.
     Missed,
 }
@@ -191,8 +192,9 @@ pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
 
 /// A transport between the plant and the board.
 pub trait Link {
-    /// Sends tick `tick`'s sensor frame, returns the answer.
-    fn exchange(&mut self, sensor: &[u8], tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError>;
+    /// Delivers what the sensor link carried in tick `tick` (see
+    /// `shared::channel`), returns the board's answer.
+    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError>;
 
     /// Publishes one telemetry sample for outside taps (if the link has them).
     fn telemetry(&mut self, _sample: &Telemetry) {}
@@ -254,6 +256,7 @@ pub struct IpcLink {
     stats: LinkStats,
     /// Send time of recent ticks, by tick % 64, to time late answers.
     sent_at: [Option<(u64, Instant)>; 64],
+    got: Delivery,
 }
 
 impl IpcLink {
@@ -328,26 +331,26 @@ impl IpcLink {
             next_child_check: Instant::now(),
             misses_in_a_row: 0,
             sent_at: [None; 64],
+            got: Delivery::default(),
         };
         // Start-up: the firmware's ready frame.
         let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
-        let mut buf = [0u8; WIRE_MAX];
         loop {
             link.check_child()?;
-            match link.ep.recv_until(&mut buf, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
-                Ok(Some(n)) => {
-                    if matches!(wire::decode::<ActuatorFrame>(&buf[..n]), Ok(f) if f.tick == READY_TICK) {
+            match link.ep.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
+                Ok(true) => {
+                    if link.got.kind == Kind::Ready {
                         break;
                     }
                 }
-                Ok(None) if Instant::now() >= deadline => {
+                Ok(false) if Instant::now() >= deadline => {
                     let pid = link.stats.firmware_pid;
                     return Err(link.fail(format!(
                         "mill-firmware (pid {pid}) did not come up within {:.0} s",
                         link.opts.timeout_s.max(10.0)
                     )));
                 }
-                Ok(None) => {}
+                Ok(false) => {}
                 Err(e) => return Err(link.fail(e)),
             }
         }
@@ -398,7 +401,7 @@ impl IpcLink {
     }
 
     /// Receives tick `tick`'s answer until `deadline`, dropping stale ones.
-    fn answer(&mut self, tick: u64, buf: &mut [u8; WIRE_MAX], deadline: Instant) -> Result<Option<usize>, LinkError> {
+    fn answer(&mut self, tick: u64, deadline: Instant) -> Result<Option<Frame>, LinkError> {
         loop {
             // Poll the child's status every 10 ms while waiting.
             let now = Instant::now();
@@ -407,34 +410,33 @@ impl IpcLink {
                 self.next_child_check = now + Duration::from_millis(10);
             }
             let slice = deadline.min(self.next_child_check);
-            match self.ep.recv_until(buf, slice).map_err(LinkError::local)? {
-                Some(n) => match wire::decode::<ActuatorFrame>(&buf[..n]) {
-                    Ok(f) if f.tick == tick => {
+            if self.ep.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
+                let got = &self.got;
+                let Some(&frame) = got.frames.first().filter(|_| got.kind == Kind::Data) else {
+                    continue;
+                };
+                if got.tick == tick {
+                    if let Ok(f) = wire::decode::<ActuatorFrame>(frame.bytes()) {
                         self.stats.firmware_exec_ns.push(f.exec_ns);
-                        return Ok(Some(n));
                     }
-                    // A late answer to an earlier tick (realtime): timed and dropped.
-                    Ok(f) if f.tick < tick => {
-                        if let Some((t, at)) = self.sent_at[(f.tick % 64) as usize] {
-                            if t == f.tick {
-                                self.stats.latency_ns.push(nanos(at.elapsed()));
-                                self.stats.late_answers += 1;
-                            }
-                        }
-                        continue;
+                    return Ok(Some(frame));
+                }
+                // A late answer to an earlier tick (realtime): timed and dropped.
+                if let Some((t, at)) = self.sent_at[(got.tick % 64) as usize] {
+                    if t == got.tick && t < tick {
+                        self.stats.latency_ns.push(nanos(at.elapsed()));
+                        self.stats.late_answers += 1;
                     }
-                    // Not a frame of this run's answers.
-                    _ => continue,
-                },
-                None if slice >= deadline => return Ok(None),
-                None => {}
+                }
+            } else if slice >= deadline {
+                return Ok(None);
             }
         }
     }
 }
 
 impl Link for IpcLink {
-    fn exchange(&mut self, sensor: &[u8], tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError> {
+    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
         let entered = Instant::now();
         if let Some(last) = self.last_answer {
             self.stats.host_exec_ns.push(nanos(entered - last));
@@ -458,7 +460,7 @@ impl Link for IpcLink {
             }
         }
         let sent = Instant::now();
-        if let Err(e) = self.ep.send(sensor) {
+        if let Err(e) = self.ep.send(tick, Kind::Data, sensor) {
             return Err(self.fail(format!("sending to mill-firmware: {e}")));
         }
         self.sent_at[(tick % 64) as usize] = Some((tick, sent));
@@ -467,18 +469,18 @@ impl Link for IpcLink {
             Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
             Pacing::Realtime => sent + self.period.mul_f64(self.opts.response_budget),
         };
-        let got = self.answer(tick, actuator, deadline);
+        let got = self.answer(tick, deadline);
         let got = match got {
             Ok(g) => g,
             Err(e) => return Err(self.fail(e.message)),
         };
         match got {
-            Some(n) => {
+            Some(frame) => {
                 let now = Instant::now();
                 self.stats.latency_ns.push(nanos(now - sent));
                 self.last_answer = Some(now);
                 self.misses_in_a_row = 0;
-                Ok(Reply::Frame(n))
+                Ok(Reply::Frame(frame))
             }
             None if self.opts.pacing == Pacing::Lockstep => {
                 let pid = self.stats.firmware_pid;
@@ -526,16 +528,7 @@ impl Link for IpcLink {
     }
 
     fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        let stop = SensorFrame {
-            seq: u32::MAX,
-            tick: READY_TICK,
-            status: SENSOR_STOP,
-            adc: [0; shared::devices::ADC_FRAME_LEN],
-        };
-        let mut buf = [0u8; WIRE_MAX];
-        if let Ok(n) = wire::encode(&stop, &mut buf) {
-            let _ = self.ep.send(&buf[..n]);
-        }
+        let _ = self.ep.send(u64::MAX, Kind::Stop, &[]);
         self.reap(Duration::from_secs(2));
         Ok(Some(std::mem::take(&mut self.stats)))
     }

@@ -10,6 +10,8 @@ use shared::control::{Estimator, LawKind};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::plant::{Fidelity, PlantSpec};
 
+use shared::channel::{ChannelFaults, DELAY_TICKS_MAX};
+
 use crate::link::LinkOptions;
 
 /// What a key accepts.
@@ -58,6 +60,7 @@ const fn real(min: f64, max: f64) -> Kind {
     Kind::Real { min, max, open_min: false }
 }
 const COEFF: Kind = real(-1e22, 1e22);
+const PROBABILITY: Kind = real(0.0, 1.0);
 
 /// Every key a scenario may set. The defaults are in `shared::params` (Table 1
 /// plus the documented assumptions) and [`Scenario::default`].
@@ -121,12 +124,14 @@ pub const KEYS: &[Key] = &[
     Key { name: "controller.enable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes high at this time" },
     Key { name: "controller.disable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes low at this time" },
     Key { name: "controller.interlock_at_s", kind: nonneg(3600.0), help: "an external interlock (fault) from this time" },
-    Key { name: "controller.bad_sample_tolerance", kind: Kind::Integer { min: 0, max: 1000 }, help: "bad ADC samples held before the fault latches" },
+    Key { name: "controller.bad_sample_tolerance", kind: Kind::Integer { min: 0, max: 1000 }, help: "consecutive bad samples held before the fault latches (default 3)" },
+    Key { name: "controller.stuck_samples", kind: Kind::Integer { min: 0, max: 60_000 }, help: "unchanged samples that make a sensor stuck (default 50 with probe noise ≥ 1 LSB, else 0: off)" },
     Key { name: "actuator.kind", kind: Kind::Choice(&["piezo", "hydraulic"]), help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)" },
     Key { name: "actuator.force_limit_n", kind: pos(1e8), help: "stall force (piezo 1.5e6, hydraulic 4.8e6)" },
     Key { name: "actuator.bandwidth_hz", kind: pos(1e5), help: "corner (piezo 1000) or natural frequency (hydraulic 250)" },
     Key { name: "actuator.damping_ratio", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "hydraulic resonance damping (0.5), < 1" },
     Key { name: "actuator.delay_samples", kind: Kind::Integer { min: 0, max: 64 }, help: "transport delay (piezo 1, hydraulic 2)" },
+    Key { name: "actuator.hold_ticks", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks the amplifier holds its last command without a fresh frame, then zero force (default 10)" },
     Key { name: "sensor.probe_noise_m", kind: nonneg(1e-3), help: "displacement probe noise, rms (both axes; default 0.2e-6)" },
     Key { name: "sensor.accel_noise_m_s2", kind: nonneg(100.0), help: "accelerometer noise, rms (both axes; default 0.05)" },
     Key { name: "sensor.probe_range_m", kind: pos(0.1), help: "vertical probe full scale, ± (default 2.5e-3)" },
@@ -139,6 +144,24 @@ pub const KEYS: &[Key] = &[
     Key { name: "link.watchdog_periods", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "realtime: consecutive overruns that declare the firmware hung" },
     Key { name: "link.telemetry_every", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks per telemetry sample for outside taps (0: off)" },
     Key { name: "fault.firmware_delay_us", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "fault injection: the firmware sleeps this long in every tick (ipc)" },
+    Key { name: "fault.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the frame faults (default 1)" },
+    Key { name: "fault.delay_ticks", kind: Kind::Integer { min: 1, max: DELAY_TICKS_MAX as i64 }, help: "ticks a delayed frame is late (default 2)" },
+    Key { name: "fault.sensor_drop", kind: PROBABILITY, help: "probability that a sensor frame is lost" },
+    Key { name: "fault.sensor_delay", kind: PROBABILITY, help: "probability that a sensor frame is delayed fault.delay_ticks" },
+    Key { name: "fault.sensor_duplicate", kind: PROBABILITY, help: "probability that a sensor frame arrives twice" },
+    Key { name: "fault.sensor_reorder", kind: PROBABILITY, help: "probability that a sensor frame arrives after the next" },
+    Key { name: "fault.sensor_corrupt", kind: PROBABILITY, help: "probability that a sensor frame has a bit flipped" },
+    Key { name: "fault.actuator_drop", kind: PROBABILITY, help: "probability that an actuator frame is lost" },
+    Key { name: "fault.actuator_delay", kind: PROBABILITY, help: "probability that an actuator frame is delayed fault.delay_ticks" },
+    Key { name: "fault.actuator_duplicate", kind: PROBABILITY, help: "probability that an actuator frame arrives twice" },
+    Key { name: "fault.actuator_reorder", kind: PROBABILITY, help: "probability that an actuator frame arrives after the next" },
+    Key { name: "fault.actuator_corrupt", kind: PROBABILITY, help: "probability that an actuator frame has a bit flipped" },
+    Key { name: "fault.sensor_dropout_at_s", kind: nonneg(3600.0), help: "the vertical probe drops out (reads full scale) from this time" },
+    Key { name: "fault.sensor_dropout_s", kind: pos(3600.0), help: "for this long (default: to the end)" },
+    Key { name: "fault.sensor_stuck_at_s", kind: nonneg(3600.0), help: "the sensor chain freezes (repeats its last conversion) from this time" },
+    Key { name: "fault.sensor_stuck_s", kind: pos(3600.0), help: "for this long (default: to the end)" },
+    Key { name: "fault.actuator_limit_n", kind: pos(1e8), help: "the actuator saturates at this force, below its rating" },
+    Key { name: "fault.actuator_fail_at_s", kind: nonneg(3600.0), help: "the actuator's amplifier fails (zero force, fault contact open) from this time" },
     Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
     Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
     Key { name: "sweep.axis", kind: Kind::Choice(&["vertical", "horizontal"]), help: "axis of a scenario that is a sweep (for regress)" },
@@ -178,6 +201,8 @@ pub struct Scenario {
     pub sensor: SensorConfig,
     /// The link's timing rules (the transport itself is chosen on the command line).
     pub link: LinkOptions,
+    /// Injected faults (`fault.*`).
+    pub fault: FaultSpec,
     /// When set, the scenario is a detuning sweep: axis (0 horizontal, 1
     /// vertical) and the detunings.
     pub sweep: Option<(usize, Vec<f64>)>,
@@ -223,6 +248,8 @@ pub struct ControllerSpec {
     pub interlock_at_s: Option<f64>,
     /// Bad samples held before the fault latches.
     pub bad_sample_tolerance: u16,
+    /// Unchanged samples that make a sensor stuck; `None`: the design's rule.
+    pub stuck_samples: Option<u16>,
 }
 
 impl Default for ControllerSpec {
@@ -245,13 +272,14 @@ impl Default for ControllerSpec {
             enable_at_s: 0.0,
             disable_at_s: None,
             interlock_at_s: None,
-            bad_sample_tolerance: 0,
+            bad_sample_tolerance: 3,
+            stuck_samples: None,
         }
     }
 }
 
 /// The actuator: its kind gives the defaults, each field may override them.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ActuatorSpec {
     /// Hydraulic when set, piezo-assisted otherwise.
     pub hydraulic: bool,
@@ -263,6 +291,72 @@ pub struct ActuatorSpec {
     pub damping_ratio: Option<f64>,
     /// Transport delay.
     pub delay_samples: Option<u16>,
+    /// Ticks the amplifier holds its last command when no fresh frame comes.
+    pub hold_ticks: u32,
+}
+
+impl Default for ActuatorSpec {
+    fn default() -> Self {
+        Self {
+            hydraulic: false,
+            force_limit_n: None,
+            bandwidth_hz: None,
+            damping_ratio: None,
+            delay_samples: None,
+            hold_ticks: 10,
+        }
+    }
+}
+
+/// A time window of a fault: from `at_s`, for `for_s`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FaultWindow {
+    /// Start.
+    pub at_s: f64,
+    /// Length (infinite: to the end of the run).
+    pub for_s: f64,
+}
+
+impl FaultWindow {
+    /// Whether `t_s` is inside.
+    pub fn contains(&self, t_s: f64) -> bool {
+        t_s >= self.at_s && t_s - self.at_s < self.for_s
+    }
+}
+
+/// Injected faults, all seeded or timed: a run with faults is as
+/// reproducible as one without.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultSpec {
+    /// Sensor frames, plant → board.
+    pub sensor: ChannelFaults,
+    /// Actuator frames, board → plant.
+    pub actuator: ChannelFaults,
+    /// The vertical probe reads full scale.
+    pub sensor_dropout: Option<FaultWindow>,
+    /// The ADC repeats its last conversion.
+    pub sensor_stuck: Option<FaultWindow>,
+    /// The actuator saturates here.
+    pub actuator_limit_n: Option<f64>,
+    /// The amplifier fails from here.
+    pub actuator_fail_at_s: Option<f64>,
+}
+
+/// The actuator channel's seed from `fault.seed`: a different stream.
+const ACTUATOR_SEED_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        let c = ChannelFaults { delay_ticks: 2, seed: 1, ..ChannelFaults::default() };
+        Self {
+            sensor: c,
+            actuator: ChannelFaults { seed: 1 ^ ACTUATOR_SEED_SALT, ..c },
+            sensor_dropout: None,
+            sensor_stuck: None,
+            actuator_limit_n: None,
+            actuator_fail_at_s: None,
+        }
+    }
 }
 
 impl ActuatorSpec {
@@ -316,6 +410,7 @@ impl Default for Scenario {
             actuator: ActuatorSpec::default(),
             sensor: default_sensor(),
             link: LinkOptions::default(),
+            fault: FaultSpec::default(),
             sweep: None,
         }
     }
@@ -392,6 +487,11 @@ impl Scenario {
             Value::Real(x) => x,
             Value::Integer(i) if key == "sensor.seed" => {
                 self.sensor.seed = i as u64; // every bit of it, not through f64
+                return;
+            }
+            Value::Integer(i) if key == "fault.seed" => {
+                self.fault.sensor.seed = i as u64;
+                self.fault.actuator.seed = i as u64 ^ ACTUATOR_SEED_SALT;
                 return;
             }
             Value::Integer(i) => i as f64,
@@ -484,6 +584,39 @@ impl Scenario {
             "link.watchdog_periods" => self.link.watchdog_periods = real as u32,
             "link.telemetry_every" => self.link.telemetry_every = real as u32,
             "fault.firmware_delay_us" => self.link.firmware_delay_us = real as u32,
+            "fault.delay_ticks" => {
+                (self.fault.sensor.delay_ticks, self.fault.actuator.delay_ticks) = (real as u8, real as u8)
+            }
+            "fault.sensor_drop" => self.fault.sensor.drop = real,
+            "fault.sensor_delay" => self.fault.sensor.delay = real,
+            "fault.sensor_duplicate" => self.fault.sensor.duplicate = real,
+            "fault.sensor_reorder" => self.fault.sensor.reorder = real,
+            "fault.sensor_corrupt" => self.fault.sensor.corrupt = real,
+            "fault.actuator_drop" => self.fault.actuator.drop = real,
+            "fault.actuator_delay" => self.fault.actuator.delay = real,
+            "fault.actuator_duplicate" => self.fault.actuator.duplicate = real,
+            "fault.actuator_reorder" => self.fault.actuator.reorder = real,
+            "fault.actuator_corrupt" => self.fault.actuator.corrupt = real,
+            "fault.sensor_dropout_at_s" => {
+                let for_s = self.fault.sensor_dropout.map_or(f64::INFINITY, |w| w.for_s);
+                self.fault.sensor_dropout = Some(FaultWindow { at_s: real, for_s });
+            }
+            "fault.sensor_dropout_s" => {
+                let at_s = self.fault.sensor_dropout.map_or(0.0, |w| w.at_s);
+                self.fault.sensor_dropout = Some(FaultWindow { at_s, for_s: real });
+            }
+            "fault.sensor_stuck_at_s" => {
+                let for_s = self.fault.sensor_stuck.map_or(f64::INFINITY, |w| w.for_s);
+                self.fault.sensor_stuck = Some(FaultWindow { at_s: real, for_s });
+            }
+            "fault.sensor_stuck_s" => {
+                let at_s = self.fault.sensor_stuck.map_or(0.0, |w| w.at_s);
+                self.fault.sensor_stuck = Some(FaultWindow { at_s, for_s: real });
+            }
+            "fault.actuator_limit_n" => self.fault.actuator_limit_n = Some(real),
+            "fault.actuator_fail_at_s" => self.fault.actuator_fail_at_s = Some(real),
+            "controller.stuck_samples" => self.controller.stuck_samples = Some(real as u16),
+            "actuator.hold_ticks" => self.actuator.hold_ticks = real as u32,
             "sensor.probe_noise_m" => (self.sensor.noise_rms[0], self.sensor.noise_rms[2]) = (real, real),
             "sensor.accel_noise_m_s2" => (self.sensor.noise_rms[1], self.sensor.noise_rms[3]) = (real, real),
             "sensor.probe_range_m" => self.sensor.full_scale[0] = real,

@@ -5,14 +5,15 @@ use std::path::{Path, PathBuf};
 
 use firmware::board::VirtualBoard;
 use firmware::ipc::Telemetry;
-use shared::devices::{code_to_si, dac_decode, ActuatorModel, SensorModel, CH_ACCEL_Y, CH_PROBE_Y};
+use shared::channel::{Channel, Frame, Injected, Receiver, RxCounters};
+use shared::devices::{code_to_si, dac_decode, ActuatorModel, AdcFrame, SensorModel, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
-use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
+use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
 
 use crate::design::{design, Design};
 use crate::link::{IpcLink, Link, LinkError, LinkOptions, LinkStats, Reply};
 use crate::output::{Fingerprint, Trace};
-use crate::scenario::{InputError, Scenario};
+use crate::scenario::{FaultWindow, InputError, Scenario};
 
 /// Trace columns of a run, in order.
 pub const TRACE_COLUMNS: &[&str] =
@@ -194,6 +195,38 @@ pub struct RunSummary {
     pub link: Option<LinkStats>,
     /// Block hashes of the trace, when asked for (`regress`).
     pub fingerprint: Option<Fingerprint>,
+    /// What was injected, and what each side found.
+    pub faults: FaultStats,
+}
+
+/// Injected faults and what the receiving sides counted (the README's fault
+/// table is made of these).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultStats {
+    /// What the sensor link did to the frames.
+    pub sensor_injected: Injected,
+    /// What the actuator link did to the frames.
+    pub actuator_injected: Injected,
+    /// What the board's receiver counted of the sensor link (as its last
+    /// accepted actuator frame reported it).
+    pub board_rx: RxCounters,
+    /// What the plant's receiver counted of the actuator link.
+    pub host_rx: RxCounters,
+    /// Ticks the amplifier held the last command (no fresh frame).
+    pub held_ticks: u64,
+    /// Ticks the amplifier's watchdog forced zero force (held too long).
+    pub zeroed_ticks: u64,
+    /// Ticks the actuator force was clipped at `fault.actuator_limit_n`.
+    pub saturated_ticks: u64,
+    /// Ticks with the amplifier failed.
+    pub failed_ticks: u64,
+    /// Ticks the probe was dropped out.
+    pub dropout_ticks: u64,
+    /// Ticks the sensor chain was frozen.
+    pub stuck_ticks: u64,
+    /// Ticks the board flagged a stale, out-of-range, stuck or CRC-failed
+    /// sample, in this order.
+    pub bad_sample_ticks: [u64; 4],
 }
 
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
@@ -218,12 +251,11 @@ impl Inproc {
 }
 
 impl Link for Inproc {
-    fn exchange(&mut self, sensor: &[u8], _tick: u64, actuator: &mut [u8; WIRE_MAX]) -> Result<Reply, LinkError> {
-        let local = |message: String| LinkError { message, peer: false };
-        let frame: SensorFrame =
-            wire::decode(sensor).map_err(|e| local(format!("board refused a sensor frame: {e}")))?;
-        let (out, _) = self.board.tick(&frame);
-        wire::encode(&out, actuator).map(Reply::Frame).map_err(|e| local(e.to_string()))
+    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
+        let (out, _) = self.board.tick(tick, sensor);
+        let mut buf = [0u8; WIRE_MAX];
+        let n = wire::encode(&out, &mut buf).map_err(|e| LinkError { message: e.to_string(), peer: false })?;
+        Ok(Reply::Frame(Frame::new(&buf[..n])))
     }
 
     fn name(&self) -> &'static str {
@@ -235,9 +267,13 @@ impl Link for Inproc {
 /// checks it once per tick and stops cleanly.
 pub static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Trace status bit set by the host: no answer in time, the previous command
-/// was held (realtime overrun). The board's bits are below it.
+/// Trace status bit set by the host: no usable actuator frame this tick (a
+/// realtime overrun, or a frame lost, late or corrupt on the link); the
+/// amplifier held the previous command. The board's bits are below.
 pub const STATUS_HELD: u16 = 1 << 15;
+/// Trace status bit set by the host: held longer than `actuator.hold_ticks`,
+/// the amplifier's watchdog forced zero force.
+pub const STATUS_ZEROED: u16 = 1 << 14;
 
 /// One tick's record.
 #[derive(Clone, Copy, Debug)]
@@ -257,11 +293,27 @@ pub struct ClosedLoop<L> {
     design: Design,
     seq: u32,
     applied_n: f64,
-    held: (f64, u16),
+    /// The amplifier's last fresh command and board status, and the ticks since.
+    held: (f64, u16, u32),
+    hold_ticks: u32,
     enable: (u64, u64),
     interlock: u64,
+    sensor_link: Channel,
+    actuator_link: Channel,
+    rx: Receiver,
+    plant_faults: PlantFaults,
+    last_adc: AdcFrame,
+    stats: FaultStats,
     sensor_buf: [u8; WIRE_MAX],
-    actuator_buf: [u8; WIRE_MAX],
+}
+
+/// The faults of the plant's own devices, in ticks.
+#[derive(Clone, Copy, Debug)]
+struct PlantFaults {
+    dropout: Option<FaultWindow>,
+    stuck: Option<FaultWindow>,
+    limit_n: Option<f64>,
+    fail_at: u64,
 }
 
 impl<L: Link> ClosedLoop<L> {
@@ -281,12 +333,33 @@ impl<L: Link> ClosedLoop<L> {
             design,
             seq: 0,
             applied_n: 0.0,
-            held: (0.0, 0),
+            held: (0.0, 0, 0),
+            hold_ticks: sc.actuator.hold_ticks,
             enable: (tick_at(c.enable_at_s), c.disable_at_s.map_or(u64::MAX, tick_at)),
             interlock: c.interlock_at_s.map_or(u64::MAX, tick_at),
+            sensor_link: Channel::new(sc.fault.sensor),
+            actuator_link: Channel::new(sc.fault.actuator),
+            rx: Receiver::default(),
+            plant_faults: PlantFaults {
+                dropout: sc.fault.sensor_dropout,
+                stuck: sc.fault.sensor_stuck,
+                limit_n: sc.fault.actuator_limit_n,
+                fail_at: sc.fault.actuator_fail_at_s.map_or(u64::MAX, tick_at),
+            },
+            last_adc: AdcFrame::default(),
+            stats: FaultStats::default(),
             sensor_buf: [0; WIRE_MAX],
-            actuator_buf: [0; WIRE_MAX],
         })
+    }
+
+    /// Injected faults and what each side counted, so far.
+    pub fn fault_stats(&self) -> FaultStats {
+        FaultStats {
+            sensor_injected: self.sensor_link.injected(),
+            actuator_injected: self.actuator_link.injected(),
+            host_rx: self.rx.counters(),
+            ..self.stats
+        }
     }
 
     /// The plant.
@@ -317,7 +390,22 @@ impl<L: Link> ClosedLoop<L> {
         // The chock accelerometer sees the acceleration just before the
         // command of this tick takes over (the force of the last period).
         let [xdd, ydd] = self.plant.acceleration([0.0, self.applied_n]).map_err(plant_error)?;
-        let adc = self.sensors.sample([s.y_m, ydd, s.x_m, xdd]);
+        let mut adc = self.sensors.sample([s.y_m, ydd, s.x_m, xdd]);
+        let t = self.plant.time_s();
+        let pf = self.plant_faults;
+        // A frozen chain repeats its last live conversion, DRDY and all.
+        if pf.stuck.is_some_and(|w| w.contains(t)) {
+            adc = self.last_adc;
+            self.stats.stuck_ticks += 1;
+        } else {
+            self.last_adc = adc;
+        }
+        // An open eddy-current probe reads full scale.
+        if pf.dropout.is_some_and(|w| w.contains(t)) {
+            adc.codes[CH_PROBE_Y] = CODE_MAX;
+            self.stats.dropout_ticks += 1;
+        }
+        let failed = k >= pf.fail_at;
         let mut status = 0;
         if k >= self.enable.0 && k < self.enable.1 {
             status |= SENSOR_ENABLE;
@@ -325,25 +413,54 @@ impl<L: Link> ClosedLoop<L> {
         if k >= self.interlock {
             status |= SENSOR_EXT_FAULT;
         }
+        if failed {
+            status |= SENSOR_ACT_FAULT;
+        }
         let frame = SensorFrame { seq: self.seq, tick: k, status, adc: adc.encode() };
         self.seq = self.seq.wrapping_add(1);
         let n = wire::encode(&frame, &mut self.sensor_buf).map_err(|e| RunError::Link(e.to_string()))?;
-        let (command, board_status) = match self.link.exchange(&self.sensor_buf[..n], k, &mut self.actuator_buf)? {
-            Reply::Frame(m) => {
-                let reply: ActuatorFrame = wire::decode(&self.actuator_buf[..m])
-                    .map_err(|e| RunError::Link(format!("plant refused an actuator frame: {e}")))?;
-                if reply.tick != k {
-                    return Err(RunError::Link(format!("actuator frame for tick {} arrived at tick {k}", reply.tick)));
-                }
-                let command = dac_decode(&reply.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
-                (command, reply.status)
-            }
-            // Overrun: the previous command is held (the DAC keeps its value).
-            Reply::Missed => (self.held.0, self.held.1 | STATUS_HELD),
+        let arrived = self.sensor_link.pass(k, Some(&self.sensor_buf[..n]));
+        let reply = match self.link.exchange(k, &arrived)? {
+            Reply::Frame(f) => Some(f),
+            Reply::Missed => None,
         };
-        self.held = (command, board_status & !STATUS_HELD);
-        let applied = self.actuator.step(command);
-        let t = self.plant.time_s();
+        let back = self.actuator_link.pass(k, reply.as_ref().map(Frame::bytes));
+        let (command, board_status) = match self.rx.accept::<ActuatorFrame>(k, &back) {
+            Some(f) => {
+                let command = dac_decode(&f.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
+                self.held = (command, f.status, 0);
+                self.stats.board_rx = f.rx;
+                let flags = [wire::ACT_ADC_STALE, wire::ACT_ADC_RANGE, wire::ACT_ADC_STUCK, wire::ACT_ADC_CRC];
+                for (count, flag) in self.stats.bad_sample_ticks.iter_mut().zip(flags) {
+                    *count += u64::from(f.status & flag != 0);
+                }
+                (command, f.status)
+            }
+            // No fresh command: the amplifier holds its last one, then its
+            // watchdog forces zero force.
+            None => {
+                self.held.2 = self.held.2.saturating_add(1);
+                self.stats.held_ticks += 1;
+                if self.held.2 > self.hold_ticks {
+                    self.stats.zeroed_ticks += 1;
+                    (0.0, self.held.1 | STATUS_HELD | STATUS_ZEROED)
+                } else {
+                    (self.held.0, self.held.1 | STATUS_HELD)
+                }
+            }
+        };
+        let mut applied = self.actuator.step(if failed { 0.0 } else { command });
+        if failed {
+            // A failed amplifier drives nothing, whatever the valve's state.
+            applied = 0.0;
+            self.stats.failed_ticks += 1;
+        }
+        if let Some(limit) = pf.limit_n {
+            if applied.abs() > limit {
+                applied = applied.clamp(-limit, limit);
+                self.stats.saturated_ticks += 1;
+            }
+        }
         self.plant.step([0.0, applied]).map_err(plant_error)?;
         self.applied_n = applied;
         let fs = self.sensors.config().full_scale;
@@ -471,6 +588,7 @@ pub fn run_loop_with<L: Link>(
         }
     }
     let link = lp.link_mut().finish()?;
+    let fault_stats = lp.fault_stats();
     let fingerprint = trace.take_fingerprint();
     let samples = trace.rows();
     let digest = trace.finish().map_err(|e| io(out, e))?;
@@ -490,6 +608,7 @@ pub fn run_loop_with<L: Link>(
         link_name: lp.link_mut().name(),
         link,
         fingerprint,
+        faults: fault_stats,
     })
 }
 

@@ -5,6 +5,7 @@ use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 
 use host::scenario::{Kind, Scenario, KEYS};
+use shared::channel::RxCounters;
 use shared::devices::AdcFrame;
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
@@ -100,12 +101,14 @@ proptest! {
     #[test]
     fn every_frame_round_trips(seq in any::<u32>(), tick in any::<u64>(), status in any::<u16>(),
                                adc in proptest::array::uniform18(any::<u8>()),
-                               dac in proptest::array::uniform3(any::<u8>()), exec_ns in any::<u32>()) {
+                               dac in proptest::array::uniform3(any::<u8>()), exec_ns in any::<u32>(),
+                               rx in proptest::array::uniform4(any::<u32>())) {
         let mut buf = [0u8; WIRE_MAX];
         let s = SensorFrame { seq, tick, status, adc };
         let n = wire::encode(&s, &mut buf).unwrap();
         prop_assert_eq!(wire::decode::<SensorFrame>(&buf[..n]), Ok(s));
-        let a = ActuatorFrame { seq, tick, status, dac, exec_ns };
+        let rx = RxCounters { missing: rx[0], corrupt: rx[1], duplicate: rx[2], late: rx[3] };
+        let a = ActuatorFrame { seq, tick, status, dac, exec_ns, rx };
         let n = wire::encode(&a, &mut buf).unwrap();
         prop_assert_eq!(wire::decode::<ActuatorFrame>(&buf[..n]), Ok(a));
     }

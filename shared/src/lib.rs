@@ -12,6 +12,7 @@
 // `!(x > 0.0)` is meant: it rejects NaN along with the non-positive.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod channel;
 pub mod coefficients;
 pub mod control;
 pub mod devices;

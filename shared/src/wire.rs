@@ -10,6 +10,7 @@
 use crc::{Crc, CRC_32_ISO_HDLC};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
+use crate::channel::{RxCounters, Sequenced};
 use crate::devices::{ADC_FRAME_LEN, DAC_FRAME_LEN};
 
 /// Capacity of an encoded frame (postcard bytes + 4 CRC bytes).
@@ -21,8 +22,9 @@ const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 pub const SENSOR_ENABLE: u16 = 1 << 0;
 /// Sensor frame status: an external interlock asks for the safe state.
 pub const SENSOR_EXT_FAULT: u16 = 1 << 1;
-/// Sensor frame status: the host is stopping; the board goes safe and exits.
-pub const SENSOR_STOP: u16 = 1 << 2;
+/// Sensor frame status: the actuator's amplifier reports a failure (its
+/// fault contact is in the board's interlock chain).
+pub const SENSOR_ACT_FAULT: u16 = 1 << 2;
 
 /// Actuator frame status: a fault is latched (safe state).
 pub const ACT_FAULT: u16 = 1 << 0;
@@ -36,8 +38,12 @@ pub const ACT_ADC_RANGE: u16 = 1 << 3;
 pub const ACT_LIMITED: u16 = 1 << 4;
 /// Actuator frame status: the law is ramped in (ramp > 0).
 pub const ACT_ACTIVE: u16 = 1 << 5;
-/// Actuator frame status: the external interlock was seen.
+/// Actuator frame status: the external interlock (or the amplifier's fault
+/// contact) was seen.
 pub const ACT_EXT_FAULT: u16 = 1 << 6;
+/// Actuator frame status: the sensor samples have not changed for
+/// `stuck_samples` ticks (a frozen sensor chain).
+pub const ACT_ADC_STUCK: u16 = 1 << 7;
 
 /// Plant → board, once per tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -53,7 +59,7 @@ pub struct SensorFrame {
 }
 
 /// Board → plant, once per tick.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ActuatorFrame {
     /// Sequence number, +1 per frame.
     pub seq: u32,
@@ -65,6 +71,27 @@ pub struct ActuatorFrame {
     pub dac: [u8; DAC_FRAME_LEN],
     /// The board's execution time for this tick, ns (0 when not measured).
     pub exec_ns: u32,
+    /// What the board's receiver refused or missed of the sensor frames so
+    /// far (cumulative, so that a lost actuator frame loses no count).
+    pub rx: RxCounters,
+}
+
+impl Sequenced for SensorFrame {
+    fn seq(&self) -> u32 {
+        self.seq
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
+}
+
+impl Sequenced for ActuatorFrame {
+    fn seq(&self) -> u32 {
+        self.seq
+    }
+    fn tick(&self) -> u64 {
+        self.tick
+    }
 }
 
 /// Why bytes were refused as a frame.
@@ -152,6 +179,7 @@ mod tests {
             status: ACT_FAULT | ACT_LIMITED,
             dac: [0, 0x80, 0],
             exec_ns: 1234,
+            rx: RxCounters { missing: 1, corrupt: 2, duplicate: 3, late: u32::MAX },
         };
         let n = encode(&a, &mut buf).unwrap();
         assert_eq!(decode::<ActuatorFrame>(&buf[..n]), Ok(a));

@@ -8,14 +8,16 @@
 use std::hint::black_box;
 
 use firmware::board::VirtualBoard;
-use firmware::fixture::{board_config, sensor_frame, PERIOD_SAMPLES};
+use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
+use shared::channel::Frame;
 use shared::control::LawKind;
 use shared::plant::{Fidelity, Plant, PlantSpec};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
+/// The board's tick: the link frame's check and decode, then the controller.
 #[inline(never)]
-fn part_controller(board: &mut VirtualBoard, frame: &SensorFrame) -> ActuatorFrame {
-    board.tick(frame).0
+fn part_controller(board: &mut VirtualBoard, tick: u64, arrived: &[Frame]) -> ActuatorFrame {
+    board.tick(tick, arrived).0
 }
 
 #[inline(never)]
@@ -61,8 +63,11 @@ fn main() {
             }
             let mut board = VirtualBoard::new(config).expect("valid");
             let f = frames(1e-4, case == "fault");
+            let link: Vec<Frame> = f.iter().map(link_frame).collect();
             for k in 0..n {
-                black_box(part_controller(&mut board, &f[k as usize % PERIOD_SAMPLES]));
+                // The fixture's frame i belongs to tick i: the board's clock follows.
+                let i = k as usize % PERIOD_SAMPLES;
+                black_box(part_controller(&mut board, i as u64, &link[i..=i]));
             }
         }
         "plant-reduced" | "plant-full" => {

@@ -24,9 +24,10 @@ use std::cell::Cell;
 use std::process::Command;
 
 use firmware::board::VirtualBoard;
-use firmware::ipc::{self, Endpoint, Role, WaitMode};
+use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, WaitMode};
 use host::link::{percentile_us, LinkOptions, Pacing};
 use host::sim::{inproc_loop, ipc_loop, simulate_ipc};
+use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 use tests::{binary, scenario, serial, Prefix};
 
@@ -240,20 +241,20 @@ fn no_allocation_in_a_tick_on_either_side() {
     let model = host::sim::build_model(&sc.plant).unwrap();
     let mut board = VirtualBoard::new(host::design::design(&sc, &model).unwrap().board).unwrap();
     let adc = shared::devices::AdcFrame::default().encode();
+    let (mut at_fw, mut at_host) = (Delivery::default(), Delivery::default());
     let mut tick = |k: u64| {
         let mut buf = [0u8; WIRE_MAX];
         let frame = SensorFrame { seq: k as u32, tick: k, status: shared::wire::SENSOR_ENABLE, adc };
         let n = wire::encode(&frame, &mut buf).unwrap();
-        host.send(&buf[..n]).unwrap();
+        host.send(k, Kind::Data, &[Frame::new(&buf[..n])]).unwrap();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
-        let m = fw.recv_until(&mut buf, deadline).unwrap().unwrap();
-        let f: SensorFrame = wire::decode(&buf[..m]).unwrap();
-        let (out, _) = board.tick(&f);
+        assert!(fw.recv_until(&mut at_fw, deadline).unwrap());
+        let (out, _) = board.tick(at_fw.tick, &at_fw.frames);
         let m = wire::encode(&out, &mut buf).unwrap();
-        fw.send(&buf[..m]).unwrap();
-        let m = host.recv_until(&mut buf, deadline).unwrap().unwrap();
-        let a: ActuatorFrame = wire::decode(&buf[..m]).unwrap();
-        assert_eq!(a.tick, k);
+        fw.send(out.tick, Kind::Data, &[Frame::new(&buf[..m])]).unwrap();
+        assert!(host.recv_until(&mut at_host, deadline).unwrap());
+        let a: ActuatorFrame = wire::decode(at_host.frames[0].bytes()).unwrap();
+        assert_eq!((a.tick, a.rx.total()), (k, 0));
     };
     for k in 0..100 {
         tick(k);

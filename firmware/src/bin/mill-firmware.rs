@@ -16,10 +16,10 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use firmware::board::VirtualBoard;
-use firmware::ipc::{self, Endpoint, Role, WaitMode, READY_TICK};
+use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, WaitMode};
 use firmware::BoardConfig;
-use shared::devices::dac_encode;
-use shared::wire::{self, ActuatorFrame, SensorFrame, ACT_FAULT, SENSOR_STOP, WIRE_MAX};
+use shared::channel::Frame;
+use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
 struct Args {
     prefix: String,
@@ -94,7 +94,7 @@ fn main() -> ExitCode {
 fn send(ep: &Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
     let mut buf = [0u8; WIRE_MAX];
     let n = wire::encode(frame, &mut buf).map_err(|e| e.to_string())?;
-    ep.send(&buf[..n])
+    ep.send(frame.tick, Kind::Data, &[Frame::new(&buf[..n])])
 }
 
 fn serve(args: &Args) -> Result<u8, String> {
@@ -113,20 +113,13 @@ fn serve(args: &Args) -> Result<u8, String> {
     ipc::cleanup_dead_nodes(&config);
     let mut ep = Endpoint::open(&config, &args.run_id, Role::Firmware, args.wait)?;
     let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
-    // Tell the host we are up: an actuator frame for the READY tick.
-    let safe = ActuatorFrame {
-        seq: 0,
-        tick: READY_TICK,
-        status: ACT_FAULT,
-        dac: dac_encode(0.0, args.config.dac_full_scale_n),
-        exec_ns: 0,
-    };
-    send(&ep, &safe)?;
-    let mut buf = [0u8; WIRE_MAX];
+    // Tell the host we are up.
+    ep.send(0, Kind::Ready, &[])?;
+    let mut got = Delivery::default();
     let mut last_frame = Instant::now();
     loop {
         let deadline = Instant::now() + Duration::from_millis(20);
-        let Some(n) = ep.recv_until(&mut buf, deadline)? else {
+        if !ep.recv_until(&mut got, deadline)? {
             // Silence: is the host still there?
             if std::os::unix::process::parent_id() != parent {
                 eprintln!("mill-firmware: host process gone; safe state, exiting");
@@ -139,19 +132,18 @@ fn serve(args: &Args) -> Result<u8, String> {
                 return Ok(3);
             }
             continue;
-        };
+        }
         last_frame = Instant::now();
-        let frame: SensorFrame = match wire::decode(&buf[..n]) {
-            Ok(f) => f,
-            // A corrupt frame has no trustworthy tick to answer: drop it; the
-            // host counts the missing answer.
-            Err(_) => continue,
-        };
-        if frame.status & SENSOR_STOP != 0 {
-            return Ok(0);
+        match got.kind {
+            Kind::Stop => return Ok(0),
+            Kind::Ready => continue,
+            Kind::Data => {}
         }
         let started = Instant::now();
-        let (mut out, _) = board.tick(&frame);
+        // Every tick is answered, whatever arrived: the board's receiver
+        // counts what was missing or refused, and the counts travel back in
+        // the actuator frame.
+        let (mut out, _) = board.tick(got.tick, &got.frames);
         if !args.tick_delay.is_zero() {
             // Fault injection (`fault.firmware_delay_us`): a board too slow for its rate.
             std::thread::sleep(args.tick_delay);

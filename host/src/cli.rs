@@ -638,6 +638,8 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
             "target_damping_ratio": s.design.target_damping_ratio,
             "loop_lag_deg": s.design.loop_lag_rad.to_degrees(),
             "force_limit_n": law.force_limit_n,
+            "bad_sample_tolerance": s.design.board.bad_sample_tolerance,
+            "stuck_samples": s.design.board.stuck_samples,
             "margins": if law.kind == LawKind::Off { Value::Null } else { json!(margins_json) },
         },
         "actuator": {
@@ -645,12 +647,30 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
             "force_limit_n": s.design.actuator.force_limit_n,
             "bandwidth_hz": s.design.actuator.bandwidth_hz,
             "delay_samples": s.design.actuator.delay_samples,
+            "hold_ticks": sc.actuator.hold_ticks,
         },
         "peak_force_n": s.peak_force_n,
         "peak_command_n": s.peak_command_n,
         "limited_ticks": s.limited_ticks,
         "fault_ticks": s.fault_ticks,
         "status_seen": s.status_seen,
+        "faults": faults_json(&s.faults),
+    })
+}
+
+/// What was injected and what each receiving side counted.
+fn faults_json(f: &sim::FaultStats) -> Value {
+    let [stale, range, stuck, crc] = f.bad_sample_ticks;
+    json!({
+        "sensor_link": { "injected": f.sensor_injected, "detected_by_board": f.board_rx },
+        "actuator_link": { "injected": f.actuator_injected, "detected_by_host": f.host_rx },
+        "held_ticks": f.held_ticks,
+        "zeroed_ticks": f.zeroed_ticks,
+        "saturated_ticks": f.saturated_ticks,
+        "failed_ticks": f.failed_ticks,
+        "dropout_ticks": f.dropout_ticks,
+        "stuck_ticks": f.stuck_ticks,
+        "bad_sample_ticks": { "stale": stale, "out_of_range": range, "stuck": stuck, "crc": crc },
     })
 }
 
@@ -822,6 +842,22 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
         g.phase_margin_deg,
         g.crossover_hz
     );
+    if s_on.faults != sim::FaultStats::default() {
+        let f = &s_on.faults;
+        println!(
+            "  faults             sensor link: board found {} missing, {} corrupt, {} duplicate, {} late; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",
+            f.board_rx.missing,
+            f.board_rx.corrupt,
+            f.board_rx.duplicate,
+            f.board_rx.late,
+            f.host_rx.missing,
+            f.host_rx.corrupt,
+            f.host_rx.duplicate,
+            f.host_rx.late,
+            f.held_ticks,
+            f.zeroed_ticks
+        );
+    }
     match &s_on.link {
         Some(l) => {
             let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));

@@ -7,7 +7,9 @@
 //! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event] [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US]
 //! ```
 //!
-//! It answers every sensor frame with an actuator frame. It goes to its safe
+//! It answers every tick's envelope with an actuator frame, whatever the
+//! envelope carried (the board's receiver counts what was missing or
+//! refused). It goes to its safe
 //! state (zero force) and exits when the host says stop (exit 0), when the
 //! host process is gone (exit 3), or when no frame arrives within the host
 //! timeout while the host is not seen alive (exit 3). Bad input: exit 2.

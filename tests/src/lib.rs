@@ -1,5 +1,8 @@
 //! Helpers of the workspace-level tests in `tests/tests/`: the binaries,
-//! unique iceoryx2 prefixes with their teardown, and process lookups.
+//! unique iceoryx2 prefixes with their teardown, and process lookups; and the
+//! properties the fuzz targets check ([`fuzz`]).
+
+pub mod fuzz;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};

@@ -15,8 +15,11 @@ use shared::control::LawKind;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
+/// A target's check of one input.
+pub type Check = fn(&[u8]);
+
 /// The fuzz targets, by name.
-pub const TARGETS: &[(&str, fn(&[u8]))] =
+pub const TARGETS: &[(&str, Check)] =
     &[("frame_decode", frame_decode), ("scenario_parse", scenario_parse), ("board_receive", board_receive)];
 
 fn round_trip<T: Serialize + DeserializeOwned + PartialEq + core::fmt::Debug>(data: &[u8]) {

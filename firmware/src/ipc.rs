@@ -126,7 +126,16 @@ pub enum WaitMode {
     Poll,
     /// Block on the paired event service.
     Event,
+    /// Spin for [`HYBRID_SPIN`], then block on the event service: the
+    /// polled latency when the answer comes quickly (it does, in lockstep),
+    /// a free core when it does not.
+    Hybrid,
 }
+
+/// How long [`WaitMode::Hybrid`] spins before it blocks: half a 10 kHz
+/// period, 25 times the lockstep round trip (2 µs), so that a healthy
+/// peer's answer is caught spinning.
+pub const HYBRID_SPIN: Duration = Duration::from_micros(50);
 
 impl WaitMode {
     /// Command-line word.
@@ -134,6 +143,7 @@ impl WaitMode {
         match self {
             Self::Poll => "poll",
             Self::Event => "event",
+            Self::Hybrid => "hybrid",
         }
     }
 }
@@ -282,7 +292,7 @@ impl Endpoint {
             sample.bytes[i][..b.len()].copy_from_slice(b);
         }
         self.outgoing.update_with_copy(sample);
-        if self.wait == WaitMode::Event {
+        if self.wait != WaitMode::Poll {
             self.notifier.notify().map_err(|x| format!("iceoryx2: notify: {x:?}"))?;
         }
         Ok(())
@@ -319,31 +329,33 @@ impl Endpoint {
 
     /// Waits for the next envelope until `deadline`; `false` when it passed.
     pub fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
+        let spin_until = match self.wait {
+            WaitMode::Poll => deadline,
+            WaitMode::Event => Instant::now(),
+            WaitMode::Hybrid => deadline.min(Instant::now() + HYBRID_SPIN),
+        };
         loop {
             if self.try_recv(out)? {
                 return Ok(true);
             }
-            match self.wait {
-                WaitMode::Poll => {
-                    // Reading the clock costs ~20 ns; check it every 64 polls.
-                    for _ in 0..64 {
-                        if self.try_recv(out)? {
-                            return Ok(true);
-                        }
-                        core::hint::spin_loop();
+            if self.wait == WaitMode::Poll || Instant::now() < spin_until {
+                // Reading the clock costs ~20 ns; check it every 64 polls.
+                for _ in 0..64 {
+                    if self.try_recv(out)? {
+                        return Ok(true);
                     }
-                    if Instant::now() >= deadline {
-                        return Ok(false);
-                    }
+                    core::hint::spin_loop();
                 }
-                WaitMode::Event => {
-                    let now = Instant::now();
-                    if now >= deadline {
-                        return Ok(false);
-                    }
-                    let slice = (deadline - now).min(Duration::from_millis(5));
-                    self.listener.timed_wait(|_| {}, slice).map_err(|x| format!("iceoryx2: wait: {x:?}"))?;
+                if Instant::now() >= deadline {
+                    return Ok(false);
                 }
+            } else {
+                let now = Instant::now();
+                if now >= deadline {
+                    return Ok(false);
+                }
+                let slice = (deadline - now).min(Duration::from_millis(5));
+                self.listener.timed_wait(|_| {}, slice).map_err(|x| format!("iceoryx2: wait: {x:?}"))?;
             }
         }
     }

@@ -98,6 +98,8 @@ enum WaitArg {
     Poll,
     /// Block on iceoryx2 events (shared machines).
     Event,
+    /// Spin 50 µs, then block on iceoryx2 events.
+    Hybrid,
 }
 
 /// How the firmware is reached.
@@ -138,7 +140,11 @@ impl LinkArgs {
         }
         let mut o = sc.link.clone();
         o.pacing = if self.pacing == PacingArg::Realtime { Pacing::Realtime } else { Pacing::Lockstep };
-        o.wait = if self.wait == WaitArg::Event { WaitMode::Event } else { WaitMode::Poll };
+        o.wait = match self.wait {
+            WaitArg::Poll => WaitMode::Poll,
+            WaitArg::Event => WaitMode::Event,
+            WaitArg::Hybrid => WaitMode::Hybrid,
+        };
         o.pin = !self.no_pin;
         o.prefix = self.ipc_prefix.clone();
         o.run_id = self.run_id.clone();

@@ -37,11 +37,32 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
         assert_eq!(stats.ticks, 3000);
         assert_eq!(stats.latency_ns.len(), 3000);
     }
-    // The event wait changes how the ends wait, not what they compute.
+    // The event and hybrid waits change how the ends wait, not what they compute.
     let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity"]);
     let inproc = simulate_inproc(&sc, None).unwrap();
-    let ipc = simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Event), None).unwrap();
-    assert_eq!(inproc.digest, ipc.digest, "event wait");
+    for wait in [WaitMode::Event, WaitMode::Hybrid] {
+        let ipc = simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, wait), None).unwrap();
+        assert_eq!(inproc.digest, ipc.digest, "{wait:?} wait");
+    }
+}
+
+/// Lockstep round trips of 2,000 ticks with `wait`, sorted, ns.
+fn lockstep_round_trips(prefix: &Prefix, wait: WaitMode) -> Vec<u32> {
+    let sc = scenario(&["sim.duration_s=0.2", "controller.law=velocity"]);
+    simulate_ipc(&sc, opts(prefix, Pacing::Lockstep, wait), None).unwrap().link.unwrap().sorted_latency()
+}
+
+#[test]
+fn the_hybrid_wait_answers_at_polling_speed_where_the_event_wait_does_not() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let p50 = |wait| host::link::percentile_us(&lockstep_round_trips(&prefix, wait), 50.0);
+    let (poll, hybrid, event) = (p50(WaitMode::Poll), p50(WaitMode::Hybrid), p50(WaitMode::Event));
+    eprintln!("lockstep round trip p50: poll {poll:.2} µs, hybrid {hybrid:.2} µs, event {event:.2} µs");
+    // Not a wall-clock budget: an order between two ways of waiting in the
+    // same run. The hybrid wait catches the answer spinning (and pays one
+    // notify per frame); the event wait sleeps and is woken.
+    assert!(hybrid < event / 2.0, "hybrid {hybrid} µs, event {event} µs");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 //! Started by `mill-host` (`simulate --link ipc`, `run`), not by hand:
 //!
 //! ```text
-//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event] [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US]
+//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event|hybrid] [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US]
 //! ```
 //!
 //! It answers every tick's envelope with an actuator frame, whatever the
@@ -52,7 +52,8 @@ fn parse() -> Result<Args, String> {
                 wait = match value()?.as_str() {
                     "poll" => WaitMode::Poll,
                     "event" => WaitMode::Event,
-                    other => return Err(format!("--wait {other}: must be poll or event")),
+                    "hybrid" => WaitMode::Hybrid,
+                    other => return Err(format!("--wait {other}: must be poll, event or hybrid")),
                 }
             }
             "--cpu" => cpu = Some(value()?.parse().map_err(|_| "--cpu: not a CPU number")?),

@@ -666,7 +666,6 @@ fn simulate_json(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Valu
 
 /// What was injected and what each receiving side counted.
 fn faults_json(f: &sim::FaultStats) -> Value {
-    let [stale, range, stuck, crc] = f.bad_sample_ticks;
     json!({
         "sensor_link": { "injected": f.sensor_injected, "detected_by_board": f.board_rx },
         "actuator_link": { "injected": f.actuator_injected, "detected_by_host": f.host_rx },
@@ -676,7 +675,7 @@ fn faults_json(f: &sim::FaultStats) -> Value {
         "failed_ticks": f.failed_ticks,
         "dropout_ticks": f.dropout_ticks,
         "stuck_ticks": f.stuck_ticks,
-        "bad_sample_ticks": { "stale": stale, "out_of_range": range, "stuck": stuck, "crc": crc },
+        "bad_sample_ticks": f.bad_samples,
     })
 }
 

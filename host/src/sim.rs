@@ -224,9 +224,39 @@ pub struct FaultStats {
     pub dropout_ticks: u64,
     /// Ticks the sensor chain was frozen.
     pub stuck_ticks: u64,
-    /// Ticks the board flagged a stale, out-of-range, stuck or CRC-failed
-    /// sample, in this order.
-    pub bad_sample_ticks: [u64; 4],
+    /// Ticks the board flagged a bad sample, by kind.
+    pub bad_samples: BadSamples,
+}
+
+/// Ticks whose actuator frame carried each of the board's bad-sample flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BadSamples {
+    /// No new conversion (`ACT_ADC_STALE`): a sensor frame missing or refused.
+    pub stale: u64,
+    /// A used channel at full scale (`ACT_ADC_RANGE`).
+    pub out_of_range: u64,
+    /// Unchanged for `stuck_samples` conversions (`ACT_ADC_STUCK`).
+    pub stuck: u64,
+    /// The ADC frame's own CRC failed (`ACT_ADC_CRC`).
+    pub crc: u64,
+}
+
+impl BadSamples {
+    fn count(&mut self, status: u16) {
+        self.stale += u64::from(status & wire::ACT_ADC_STALE != 0);
+        self.out_of_range += u64::from(status & wire::ACT_ADC_RANGE != 0);
+        self.stuck += u64::from(status & wire::ACT_ADC_STUCK != 0);
+        self.crc += u64::from(status & wire::ACT_ADC_CRC != 0);
+    }
+}
+
+/// What the amplifier holds: the last fresh command, the board status that
+/// came with it, and the ticks since.
+#[derive(Clone, Copy, Debug, Default)]
+struct Held {
+    command_n: f64,
+    status: u16,
+    ticks: u32,
 }
 
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
@@ -293,8 +323,7 @@ pub struct ClosedLoop<L> {
     design: Design,
     seq: u32,
     applied_n: f64,
-    /// The amplifier's last fresh command and board status, and the ticks since.
-    held: (f64, u16, u32),
+    held: Held,
     hold_ticks: u32,
     enable: (u64, u64),
     interlock: u64,
@@ -307,7 +336,8 @@ pub struct ClosedLoop<L> {
     sensor_buf: [u8; WIRE_MAX],
 }
 
-/// The faults of the plant's own devices, in ticks.
+/// The faults of the plant's own devices: windows of simulated time, and the
+/// tick the amplifier fails.
 #[derive(Clone, Copy, Debug)]
 struct PlantFaults {
     dropout: Option<FaultWindow>,
@@ -333,7 +363,7 @@ impl<L: Link> ClosedLoop<L> {
             design,
             seq: 0,
             applied_n: 0.0,
-            held: (0.0, 0, 0),
+            held: Held::default(),
             hold_ticks: sc.actuator.hold_ticks,
             enable: (tick_at(c.enable_at_s), c.disable_at_s.map_or(u64::MAX, tick_at)),
             interlock: c.interlock_at_s.map_or(u64::MAX, tick_at),
@@ -428,24 +458,22 @@ impl<L: Link> ClosedLoop<L> {
         let (command, board_status) = match self.rx.accept::<ActuatorFrame>(k, &back) {
             Some(f) => {
                 let command = dac_decode(&f.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
-                self.held = (command, f.status, 0);
+                self.held = Held { command_n: command, status: f.status, ticks: 0 };
                 self.stats.board_rx = f.rx;
-                let flags = [wire::ACT_ADC_STALE, wire::ACT_ADC_RANGE, wire::ACT_ADC_STUCK, wire::ACT_ADC_CRC];
-                for (count, flag) in self.stats.bad_sample_ticks.iter_mut().zip(flags) {
-                    *count += u64::from(f.status & flag != 0);
-                }
+                self.stats.bad_samples.count(f.status);
                 (command, f.status)
             }
             // No fresh command: the amplifier holds its last one, then its
             // watchdog forces zero force.
             None => {
-                self.held.2 = self.held.2.saturating_add(1);
+                let h = &mut self.held;
+                h.ticks = h.ticks.saturating_add(1);
                 self.stats.held_ticks += 1;
-                if self.held.2 > self.hold_ticks {
+                if h.ticks > self.hold_ticks {
                     self.stats.zeroed_ticks += 1;
-                    (0.0, self.held.1 | STATUS_HELD | STATUS_ZEROED)
+                    (0.0, h.status | STATUS_HELD | STATUS_ZEROED)
                 } else {
-                    (self.held.0, self.held.1 | STATUS_HELD)
+                    (h.command_n, h.status | STATUS_HELD)
                 }
             }
         };

@@ -37,7 +37,7 @@ fn lost_sensor_frames_are_missing_ticks_on_the_board_that_hold_the_last_sample()
     only(f.board_rx, RxCounters { missing: f.sensor_injected.dropped, ..Default::default() });
     // Each missing tick is a stale ADC read, held; 1 % never loses 4 in a row
     // with this seed, so the fault never latches.
-    assert_eq!(f.bad_sample_ticks[0], u64::from(f.sensor_injected.dropped));
+    assert_eq!(f.bad_samples.stale, u64::from(f.sensor_injected.dropped));
     assert_eq!(s.fault_ticks, 0);
     assert!(s.status_seen & ACT_ADC_STALE != 0);
 }
@@ -118,7 +118,7 @@ fn a_dropped_out_probe_is_out_of_range_and_the_board_goes_safe() {
     let s = run(&["fault.sensor_dropout_at_s=0.5"]);
     let f = s.faults;
     assert_eq!(f.dropout_ticks, 5000);
-    assert_eq!(f.bad_sample_ticks[1], 5000);
+    assert_eq!(f.bad_samples.out_of_range, 5000);
     assert!(s.status_seen & ACT_ADC_RANGE != 0);
     assert_eq!(s.fault_ticks, 5000 - 3, "latched after bad_sample_tolerance = 3 held samples");
 }
@@ -128,13 +128,13 @@ fn a_frozen_sensor_chain_is_found_stuck_after_50_samples() {
     let s = run(&["fault.sensor_stuck_at_s=0.5", "fault.sensor_stuck_s=0.2"]);
     let f = s.faults;
     assert_eq!(f.stuck_ticks, 2000);
-    assert_eq!(f.bad_sample_ticks[2], 2000 - 49, "flagged from the 50th unchanged sample");
+    assert_eq!(f.bad_samples.stuck, 2000 - 49, "flagged from the 50th unchanged sample");
     assert!(s.status_seen & ACT_ADC_STUCK != 0);
     assert!(s.fault_ticks > 0);
     // Without sensor noise the check is off by design (a probe at rest
     // repeats its code); the frozen chain then goes unseen.
     let quiet = run(&["fault.sensor_stuck_at_s=0.5", "sensor.probe_noise_m=0", "sensor.accel_noise_m_s2=0"]);
-    assert_eq!(quiet.faults.bad_sample_ticks[2], 0);
+    assert_eq!(quiet.faults.bad_samples.stuck, 0);
 }
 
 #[test]

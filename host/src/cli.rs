@@ -177,12 +177,12 @@ enum Command {
     },
     /// One time-domain run; prints a JSON summary with the trace digest.
     #[command(
-        after_help = "Example:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full"
+        after_help = "Examples:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full\n  mill-host simulate --link ipc --pacing realtime --set controller.law=velocity\n  mill-host simulate --set controller.law=velocity --set fault.sensor_drop=0.01 --set fault.actuator_corrupt=0.01   # the summary's \"faults\""
     )]
     Simulate {
         #[command(flatten)]
         link: LinkArgs,
-        /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s); the digest is computed either way.
+        /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s,u_y_n,u_cmd_n,y_meas_m,ydd_meas_m_s2,status); the digest is computed either way.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
         #[command(flatten)]

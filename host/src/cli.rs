@@ -18,6 +18,8 @@ use shared::control::LawKind;
 use shared::plant::{Fidelity, Model};
 use shared::resonance::PrimaryResonance;
 
+use crate::report::{AfcPanel, Report, Trace};
+
 use crate::link::{percentile_us, sorted, LinkOptions, LinkStats, Pacing};
 use crate::output::AtomicFile;
 use crate::scenario::{InputError, Kind, Scenario, KEYS};
@@ -157,8 +159,8 @@ enum Command {
     /// The main job: the default scenario at the vertical primary resonance, with a summary table and an output folder.
     #[command(after_help = "Example:\n  mill-host run --out-dir runs/today")]
     Run {
-        /// Output folder (default: runs/run-YYYYMMDD-HHMMSS).
-        #[arg(long, value_name = "DIR")]
+        /// Output folder: traces, summary, plots and index.html (default: runs/run-YYYYMMDD-HHMMSS).
+        #[arg(long, visible_alias = "report", value_name = "DIR")]
         out_dir: Option<PathBuf>,
         /// Run the firmware in this process instead of over iceoryx2.
         #[arg(long)]
@@ -185,6 +187,9 @@ enum Command {
         /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s,u_y_n,u_cmd_n,y_meas_m,ydd_meas_m_s2,status); the digest is computed either way.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
+        /// Report folder: the trace (unless --out names it), summary.json, plots and index.html.
+        #[arg(long, value_name = "DIR")]
+        report: Option<PathBuf>,
         #[command(flatten)]
         common: Common,
     },
@@ -248,6 +253,22 @@ enum Command {
         /// Folder of the golden files.
         #[arg(long, value_name = "DIR", default_value = "golden")]
         golden: PathBuf,
+    },
+    /// One of the paper's parameter studies (Figs. 8–16): Eq. 43 and time-domain sweeps for each value, and which of the paper's claims they support.
+    #[command(
+        after_help = "Studies: contact-ratio (Fig. 8), b2 (9), b4 (10), b7 (11), c2 (12), f2 (13), f1 (14), a1 (15), a3 (16), or all.\n\nExamples:\n  mill-host study b7 --out studies\n  mill-host study all --out studies --points 21\n  mill-host study c2 --out studies --set sweep.settle_s=3   # longer settling per sweep point"
+    )]
+    Study {
+        /// Study name, or `all`.
+        name: String,
+        /// Output folder: NAME.csv (series,sigma_rad_s,amplitude_m,stable,source) and NAME.svg.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Sweep detunings per direction.
+        #[arg(long, value_name = "N", default_value_t = 26)]
+        points: usize,
+        #[command(flatten)]
+        common: Common,
     },
     /// Lists every scenario key with its range.
     Keys,
@@ -316,12 +337,25 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             let opts = link.options(&sc)?;
             run(&sc, out_dir, opts)
         }
-        Command::Simulate { link, out, common } => {
+        Command::Simulate { link, out, report, common } => {
             let sc = load(&common)?;
             let opts = link.options(&sc)?;
+            let out = match (&out, &report) {
+                (None, Some(dir)) => Some(dir.join("trace.csv")),
+                _ => out,
+            };
+            if let Some(dir) = &report {
+                std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+            }
             check_out(out.as_deref())?;
-            let summary = simulate(&sc, opts, out.as_deref())?;
-            print_json(&simulate_json(&sc, &summary, out.as_deref()));
+            let summary = with_progress("simulate", sc.periods(sc.duration_s), || simulate(&sc, opts, out.as_deref()))?;
+            let doc = simulate_json(&sc, &summary, out.as_deref());
+            if let (Some(dir), Some(trace)) = (&report, &out) {
+                let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
+                AtomicFile::write_all(&dir.join("summary.json"), &text).map_err(|e| write_error(dir, e))?;
+                simulate_report(&sc, &summary, trace, dir)?;
+            }
+            print_json(&doc);
             Ok(())
         }
         Command::Coefficients { json, common } => {
@@ -369,7 +403,8 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             check_out(Some(&out))?;
             let model = sim::build_model(&sc.plant)?;
             let r = resonance(&sc, &model, axis)?;
-            let points = sim::sweep(&sc, axis.index(), &sigmas)?;
+            let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
+            let points = with_progress("sweep", total, || sim::sweep(&sc, axis.index(), &sigmas))?;
             let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
             for p in &points {
                 csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
@@ -390,6 +425,30 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 "settle_s": sc.settle_s,
                 "measure_s": sc.measure_s,
             }));
+            Ok(())
+        }
+        Command::Study { name, out, points, common } => {
+            let sc = load(&common)?;
+            if !(2..=1000).contains(&points) {
+                return Err(InputError(format!("--points {points}: must be in [2, 1000]")).into());
+            }
+            let studies: Vec<&'static crate::study::Study> =
+                if name == "all" { crate::study::STUDIES.iter().collect() } else { vec![crate::study::find(&name)?] };
+            let mut unsupported = 0;
+            for st in studies {
+                let per_point = sc.periods(sc.settle_s) + sc.periods(sc.measure_s);
+                let total = st.values.len() as u64 * 2 * points as u64 * per_point;
+                let r = with_progress(st.name, total, || crate::study::run(st, &sc, points))?;
+                let [csv, svg] = r.write(&out)?;
+                print!("{}", r.report());
+                println!("  wrote {} and {}", csv.display(), svg.display());
+                unsupported += r.verdicts.iter().filter(|v| !v.supported).count();
+            }
+            if unsupported > 0 {
+                println!(
+                    "{unsupported} of the paper's claims not supported by this model (docs/model.md §3.4 says why)"
+                );
+            }
             Ok(())
         }
         Command::Regress { bless, threads, scenarios, golden } => {
@@ -484,31 +543,7 @@ pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
 
 /// Eq. 43 for one axis of the scenario.
 fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryResonance, InputError> {
-    let c = &model.modal;
-    let m = sc.plant.mill.mass_kg;
-    let d = &sc.plant.disturbance;
-    let r = match axis {
-        Axis::Vertical => PrimaryResonance {
-            alpha_1_s: c.alpha2_1_s,
-            omega_rad_s: c.omega2_rad_s,
-            cubic_1_m2_s2: c.eta2,
-            forcing_m_s2: d.p2_n / m,
-        },
-        Axis::Horizontal => PrimaryResonance {
-            alpha_1_s: c.alpha1_1_s,
-            omega_rad_s: c.omega1_rad_s,
-            cubic_1_m2_s2: c.xi1,
-            forcing_m_s2: d.p1_n / m,
-        },
-    };
-    if r.forcing_m_s2 == 0.0 {
-        let key = if axis == Axis::Vertical { "disturbance.p2_n" } else { "disturbance.p1_n" };
-        return Err(InputError(format!(
-            "{key} = 0: the {} response is identically zero; set e.g. --set {key}=5e5",
-            axis.name()
-        )));
-    }
-    Ok(r)
+    sim::resonance(sc, model, axis.index())
 }
 
 fn jump_json(r: &PrimaryResonance) -> Value {
@@ -679,6 +714,73 @@ fn faults_json(f: &sim::FaultStats) -> Value {
     })
 }
 
+/// Runs `f` with a progress bar of `total` control ticks on stderr when it
+/// is a terminal (none in pipes and CI), fed by [`sim::PROGRESS`].
+fn with_progress<T: Send>(label: &str, total: u64, f: impl FnOnce() -> T + Send) -> T {
+    use std::sync::atomic::Ordering::Relaxed;
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return f();
+    }
+    let bar = indicatif::ProgressBar::new(total).with_message(label.to_string());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>14} [{bar:40}] {percent:>3}% {elapsed_precise} (eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let start = sim::PROGRESS.load(Relaxed);
+    let out = std::thread::scope(|scope| {
+        let work = scope.spawn(f);
+        while !work.is_finished() {
+            bar.set_position(sim::PROGRESS.load(Relaxed) - start);
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        work.join()
+    });
+    bar.finish_and_clear();
+    out.unwrap_or_else(|p| std::panic::resume_unwind(p))
+}
+
+/// The report of one `simulate` run: its plots and `index.html` in `dir`.
+fn simulate_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<(), RunError> {
+    let model = sim::build_model(&sc.plant)?;
+    let d = &sc.plant.disturbance;
+    let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
+    let afc = if vertical {
+        sim::resonance(sc, &model, 1).ok().map(|resonance| AfcPanel {
+            resonance,
+            sigma_range: (-40.0, 60.0),
+            sigma: d.sigma2_rad_s,
+            measured: vec![s.y.amplitude()],
+        })
+    } else {
+        None
+    };
+    let law = &s.design.board.law;
+    let run = Trace::read(trace, &format!("{} law", law_name(law.kind))).map_err(|e| write_error(trace, e))?;
+    let report = Report {
+        title: format!(
+            "mill-host simulate: {} model, {} law, {} link",
+            if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+            law_name(law.kind),
+            s.link_name
+        ),
+        summary: vec![
+            ("vertical amplitude".into(), format!("{:.4} mm", 1e3 * s.y.amplitude())),
+            ("horizontal amplitude".into(), format!("{:.3} µm", 1e6 * s.x.amplitude())),
+            ("peak actuator force".into(), format!("{:.0} kN", 1e-3 * s.peak_force_n)),
+            ("simulated".into(), format!("{} s, {} samples", s.duration_s, s.samples)),
+            ("digest".into(), s.digest.clone()),
+        ],
+        runs: vec![(run, trace.to_path_buf())],
+        drive_rad_s: model.modal.omega2_rad_s + d.sigma2_rad_s,
+        afc,
+        latency: s.link.as_ref(),
+        files: vec!["summary.json".into()],
+    };
+    report.write(dir).map_err(|e| write_error(dir, e))?;
+    Ok(())
+}
+
 /// One run over the chosen link.
 fn simulate(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
     match opts {
@@ -756,8 +858,12 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     }
     std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
     let started = std::time::Instant::now();
-    let s_off = simulate(&off, link.clone(), Some(&dir.join("trace-off.csv")))?;
-    let s_on = simulate(&on, link.clone(), Some(&dir.join("trace-on.csv")))?;
+    let total = off.periods(off.duration_s) + on.periods(on.duration_s);
+    let (s_off, s_on) = with_progress("run", total, || {
+        let s_off = simulate(&off, link.clone(), Some(&dir.join("trace-off.csv")))?;
+        let s_on = simulate(&on, link.clone(), Some(&dir.join("trace-on.csv")))?;
+        Ok::<_, RunError>((s_off, s_on))
+    })?;
     let wall = started.elapsed().as_secs_f64();
     let sigma = sc.plant.disturbance.sigma2_rad_s;
     let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
@@ -786,6 +892,37 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     AtomicFile::write_all(&dir.join("summary.json"), &text).map_err(|e| write_error(&dir, e))?;
     let c = &model.modal;
     let law = &s_on.design.board.law;
+    let read = |name: &str, label: &str| {
+        let path = dir.join(name);
+        Trace::read(&path, label).map(|t| (t, path.clone())).map_err(|e| write_error(&path, e))
+    };
+    let report = Report {
+        title: format!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s)"),
+        summary: vec![
+            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law_name(law.kind))),
+            ("amplitude, control off".into(), format!("{:.4} mm", 1e3 * s_off.y.amplitude())),
+            ("amplitude, control on".into(), format!("{:.4} mm", 1e3 * s_on.y.amplitude())),
+            (
+                "Eq. 43 amplitude".into(),
+                analytic.iter().map(|a| format!("{:.4} mm", 1e3 * a)).collect::<Vec<_>>().join(" / "),
+            ),
+            ("peak actuator force".into(), format!("{:.0} kN", 1e-3 * s_on.peak_force_n)),
+            ("margins".into(), format!("gain {:.1} dB, phase {:.0}°", g.gain_margin_db(), g.phase_margin_deg)),
+            ("link".into(), s_on.link_name.to_string()),
+            ("wall time per tick".into(), format!("{:.2} µs", 1e6 * wall / ticks)),
+        ],
+        runs: vec![read("trace-off.csv", "control off")?, read("trace-on.csv", "control on")?],
+        drive_rad_s: c.omega2_rad_s + sigma,
+        afc: Some(AfcPanel {
+            resonance: r,
+            sigma_range: (-40.0, 60.0),
+            sigma,
+            measured: vec![s_off.y.amplitude(), s_on.y.amplitude()],
+        }),
+        latency: s_on.link.as_ref(),
+        files: vec!["summary.json".into(), "afc.csv".into()],
+    };
+    report.write(&dir).map_err(|e| write_error(&dir, e))?;
     println!(
         "mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)",
         sc.plant.disturbance.p2_n
@@ -888,7 +1025,10 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
             1e6 * wall / ticks
         ),
     }
-    println!("  outputs            {}/{{trace-off.csv, trace-on.csv, afc.csv, summary.json}}", dir.display());
+    println!(
+        "  outputs            {}/{{index.html, trace-off.csv, trace-on.csv, afc.csv, summary.json, *.svg}}",
+        dir.display()
+    );
     Ok(())
 }
 

@@ -8,6 +8,7 @@ use firmware::ipc::Telemetry;
 use shared::channel::{Channel, Frame, Injected, Receiver, RxCounters};
 use shared::devices::{code_to_si, dac_decode, ActuatorModel, AdcFrame, SensorModel, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
+use shared::resonance::PrimaryResonance;
 use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
 
 use crate::design::{design, Design};
@@ -297,6 +298,10 @@ impl Link for Inproc {
 /// checks it once per tick and stops cleanly.
 pub static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
+/// Control ticks simulated by this process so far, in every run and sweep:
+/// the command line draws its progress bar from it.
+pub static PROGRESS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 /// Trace status bit set by the host: no usable actuator frame this tick (a
 /// realtime overrun, or a frame lost, late or corrupt on the link); the
 /// amplifier held the previous command. The board's bits are below.
@@ -545,6 +550,7 @@ pub fn run_loop_with<L: Link>(
     let drive_period = std::f64::consts::TAU / lp.plant().drive_rad_s(axis);
     let dt = lp.plant().period_s();
     for k in 0..periods {
+        PROGRESS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
             let _ = lp.link_mut().finish();
             let partial = trace.abandon().map_err(|e| io(out, e))?;
@@ -658,6 +664,37 @@ pub fn simulate_ipc(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Res
     run_loop(sc, ipc_loop(sc, opts)?, out)
 }
 
+/// Eq. 43 for one axis (0 horizontal, 1 vertical) of the scenario.
+pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryResonance, InputError> {
+    let c = &model.modal;
+    let m = sc.plant.mill.mass_kg;
+    let d = &sc.plant.disturbance;
+    let (r, key) = if axis == 1 {
+        let r = PrimaryResonance {
+            alpha_1_s: c.alpha2_1_s,
+            omega_rad_s: c.omega2_rad_s,
+            cubic_1_m2_s2: c.eta2,
+            forcing_m_s2: d.p2_n / m,
+        };
+        (r, "disturbance.p2_n")
+    } else {
+        let r = PrimaryResonance {
+            alpha_1_s: c.alpha1_1_s,
+            omega_rad_s: c.omega1_rad_s,
+            cubic_1_m2_s2: c.xi1,
+            forcing_m_s2: d.p1_n / m,
+        };
+        (r, "disturbance.p1_n")
+    };
+    if r.forcing_m_s2 == 0.0 {
+        let name = if axis == 1 { "vertical" } else { "horizontal" };
+        return Err(InputError(format!(
+            "{key} = 0: the {name} response is identically zero; set e.g. --set {key}=5e5"
+        )));
+    }
+    Ok(r)
+}
+
 /// Sweep direction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Direction {
@@ -711,6 +748,7 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
             lp.plant_mut().set_detuning(axis, sigma);
             let mut w = Window::new();
             for k in 0..(settle + measure) {
+                PROGRESS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 lp.step()?;
                 if k >= settle {
                     let s = lp.plant().state();

@@ -1,0 +1,174 @@
+//! SVG charts (plotters): one [`Chart`] type for every plot the simulator
+//! writes, so that axes, units, legends and styles are set in one place.
+//!
+//! A chart is a title, two axis labels with their units, and series; each
+//! series has a label (its legend entry) and a [`Style`]. The SVG carries the
+//! labels as text, so a test can find every series in it.
+
+use std::io;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::output::AtomicFile;
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Style {
+    /// A solid line through the points in order.
+    Line,
+    /// Small filled dots (stable analytic roots, phase portraits).
+    Dots,
+    /// Small hollow dots (unstable analytic roots).
+    HollowDots,
+    /// Triangles (a sweep with the detuning rising).
+    Up,
+    /// Crosses (a sweep with the detuning falling).
+    Down,
+    /// Vertical bars from zero (histograms).
+    Bars,
+}
+
+/// One series of a chart.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend entry.
+    pub label: String,
+    /// Points (x, y) in the axes' units.
+    pub points: Vec<(f64, f64)>,
+    /// How it is drawn.
+    pub style: Style,
+    /// Index into the palette: series of one case share a colour.
+    pub color: usize,
+}
+
+/// A chart to write as SVG.
+#[derive(Clone, Debug, Default)]
+pub struct Chart {
+    /// Title.
+    pub title: String,
+    /// x axis, with its unit.
+    pub x_label: String,
+    /// y axis, with its unit.
+    pub y_label: String,
+    /// The series.
+    pub series: Vec<Series>,
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x8c, 0x56, 0x4b),
+];
+
+fn err(e: impl std::fmt::Display) -> io::Error {
+    io::Error::other(e.to_string())
+}
+
+impl Chart {
+    /// A chart with no series yet.
+    pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
+        Self { title: title.into(), x_label: x_label.into(), y_label: y_label.into(), series: Vec::new() }
+    }
+
+    /// Adds a series (non-finite points are left out).
+    pub fn add(&mut self, label: &str, style: Style, color: usize, points: Vec<(f64, f64)>) -> &mut Self {
+        let points = points.into_iter().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+        self.series.push(Series { label: label.into(), points, style, color });
+        self
+    }
+
+    /// The ranges of all points, widened a little (and made non-empty).
+    fn ranges(&self) -> ((f64, f64), (f64, f64)) {
+        let pts = self.series.iter().flat_map(|s| s.points.iter());
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in pts {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        if self.series.iter().any(|s| s.style == Style::Bars) {
+            y0 = y0.min(0.0);
+        }
+        let widen = |lo: f64, hi: f64| {
+            if !(lo.is_finite() && hi.is_finite()) {
+                (0.0, 1.0)
+            } else if hi - lo < 1e-300 {
+                (lo - 0.5 * lo.abs().max(1e-12), hi + 0.5 * hi.abs().max(1e-12))
+            } else {
+                let m = 0.04 * (hi - lo);
+                (lo - m, hi + m)
+            }
+        };
+        (widen(x0, x1), widen(y0, y1))
+    }
+
+    /// The SVG text.
+    pub fn svg(&self) -> io::Result<String> {
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, (960, 560)).into_drawing_area();
+            root.fill(&WHITE).map_err(err)?;
+            let ((x0, x1), (y0, y1)) = self.ranges();
+            let mut chart = ChartBuilder::on(&root)
+                .caption(&self.title, ("sans-serif", 22))
+                .margin(14)
+                .x_label_area_size(50)
+                .y_label_area_size(90)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(err)?;
+            let bar_width =
+                0.4 * (x1 - x0) / self.series.iter().map(|s| s.points.len()).max().unwrap_or(1).max(1) as f64;
+            for s in &self.series {
+                let c = PALETTE[s.color % PALETTE.len()];
+                let pts = s.points.iter().copied();
+                let drawn = match s.style {
+                    Style::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2))),
+                    Style::Dots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.filled()))),
+                    Style::HollowDots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.stroke_width(1)))),
+                    Style::Up => chart.draw_series(pts.map(|p| TriangleMarker::new(p, 5, c.filled()))),
+                    Style::Down => chart.draw_series(pts.map(|p| Cross::new(p, 5, c.stroke_width(2)))),
+                    Style::Bars => chart.draw_series(
+                        pts.map(|(x, y)| Rectangle::new([(x - bar_width, 0.0), (x + bar_width, y)], c.filled())),
+                    ),
+                }
+                .map_err(err)?;
+                let style = s.style;
+                drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, SVGBackend, (i32, i32)> {
+                    match style {
+                        Style::Line => PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)).into_dyn(),
+                        Style::HollowDots => Circle::new((x + 10, y), 3, c.stroke_width(1)).into_dyn(),
+                        Style::Up => TriangleMarker::new((x + 10, y), 5, c.filled()).into_dyn(),
+                        Style::Down => Cross::new((x + 10, y), 5, c.stroke_width(2)).into_dyn(),
+                        Style::Dots | Style::Bars => Circle::new((x + 10, y), 3, c.filled()).into_dyn(),
+                    }
+                });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(RGBColor(180, 180, 180))
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(err)?;
+            root.present().map_err(err)?;
+        }
+        Ok(out)
+    }
+
+    /// Writes the SVG to `path` (atomically).
+    pub fn write(&self, path: &Path) -> io::Result<()> {
+        AtomicFile::write_all(path, &self.svg()?)
+    }
+}

@@ -1,0 +1,243 @@
+//! The report of a run: its plots as SVG and an `index.html` that ties them
+//! to the summary and the traces, readable in a browser from the folder (no
+//! server, no script).
+
+use std::fmt::Write as _;
+use std::io;
+use std::path::{Path, PathBuf};
+
+use shared::resonance::PrimaryResonance;
+
+use crate::link::LinkStats;
+use crate::output::AtomicFile;
+use crate::plot::{Chart, Style};
+use crate::sim::TRACE_COLUMNS;
+
+/// Time plots keep at most this many points a series.
+const MAX_POINTS: usize = 4000;
+
+/// One run's trace, by column.
+pub struct Trace {
+    /// Legend label ("control off", …).
+    pub label: String,
+    columns: Vec<Vec<f64>>,
+}
+
+impl Trace {
+    /// Reads a trace CSV written by a run (columns of [`TRACE_COLUMNS`]).
+    pub fn read(path: &Path, label: &str) -> io::Result<Self> {
+        let text = std::fs::read_to_string(path)?;
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+        if header != TRACE_COLUMNS {
+            return Err(io::Error::other(format!("{}: not a trace (header {header:?})", path.display())));
+        }
+        let mut columns = vec![Vec::new(); TRACE_COLUMNS.len()];
+        for line in lines {
+            for (col, field) in columns.iter_mut().zip(line.split(',')) {
+                col.push(field.parse().unwrap_or(f64::NAN));
+            }
+        }
+        Ok(Self { label: label.into(), columns })
+    }
+
+    fn col(&self, name: &str) -> &[f64] {
+        let i = TRACE_COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
+        &self.columns[i]
+    }
+
+    /// (t, scale·column), thinned to [`MAX_POINTS`].
+    fn series(&self, name: &str, scale: f64) -> Vec<(f64, f64)> {
+        let (t, v) = (self.col("t_s"), self.col(name));
+        let step = t.len().div_ceil(MAX_POINTS).max(1);
+        t.iter().zip(v).step_by(step).map(|(&t, &v)| (t, scale * v)).collect()
+    }
+
+    /// (y, ẏ) over the last quarter: the steady orbit.
+    fn phase(&self) -> Vec<(f64, f64)> {
+        let (y, v) = (self.col("y_m"), self.col("ydot_m_s"));
+        let from = y.len() - y.len() / 4;
+        y[from..].iter().zip(&v[from..]).map(|(&y, &v)| (1e3 * y, 1e3 * v)).collect()
+    }
+
+    /// (y, ẏ) at every drive period of the last half (the sample nearest to
+    /// n·T): one point for a single-period motion.
+    fn poincare(&self, drive_rad_s: f64) -> Vec<(f64, f64)> {
+        let (t, y, v) = (self.col("t_s"), self.col("y_m"), self.col("ydot_m_s"));
+        let (Some(&t0), Some(&t1)) = (t.first(), t.last()) else { return Vec::new() };
+        let dt = if t.len() > 1 { (t1 - t0) / (t.len() - 1) as f64 } else { return Vec::new() };
+        let period = std::f64::consts::TAU / drive_rad_s;
+        let mut out = Vec::new();
+        let mut n = ((t0 + 0.5 * (t1 - t0)) / period).ceil();
+        while n * period <= t1 {
+            let i = (((n * period - t0) / dt).round() as usize).min(t.len() - 1);
+            out.push((1e3 * y[i], 1e3 * v[i]));
+            n += 1.0;
+        }
+        out
+    }
+}
+
+/// Eq. 43 of the vertical axis over a detuning range, with each run's
+/// simulated amplitude at the operating detuning.
+pub struct AfcPanel {
+    /// Eq. 43.
+    pub resonance: PrimaryResonance,
+    /// Detuning range drawn, rad/s.
+    pub sigma_range: (f64, f64),
+    /// The runs' detuning, rad/s.
+    pub sigma: f64,
+    /// Each run's steady amplitude, m (in the order of the runs).
+    pub measured: Vec<f64>,
+}
+
+/// What a report shows.
+pub struct Report<'a> {
+    /// Page title.
+    pub title: String,
+    /// Summary rows (name, value) for the table at the top.
+    pub summary: Vec<(String, String)>,
+    /// The runs, with the file each trace was read from.
+    pub runs: Vec<(Trace, PathBuf)>,
+    /// Vertical drive frequency, rad/s (Poincaré sections).
+    pub drive_rad_s: f64,
+    /// The amplitude–frequency curve, when the run is driven vertically.
+    pub afc: Option<AfcPanel>,
+    /// Response latencies of an inter-process run.
+    pub latency: Option<&'a LinkStats>,
+    /// Other files of the folder to link (summary, CSVs).
+    pub files: Vec<String>,
+}
+
+fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], col: &str, scale: f64) -> Chart {
+    let mut c = Chart::new(title, "time t (s)", unit);
+    for (i, (tr, _)) in runs.iter().enumerate() {
+        c.add(&tr.label, Style::Line, i, tr.series(col, scale));
+    }
+    c
+}
+
+/// Histogram of `values` (µs) in `bins` bins: (bin centre, count).
+fn histogram(values_us: &[f64], bins: usize) -> Vec<(f64, f64)> {
+    let (lo, hi) = values_us.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    if !(hi > lo) {
+        return values_us.first().map(|&v| vec![(v, values_us.len() as f64)]).unwrap_or_default();
+    }
+    let w = (hi - lo) / bins as f64;
+    let mut counts = vec![0.0; bins];
+    for &v in values_us {
+        counts[(((v - lo) / w) as usize).min(bins - 1)] += 1.0;
+    }
+    counts.into_iter().enumerate().map(|(i, n)| (lo + (i as f64 + 0.5) * w, n)).collect()
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+impl Report<'_> {
+    /// The charts, by file name, with a caption each.
+    pub fn charts(&self) -> Vec<(&'static str, &'static str, Chart)> {
+        let runs = &self.runs;
+        let mut out = vec![
+            (
+                "vertical.svg",
+                "Vertical roll displacement y",
+                time_chart("Vertical displacement", "y (mm)", runs, "y_m", 1e3),
+            ),
+            (
+                "horizontal.svg",
+                "Horizontal roll displacement x",
+                time_chart("Horizontal displacement", "x (µm)", runs, "x_m", 1e6),
+            ),
+            (
+                "film.svg",
+                "Entry film thickness z (Eq. 10)",
+                time_chart("Lubricant film at the entry", "z (µm)", runs, "z_m", 1e6),
+            ),
+        ];
+        let mut phase = Chart::new("Phase portrait, last quarter of the run", "y (mm)", "ẏ (mm/s)");
+        let mut poincare = Chart::new("Poincaré section at the drive period, last half", "y (mm)", "ẏ (mm/s)");
+        let mut force = Chart::new("Actuator force", "time t (s)", "force (kN)");
+        for (i, (tr, _)) in runs.iter().enumerate() {
+            phase.add(&tr.label, Style::Line, i, tr.phase());
+            poincare.add(&tr.label, Style::Dots, i, tr.poincare(self.drive_rad_s));
+            if tr.col("u_cmd_n").iter().any(|&u| u != 0.0) {
+                force.add(&format!("{}: applied u_y", tr.label), Style::Line, i, tr.series("u_y_n", 1e-3));
+                force.add(&format!("{}: command", tr.label), Style::Line, i + 2, tr.series("u_cmd_n", 1e-3));
+            }
+        }
+        out.push(("phase.svg", "Phase portrait of the vertical motion", phase));
+        out.push(("poincare.svg", "Poincaré section (one point: a single-period motion)", poincare));
+        if !force.series.is_empty() {
+            out.push(("force.svg", "Actuator force: what the board commanded and what the actuator applied", force));
+        }
+        if let Some(AfcPanel { resonance: r, sigma_range: (lo, hi), sigma, measured }) = &self.afc {
+            let mut c =
+                Chart::new("Amplitude–frequency curve, vertical (Eq. 43)", "detuning σ2 (rad/s)", "amplitude (mm)");
+            let (mut stable, mut unstable) = (Vec::new(), Vec::new());
+            for i in 0..=800 {
+                let s = lo + (hi - lo) * f64::from(i) / 800.0;
+                for b in r.roots(s) {
+                    if b.stable { &mut stable } else { &mut unstable }.push((s, 1e3 * b.amplitude_m));
+                }
+            }
+            c.add("Eq. 43, stable", Style::Dots, 0, stable);
+            if !unstable.is_empty() {
+                c.add("Eq. 43, unstable", Style::HollowDots, 0, unstable);
+            }
+            for (i, ((tr, _), a)) in runs.iter().zip(measured).enumerate() {
+                c.add(&format!("{}: simulated", tr.label), Style::Up, i + 1, vec![(*sigma, 1e3 * a)]);
+            }
+            out.push(("afc.svg", "The analytic curve and the simulated amplitudes at the operating point", c));
+        }
+        if let Some(l) = self.latency {
+            let us: Vec<f64> = l.latency_ns.iter().map(|&n| f64::from(n) / 1e3).filter(|&v| v < 100.0).collect();
+            let mut c =
+                Chart::new("Response latency, sensor frame sent to actuator frame received", "latency (µs)", "ticks");
+            c.add(
+                &format!("{} ticks under 100 µs of {}", us.len(), l.latency_ns.len()),
+                Style::Bars,
+                0,
+                histogram(&us, 60),
+            );
+            out.push(("latency.svg", "Latency histogram of the inter-process link", c));
+        }
+        out
+    }
+
+    /// Writes the plots and `index.html` into `dir`; returns the files written.
+    pub fn write(&self, dir: &Path) -> io::Result<Vec<PathBuf>> {
+        let mut written = Vec::new();
+        let mut html = String::new();
+        let _ = write!(
+            html,
+            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}td,th{{border-bottom:1px solid #ddd;padding:4px 10px;text-align:left}}figure{{margin:2em 0}}img{{max-width:100%}}</style></head>\n<body><h1>{t}</h1>\n<table>\n",
+            t = html_escape(&self.title)
+        );
+        for (k, v) in &self.summary {
+            let _ = writeln!(html, "<tr><th>{}</th><td>{}</td></tr>", html_escape(k), html_escape(v));
+        }
+        html.push_str("</table>\n");
+        for (file, caption, chart) in self.charts() {
+            let path = dir.join(file);
+            chart.write(&path)?;
+            written.push(path);
+            let _ = writeln!(
+                html,
+                "<figure><img src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>",
+                c = html_escape(caption)
+            );
+        }
+        html.push_str("<h2>Files</h2>\n<ul>\n");
+        let traces = self.runs.iter().filter_map(|(_, p)| p.file_name().map(|n| n.to_string_lossy().into_owned()));
+        for f in self.files.iter().cloned().chain(traces) {
+            let _ = writeln!(html, "<li><a href=\"{f}\">{f}</a></li>", f = html_escape(&f));
+        }
+        html.push_str("</ul>\n</body></html>\n");
+        let index = dir.join("index.html");
+        AtomicFile::write_all(&index, &html)?;
+        written.push(index);
+        Ok(written)
+    }
+}

@@ -1,0 +1,151 @@
+//! What a person looks at: every plot is valid SVG with its series, the
+//! report's `index.html` ties them together and opens in headless Chromium
+//! without a console error, and the b7 study shows the paper's jump.
+
+use std::path::Path;
+use std::process::Command;
+
+use host::study;
+use tests::{binary, scenario};
+
+/// Parses an SVG file and returns its text content (titles, axes, legend).
+fn svg_text(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: not valid XML: {e}", path.display()));
+    let root = doc.root_element();
+    assert_eq!(root.tag_name().name(), "svg", "{}", path.display());
+    root.descendants().filter(|n| n.is_text()).filter_map(|n| n.text()).map(str::trim).collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn the_b7_study_jumps_for_both_signs_and_not_for_1_87e14_with_hysteresis() {
+    let dir = tempfile::tempdir().unwrap();
+    let st = study::find("b7").unwrap();
+    let r = study::run(st, &scenario(&[]), 21).unwrap();
+    let [csv, svg] = r.write(dir.path()).unwrap();
+    let jumps: Vec<bool> = r.series.iter().map(|s| s.jump.is_some()).collect();
+    assert_eq!(jumps, [true, false, true]);
+    for (s, jump) in r.series.iter().zip(jumps) {
+        // Up and down sweeps part where Eq. 43 has three roots, and only there.
+        assert_eq!(s.hysteresis > 0.1, jump, "{}: hysteresis {:.3}", s.label, s.hysteresis);
+    }
+    assert!(r.verdicts.iter().all(|v| v.supported && v.sweeps_agree), "{:?}", r.verdicts);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("series,sigma_rad_s,amplitude_m,stable,source\n"));
+    for source in [",analytic", ",sweep-up", ",sweep-down", ",false,analytic"] {
+        assert!(text.contains(source), "{source} rows");
+    }
+    let labels = svg_text(&svg);
+    for value in ["-1.87e16", "1.87e14", "1.87e16"] {
+        for kind in ["Eq. 43 stable", "sweep up", "sweep down"] {
+            let label = format!("force.b7 = {value}, {kind}");
+            assert!(labels.contains(&label), "legend entry {label:?}");
+        }
+    }
+    assert!(labels.contains("force.b7 = 1.87e16, Eq. 43 unstable"));
+    assert!(labels.contains("amplitude (mm)") && labels.contains("detuning σ2 (rad/s)"), "axes with units");
+}
+
+#[test]
+fn a_bad_study_name_is_one_line_naming_the_choices() {
+    let out = Command::new(binary("mill-host")).args(["study", "b8", "--out", "/tmp/never"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("contact-ratio, b2, b4, b7, c2, f2, f1, a1, a3"), "{err}");
+}
+
+/// The report of `mill-host run` (in-process, short): every plot and the page.
+fn run_report(dir: &Path) {
+    let out = Command::new(binary("mill-host"))
+        .args(["run", "--inproc", "--report"])
+        .arg(dir)
+        .args(["--set", "sim.duration_s=0.4"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn the_run_report_has_every_plot_with_its_series_and_an_index() {
+    let dir = tempfile::tempdir().unwrap();
+    run_report(dir.path());
+    let expect: &[(&str, &[&str])] = &[
+        ("vertical.svg", &["control off", "control on", "y (mm)", "time t (s)"]),
+        ("horizontal.svg", &["control off", "control on", "x (µm)"]),
+        ("film.svg", &["control off", "z (µm)"]),
+        ("phase.svg", &["control off", "control on", "ẏ (mm/s)"]),
+        ("poincare.svg", &["control off", "control on"]),
+        ("force.svg", &["control on: applied u_y", "control on: command", "force (kN)"]),
+        ("afc.svg", &["Eq. 43, stable", "control off: simulated", "control on: simulated"]),
+    ];
+    let index = std::fs::read_to_string(dir.path().join("index.html")).unwrap();
+    for (file, labels) in expect {
+        let text = svg_text(&dir.path().join(file));
+        for l in *labels {
+            assert!(text.contains(l), "{file}: {l:?} missing");
+        }
+        assert!(index.contains(&format!("src=\"{file}\"")), "index.html shows {file}");
+    }
+    for f in ["summary.json", "trace-off.csv", "trace-on.csv", "afc.csv"] {
+        assert!(index.contains(&format!("href=\"{f}\"")), "index.html links {f}");
+    }
+}
+
+#[test]
+fn simulate_report_over_iceoryx2_has_the_latency_histogram() {
+    let _g = tests::serial();
+    let prefix = tests::Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--report"])
+        .arg(dir.path())
+        .args(["--set", "sim.duration_s=0.2", "--set", "controller.law=velocity"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = svg_text(&dir.path().join("latency.svg"));
+    assert!(text.contains("latency (µs)") && text.contains("ticks under 100 µs of 2000"), "{text}");
+    for f in ["trace.csv", "summary.json", "index.html", "vertical.svg"] {
+        assert!(dir.path().join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn the_report_opens_in_headless_chromium_without_console_errors() {
+    let chromium = ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()));
+    let Some(chromium) = chromium else {
+        assert!(
+            std::env::var_os("MILL_REQUIRE_CHROMIUM").is_none(),
+            "chromium is required here (apt-get install chromium)"
+        );
+        eprintln!("skipped: chromium is not installed (CI installs it)");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    run_report(dir.path());
+    let shot = dir.path().join("screenshot.png");
+    let profile = tempfile::tempdir().unwrap();
+    let out = Command::new(chromium)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-quic"])
+        .args(["--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .args(["--enable-logging=stderr", "--v=0", "--window-size=1100,4000"])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}", dir.path().join("index.html").display()))
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "chromium failed: {log}");
+    let console: Vec<&str> =
+        log.lines().filter(|l| l.contains("CONSOLE") || l.contains("ERR_FILE_NOT_FOUND")).collect();
+    assert!(console.is_empty(), "console messages: {console:#?}");
+    let png = std::fs::read(&shot).unwrap();
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 20_000,
+        "a screenshot of a page with plots ({} bytes)",
+        png.len()
+    );
+}

@@ -196,6 +196,24 @@ fn service_name(run_id: &str, leaf: &str) -> Result<ServiceName, String> {
 /// The key of the one entry of each frame blackboard.
 const FRAME_KEY: u64 = 0;
 
+/// One end of a link, whatever carries it: iceoryx2 ([`Endpoint`]) or a
+/// Unix domain socket ([`crate::uds::UdsEndpoint`]).
+pub trait Port {
+    /// Sends one tick's envelope.
+    fn send(&mut self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String>;
+    /// Waits for the next envelope until `deadline`; `false` when it passed.
+    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String>;
+}
+
+impl Port for Endpoint {
+    fn send(&mut self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String> {
+        Endpoint::send(self, tick, kind, frames)
+    }
+    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
+        Endpoint::recv_until(self, out, deadline)
+    }
+}
+
 /// One end of the link: a writer on its outgoing frame blackboard, a reader
 /// on the incoming one, with the paired notifier and listener.
 pub struct Endpoint {

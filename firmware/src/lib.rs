@@ -15,5 +15,7 @@ pub mod drivers;
 pub mod fixture;
 #[cfg(feature = "std")]
 pub mod ipc;
+#[cfg(feature = "std")]
+pub mod uds;
 
 pub use controller::{BoardConfig, Controller, TickReport};

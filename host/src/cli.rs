@@ -20,7 +20,7 @@ use shared::resonance::PrimaryResonance;
 
 use crate::report::{AfcPanel, Report, Trace};
 
-use crate::link::{percentile_us, sorted, LinkOptions, LinkStats, Pacing};
+use crate::link::{percentile_us, sorted, LinkOptions, LinkStats, Pacing, Transport};
 use crate::output::AtomicFile;
 use crate::scenario::{InputError, Kind, Scenario, KEYS};
 use crate::sim::{self, Direction, RunError};
@@ -84,6 +84,8 @@ enum LinkKind {
     Inproc,
     /// The firmware as its own process (`mill-firmware`), over iceoryx2.
     Ipc,
+    /// The firmware as its own process, over a Unix domain socket.
+    Uds,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -131,7 +133,9 @@ impl LinkArgs {
     fn options(&self, sc: &Scenario) -> Result<Option<LinkOptions>, InputError> {
         if self.link == LinkKind::Inproc {
             if self.pacing == PacingArg::Realtime {
-                return Err(InputError("--pacing realtime needs --link ipc: in-process runs are lockstep".into()));
+                return Err(InputError(
+                    "--pacing realtime needs --link ipc or uds: in-process runs are lockstep".into(),
+                ));
             }
             return Ok(None);
         }
@@ -141,6 +145,7 @@ impl LinkArgs {
             }
         }
         let mut o = sc.link.clone();
+        o.transport = if self.link == LinkKind::Uds { Transport::Uds } else { Transport::Iceoryx2 };
         o.pacing = if self.pacing == PacingArg::Realtime { Pacing::Realtime } else { Pacing::Lockstep };
         o.wait = match self.wait {
             WaitArg::Poll => WaitMode::Poll,
@@ -270,7 +275,20 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Measures the closed loop over iceoryx2 (each wait) and a Unix domain socket, the bare transport, and the in-process speed, in one run on the pinned cores.
+    #[command(after_help = "Examples:\n  mill-host bench\n  mill-host bench --json > bench.json")]
+    Bench {
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+        /// iceoryx2 prefix of the runs' resources.
+        #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+        ipc_prefix: String,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Lists every scenario key with its range.
+    #[command(after_help = "Examples:\n  mill-host keys\n  mill-host keys | grep fault.")]
     Keys,
 }
 
@@ -356,6 +374,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 simulate_report(&sc, &summary, trace, dir)?;
             }
             print_json(&doc);
+            print_simulate_table(&summary);
             Ok(())
         }
         Command::Coefficients { json, common } => {
@@ -425,6 +444,16 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 "settle_s": sc.settle_s,
                 "measure_s": sc.measure_s,
             }));
+            Ok(())
+        }
+        Command::Bench { json, ipc_prefix, common } => {
+            let sc = load(&common)?;
+            let b = crate::bench::run(&sc, &ipc_prefix)?;
+            if json {
+                print_json(&serde_json::to_value(&b).unwrap_or_default());
+            } else {
+                print!("{}", b.table());
+            }
             Ok(())
         }
         Command::Study { name, out, points, common } => {
@@ -513,6 +542,40 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
             Ok(())
         }
     }
+}
+
+/// A compact table of a `simulate` run on stderr, when a person is watching
+/// (stdout keeps the JSON for programs).
+fn print_simulate_table(s: &sim::RunSummary) {
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return;
+    }
+    let f = &s.faults;
+    eprintln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
+    eprintln!(
+        "  actuator           peak {:.3e} N, limited {} ticks, fault {} ticks",
+        s.peak_force_n, s.limited_ticks, s.fault_ticks
+    );
+    if let Some(l) = &s.link {
+        let lat = l.sorted_latency();
+        eprintln!(
+            "  link               {}: {} ticks, overruns {}, round trip p50 {:.2} µs, p99 {:.2} µs",
+            s.link_name,
+            l.ticks,
+            l.overruns,
+            percentile_us(&lat, 50.0),
+            percentile_us(&lat, 99.0)
+        );
+    }
+    if *f != sim::FaultStats::default() {
+        eprintln!(
+            "  faults             board found {} of the sensor link, host {} of the actuator link; held {} ticks",
+            f.board_rx.total(),
+            f.host_rx.total(),
+            f.held_ticks
+        );
+    }
+    eprintln!("  digest             {}", s.digest);
 }
 
 fn print_json(v: &Value) {

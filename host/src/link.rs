@@ -26,7 +26,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, Telemetry, WaitMode};
+use std::os::unix::net::{UnixListener, UnixStream};
+
+use firmware::ipc::{self, Delivery, Endpoint, Kind, Port, Role, Telemetry, WaitMode};
+use firmware::uds::UdsEndpoint;
 use firmware::BoardConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
@@ -84,6 +87,20 @@ pub struct LinkOptions {
     pub telemetry_every: u32,
     /// Fault injection: the firmware sleeps this long in every tick.
     pub firmware_delay_us: u32,
+    /// What carries the frames.
+    pub transport: Transport,
+    /// The firmware echoes every envelope and runs no board (`bench`'s
+    /// transport floor).
+    pub echo: bool,
+}
+
+/// What carries the frames between the processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transport {
+    /// iceoryx2 shared memory (blackboards).
+    Iceoryx2,
+    /// A Unix domain stream socket.
+    Uds,
 }
 
 impl Default for LinkOptions {
@@ -101,6 +118,8 @@ impl Default for LinkOptions {
             watchdog_periods: 500,
             telemetry_every: 10,
             firmware_delay_us: 0,
+            transport: Transport::Iceoryx2,
+            echo: false,
         }
     }
 }
@@ -193,8 +212,19 @@ pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
 /// A transport between the plant and the board.
 pub trait Link {
     /// Delivers what the sensor link carried in tick `tick` (see
-    /// `shared::channel`), returns the board's answer.
-    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError>;
+    /// `shared::channel`); in real time, at the tick's start.
+    fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError>;
+
+    /// The board's answer to tick `tick`, sent before. Between the two the
+    /// host may work (the plant's period, when the actuator's delay makes it
+    /// independent of this answer) while the board computes.
+    fn receive(&mut self, tick: u64) -> Result<Reply, LinkError>;
+
+    /// [`Link::send`] then [`Link::receive`].
+    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
+        self.send(tick, sensor)?;
+        self.receive(tick)
+    }
 
     /// Publishes one telemetry sample for outside taps (if the link has them).
     fn telemetry(&mut self, _sample: &Telemetry) {}
@@ -241,9 +271,49 @@ pub fn firmware_binary() -> Result<PathBuf, LinkError> {
     })
 }
 
-/// The link to a `mill-firmware` child over iceoryx2.
+/// The telemetry publisher of a run (`mill/<run>/telemetry`).
+fn telemetry_publisher(
+    ep: &Endpoint,
+    run_id: &str,
+) -> Result<Publisher<iceoryx2::service::ipc::Service, Telemetry, ()>, LinkError> {
+    let name = format!("mill/{run_id}/telemetry");
+    let service = ep
+        .node()
+        .service_builder(&ServiceName::new(&name).map_err(|e| LinkError::local(format!("{name}: {e:?}")))?)
+        .publish_subscribe::<Telemetry>()
+        .open_or_create()
+        .map_err(|e| LinkError::local(format!("iceoryx2: telemetry service: {e:?}")))?;
+    service.publisher_builder().create().map_err(|e| LinkError::local(format!("iceoryx2: telemetry publisher: {e:?}")))
+}
+
+/// The firmware's connection on the run's socket, within `timeout`, while it runs.
+fn accept(l: &UnixListener, child: &mut Child, timeout: Duration) -> Result<UnixStream, LinkError> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        match l.accept() {
+            Ok((stream, _)) => return Ok(stream),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            Err(e) => return Err(LinkError::local(format!("socket: accept: {e}"))),
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            return Err(LinkError {
+                message: format!("mill-firmware (pid {}) exited: {status}", child.id()),
+                peer: true,
+            });
+        }
+        if Instant::now() >= deadline {
+            return Err(LinkError {
+                message: format!("mill-firmware (pid {}) did not connect within {timeout:?}", child.id()),
+                peer: true,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The link to a `mill-firmware` child over iceoryx2 or a Unix domain socket.
 pub struct IpcLink {
-    ep: Endpoint,
+    port: Box<dyn Port>,
     telemetry: Option<Publisher<iceoryx2::service::ipc::Service, Telemetry, ()>>,
     child: Option<Child>,
     opts: LinkOptions,
@@ -275,44 +345,60 @@ impl IpcLink {
         if pin {
             ipc::pin_to_cpu(0).map_err(LinkError::local)?;
         }
-        let config = ipc::config(&opts.prefix).map_err(LinkError::local)?;
-        ipc::cleanup_dead_nodes(&config);
-        let ep = Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
-        let telemetry = if opts.telemetry_every > 0 {
-            let name = format!("mill/{run_id}/telemetry");
-            let service = ep
-                .node()
-                .service_builder(&ServiceName::new(&name).map_err(|e| LinkError::local(format!("{name}: {e:?}")))?)
-                .publish_subscribe::<Telemetry>()
-                .open_or_create()
-                .map_err(|e| LinkError::local(format!("iceoryx2: telemetry service: {e:?}")))?;
-            Some(
-                service
-                    .publisher_builder()
-                    .create()
-                    .map_err(|e| LinkError::local(format!("iceoryx2: telemetry publisher: {e:?}")))?,
-            )
-        } else {
-            None
+        // Open this end before the firmware starts: it creates the iceoryx2
+        // services, or listens on the socket.
+        let (mut port, telemetry, listener) = match opts.transport {
+            Transport::Iceoryx2 => {
+                let config = ipc::config(&opts.prefix).map_err(LinkError::local)?;
+                ipc::cleanup_dead_nodes(&config);
+                let ep = Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
+                let telemetry = if opts.telemetry_every > 0 { Some(telemetry_publisher(&ep, &run_id)?) } else { None };
+                (Some(Box::new(ep) as Box<dyn Port>), telemetry, None)
+            }
+            Transport::Uds => {
+                let path = std::env::temp_dir().join(format!("mill-{run_id}.sock"));
+                let _ = std::fs::remove_file(&path);
+                let l = UnixListener::bind(&path)
+                    .map_err(|e| LinkError::local(format!("cannot listen on {}: {e}", path.display())))?;
+                l.set_nonblocking(true).map_err(|e| LinkError::local(format!("socket: {e}")))?;
+                (None, None, Some((l, path)))
+            }
         };
         let binary = firmware_binary()?;
         let mut bytes = [0u8; 256];
         let config_bytes =
             postcard::to_slice(board, &mut bytes).map_err(|e| LinkError::local(format!("board config: {e}")))?;
         let mut cmd = Command::new(&binary);
-        cmd.args(["--prefix", &opts.prefix, "--run-id", &run_id, "--config", &ipc::to_hex(config_bytes)])
+        match &listener {
+            Some((_, path)) => cmd.arg("--uds").arg(path),
+            None => cmd.args(["--prefix", &opts.prefix, "--run-id", &run_id]),
+        };
+        cmd.args(["--config", &ipc::to_hex(config_bytes)])
             .args(["--wait", opts.wait.as_str()])
             .args(["--host-timeout-ms", &format!("{}", (opts.timeout_s * 1000.0).max(500.0) as u64)])
             .args(["--tick-delay-us", &opts.firmware_delay_us.to_string()])
             .stdin(Stdio::null());
+        if opts.echo {
+            cmd.arg("--echo");
+        }
         if pin {
             cmd.args(["--cpu", "1"]);
         }
-        let child = cmd.spawn().map_err(|e| LinkError::local(format!("cannot start {}: {e}", binary.display())))?;
+        let mut child = cmd.spawn().map_err(|e| LinkError::local(format!("cannot start {}: {e}", binary.display())))?;
+        if let Some((l, path)) = listener {
+            let accepted = accept(&l, &mut child, Duration::from_secs_f64(opts.timeout_s.max(10.0)));
+            let _ = std::fs::remove_file(&path);
+            let stream = accepted.inspect_err(|_| {
+                let _ = child.kill();
+                let _ = child.wait();
+            })?;
+            port = Some(Box::new(UdsEndpoint::new(stream, opts.wait).map_err(LinkError::local)?));
+        }
+        let port = port.ok_or_else(|| LinkError::local("no transport".into()))?;
         let period = Duration::from_secs_f64(1.0 / control_rate_hz);
         let n = ticks as usize;
         let mut link = Self {
-            ep,
+            port,
             telemetry,
             stats: LinkStats {
                 latency_ns: Vec::with_capacity(n),
@@ -337,7 +423,7 @@ impl IpcLink {
         let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
         loop {
             link.check_child()?;
-            match link.ep.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
+            match link.port.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
                 Ok(true) => {
                     if link.got.kind == Kind::Ready {
                         break;
@@ -410,7 +496,7 @@ impl IpcLink {
                 self.next_child_check = now + Duration::from_millis(10);
             }
             let slice = deadline.min(self.next_child_check);
-            if self.ep.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
+            if self.port.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
                 let got = &self.got;
                 let Some(&frame) = got.frames.first().filter(|_| got.kind == Kind::Data) else {
                     continue;
@@ -436,7 +522,7 @@ impl IpcLink {
 }
 
 impl Link for IpcLink {
-    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
+    fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
         let entered = Instant::now();
         if let Some(last) = self.last_answer {
             self.stats.host_exec_ns.push(nanos(entered - last));
@@ -460,11 +546,19 @@ impl Link for IpcLink {
             }
         }
         let sent = Instant::now();
-        if let Err(e) = self.ep.send(tick, Kind::Data, sensor) {
+        if let Err(e) = self.port.send(tick, Kind::Data, sensor) {
             return Err(self.fail(format!("sending to mill-firmware: {e}")));
         }
         self.sent_at[(tick % 64) as usize] = Some((tick, sent));
         self.stats.ticks += 1;
+        Ok(())
+    }
+
+    fn receive(&mut self, tick: u64) -> Result<Reply, LinkError> {
+        let Some((t, sent)) = self.sent_at[(tick % 64) as usize].filter(|(t, _)| *t == tick) else {
+            return Err(LinkError::local(format!("tick {tick} received before it was sent")));
+        };
+        debug_assert_eq!(t, tick);
         let deadline = match self.opts.pacing {
             Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
             Pacing::Realtime => sent + self.period.mul_f64(self.opts.response_budget),
@@ -528,13 +622,16 @@ impl Link for IpcLink {
     }
 
     fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        let _ = self.ep.send(u64::MAX, Kind::Stop, &[]);
+        let _ = self.port.send(u64::MAX, Kind::Stop, &[]);
         self.reap(Duration::from_secs(2));
         Ok(Some(std::mem::take(&mut self.stats)))
     }
 
     fn name(&self) -> &'static str {
-        "ipc"
+        match self.opts.transport {
+            Transport::Iceoryx2 => "ipc",
+            Transport::Uds => "uds",
+        }
     }
 }
 

@@ -271,21 +271,30 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
 /// The board in this process: the same frames and codec, no transport.
 pub struct Inproc {
     board: VirtualBoard,
+    sent: Option<(u64, shared::channel::Bundle)>,
 }
 
 impl Inproc {
     /// The board of a design.
     pub fn new(design: &Design) -> Result<Self, InputError> {
         let board = VirtualBoard::new(design.board).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
-        Ok(Self { board })
+        Ok(Self { board, sent: None })
     }
 }
 
 impl Link for Inproc {
-    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
-        let (out, _) = self.board.tick(tick, sensor);
+    fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
+        self.sent = Some((tick, sensor.iter().copied().collect()));
+        Ok(())
+    }
+
+    fn receive(&mut self, tick: u64) -> Result<Reply, LinkError> {
+        let local = |message: String| LinkError { message, peer: false };
+        let (sent, frames) =
+            self.sent.take().ok_or_else(|| local(format!("tick {tick} received before it was sent")))?;
+        let (out, _) = self.board.tick(sent, &frames);
         let mut buf = [0u8; WIRE_MAX];
-        let n = wire::encode(&out, &mut buf).map_err(|e| LinkError { message: e.to_string(), peer: false })?;
+        let n = wire::encode(&out, &mut buf).map_err(|e| local(e.to_string()))?;
         Ok(Reply::Frame(Frame::new(&buf[..n])))
     }
 
@@ -387,6 +396,24 @@ impl<L: Link> ClosedLoop<L> {
         })
     }
 
+    /// The actuator's force over this period: its model's output, zero when
+    /// the amplifier failed, clipped at an injected saturation.
+    fn apply(&mut self, failed: bool) -> f64 {
+        let mut applied = self.actuator.advance();
+        if failed {
+            // A failed amplifier drives nothing, whatever the valve's state.
+            applied = 0.0;
+            self.stats.failed_ticks += 1;
+        }
+        if let Some(limit) = self.plant_faults.limit_n {
+            if applied.abs() > limit {
+                applied = applied.clamp(-limit, limit);
+                self.stats.saturated_ticks += 1;
+            }
+        }
+        applied
+    }
+
     /// Injected faults and what each side counted, so far.
     pub fn fault_stats(&self) -> FaultStats {
         FaultStats {
@@ -455,7 +482,17 @@ impl<L: Link> ClosedLoop<L> {
         self.seq = self.seq.wrapping_add(1);
         let n = wire::encode(&frame, &mut self.sensor_buf).map_err(|e| RunError::Link(e.to_string()))?;
         let arrived = self.sensor_link.pass(k, Some(&self.sensor_buf[..n]));
-        let reply = match self.link.exchange(k, &arrived)? {
+        self.link.send(k, &arrived)?;
+        // With a transport delay the period's force does not depend on this
+        // tick's command: the plant integrates while the board computes
+        // (the same operations in the same order, so the same digest).
+        let overlap = self.design.actuator.delay_samples > 0;
+        let mut applied = 0.0;
+        if overlap {
+            applied = self.apply(failed);
+            self.plant.step([0.0, applied]).map_err(plant_error)?;
+        }
+        let reply = match self.link.receive(k)? {
             Reply::Frame(f) => Some(f),
             Reply::Missed => None,
         };
@@ -482,19 +519,11 @@ impl<L: Link> ClosedLoop<L> {
                 }
             }
         };
-        let mut applied = self.actuator.step(if failed { 0.0 } else { command });
-        if failed {
-            // A failed amplifier drives nothing, whatever the valve's state.
-            applied = 0.0;
-            self.stats.failed_ticks += 1;
+        self.actuator.push(if failed { 0.0 } else { command });
+        if !overlap {
+            applied = self.apply(failed);
+            self.plant.step([0.0, applied]).map_err(plant_error)?;
         }
-        if let Some(limit) = pf.limit_n {
-            if applied.abs() > limit {
-                applied = applied.clamp(-limit, limit);
-                self.stats.saturated_ticks += 1;
-            }
-        }
-        self.plant.step([0.0, applied]).map_err(plant_error)?;
         self.applied_n = applied;
         let fs = self.sensors.config().full_scale;
         Ok(Tick {

@@ -318,7 +318,19 @@ impl ActuatorModel {
     /// Takes the demand of this tick; returns the average force over the
     /// coming period (the demand of `delay_samples` ticks ago drives it).
     pub fn step(&mut self, demand_n: f64) -> f64 {
+        self.push(demand_n);
+        self.advance()
+    }
+
+    /// Queues this tick's demand (after [`Self::advance`] when the delay is
+    /// one sample or more, before it when there is none).
+    pub fn push(&mut self, demand_n: f64) {
         let _ = self.queue.push_back(demand_n);
+    }
+
+    /// The average force over the coming period, driven by the demand of
+    /// `delay_samples` ticks ago (already queued).
+    pub fn advance(&mut self) -> f64 {
         let u = self.queue.pop_front().unwrap_or(0.0);
         // Trapezoidal average of the exact sub-step outputs.
         let limit = self.config.force_limit_n;

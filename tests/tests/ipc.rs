@@ -46,6 +46,20 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
     }
 }
 
+#[test]
+fn the_socket_transport_gives_the_same_run_with_every_wait() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity", "fault.actuator_drop=0.01"]);
+    let inproc = simulate_inproc(&sc, None).unwrap();
+    for wait in [WaitMode::Poll, WaitMode::Event, WaitMode::Hybrid] {
+        let o = LinkOptions { transport: host::link::Transport::Uds, ..opts_for(&sc, &prefix, Pacing::Lockstep, wait) };
+        let uds = simulate_ipc(&sc, o, None).unwrap();
+        assert_eq!((uds.digest, uds.faults), (inproc.digest.clone(), inproc.faults), "{wait:?}");
+        assert_eq!(uds.link_name, "uds");
+    }
+}
+
 /// Lockstep round trips of 2,000 ticks with `wait`, sorted, ns.
 fn lockstep_round_trips(prefix: &Prefix, wait: WaitMode) -> Vec<u32> {
     let sc = scenario(&["sim.duration_s=0.2", "controller.law=velocity"]);

@@ -4,8 +4,13 @@
 //! Started by `mill-host` (`simulate --link ipc`, `run`), not by hand:
 //!
 //! ```text
-//! mill-firmware --prefix P --run-id R --config HEX [--wait poll|event|hybrid] [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US]
+//! mill-firmware (--prefix P --run-id R | --uds PATH) --config HEX [--wait poll|event|hybrid] [--cpu N]
+//!               [--host-timeout-ms MS] [--tick-delay-us US] [--echo]
 //! ```
+//!
+//! Over iceoryx2 (`--prefix`, `--run-id`) or a Unix domain socket the host
+//! listens on (`--uds`). `--echo` answers every envelope with its own frames
+//! and runs no board: the bare transport, for `mill-host bench`.
 //!
 //! It answers every tick's envelope with an actuator frame, whatever the
 //! envelope carried (the board's receiver counts what was missing or
@@ -18,19 +23,28 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use firmware::board::VirtualBoard;
-use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, WaitMode};
+use std::os::unix::net::UnixStream;
+
+use firmware::ipc::{self, Delivery, Endpoint, Kind, Port, Role, WaitMode};
+use firmware::uds::UdsEndpoint;
 use firmware::BoardConfig;
 use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
 struct Args {
-    prefix: String,
-    run_id: String,
+    /// iceoryx2 prefix and run id, or the socket path.
+    transport: Transport,
     config: BoardConfig,
     wait: WaitMode,
     cpu: Option<usize>,
     host_timeout: Duration,
     tick_delay: Duration,
+    echo: bool,
+}
+
+enum Transport {
+    Iceoryx2 { prefix: String, run_id: String },
+    Uds(String),
 }
 
 fn parse() -> Result<Args, String> {
@@ -38,11 +52,14 @@ fn parse() -> Result<Args, String> {
     let (mut prefix, mut run_id, mut config, mut wait, mut cpu) = (None, None, None, WaitMode::Poll, None);
     let mut host_timeout = Duration::from_secs(2);
     let mut tick_delay = Duration::ZERO;
+    let (mut uds, mut echo) = (None, false);
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
         match flag.as_str() {
             "--prefix" => prefix = Some(value()?),
             "--run-id" => run_id = Some(value()?),
+            "--uds" => uds = Some(value()?),
+            "--echo" => echo = true,
             "--config" => {
                 let v = value()?;
                 let bytes = ipc::from_hex(&v).ok_or("--config: not hex")?;
@@ -66,15 +83,14 @@ fn parse() -> Result<Args, String> {
             other => return Err(format!("unknown argument {other}")),
         }
     }
-    Ok(Args {
-        prefix: prefix.ok_or("--prefix is required")?,
-        run_id: run_id.ok_or("--run-id is required")?,
-        config: config.ok_or("--config is required")?,
-        wait,
-        cpu,
-        host_timeout,
-        tick_delay,
-    })
+    let transport = match uds {
+        Some(path) => Transport::Uds(path),
+        None => Transport::Iceoryx2 {
+            prefix: prefix.ok_or("--prefix (or --uds) is required")?,
+            run_id: run_id.ok_or("--run-id (or --uds) is required")?,
+        },
+    };
+    Ok(Args { transport, config: config.ok_or("--config is required")?, wait, cpu, host_timeout, tick_delay, echo })
 }
 
 fn main() -> ExitCode {
@@ -94,10 +110,25 @@ fn main() -> ExitCode {
     }
 }
 
-fn send(ep: &Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
+fn send(port: &mut dyn Port, frame: &ActuatorFrame) -> Result<(), String> {
     let mut buf = [0u8; WIRE_MAX];
     let n = wire::encode(frame, &mut buf).map_err(|e| e.to_string())?;
-    ep.send(frame.tick, Kind::Data, &[Frame::new(&buf[..n])])
+    port.send(frame.tick, Kind::Data, &[Frame::new(&buf[..n])])
+}
+
+/// This end of the link the arguments name.
+fn open(args: &Args) -> Result<Box<dyn Port>, String> {
+    match &args.transport {
+        Transport::Iceoryx2 { prefix, run_id } => {
+            let config = ipc::config(prefix)?;
+            ipc::cleanup_dead_nodes(&config);
+            Ok(Box::new(Endpoint::open(&config, run_id, Role::Firmware, args.wait)?))
+        }
+        Transport::Uds(path) => {
+            let stream = UnixStream::connect(path).map_err(|e| format!("cannot connect to {path}: {e}"))?;
+            Ok(Box::new(UdsEndpoint::new(stream, args.wait)?))
+        }
+    }
 }
 
 fn serve(args: &Args) -> Result<u8, String> {
@@ -112,9 +143,8 @@ fn serve(args: &Args) -> Result<u8, String> {
         ipc::pin_to_cpu(cpu)?;
     }
     let parent = std::os::unix::process::parent_id();
-    let config = ipc::config(&args.prefix)?;
-    ipc::cleanup_dead_nodes(&config);
-    let mut ep = Endpoint::open(&config, &args.run_id, Role::Firmware, args.wait)?;
+    let mut port = open(args)?;
+    let ep = port.as_mut();
     let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
     // Tell the host we are up.
     ep.send(0, Kind::Ready, &[])?;
@@ -142,6 +172,10 @@ fn serve(args: &Args) -> Result<u8, String> {
             Kind::Ready => continue,
             Kind::Data => {}
         }
+        if args.echo {
+            ep.send(got.tick, Kind::Data, &got.frames)?;
+            continue;
+        }
         let started = Instant::now();
         // Every tick is answered, whatever arrived: the board's receiver
         // counts what was missing or refused, and the counts travel back in
@@ -152,6 +186,6 @@ fn serve(args: &Args) -> Result<u8, String> {
             std::thread::sleep(args.tick_delay);
         }
         out.exec_ns = started.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32;
-        send(&ep, &out)?;
+        send(ep, &out)?;
     }
 }

@@ -1,0 +1,263 @@
+//! `mill-host bench`: the closed loop's cost per control period over each
+//! transport and wait, beside the bare transport's round trip, and the
+//! in-process speed, measured in one run on the same pinned cores.
+//!
+//! Every figure is the median of [`REPEATS`] runs, each a fresh firmware
+//! process (or loop) timed over many ticks by the wall clock, with the spread
+//! (least, most) of the runs; the runs of all figures take turns. A cycle is wall time / ticks: in lockstep, one
+//! control period of plant sub-steps, sensor model, codec, transport both
+//! ways and the firmware's tick.
+
+use std::time::Instant;
+
+use firmware::fixture::{link_frame, sensor_frame};
+use firmware::ipc::{self, WaitMode};
+use serde::Serialize;
+use shared::plant::Fidelity;
+
+use crate::link::{IpcLink, Link, LinkOptions, Pacing, Transport};
+use crate::scenario::Scenario;
+use crate::sim::{self, RunError};
+
+/// Runs per figure.
+pub const REPEATS: usize = 5;
+
+/// One measured figure.
+#[derive(Clone, Debug, Serialize)]
+pub struct Figure {
+    /// Key (`lockstep_cycle_ns`, …).
+    pub name: &'static str,
+    /// Median of the runs.
+    pub median: f64,
+    /// Least of the runs.
+    pub min: f64,
+    /// Most of the runs.
+    pub max: f64,
+    /// Ticks per run.
+    pub ticks: u64,
+    /// What it is.
+    pub what: &'static str,
+}
+
+fn figure(name: &'static str, what: &'static str, ticks: u64, mut runs: Vec<f64>) -> Figure {
+    runs.sort_by(f64::total_cmp);
+    Figure { name, median: runs[runs.len() / 2], min: runs[0], max: runs[runs.len() - 1], ticks, what }
+}
+
+/// A goal of issue 8 and whether this run met it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Goal {
+    /// The goal.
+    pub goal: &'static str,
+    /// The measured ratio or factor.
+    pub value: f64,
+    /// Met.
+    pub met: bool,
+}
+
+/// A whole bench run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Bench {
+    /// The machine (CPU model, CPUs online).
+    pub machine: String,
+    /// Where the processes ran.
+    pub pinning: String,
+    /// The figures.
+    pub figures: Vec<Figure>,
+    /// The goals, from the medians.
+    pub goals: Vec<Goal>,
+}
+
+impl Bench {
+    /// The median of a figure.
+    pub fn median(&self, name: &str) -> f64 {
+        self.figures.iter().find(|f| f.name == name).map_or(f64::NAN, |f| f.median)
+    }
+}
+
+fn link_opts(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str) -> LinkOptions {
+    LinkOptions {
+        pacing: Pacing::Lockstep,
+        wait,
+        transport,
+        prefix: prefix.to_string(),
+        telemetry_every: 0,
+        ..sc.link.clone()
+    }
+}
+
+/// ns per round trip of `ticks` bare echoes (no board, no plant).
+fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
+    let model = sim::build_model(&sc.plant)?;
+    let d = crate::design::design(sc, &model)?;
+    let opts = LinkOptions { echo: true, ..link_opts(sc, Transport::Iceoryx2, WaitMode::Poll, prefix) };
+    let mut link = IpcLink::start(&d.board, sc.plant.control_rate_hz, ticks, opts)?;
+    let frame = link_frame(&sensor_frame(0, 1e-4));
+    for k in 0..1000 {
+        link.exchange(k, &[frame])?;
+    }
+    let t = Instant::now();
+    for k in 1000..1000 + ticks {
+        link.exchange(k, &[frame])?;
+    }
+    let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    link.finish()?;
+    Ok(ns)
+}
+
+/// ns per control period of the closed loop over a transport and wait.
+fn cycle_ns(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
+    let mut lp = sim::ipc_loop(sc, link_opts(sc, transport, wait, prefix))?;
+    for _ in 0..1000 {
+        lp.step()?;
+    }
+    let t = Instant::now();
+    for _ in 0..ticks {
+        lp.step()?;
+    }
+    let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    lp.link_mut().finish()?;
+    Ok(ns)
+}
+
+/// Simulated seconds per wall-clock second, in-process.
+fn realtime_factor(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
+    let mut lp = sim::inproc_loop(sc)?;
+    let t = Instant::now();
+    for _ in 0..ticks {
+        lp.step()?;
+    }
+    Ok(ticks as f64 / sc.plant.control_rate_hz / t.elapsed().as_secs_f64())
+}
+
+fn machine() -> String {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpuinfo
+        .lines()
+        .find_map(|l| l.strip_prefix("model name").and_then(|r| r.split_once(':')).map(|(_, m)| m.trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{model}, {} CPUs online", ipc::online_cpus())
+}
+
+/// Measures everything, the velocity law on, the scenario's plant.
+pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
+    let sc = Scenario {
+        controller: crate::scenario::ControllerSpec {
+            law: shared::control::LawKind::Velocity,
+            ..sc.controller.clone()
+        },
+        ..sc.clone()
+    };
+    let mut full = sc.clone();
+    full.plant.fidelity = Fidelity::Full;
+    let (fast, slow) = (20_000, 2_000);
+    let i = Transport::Iceoryx2;
+    type Measure<'a> = Box<dyn Fn() -> Result<f64, RunError> + 'a>;
+    let plan: Vec<(&'static str, &'static str, u64, Measure)> = vec![
+        (
+            "ipc_floor_round_trip_ns",
+            "bare iceoryx2 echo of a sensor frame, busy-polling",
+            fast,
+            Box::new(|| floor_ns(&sc, prefix, fast)),
+        ),
+        (
+            "lockstep_cycle_ns",
+            "closed loop over iceoryx2, lockstep, busy-polling",
+            fast,
+            Box::new(|| cycle_ns(&sc, i, WaitMode::Poll, prefix, fast)),
+        ),
+        (
+            "event_lockstep_cycle_ns",
+            "the same, both ends blocking on iceoryx2 events",
+            slow,
+            Box::new(|| cycle_ns(&sc, i, WaitMode::Event, prefix, slow)),
+        ),
+        (
+            "hybrid_lockstep_cycle_ns",
+            "the same, spinning 50 µs then blocking on events",
+            fast,
+            Box::new(|| cycle_ns(&sc, i, WaitMode::Hybrid, prefix, fast)),
+        ),
+        (
+            "uds_cycle_ns",
+            "closed loop over a Unix domain socket, non-blocking busy-polling",
+            fast,
+            Box::new(|| cycle_ns(&sc, Transport::Uds, WaitMode::Poll, prefix, fast)),
+        ),
+        (
+            "uds_blocking_cycle_ns",
+            "the same, blocking reads",
+            slow,
+            Box::new(|| cycle_ns(&sc, Transport::Uds, WaitMode::Event, prefix, slow)),
+        ),
+        (
+            "inproc_realtime_factor",
+            "simulated s per wall s in-process, reduced plant",
+            fast,
+            Box::new(|| realtime_factor(&sc, fast)),
+        ),
+        (
+            "full_model_realtime_factor",
+            "simulated s per wall s in-process, full plant",
+            slow,
+            Box::new(|| realtime_factor(&full, slow)),
+        ),
+    ];
+    // Round robin: every figure's runs spread over the whole bench, so that
+    // a stretch of a noisy VM (or a vCPU placement) weighs on all alike.
+    let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
+    for _ in 0..REPEATS {
+        for (r, (_, _, _, measure)) in runs.iter_mut().zip(&plan) {
+            r.push(measure()?);
+        }
+    }
+    let figures = plan.iter().zip(runs).map(|((name, what, ticks, _), r)| figure(name, what, *ticks, r)).collect();
+    let mut b = Bench {
+        machine: machine(),
+        pinning: if ipc::online_cpus() >= 2 { "host on CPU 0, firmware on CPU 1" } else { "one CPU: not pinned" }
+            .into(),
+        figures,
+        goals: Vec::new(),
+    };
+    let m = |n| b.median(n);
+    let lockstep_over_floor = m("lockstep_cycle_ns") / m("ipc_floor_round_trip_ns");
+    let uds_over_ipc = m("uds_cycle_ns") / m("lockstep_cycle_ns");
+    let event_over_uds = m("event_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
+    let hybrid_over_uds = m("hybrid_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
+    let (inproc, full_factor) = (m("inproc_realtime_factor"), m("full_model_realtime_factor"));
+    b.goals = vec![
+        Goal {
+            goal: "lockstep cycle / iceoryx2 floor <= 1.25",
+            value: lockstep_over_floor,
+            met: lockstep_over_floor <= 1.25,
+        },
+        Goal {
+            goal: "socket cycle / iceoryx2 cycle >= 1.8 (busy-polling both)",
+            value: uds_over_ipc,
+            met: uds_over_ipc >= 1.8,
+        },
+        Goal { goal: "event cycle / blocking-socket cycle <= 1", value: event_over_uds, met: event_over_uds <= 1.0 },
+        Goal { goal: "hybrid cycle / blocking-socket cycle <= 1", value: hybrid_over_uds, met: hybrid_over_uds <= 1.0 },
+        Goal { goal: "in-process reduced plant >= 200x real time", value: inproc, met: inproc >= 200.0 },
+        Goal { goal: "in-process full plant >= 5x real time", value: full_factor, met: full_factor >= 5.0 },
+    ];
+    Ok(b)
+}
+
+impl Bench {
+    /// The table for a terminal.
+    pub fn table(&self) -> String {
+        let mut out =
+            format!("mill-host bench: {}; {}; median of {REPEATS} runs (least .. most)\n", self.machine, self.pinning);
+        for f in &self.figures {
+            out.push_str(&format!(
+                "  {:<28} {:>11.1} ({:.1} .. {:.1})  {} ticks  {}\n",
+                f.name, f.median, f.min, f.max, f.ticks, f.what
+            ));
+        }
+        for g in &self.goals {
+            out.push_str(&format!("  {:<4} {:<58} {:.2}\n", if g.met { "met" } else { "MISS" }, g.goal, g.value));
+        }
+        out
+    }
+}

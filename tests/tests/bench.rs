@@ -1,0 +1,38 @@
+//! `mill-host bench --json`: every figure of issue 8 measured, finite and in
+//! its unit, and the goals computed from them (whether the goals are met is
+//! the machine's business: `docs/performance.md` records the runs).
+
+use std::process::Command;
+
+use tests::{binary, Prefix};
+
+#[test]
+fn bench_measures_every_transport_and_reports_the_goals() {
+    let prefix = Prefix::unique();
+    let out = Command::new(binary("mill-host")).args(["bench", "--json", "--ipc-prefix", &prefix.0]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let figure = |name: &str| {
+        let f =
+            doc["figures"].as_array().unwrap().iter().find(|f| f["name"] == name).unwrap_or_else(|| panic!("{name}"));
+        let (lo, med, hi) = (f["min"].as_f64().unwrap(), f["median"].as_f64().unwrap(), f["max"].as_f64().unwrap());
+        assert!(lo.is_finite() && lo > 0.0 && lo <= med && med <= hi, "{name}: {lo} {med} {hi}");
+        med
+    };
+    for name in [
+        "ipc_floor_round_trip_ns",
+        "lockstep_cycle_ns",
+        "event_lockstep_cycle_ns",
+        "hybrid_lockstep_cycle_ns",
+        "uds_cycle_ns",
+        "uds_blocking_cycle_ns",
+    ] {
+        let ns = figure(name);
+        assert!((100.0..10_000_000.0).contains(&ns), "{name} = {ns} ns");
+    }
+    for name in ["inproc_realtime_factor", "full_model_realtime_factor"] {
+        assert!(figure(name) > 0.1, "{name}");
+    }
+    assert_eq!(doc["goals"].as_array().unwrap().len(), 6);
+    assert!(doc["machine"].as_str().unwrap().contains("CPUs online"));
+}

@@ -1,10 +1,14 @@
 //! The plant's side of the inter-process link: starts `mill-firmware`, paces
-//! the ticks, watches the peer, and measures.
+//! the ticks, watches the peer, and measures. The frames go over iceoryx2
+//! (`Transport::Iceoryx2`, `firmware::ipc`) or a Unix domain socket
+//! (`Transport::Uds`, `firmware::uds`), behind one `Port` interface.
 //!
 //! Timing rules, all here:
-//! - **lockstep**: the host waits for actuator frame k before it integrates
-//!   period k, at most `link.timeout_s`; the run depends on nothing but the
-//!   scenario.
+//! - **lockstep**: the host waits for actuator frame k before the command
+//!   of tick k is used, at most `link.timeout_s`; the run depends on nothing
+//!   but the scenario. (With an actuator delay of a sample or more the plant
+//!   integrates period k while it waits: the period does not depend on
+//!   command k.)
 //! - **realtime**: tick k starts at t0 + k·T (sleep while it is more than 1 ms
 //!   away, waking 0.5 ms early, then spin: at 10 kHz the host spins). The
 //!   actuator frame must arrive within `link.response_budget`·T of the sensor

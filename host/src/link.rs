@@ -559,10 +559,9 @@ impl Link for IpcLink {
     }
 
     fn receive(&mut self, tick: u64) -> Result<Reply, LinkError> {
-        let Some((t, sent)) = self.sent_at[(tick % 64) as usize].filter(|(t, _)| *t == tick) else {
+        let Some((_, sent)) = self.sent_at[(tick % 64) as usize].filter(|(t, _)| *t == tick) else {
             return Err(LinkError::local(format!("tick {tick} received before it was sent")));
         };
-        debug_assert_eq!(t, tick);
         let deadline = match self.opts.pacing {
             Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
             Pacing::Realtime => sent + self.period.mul_f64(self.opts.response_budget),

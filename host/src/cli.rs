@@ -414,6 +414,20 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 "peak": r.peak().map(|p| json!({"sigma_rad_s": p.sigma_rad_s, "amplitude_m": p.amplitude_m})),
                 "jump_points": jump_json(&r),
             }));
+            let jumps = r.jump_points().map(|[a, b]| (a.sigma_rad_s, b.sigma_rad_s));
+            terminal_table(&[
+                (
+                    "peak".into(),
+                    r.peak().map_or("none".into(), |p| {
+                        format!("{:.4e} m at σ = {:.2} rad/s", p.amplitude_m, p.sigma_rad_s)
+                    }),
+                ),
+                (
+                    "three roots".into(),
+                    jumps.map_or("nowhere (no jump)".into(), |(a, b)| format!("σ from {a:.2} to {b:.2} rad/s")),
+                ),
+                ("rows".into(), format!("{rows} in {}", out.display())),
+            ]);
             Ok(())
         }
         Command::Sweep { axis, sigma, out, common } => {
@@ -444,6 +458,16 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 "settle_s": sc.settle_s,
                 "measure_s": sc.measure_s,
             }));
+            let show = |d| {
+                sim::largest_step(&points, d).map_or("none".into(), |(s0, s1, a0, a1)| {
+                    format!("{a0:.3e} m → {a1:.3e} m between σ = {s0:.2} and {s1:.2} rad/s")
+                })
+            };
+            terminal_table(&[
+                ("largest step up".into(), show(Direction::Up)),
+                ("largest step down".into(), show(Direction::Down)),
+                ("points".into(), format!("{} in {}", points.len(), out.display())),
+            ]);
             Ok(())
         }
         Command::Bench { json, ipc_prefix, common } => {
@@ -540,6 +564,16 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
                 println!("{:<38} {:<24} {}", k.name, range, k.help);
             }
             Ok(())
+        }
+    }
+}
+
+/// A compact table on stderr, when a person is watching (stdout keeps the
+/// JSON for programs).
+fn terminal_table(rows: &[(String, String)]) {
+    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        for (k, v) in rows {
+            eprintln!("  {k:<18} {v}");
         }
     }
 }

@@ -735,7 +735,8 @@ mod tests {
             let mut s = Scenario::default();
             let value = match key.kind {
                 Kind::Real { min, max, .. } => toml::Value::Float(min + 0.3141 * (max - min)),
-                Kind::Integer { min, .. } => toml::Value::Integer(min + 2),
+                // Off the defaults (sub-steps 3, delay ticks 2, seeds 1).
+                Kind::Integer { min, .. } => toml::Value::Integer(min + 4),
                 Kind::Choice(w) => toml::Value::String(w[w.len() - 1].to_owned()),
                 Kind::Range => toml::Value::String("0:1:3".into()),
             };

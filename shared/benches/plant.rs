@@ -19,7 +19,7 @@ fn spec(fidelity: Fidelity) -> PlantSpec {
 }
 
 fn plant_period(c: &mut Criterion) {
-    let mut g = c.benchmark_group("plant_period_10_substeps");
+    let mut g = c.benchmark_group("plant_period_default_substeps");
     for (name, fidelity) in [("reduced", Fidelity::Reduced), ("full", Fidelity::Full)] {
         let mut plant = Plant::new(&spec(fidelity)).unwrap();
         // Start on the steady orbit, not at rest.

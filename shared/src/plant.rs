@@ -94,7 +94,7 @@ impl Default for PlantSpec {
             disturbance: Disturbance::default(),
             fidelity: Fidelity::Reduced,
             control_rate_hz: 10_000.0,
-            substeps: 10,
+            substeps: 3,
             initial_m: [0.0, 0.0],
         }
     }

@@ -19,28 +19,44 @@ use crate::controller::{BoardConfig, Controller, TickReport};
 #[derive(Default)]
 pub struct FrameAdc {
     bytes: [u8; ADC_FRAME_LEN],
-    fresh: bool,
+    reads: Reads,
+}
+
+/// Reads of the conversion in [`FrameAdc`] so far.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+enum Reads {
+    /// None: the next read shifts it out as it came, DRDY set.
+    #[default]
+    None,
+    /// One: later reads need the DRDY-clear bytes, made on the first of them.
+    Once,
+    /// The bytes are the DRDY-clear repeat.
+    Repeated,
 }
 
 impl FrameAdc {
     /// A new conversion has arrived.
     pub fn load(&mut self, bytes: &[u8; ADC_FRAME_LEN]) {
         self.bytes = *bytes;
-        self.fresh = true;
+        self.reads = Reads::None;
     }
 
     fn shift_out(&mut self) -> [u8; ADC_FRAME_LEN] {
-        let out = self.bytes;
-        if self.fresh {
-            self.fresh = false;
-            // Later reads of the same conversion: DRDY clear, CRC recomputed
-            // as the device does. A frame that failed its CRC stays as it is.
-            if let Ok(mut f) = AdcFrame::decode(&self.bytes) {
-                f.status &= !STATUS_DRDY;
-                self.bytes = f.encode();
+        match self.reads {
+            Reads::None => self.reads = Reads::Once,
+            Reads::Once => {
+                self.reads = Reads::Repeated;
+                // DRDY clear, CRC recomputed as the device does; only when
+                // read again, since every healthy tick brings a new frame. A
+                // frame that failed its CRC stays as it is.
+                if let Ok(mut f) = AdcFrame::decode(&self.bytes) {
+                    f.status &= !STATUS_DRDY;
+                    self.bytes = f.encode();
+                }
             }
+            Reads::Repeated => {}
         }
-        out
+        self.bytes
     }
 }
 
@@ -136,7 +152,19 @@ impl VirtualBoard {
 
     /// Tick `tick`: what the sensor link delivered in, the actuator frame out.
     pub fn tick(&mut self, tick: u64, arrived: &[Frame]) -> (ActuatorFrame, TickReport) {
-        if let Some(frame) = self.rx.accept::<SensorFrame>(tick, arrived) {
+        let kept = self.rx.accept::<SensorFrame>(tick, arrived);
+        self.run(tick, kept)
+    }
+
+    /// [`VirtualBoard::tick`] with the frame already decoded (`None`: none
+    /// arrived), as a link inside one process hands it over.
+    pub fn tick_decoded(&mut self, tick: u64, arrived: Option<SensorFrame>) -> (ActuatorFrame, TickReport) {
+        let kept = self.rx.accept_decoded(tick, arrived.map(Some));
+        self.run(tick, kept)
+    }
+
+    fn run(&mut self, tick: u64, kept: Option<SensorFrame>) -> (ActuatorFrame, TickReport) {
+        if let Some(frame) = kept {
             self.controller.devices_mut(|adc, _, en, il| {
                 adc.load(&frame.adc);
                 en.0 = frame.status & SENSOR_ENABLE != 0;
@@ -155,5 +183,41 @@ impl VirtualBoard {
     /// The controller.
     pub fn controller(&self) -> &Controller<FrameAdc, FrameDac, FlagPin, FlagPin> {
         &self.controller
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::devices::STATUS_WLENGTH_24;
+
+    fn read(adc: &mut FrameAdc) -> [u8; ADC_FRAME_LEN] {
+        let mut buf = [0u8; ADC_FRAME_LEN];
+        adc.transaction(&mut [Operation::Read(&mut buf)]).unwrap();
+        buf
+    }
+
+    #[test]
+    fn a_conversion_read_again_has_drdy_clear_and_a_valid_crc() {
+        let conversion = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [1, -2, 3, -4] };
+        let mut adc = FrameAdc::default();
+        adc.load(&conversion.encode());
+        assert_eq!(read(&mut adc), conversion.encode());
+        let again = AdcFrame { status: STATUS_WLENGTH_24, ..conversion }.encode();
+        assert_eq!(read(&mut adc), again);
+        assert_eq!(read(&mut adc), again);
+        adc.load(&conversion.encode());
+        assert_eq!(read(&mut adc), conversion.encode());
+    }
+
+    #[test]
+    fn a_corrupt_conversion_reads_the_same_every_time() {
+        let mut bytes = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [5; 4] }.encode();
+        bytes[4] ^= 1;
+        let mut adc = FrameAdc::default();
+        adc.load(&bytes);
+        for _ in 0..3 {
+            assert_eq!(read(&mut adc), bytes);
+        }
     }
 }

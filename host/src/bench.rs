@@ -22,6 +22,9 @@ use crate::sim::{self, RunError};
 /// Runs per figure.
 pub const REPEATS: usize = 5;
 
+/// Ticks run before the clock starts (caches, page faults, the peer's start).
+const WARM_UP: u64 = 1000;
+
 /// One measured figure.
 #[derive(Clone, Debug, Serialize)]
 pub struct Figure {
@@ -93,11 +96,11 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     let opts = LinkOptions { echo: true, ..link_opts(sc, Transport::Iceoryx2, WaitMode::Poll, prefix) };
     let mut link = IpcLink::start(&d.board, sc.plant.control_rate_hz, ticks, opts)?;
     let frame = link_frame(&sensor_frame(0, 1e-4));
-    for k in 0..1000 {
+    for k in 0..WARM_UP {
         link.exchange(k, &[frame])?;
     }
     let t = Instant::now();
-    for k in 1000..1000 + ticks {
+    for k in WARM_UP..WARM_UP + ticks {
         link.exchange(k, &[frame])?;
     }
     let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
@@ -108,7 +111,7 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
 /// ns per control period of the closed loop over a transport and wait.
 fn cycle_ns(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     let mut lp = sim::ipc_loop(sc, link_opts(sc, transport, wait, prefix))?;
-    for _ in 0..1000 {
+    for _ in 0..WARM_UP {
         lp.step()?;
     }
     let t = Instant::now();
@@ -123,6 +126,9 @@ fn cycle_ns(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str, t
 /// Simulated seconds per wall-clock second, in-process.
 fn realtime_factor(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
     let mut lp = sim::inproc_loop(sc)?;
+    for _ in 0..WARM_UP {
+        lp.step()?;
+    }
     let t = Instant::now();
     for _ in 0..ticks {
         lp.step()?;
@@ -148,9 +154,12 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         },
         ..sc.clone()
     };
+    let (fast, slow, inproc_ticks) = (20_000, 2_000, 100_000);
+    // The run covers warm-up and measurement: the loop sends each sensor
+    // frame ahead only inside the run.
+    let sc = Scenario { duration_s: (WARM_UP + inproc_ticks) as f64 / sc.plant.control_rate_hz, ..sc };
     let mut full = sc.clone();
     full.plant.fidelity = Fidelity::Full;
-    let (fast, slow) = (20_000, 2_000);
     let i = Transport::Iceoryx2;
     type Measure<'a> = Box<dyn Fn() -> Result<f64, RunError> + 'a>;
     let plan: Vec<(&'static str, &'static str, u64, Measure)> = vec![
@@ -193,8 +202,8 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         (
             "inproc_realtime_factor",
             "simulated s per wall s in-process, reduced plant",
-            fast,
-            Box::new(|| realtime_factor(&sc, fast)),
+            inproc_ticks,
+            Box::new(|| realtime_factor(&sc, inproc_ticks)),
         ),
         (
             "full_model_realtime_factor",

@@ -38,7 +38,7 @@ use firmware::BoardConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use shared::channel::Frame;
-use shared::wire::{self, ActuatorFrame};
+use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 /// Realtime: sleep towards a tick only when it is further away than this…
 const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
@@ -139,6 +139,8 @@ pub fn default_run_id() -> String {
 pub enum Reply {
     /// The board's actuator frame.
     Frame(Frame),
+    /// The board's actuator frame as a value (a board in this process).
+    Decoded(ActuatorFrame),
     /// No answer in time (realtime): hold the previous command.
     Missed,
 }
@@ -218,6 +220,14 @@ pub trait Link {
     /// Delivers what the sensor link carried in tick `tick` (see
     /// `shared::channel`); in real time, at the tick's start.
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError>;
+
+    /// [`Link::send`] of one frame through a link without faults: encoded
+    /// here, unless the board takes it as it is.
+    fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
+        let mut buf = [0u8; WIRE_MAX];
+        let n = wire::encode(sensor, &mut buf).map_err(|e| LinkError::local(e.to_string()))?;
+        self.send(tick, &[Frame::new(&buf[..n])])
+    }
 
     /// The board's answer to tick `tick`, sent before. Between the two the
     /// host may work (the plant's period, when the actuator's delay makes it
@@ -331,6 +341,9 @@ pub struct IpcLink {
     /// Send time of recent ticks, by tick % 64, to time late answers.
     sent_at: [Option<(u64, Instant)>; 64],
     got: Delivery,
+    /// The last answer, its execution time still to be read: decoded after
+    /// the next send, off the loop's critical path.
+    unread_answer: Option<Frame>,
 }
 
 impl IpcLink {
@@ -418,6 +431,7 @@ impl IpcLink {
             period,
             t0: None,
             last_answer: None,
+            unread_answer: None,
             next_child_check: Instant::now(),
             misses_in_a_row: 0,
             sent_at: [None; 64],
@@ -490,6 +504,15 @@ impl IpcLink {
         }
     }
 
+    /// The firmware's execution time, from the last answer not yet read.
+    fn read_exec_time(&mut self) {
+        if let Some(frame) = self.unread_answer.take() {
+            if let Ok(f) = wire::decode::<ActuatorFrame>(frame.bytes()) {
+                self.stats.firmware_exec_ns.push(f.exec_ns);
+            }
+        }
+    }
+
     /// Receives tick `tick`'s answer until `deadline`, dropping stale ones.
     fn answer(&mut self, tick: u64, deadline: Instant) -> Result<Option<Frame>, LinkError> {
         loop {
@@ -506,9 +529,7 @@ impl IpcLink {
                     continue;
                 };
                 if got.tick == tick {
-                    if let Ok(f) = wire::decode::<ActuatorFrame>(frame.bytes()) {
-                        self.stats.firmware_exec_ns.push(f.exec_ns);
-                    }
+                    self.unread_answer = (!self.opts.echo).then_some(frame);
                     return Ok(Some(frame));
                 }
                 // A late answer to an earlier tick (realtime): timed and dropped.
@@ -555,6 +576,7 @@ impl Link for IpcLink {
         }
         self.sent_at[(tick % 64) as usize] = Some((tick, sent));
         self.stats.ticks += 1;
+        self.read_exec_time();
         Ok(())
     }
 
@@ -625,6 +647,7 @@ impl Link for IpcLink {
     }
 
     fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
+        self.read_exec_time();
         let _ = self.port.send(u64::MAX, Kind::Stop, &[]);
         self.reap(Duration::from_secs(2));
         Ok(Some(std::mem::take(&mut self.stats)))

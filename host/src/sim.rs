@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use firmware::board::VirtualBoard;
 use firmware::ipc::Telemetry;
-use shared::channel::{Channel, Frame, Injected, Receiver, RxCounters};
+use shared::channel::{Bundle, Channel, Frame, Injected, Receiver, RxCounters};
 use shared::devices::{code_to_si, dac_decode, ActuatorModel, AdcFrame, SensorModel, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX};
-use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
+use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError, State};
 use shared::resonance::PrimaryResonance;
 use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
 
@@ -268,10 +268,19 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
     (2.0 * s3 - 3.0 * s2 + 1.0) * y0 + (s3 - 2.0 * s2 + s) * h * d0 + (-2.0 * s3 + 3.0 * s2) * y1 + (s3 - s2) * h * d1
 }
 
-/// The board in this process: the same frames and codec, no transport.
+/// The board in this process, no transport: the same frames, handed over
+/// as values when the link injects no faults (the codec would give back
+/// what it took: `wire`'s round-trip tests and the fuzzers check it), as
+/// bytes when it does.
 pub struct Inproc {
     board: VirtualBoard,
-    sent: Option<(u64, shared::channel::Bundle)>,
+    sent: Option<(u64, Sent)>,
+}
+
+/// What the sensor link handed to an [`Inproc`] board.
+enum Sent {
+    Frame(SensorFrame),
+    Bytes(shared::channel::Bundle),
 }
 
 impl Inproc {
@@ -284,18 +293,25 @@ impl Inproc {
 
 impl Link for Inproc {
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
-        self.sent = Some((tick, sensor.iter().copied().collect()));
+        self.sent = Some((tick, Sent::Bytes(sensor.iter().copied().collect())));
+        Ok(())
+    }
+
+    fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
+        self.sent = Some((tick, Sent::Frame(*sensor)));
         Ok(())
     }
 
     fn receive(&mut self, tick: u64) -> Result<Reply, LinkError> {
-        let local = |message: String| LinkError { message, peer: false };
-        let (sent, frames) =
-            self.sent.take().ok_or_else(|| local(format!("tick {tick} received before it was sent")))?;
-        let (out, _) = self.board.tick(sent, &frames);
-        let mut buf = [0u8; WIRE_MAX];
-        let n = wire::encode(&out, &mut buf).map_err(|e| local(e.to_string()))?;
-        Ok(Reply::Frame(Frame::new(&buf[..n])))
+        let (sent, what) = self
+            .sent
+            .take()
+            .ok_or_else(|| LinkError { message: format!("tick {tick} received before it was sent"), peer: false })?;
+        let (out, _) = match what {
+            Sent::Frame(f) => self.board.tick_decoded(sent, Some(f)),
+            Sent::Bytes(frames) => self.board.tick(sent, &frames),
+        };
+        Ok(Reply::Decoded(out))
     }
 
     fn name(&self) -> &'static str {
@@ -348,6 +364,34 @@ pub struct ClosedLoop<L> {
     last_adc: AdcFrame,
     stats: FaultStats,
     sensor_buf: [u8; WIRE_MAX],
+    /// The next tick's sensor sample, made ahead while the board computes.
+    next: Option<Result<Sample, PlantError>>,
+    /// Ticks of the run: nothing is sampled ahead for a tick past them.
+    horizon: u64,
+}
+
+/// One tick's sensor sample: the state it saw, and what the link carries.
+#[derive(Clone, Debug)]
+struct Sample {
+    tick: u64,
+    t_s: f64,
+    state: State,
+    adc: AdcFrame,
+    /// The amplifier has failed (the fault contact is open).
+    failed: bool,
+    carried: Carried,
+    /// Already handed to the link (sent ahead).
+    sent: bool,
+}
+
+/// What the sensor link carries in one tick.
+#[derive(Clone, Debug)]
+enum Carried {
+    /// A link without faults: the frame itself (an in-process board takes it
+    /// as it is; a transport encodes it, to the same bytes).
+    Frame(SensorFrame),
+    /// What arrived through the link's faults, encoded.
+    Bytes(Bundle),
 }
 
 /// The faults of the plant's own devices: windows of simulated time, and the
@@ -393,6 +437,8 @@ impl<L: Link> ClosedLoop<L> {
             last_adc: AdcFrame::default(),
             stats: FaultStats::default(),
             sensor_buf: [0; WIRE_MAX],
+            next: None,
+            horizon: sc.periods(sc.duration_s),
         })
     }
 
@@ -429,8 +475,12 @@ impl<L: Link> ClosedLoop<L> {
         &self.plant
     }
 
-    /// The plant, to change its drive (sweeps).
+    /// The plant, to change its drive (sweeps). The loop then samples each
+    /// tick at its start, never ahead: a sample made ahead would have seen
+    /// the plant before the change.
     pub fn plant_mut(&mut self) -> &mut Plant {
+        self.horizon = 0;
+        debug_assert!(self.next.is_none(), "plant changed after a sample was made ahead");
         &mut self.plant
     }
 
@@ -444,26 +494,26 @@ impl<L: Link> ClosedLoop<L> {
         &mut self.link
     }
 
-    /// One control tick: sample, exchange frames, actuate, integrate.
-    pub fn step(&mut self) -> Result<Tick, RunError> {
-        let plant_error = |error| RunError::Plant { error, partial: None };
+    /// Samples the plant at the current tick into a sensor frame, through
+    /// the sensor link's faults.
+    fn sample(&mut self) -> Result<Sample, PlantError> {
         let k = self.plant.tick();
-        let s = *self.plant.state();
+        let state = *self.plant.state();
         // The chock accelerometer sees the acceleration just before the
         // command of this tick takes over (the force of the last period).
-        let [xdd, ydd] = self.plant.acceleration([0.0, self.applied_n]).map_err(plant_error)?;
-        let mut adc = self.sensors.sample([s.y_m, ydd, s.x_m, xdd]);
-        let t = self.plant.time_s();
+        let [xdd, ydd] = self.plant.acceleration([0.0, self.applied_n])?;
+        let mut adc = self.sensors.sample([state.y_m, ydd, state.x_m, xdd]);
+        let t_s = self.plant.time_s();
         let pf = self.plant_faults;
         // A frozen chain repeats its last live conversion, DRDY and all.
-        if pf.stuck.is_some_and(|w| w.contains(t)) {
+        if pf.stuck.is_some_and(|w| w.contains(t_s)) {
             adc = self.last_adc;
             self.stats.stuck_ticks += 1;
         } else {
             self.last_adc = adc;
         }
         // An open eddy-current probe reads full scale.
-        if pf.dropout.is_some_and(|w| w.contains(t)) {
+        if pf.dropout.is_some_and(|w| w.contains(t_s)) {
             adc.codes[CH_PROBE_Y] = CODE_MAX;
             self.stats.dropout_ticks += 1;
         }
@@ -480,24 +530,85 @@ impl<L: Link> ClosedLoop<L> {
         }
         let frame = SensorFrame { seq: self.seq, tick: k, status, adc: adc.encode() };
         self.seq = self.seq.wrapping_add(1);
-        let n = wire::encode(&frame, &mut self.sensor_buf).map_err(|e| RunError::Link(e.to_string()))?;
-        let arrived = self.sensor_link.pass(k, Some(&self.sensor_buf[..n]));
-        self.link.send(k, &arrived)?;
-        // With a transport delay the period's force does not depend on this
-        // tick's command: the plant integrates while the board computes
-        // (the same operations in the same order, so the same digest).
-        let overlap = self.design.actuator.delay_samples > 0;
-        let mut applied = 0.0;
-        if overlap {
-            applied = self.apply(failed);
-            self.plant.step([0.0, applied]).map_err(plant_error)?;
+        let carried = if self.sensor_link.is_transparent() {
+            Carried::Frame(frame)
+        } else {
+            // A sensor frame always fits (`wire`'s test encodes the largest).
+            let n = wire::encode(&frame, &mut self.sensor_buf).unwrap_or(0);
+            Carried::Bytes(self.sensor_link.pass(k, Some(&self.sensor_buf[..n])))
+        };
+        Ok(Sample { tick: k, t_s, state, adc, failed, carried, sent: false })
+    }
+
+    /// Hands a tick's sample to the link.
+    fn send(&mut self, sample: &Sample) -> Result<(), LinkError> {
+        match &sample.carried {
+            Carried::Frame(f) => self.link.send_frame(sample.tick, f),
+            Carried::Bytes(b) => self.link.send(sample.tick, b),
         }
-        let reply = match self.link.receive(k)? {
+    }
+
+    /// The board's answer to tick `k`, through the actuator link's faults.
+    fn answer(&mut self, k: u64, reply: Reply) -> Option<ActuatorFrame> {
+        let bytes = match reply {
+            Reply::Decoded(f) if self.actuator_link.is_transparent() => {
+                return self.rx.accept_decoded(k, Some(Some(f)));
+            }
+            Reply::Decoded(f) => {
+                let mut buf = [0u8; WIRE_MAX];
+                // An actuator frame always fits (`wire`'s test encodes the largest).
+                let n = wire::encode(&f, &mut buf).unwrap_or(0);
+                Some(Frame::new(&buf[..n]))
+            }
             Reply::Frame(f) => Some(f),
             Reply::Missed => None,
         };
-        let back = self.actuator_link.pass(k, reply.as_ref().map(Frame::bytes));
-        let (command, board_status) = match self.rx.accept::<ActuatorFrame>(k, &back) {
+        let back = self.actuator_link.pass(k, bytes.as_ref().map(Frame::bytes));
+        self.rx.accept::<ActuatorFrame>(k, &back)
+    }
+
+    /// Integrates one control period with the actuator's force, then samples
+    /// the next tick (an error in that sample is the next tick's).
+    fn integrate(&mut self, failed: bool) -> Result<f64, PlantError> {
+        let applied = self.apply(failed);
+        self.plant.step([0.0, applied])?;
+        self.applied_n = applied;
+        if self.plant.tick() < self.horizon {
+            self.next = Some(self.sample());
+        }
+        Ok(applied)
+    }
+
+    /// One control tick: sample, exchange frames, actuate, integrate.
+    ///
+    /// With a transport delay the period's force does not depend on this
+    /// tick's command: the plant integrates and the next tick is sampled
+    /// while the board computes, and the next sensor frame leaves as soon as
+    /// the answer is in. The same operations in the same order as without
+    /// the overlap, so the same digest.
+    pub fn step(&mut self) -> Result<Tick, RunError> {
+        let plant_error = |error| RunError::Plant { error, partial: None };
+        let now = match self.next.take() {
+            Some(sample) => sample,
+            None => self.sample(),
+        }
+        .map_err(plant_error)?;
+        let k = now.tick;
+        if !now.sent {
+            self.send(&now)?;
+        }
+        let overlap = self.design.actuator.delay_samples > 0;
+        let mut applied = 0.0;
+        if overlap {
+            applied = self.integrate(now.failed).map_err(plant_error)?;
+        }
+        let reply = self.link.receive(k)?;
+        if let Some(Ok(mut next)) = self.next.take() {
+            self.send(&next)?;
+            next.sent = true;
+            self.next = Some(Ok(next));
+        }
+        let (command, board_status) = match self.answer(k, reply) {
             Some(f) => {
                 let command = dac_decode(&f.dac, self.design.actuator.dac_full_scale_n).unwrap_or(0.0);
                 self.held = Held { command_n: command, status: f.status, ticks: 0 };
@@ -519,16 +630,15 @@ impl<L: Link> ClosedLoop<L> {
                 }
             }
         };
-        self.actuator.push(if failed { 0.0 } else { command });
+        self.actuator.push(if now.failed { 0.0 } else { command });
         if !overlap {
-            applied = self.apply(failed);
-            self.plant.step([0.0, applied]).map_err(plant_error)?;
+            applied = self.integrate(now.failed).map_err(plant_error)?;
         }
-        self.applied_n = applied;
+        let (s, adc) = (now.state, now.adc);
         let fs = self.sensors.config().full_scale;
         Ok(Tick {
             row: [
-                t,
+                now.t_s,
                 s.x_m,
                 s.y_m,
                 s.film_m,

@@ -142,6 +142,11 @@ impl Channel {
         }
     }
 
+    /// Injects nothing: every frame arrives once, unchanged, in its tick.
+    pub fn is_transparent(&self) -> bool {
+        !self.faults.any()
+    }
+
     /// What the channel did so far.
     pub fn injected(&self) -> Injected {
         self.injected
@@ -258,17 +263,27 @@ impl Receiver {
 
     /// Tick `tick`'s frame out of what arrived, if one is usable.
     pub fn accept<F: Sequenced>(&mut self, tick: u64, arrived: &[Frame]) -> Option<F> {
+        self.accept_decoded(tick, arrived.iter().map(|frame| wire::decode::<F>(frame.bytes()).ok()))
+    }
+
+    /// [`Receiver::accept`] of frames already decoded (`None`: refused by
+    /// the codec), as a link inside one process delivers them.
+    pub fn accept_decoded<F: Sequenced>(
+        &mut self,
+        tick: u64,
+        arrived: impl IntoIterator<Item = Option<F>>,
+    ) -> Option<F> {
         let mut kept: Option<F> = None;
-        for frame in arrived {
-            match wire::decode::<F>(frame.bytes()) {
-                Err(_) => self.counters.corrupt += 1,
-                Ok(f) if Some(f.seq()) == self.last_seq => self.counters.duplicate += 1,
-                Ok(f) if f.tick() < tick => self.counters.late += 1,
-                Ok(f) if f.tick() == tick && kept.is_none() => {
+        for decoded in arrived {
+            match decoded {
+                None => self.counters.corrupt += 1,
+                Some(f) if Some(f.seq()) == self.last_seq => self.counters.duplicate += 1,
+                Some(f) if f.tick() < tick => self.counters.late += 1,
+                Some(f) if f.tick() == tick && kept.is_none() => {
                     self.last_seq = Some(f.seq());
                     kept = Some(f);
                 }
-                Ok(_) => self.counters.corrupt += 1,
+                Some(_) => self.counters.corrupt += 1,
             }
         }
         if kept.is_none() {

@@ -323,8 +323,8 @@ pub struct Plant {
     period_s: f64,
     h_s: f64,
     weights: FilmWeights,
-    /// Disturbance: acceleration amplitude, drive frequency, phase offset.
-    drive: [(f64, f64, f64); 2],
+    /// The disturbance of each axis (0 horizontal, 1 vertical).
+    drive: [Drive; 2],
     /// Forces of the steady state, subtracted in the full model (Eq. 29).
     q0: [f64; 2],
     film_steady_m: f64,
@@ -377,8 +377,8 @@ impl Plant {
             h_s: h,
             weights: FilmWeights::new(model.film().phi_1_s, h),
             drive: [
-                (d.p1_n / m, model.modal.omega1_rad_s + d.sigma1_rad_s, 0.0),
-                (d.p2_n / m, model.modal.omega2_rad_s + d.sigma2_rad_s, 0.0),
+                Drive::new(d.p1_n / m, model.modal.omega1_rad_s + d.sigma1_rad_s, h),
+                Drive::new(d.p2_n / m, model.modal.omega2_rad_s + d.sigma2_rad_s, h),
             ],
             q0: [st.forces.x_n, st.forces.y_n],
             film_steady_m: st.film_m,
@@ -421,7 +421,7 @@ impl Plant {
 
     /// Drive frequency Ω of axis 0 (horizontal) or 1 (vertical).
     pub fn drive_rad_s(&self, axis: usize) -> f64 {
-        self.drive[axis].1
+        self.drive[axis].omega_rad_s
     }
 
     /// Changes the detuning of one axis (0 horizontal, 1 vertical) keeping the
@@ -429,23 +429,18 @@ impl Plant {
     pub fn set_detuning(&mut self, axis: usize, sigma_rad_s: f64) {
         let omega = if axis == 0 { self.model.modal.omega1_rad_s } else { self.model.modal.omega2_rad_s };
         let t = self.time_s();
-        let (amp, old, phase) = self.drive[axis];
+        let d = &mut self.drive[axis];
         let new = omega + sigma_rad_s;
-        self.drive[axis] = (amp, new, phase + (old - new) * t);
+        let phase = d.phase_rad + (d.omega_rad_s - new) * t;
+        *d = Drive { phase_rad: phase, ..Drive::new(d.accel_m_s2, new, self.h_s) };
+        d.at(t);
     }
 
     /// Accelerations (ẍ, ÿ) now, with actuator forces `u_n`: what a chock
     /// accelerometer reads.
     pub fn acceleration(&self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
         let t = self.time_s();
-        let drive = [0, 1].map(|i| {
-            let (amp, omega, phase) = self.drive[i];
-            if amp != 0.0 {
-                amp * libm::cos(omega * t + phase)
-            } else {
-                0.0
-            }
-        });
+        let drive = self.drive.map(|d| d.accel_m_s2 * d.now.1);
         let r = self.rate(t, &self.state, u_n, drive)?;
         Ok([r.xddot, r.yddot])
     }
@@ -454,24 +449,24 @@ impl Plant {
     /// held constant.
     pub fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {
         let base = self.time_s();
-        // The drive phasors: one sincos per period, then exact rotations by
+        // The drive phasors: exact at the period's start, then rotations by
         // Ω·h/2 to each stage time (RK4 stages sit at t, t + h/2, t + h).
-        let mut phasor = [(0.0, 0.0); 2];
-        let mut half_turn = [(1.0, 0.0); 2];
-        for (axis, &(_, omega, phase)) in self.drive.iter().enumerate() {
-            phasor[axis] = libm::sincos(omega * base + phase);
-            half_turn[axis] = libm::sincos(0.5 * omega * self.h_s);
-        }
+        let mut phasor = self.drive.map(|d| d.now);
+        let half_turn = self.drive.map(|d| d.half_turn);
         for j in 0..self.substeps {
             let t = base + j as f64 * self.h_s;
             let start = phasor;
             let half = rotate(start, half_turn);
             let end = rotate(half, half_turn);
-            let amp = |p: [(f64, f64); 2]| [self.drive[0].0 * p[0].1, self.drive[1].0 * p[1].1];
+            let amp = |p: [(f64, f64); 2]| [self.drive[0].accel_m_s2 * p[0].1, self.drive[1].accel_m_s2 * p[1].1];
             self.substep(t, u_n, [amp(start), amp(half), amp(end)])?;
             phasor = end;
         }
         self.tick += 1;
+        let t = self.time_s();
+        for d in &mut self.drive {
+            d.at(t);
+        }
         Ok(())
     }
 
@@ -587,6 +582,44 @@ impl Plant {
             yddot: ay + d2 + u[1] / m,
             film_source: gap.film().source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s),
         })
+    }
+}
+
+/// The harmonic disturbance of one axis, F·cos(Ωt + φ) (Eq. 32), with its
+/// phasor kept at the current period's start: one sincos per period and
+/// active axis, shared by the accelerometer and the step.
+#[derive(Clone, Copy, Debug)]
+struct Drive {
+    /// F: force amplitude over the mass.
+    accel_m_s2: f64,
+    /// Ω.
+    omega_rad_s: f64,
+    /// φ, moved by a detuning change to keep the phase continuous.
+    phase_rad: f64,
+    /// (sin, cos) of Ω·h/2: the rotation from one RK4 stage time to the next.
+    half_turn: (f64, f64),
+    /// (sin, cos) of Ωt + φ at the current period's start.
+    now: (f64, f64),
+}
+
+impl Drive {
+    fn new(accel_m_s2: f64, omega_rad_s: f64, h_s: f64) -> Self {
+        let mut d = Self {
+            accel_m_s2,
+            omega_rad_s,
+            phase_rad: 0.0,
+            half_turn: libm::sincos(0.5 * omega_rad_s * h_s),
+            now: (0.0, 1.0),
+        };
+        d.at(0.0);
+        d
+    }
+
+    /// Places the phasor at time `t`; an axis without drive needs none.
+    fn at(&mut self, t: f64) {
+        if self.accel_m_s2 != 0.0 {
+            self.now = libm::sincos(self.omega_rad_s * t + self.phase_rad);
+        }
     }
 }
 

@@ -186,6 +186,14 @@ mod tests {
     }
 
     #[test]
+    fn the_largest_sensor_frame_fits() {
+        let f = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: u16::MAX, adc: [0xFF; ADC_FRAME_LEN] };
+        let mut buf = [0u8; WIRE_MAX];
+        let n = encode(&f, &mut buf).unwrap();
+        assert_eq!(decode::<SensorFrame>(&buf[..n]), Ok(f));
+    }
+
+    #[test]
     fn every_corruption_is_a_typed_error() {
         let mut buf = [0u8; WIRE_MAX];
         let n = encode(&sensor(), &mut buf).unwrap();

@@ -149,10 +149,13 @@ fn serve(args: &Args) -> Result<u8, String> {
     // Tell the host we are up.
     ep.send(0, Kind::Ready, &[])?;
     let mut got = Delivery::default();
+    // One clock read per frame: it times the tick, dates the last frame and
+    // starts the wait for the next (every 20 ms of silence: a health check).
     let mut last_frame = Instant::now();
+    let mut waiting_since = last_frame;
     loop {
-        let deadline = Instant::now() + Duration::from_millis(20);
-        if !ep.recv_until(&mut got, deadline)? {
+        if !ep.recv_until(&mut got, waiting_since + Duration::from_millis(20))? {
+            waiting_since = Instant::now();
             // Silence: is the host still there?
             if std::os::unix::process::parent_id() != parent {
                 eprintln!("mill-firmware: host process gone; safe state, exiting");
@@ -166,7 +169,9 @@ fn serve(args: &Args) -> Result<u8, String> {
             }
             continue;
         }
-        last_frame = Instant::now();
+        let started = Instant::now();
+        last_frame = started;
+        waiting_since = started;
         match got.kind {
             Kind::Stop => return Ok(0),
             Kind::Ready => continue,
@@ -176,7 +181,6 @@ fn serve(args: &Args) -> Result<u8, String> {
             ep.send(got.tick, Kind::Data, &got.frames)?;
             continue;
         }
-        let started = Instant::now();
         // Every tick is answered, whatever arrived: the board's receiver
         // counts what was missing or refused, and the counts travel back in
         // the actuator frame.

@@ -221,8 +221,14 @@ pub trait Link {
     /// `shared::channel`); in real time, at the tick's start.
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError>;
 
-    /// [`Link::send`] of one frame through a link without faults: encoded
-    /// here, unless the board takes it as it is.
+    /// The board takes frames as values ([`Link::send_frame`], no codec): a
+    /// board in this process. A transport takes bytes, encoded ahead.
+    fn takes_frames(&self) -> bool {
+        false
+    }
+
+    /// [`Link::send`] of one frame through a link without faults: the board
+    /// takes it as it is where [`Link::takes_frames`], else it is encoded.
     fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
         let mut buf = [0u8; WIRE_MAX];
         let n = wire::encode(sensor, &mut buf).map_err(|e| LinkError::local(e.to_string()))?;

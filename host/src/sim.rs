@@ -275,26 +275,34 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
 pub struct Inproc {
     board: VirtualBoard,
     sent: Option<(u64, Sent)>,
+    bytes: Bundle,
 }
 
 /// What the sensor link handed to an [`Inproc`] board.
+#[derive(Clone, Copy)]
 enum Sent {
     Frame(SensorFrame),
-    Bytes(shared::channel::Bundle),
+    /// In `bytes`.
+    Bytes,
 }
 
 impl Inproc {
     /// The board of a design.
     pub fn new(design: &Design) -> Result<Self, InputError> {
         let board = VirtualBoard::new(design.board).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
-        Ok(Self { board, sent: None })
+        Ok(Self { board, sent: None, bytes: Bundle::new() })
     }
 }
 
 impl Link for Inproc {
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
-        self.sent = Some((tick, Sent::Bytes(sensor.iter().copied().collect())));
+        self.bytes = sensor.iter().copied().collect();
+        self.sent = Some((tick, Sent::Bytes));
         Ok(())
+    }
+
+    fn takes_frames(&self) -> bool {
+        true
     }
 
     fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
@@ -309,7 +317,7 @@ impl Link for Inproc {
             .ok_or_else(|| LinkError { message: format!("tick {tick} received before it was sent"), peer: false })?;
         let (out, _) = match what {
             Sent::Frame(f) => self.board.tick_decoded(sent, Some(f)),
-            Sent::Bytes(frames) => self.board.tick(sent, &frames),
+            Sent::Bytes => self.board.tick(sent, &self.bytes),
         };
         Ok(Reply::Decoded(out))
     }
@@ -364,6 +372,7 @@ pub struct ClosedLoop<L> {
     last_adc: AdcFrame,
     stats: FaultStats,
     sensor_buf: [u8; WIRE_MAX],
+    sensor_arrived: Bundle,
     /// The next tick's sensor sample, made ahead while the board computes.
     next: Option<Result<Sample, PlantError>>,
     /// Ticks of the run: nothing is sampled ahead for a tick past them.
@@ -387,11 +396,11 @@ struct Sample {
 /// What the sensor link carries in one tick.
 #[derive(Clone, Debug)]
 enum Carried {
-    /// A link without faults: the frame itself (an in-process board takes it
-    /// as it is; a transport encodes it, to the same bytes).
+    /// A link without faults to a board that takes values: the frame itself.
     Frame(SensorFrame),
-    /// What arrived through the link's faults, encoded.
-    Bytes(Bundle),
+    /// What arrived through the link's faults, encoded: in the loop's
+    /// `sensor_arrived` (sent before the next sample refills it).
+    Bytes,
 }
 
 /// The faults of the plant's own devices: windows of simulated time, and the
@@ -437,6 +446,7 @@ impl<L: Link> ClosedLoop<L> {
             last_adc: AdcFrame::default(),
             stats: FaultStats::default(),
             sensor_buf: [0; WIRE_MAX],
+            sensor_arrived: Bundle::new(),
             next: None,
             horizon: sc.periods(sc.duration_s),
         })
@@ -530,12 +540,13 @@ impl<L: Link> ClosedLoop<L> {
         }
         let frame = SensorFrame { seq: self.seq, tick: k, status, adc: adc.encode() };
         self.seq = self.seq.wrapping_add(1);
-        let carried = if self.sensor_link.is_transparent() {
+        let carried = if self.link.takes_frames() && self.sensor_link.is_transparent() {
             Carried::Frame(frame)
         } else {
             // A sensor frame always fits (`wire`'s test encodes the largest).
             let n = wire::encode(&frame, &mut self.sensor_buf).unwrap_or(0);
-            Carried::Bytes(self.sensor_link.pass(k, Some(&self.sensor_buf[..n])))
+            self.sensor_arrived = self.sensor_link.pass(k, Some(&self.sensor_buf[..n]));
+            Carried::Bytes
         };
         Ok(Sample { tick: k, t_s, state, adc, failed, carried, sent: false })
     }
@@ -544,7 +555,7 @@ impl<L: Link> ClosedLoop<L> {
     fn send(&mut self, sample: &Sample) -> Result<(), LinkError> {
         match &sample.carried {
             Carried::Frame(f) => self.link.send_frame(sample.tick, f),
-            Carried::Bytes(b) => self.link.send(sample.tick, b),
+            Carried::Bytes => self.link.send(sample.tick, &self.sensor_arrived),
         }
     }
 

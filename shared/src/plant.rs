@@ -302,7 +302,7 @@ fn phi_functions(z: f64) -> (f64, f64, f64) {
 }
 
 /// Time derivative of the mechanical state and the film source θū.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Rate {
     xdot: f64,
     xddot: f64,
@@ -327,6 +327,9 @@ pub struct Plant {
     drive: [Drive; 2],
     /// Forces of the steady state, subtracted in the full model (Eq. 29).
     q0: [f64; 2],
+    /// The force-free rate at the current tick's state, once computed: the
+    /// accelerometer's reading and the period's first RK4 stage share it.
+    start: Option<Rate>,
     film_steady_m: f64,
 }
 
@@ -381,6 +384,7 @@ impl Plant {
                 Drive::new(d.p2_n / m, model.modal.omega2_rad_s + d.sigma2_rad_s, h),
             ],
             q0: [st.forces.x_n, st.forces.y_n],
+            start: None,
             film_steady_m: st.film_m,
         };
         plant.check(0.0, &plant.state.clone()).map_err(|e| match e.kind {
@@ -434,34 +438,68 @@ impl Plant {
         let phase = d.phase_rad + (d.omega_rad_s - new) * t;
         *d = Drive { phase_rad: phase, ..Drive::new(d.accel_m_s2, new, self.h_s) };
         d.at(t);
+        self.start = None;
     }
 
     /// Accelerations (ẍ, ÿ) now, with actuator forces `u_n`: what a chock
     /// accelerometer reads.
-    pub fn acceleration(&self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
-        let t = self.time_s();
-        let drive = self.drive.map(|d| d.accel_m_s2 * d.now.1);
-        let r = self.rate(t, &self.state, u_n, drive)?;
+    pub fn acceleration(&mut self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
+        let free = self.start_rate()?;
+        let r = self.forced(free, u_n);
         Ok([r.xddot, r.yddot])
+    }
+
+    /// The force-free rate at the current tick's state.
+    fn start_rate(&mut self) -> Result<Rate, PlantError> {
+        if let Some(r) = self.start {
+            return Ok(r);
+        }
+        let drive = self.drive.map(|d| d.accel_m_s2 * d.now.1);
+        let (t, s) = (self.time_s(), &self.state);
+        let r = match self.fidelity {
+            Fidelity::Reduced => self.free_rate(&|p: &Self, _, s: &State| Ok(p.reduced_accel(s)), t, s, drive)?,
+            Fidelity::Full => self.free_rate(&Self::full_accel, t, s, drive)?,
+        };
+        self.start = Some(r);
+        Ok(r)
     }
 
     /// Advances one control period with the actuator forces `u_n` = (u_x, u_y)
     /// held constant.
     pub fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {
+        // One dispatch per period: the reduced model cannot fail, and its
+        // stages compile without the error paths.
+        match self.fidelity {
+            Fidelity::Reduced => self.advance(u_n, |p, _, s| Ok(p.reduced_accel(s))),
+            Fidelity::Full => self.advance(u_n, Self::full_accel),
+        }
+    }
+
+    #[inline(always)]
+    fn advance<A: Accel>(&mut self, u_n: [f64; 2], accel: A) -> Result<(), PlantError> {
         let base = self.time_s();
         // The drive phasors: exact at the period's start, then rotations by
         // Ω·h/2 to each stage time (RK4 stages sit at t, t + h/2, t + h).
         let mut phasor = self.drive.map(|d| d.now);
         let half_turn = self.drive.map(|d| d.half_turn);
+        let mut k1 = match self.start {
+            Some(r) => r,
+            None => self.free_rate(&accel, base, &self.state, self.drive.map(|d| d.accel_m_s2 * d.now.1))?,
+        };
         for j in 0..self.substeps {
             let t = base + j as f64 * self.h_s;
             let start = phasor;
             let half = rotate(start, half_turn);
             let end = rotate(half, half_turn);
             let amp = |p: [(f64, f64); 2]| [self.drive[0].accel_m_s2 * p[0].1, self.drive[1].accel_m_s2 * p[1].1];
-            self.substep(t, u_n, [amp(start), amp(half), amp(end)])?;
+            let [at_start, at_half, at_end] = [amp(start), amp(half), amp(end)];
+            if j > 0 {
+                k1 = self.free_rate(&accel, t, &self.state, at_start)?;
+            }
+            self.substep(&accel, t, u_n, k1, [at_half, at_end])?;
             phasor = end;
         }
+        self.start = None;
         self.tick += 1;
         let t = self.time_s();
         for d in &mut self.drive {
@@ -470,8 +508,17 @@ impl Plant {
         Ok(())
     }
 
-    /// One ETDRK4 step; `drive` holds the disturbance at t, t + h/2, t + h.
-    fn substep(&mut self, t: f64, u: [f64; 2], drive: [[f64; 2]; 3]) -> Result<(), PlantError> {
+    /// One ETDRK4 step from the force-free rate `k1` at its start; `drive`
+    /// holds the disturbance at t + h/2 and t + h.
+    #[inline(always)]
+    fn substep<A: Accel>(
+        &mut self,
+        accel: &A,
+        t: f64,
+        u: [f64; 2],
+        k1: Rate,
+        drive: [[f64; 2]; 2],
+    ) -> Result<(), PlantError> {
         let h = self.h_s;
         let w = self.weights;
         let s0 = self.state;
@@ -482,16 +529,17 @@ impl Plant {
             ydot_m_s: s.ydot_m_s + dt * r.yddot,
             film_m: 0.0,
         };
-        let k1 = self.rate(t, &s0, u, drive[0])?;
+        let rate = |p: &Self, t, s: &State, drive| p.free_rate(accel, t, s, drive).map(|r| p.forced(r, u));
+        let k1 = self.forced(k1, u);
         let mut a = mech(&s0, &k1, 0.5 * h);
         a.film_m = w.half * s0.film_m + w.q * k1.film_source;
-        let k2 = self.rate(t + 0.5 * h, &a, u, drive[1])?;
+        let k2 = rate(self, t + 0.5 * h, &a, drive[0])?;
         let mut b = mech(&s0, &k2, 0.5 * h);
         b.film_m = w.half * s0.film_m + w.q * k2.film_source;
-        let k3 = self.rate(t + 0.5 * h, &b, u, drive[1])?;
+        let k3 = rate(self, t + 0.5 * h, &b, drive[0])?;
         let mut c = mech(&s0, &k3, h);
         c.film_m = w.half * a.film_m + w.q * (2.0 * k3.film_source - k1.film_source);
-        let k4 = self.rate(t + h, &c, u, drive[2])?;
+        let k4 = rate(self, t + h, &c, drive[1])?;
         let sixth = h / 6.0;
         let next = State {
             x_m: s0.x_m + sixth * (k1.xdot + 2.0 * (k2.xdot + k3.xdot) + k4.xdot),
@@ -528,62 +576,71 @@ impl Plant {
         Ok(())
     }
 
-    /// Derivatives at `s`; `drive` is the disturbance acceleration F·cos(Ωt + φ)
-    /// of each axis at the stage time.
+    /// The rate with the actuator forces `u` added: ẍ + u_x/m, ÿ + u_y/m.
     #[inline]
-    fn rate(&self, t: f64, s: &State, u: [f64; 2], drive: [f64; 2]) -> Result<Rate, PlantError> {
+    fn forced(&self, r: Rate, u: [f64; 2]) -> Rate {
         let m = self.model.mill.mass_kg;
-        let [d1, d2] = drive;
-        let (ax, ay) = match self.fidelity {
-            Fidelity::Reduced => {
-                let c = &self.model.modal;
-                let (x, y) = (s.x_m, s.y_m);
-                let (x3, y3) = (x * x * x, y * y * y);
-                let dz = s.film_m - self.film_steady_m;
-                let ax = -c.alpha1_1_s * s.xdot_m_s
-                    - c.omega1_rad_s * c.omega1_rad_s * x
-                    - c.beta1 * y
-                    - c.rho1 * s.ydot_m_s
-                    - c.varsigma1 * dz
-                    - c.xi1 * x3
-                    - c.eta1 * y3;
-                let ay = -c.alpha2_1_s * s.ydot_m_s
-                    - c.omega2_rad_s * c.omega2_rad_s * y
-                    - c.beta2 * x
-                    - c.rho2 * s.xdot_m_s
-                    - c.varsigma2 * dz
-                    - c.xi2 * x3
-                    - c.eta2 * y3;
-                (ax, ay)
-            }
-            Fidelity::Full => {
-                let mill = &self.model.mill;
-                let q = self
-                    .model
-                    .gap
-                    .forces(&GapState {
-                        x_m: s.x_m,
-                        y_m: s.y_m,
-                        xdot_m_s: s.xdot_m_s,
-                        ydot_m_s: s.ydot_m_s,
-                        film_m: s.film_m,
-                    })
-                    .map_err(|e| PlantError { t_s: t, kind: PlantErrorKind::Force(e) })?;
-                let ax = (-mill.c1_n_s_m * s.xdot_m_s - mill.k1_n_m * s.x_m + (q.x_n - self.q0[0])) / m;
-                let ay = (-mill.c2_n_s_m * s.ydot_m_s - mill.k2_n_m * s.y_m + (q.y_n - self.q0[1])) / m;
-                (ax, ay)
-            }
-        };
+        Rate { xddot: r.xddot + u[0] / m, yddot: r.yddot + u[1] / m, ..r }
+    }
+
+    /// Derivatives at `s` without the actuator, from the model's
+    /// accelerations; `drive` is the disturbance acceleration F·cos(Ωt + φ)
+    /// of each axis at the stage time.
+    #[inline(always)]
+    fn free_rate<A: Accel>(&self, accel: &A, t: f64, s: &State, drive: [f64; 2]) -> Result<Rate, PlantError> {
+        let (ax, ay) = accel(self, t, s)?;
         let gap = &self.model.gap;
         Ok(Rate {
             xdot: s.xdot_m_s,
-            xddot: ax + d1 + u[0] / m,
+            xddot: ax + drive[0],
             ydot: s.ydot_m_s,
-            yddot: ay + d2 + u[1] / m,
+            yddot: ay + drive[1],
             film_source: gap.film().source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s),
         })
     }
+
+    /// Accelerations of the reduced model (Eq. 31, the Taylor coefficients).
+    #[inline(always)]
+    fn reduced_accel(&self, s: &State) -> (f64, f64) {
+        let c = &self.model.modal;
+        let (x, y) = (s.x_m, s.y_m);
+        let (x3, y3) = (x * x * x, y * y * y);
+        let dz = s.film_m - self.film_steady_m;
+        let ax = -c.alpha1_1_s * s.xdot_m_s
+            - c.omega1_rad_s * c.omega1_rad_s * x
+            - c.beta1 * y
+            - c.rho1 * s.ydot_m_s
+            - c.varsigma1 * dz
+            - c.xi1 * x3
+            - c.eta1 * y3;
+        let ay = -c.alpha2_1_s * s.ydot_m_s
+            - c.omega2_rad_s * c.omega2_rad_s * y
+            - c.beta2 * x
+            - c.rho2 * s.xdot_m_s
+            - c.varsigma2 * dz
+            - c.xi2 * x3
+            - c.eta2 * y3;
+        (ax, ay)
+    }
+
+    /// Accelerations of the full model (Eq. 28): the slab forces at the state.
+    fn full_accel(&self, t: f64, s: &State) -> Result<(f64, f64), PlantError> {
+        let mill = &self.model.mill;
+        let m = mill.mass_kg;
+        let q = self
+            .model
+            .gap
+            .forces(&GapState { x_m: s.x_m, y_m: s.y_m, xdot_m_s: s.xdot_m_s, ydot_m_s: s.ydot_m_s, film_m: s.film_m })
+            .map_err(|e| PlantError { t_s: t, kind: PlantErrorKind::Force(e) })?;
+        let ax = (-mill.c1_n_s_m * s.xdot_m_s - mill.k1_n_m * s.x_m + (q.x_n - self.q0[0])) / m;
+        let ay = (-mill.c2_n_s_m * s.ydot_m_s - mill.k2_n_m * s.y_m + (q.y_n - self.q0[1])) / m;
+        Ok((ax, ay))
+    }
 }
+
+/// The model's accelerations (ẍ, ÿ) at a state, without drive and actuator.
+trait Accel: Fn(&Plant, f64, &State) -> Result<(f64, f64), PlantError> {}
+impl<F: Fn(&Plant, f64, &State) -> Result<(f64, f64), PlantError>> Accel for F {}
 
 /// The harmonic disturbance of one axis, F·cos(Ωt + φ) (Eq. 32), with its
 /// phasor kept at the current period's start: one sincos per period and

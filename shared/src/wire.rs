@@ -16,7 +16,7 @@ use crate::devices::{ADC_FRAME_LEN, DAC_FRAME_LEN};
 /// Capacity of an encoded frame (postcard bytes + 4 CRC bytes).
 pub const WIRE_MAX: usize = 64;
 
-const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+const CRC32: Crc<u32, crc::Table<16>> = Crc::<u32, crc::Table<16>>::new(&CRC_32_ISO_HDLC);
 
 /// Sensor frame status: the supervisory enable of the damper (the mill's PLC).
 pub const SENSOR_ENABLE: u16 = 1 << 0;
@@ -136,10 +136,35 @@ impl core::fmt::Display for WireError {
 
 /// Encodes `frame` and its CRC into `buf`; returns the length.
 pub fn encode<T: Serialize>(frame: &T, buf: &mut [u8; WIRE_MAX]) -> Result<usize, WireError> {
-    let n = postcard::to_slice(frame, &mut buf[..WIRE_MAX - 4]).map_err(|_| WireError::Overflow)?.len();
+    let body = FrameBody { buf: &mut buf[..WIRE_MAX - 4], len: 0 };
+    let n = postcard::serialize_with_flavor(frame, body).map_err(|_| WireError::Overflow)?;
     let crc = CRC32.checksum(&buf[..n]);
     buf[n..n + 4].copy_from_slice(&crc.to_le_bytes());
     Ok(n + 4)
+}
+
+/// postcard's output into a frame buffer, a byte at a time: a frame's
+/// fields are a few bytes each, where postcard's own slice output calls
+/// `memcpy` for every one.
+struct FrameBody<'a> {
+    buf: &'a mut [u8],
+    len: usize,
+}
+
+impl postcard::ser_flavors::Flavor for FrameBody<'_> {
+    type Output = usize;
+
+    #[inline]
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        let slot = self.buf.get_mut(self.len).ok_or(postcard::Error::SerializeBufferFull)?;
+        *slot = byte;
+        self.len += 1;
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<usize> {
+        Ok(self.len)
+    }
 }
 
 /// Checks the CRC and decodes; never panics on any input.

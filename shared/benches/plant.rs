@@ -76,6 +76,10 @@ fn codec(c: &mut Criterion) {
     g.bench_function("decode_sensor_frame", |b| {
         b.iter(|| wire::decode::<SensorFrame>(black_box(&bytes[..n])).unwrap())
     });
+    let adc = AdcFrame { status: 0x010F, codes: [123456, -234567, 345, -456] };
+    let adc_bytes = adc.encode();
+    g.bench_function("encode_adc_frame", |b| b.iter(|| black_box(&adc).encode()));
+    g.bench_function("decode_adc_frame", |b| b.iter(|| AdcFrame::decode(black_box(&adc_bytes)).unwrap()));
     g.finish();
 }
 

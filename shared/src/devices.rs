@@ -14,7 +14,7 @@
 //!   byte (0x00: normal operation) and the code, offset binary
 //!   (0x8000 = 0 N, full scale ±`dac_full_scale_n`).
 //! - **Sensor model**: sampling at the control rate, Gaussian noise from a
-//!   seeded xoshiro256++ (the ziggurat of `rand_distr`, bit-identical
+//!   seeded xoshiro256++ (Box–Muller through `libm`, bit-identical
 //!   everywhere), quantisation to `bits`, clipping at full scale.
 //! - **Actuator model**: transport delay in samples, then the actuator's
 //!   dynamics (piezo-assisted: first-order lag; hydraulic gap cylinder:
@@ -25,8 +25,7 @@
 
 use crc::{Crc, CRC_16_IBM_3740};
 use heapless::Deque;
-use rand_core::SeedableRng;
-use rand_distr::{Distribution, StandardNormal};
+use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
@@ -160,12 +159,13 @@ impl Default for SensorConfig {
 pub struct SensorModel {
     config: SensorConfig,
     rng: Xoshiro256PlusPlus,
+    spare: Option<f64>,
 }
 
 impl SensorModel {
     /// A sensor chain with its noise generator seeded.
     pub fn new(config: SensorConfig) -> Self {
-        Self { config, rng: Xoshiro256PlusPlus::seed_from_u64(config.seed) }
+        Self { config, rng: Xoshiro256PlusPlus::seed_from_u64(config.seed), spare: None }
     }
 
     /// The configuration.
@@ -173,21 +173,32 @@ impl SensorModel {
         &self.config
     }
 
+    fn uniform(&mut self) -> f64 {
+        // (0, 1]: 53 random bits, never 0 (the logarithm below).
+        ((self.rng.next_u64() >> 11) + 1) as f64 * (1.0 / 9_007_199_254_740_992.0)
+    }
+
+    /// A standard normal draw: Box–Muller through `libm`, so bit-identical
+    /// on every platform, and loop-free, so of fixed cost in the tick.
+    fn gauss(&mut self) -> f64 {
+        if let Some(z) = self.spare.take() {
+            return z;
+        }
+        let r = libm::sqrt(-2.0 * libm::log(self.uniform()));
+        let (s, c) = libm::sincos(core::f64::consts::TAU * self.uniform());
+        self.spare = Some(r * s);
+        r * c
+    }
+
     /// One conversion of the true signals (y, ÿ, x, ẍ), every channel new.
     pub fn sample(&mut self, truth: [f64; ADC_CHANNELS]) -> AdcFrame {
         let step = (1i64 << (24 - u32::from(self.config.bits.clamp(8, 24)))) as f64;
         let mut codes = [0i32; ADC_CHANNELS];
         for (ch, code) in codes.iter_mut().enumerate() {
-            let noise = if self.config.noise_rms[ch] > 0.0 {
-                {
-                    let z: f64 = StandardNormal.sample(&mut self.rng);
-                    self.config.noise_rms[ch] * z
-                }
-            } else {
-                0.0
-            };
+            let noise = if self.config.noise_rms[ch] > 0.0 { self.config.noise_rms[ch] * self.gauss() } else { 0.0 };
             let counts = (truth[ch] + noise) / self.config.full_scale[ch] * 8_388_608.0;
-            let q = libm::round(counts / step) * step;
+            // step is a power of two: the product is the exact quotient.
+            let q = libm::round(counts * (1.0 / step)) * step;
             *code = if q.is_nan() { 0 } else { q.clamp(f64::from(CODE_MIN), f64::from(CODE_MAX)) as i32 };
         }
         AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes }

@@ -159,7 +159,7 @@ impl VirtualBoard {
     /// [`VirtualBoard::tick`] with the frame already decoded (`None`: none
     /// arrived), as a link inside one process hands it over.
     pub fn tick_decoded(&mut self, tick: u64, arrived: Option<SensorFrame>) -> (ActuatorFrame, TickReport) {
-        let kept = self.rx.accept_decoded(tick, arrived.map(Some));
+        let kept = self.rx.accept_decoded(tick, arrived.into_iter().map(Some));
         self.run(tick, kept)
     }
 

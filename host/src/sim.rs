@@ -563,7 +563,7 @@ impl<L: Link> ClosedLoop<L> {
     fn answer(&mut self, k: u64, reply: Reply) -> Option<ActuatorFrame> {
         let bytes = match reply {
             Reply::Decoded(f) if self.actuator_link.is_transparent() => {
-                return self.rx.accept_decoded(k, Some(Some(f)));
+                return self.rx.accept_decoded(k, [Some(f)]);
             }
             Reply::Decoded(f) => {
                 let mut buf = [0u8; WIRE_MAX];
@@ -614,10 +614,14 @@ impl<L: Link> ClosedLoop<L> {
             applied = self.integrate(now.failed).map_err(plant_error)?;
         }
         let reply = self.link.receive(k)?;
-        if let Some(Ok(mut next)) = self.next.take() {
-            self.send(&next)?;
-            next.sent = true;
-            self.next = Some(Ok(next));
+        match self.next.take() {
+            Some(Ok(mut next)) => {
+                self.send(&next)?;
+                next.sent = true;
+                self.next = Some(Ok(next));
+            }
+            // Nothing made ahead, or its error: the next tick's to report.
+            other => self.next = other,
         }
         let (command, board_status) = match self.answer(k, reply) {
             Some(f) => {

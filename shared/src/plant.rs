@@ -444,22 +444,22 @@ impl Plant {
     /// Accelerations (ẍ, ÿ) now, with actuator forces `u_n`: what a chock
     /// accelerometer reads.
     pub fn acceleration(&mut self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
-        let free = self.start_rate()?;
+        let free = match self.fidelity {
+            Fidelity::Reduced => self.start_rate(&Self::reduced_accel)?,
+            Fidelity::Full => self.start_rate(&Self::full_accel)?,
+        };
         let r = self.forced(free, u_n);
         Ok([r.xddot, r.yddot])
     }
 
-    /// The force-free rate at the current tick's state.
-    fn start_rate(&mut self) -> Result<Rate, PlantError> {
+    /// The force-free rate at the current tick's state, computed once.
+    #[inline(always)]
+    fn start_rate<A: Accel>(&mut self, accel: &A) -> Result<Rate, PlantError> {
         if let Some(r) = self.start {
             return Ok(r);
         }
         let drive = self.drive.map(|d| d.accel_m_s2 * d.now.1);
-        let (t, s) = (self.time_s(), &self.state);
-        let r = match self.fidelity {
-            Fidelity::Reduced => self.free_rate(&|p: &Self, _, s: &State| Ok(p.reduced_accel(s)), t, s, drive)?,
-            Fidelity::Full => self.free_rate(&Self::full_accel, t, s, drive)?,
-        };
+        let r = self.free_rate(accel, self.time_s(), &self.state, drive)?;
         self.start = Some(r);
         Ok(r)
     }
@@ -470,7 +470,7 @@ impl Plant {
         // One dispatch per period: the reduced model cannot fail, and its
         // stages compile without the error paths.
         match self.fidelity {
-            Fidelity::Reduced => self.advance(u_n, |p, _, s| Ok(p.reduced_accel(s))),
+            Fidelity::Reduced => self.advance(u_n, Self::reduced_accel),
             Fidelity::Full => self.advance(u_n, Self::full_accel),
         }
     }
@@ -482,10 +482,7 @@ impl Plant {
         // Ω·h/2 to each stage time (RK4 stages sit at t, t + h/2, t + h).
         let mut phasor = self.drive.map(|d| d.now);
         let half_turn = self.drive.map(|d| d.half_turn);
-        let mut k1 = match self.start {
-            Some(r) => r,
-            None => self.free_rate(&accel, base, &self.state, self.drive.map(|d| d.accel_m_s2 * d.now.1))?,
-        };
+        let mut k1 = self.start_rate(&accel)?;
         for j in 0..self.substeps {
             let t = base + j as f64 * self.h_s;
             let start = phasor;
@@ -599,9 +596,10 @@ impl Plant {
         })
     }
 
-    /// Accelerations of the reduced model (Eq. 31, the Taylor coefficients).
+    /// Accelerations of the reduced model (Eq. 31, the Taylor coefficients);
+    /// never an error.
     #[inline(always)]
-    fn reduced_accel(&self, s: &State) -> (f64, f64) {
+    fn reduced_accel(&self, _t: f64, s: &State) -> Result<(f64, f64), PlantError> {
         let c = &self.model.modal;
         let (x, y) = (s.x_m, s.y_m);
         let (x3, y3) = (x * x * x, y * y * y);
@@ -620,7 +618,7 @@ impl Plant {
             - c.varsigma2 * dz
             - c.xi2 * x3
             - c.eta2 * y3;
-        (ax, ay)
+        Ok((ax, ay))
     }
 
     /// Accelerations of the full model (Eq. 28): the slab forces at the state.

@@ -1,7 +1,9 @@
 //! Micro-benchmarks of the model: `cargo bench -p shared --bench plant`.
 //!
 //! Baselines in the same run: the slab force with a 64-point rule beside the
-//! 8-point rule in use, and the full plant beside the reduced one.
+//! 8-point rule in use, the full plant beside the reduced one, and the frame
+//! encode through postcard's own slice output and a byte-wise CRC-32 beside
+//! the wire's (byte-at-a-time output, CRC sliced by 16).
 
 use std::hint::black_box;
 
@@ -73,6 +75,16 @@ fn codec(c: &mut Criterion) {
     let bytes = buf;
     let mut g = c.benchmark_group("wire");
     g.bench_function("encode_sensor_frame", |b| b.iter(|| wire::encode(black_box(&frame), &mut buf).unwrap()));
+    const BYTEWISE: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+    let mut base = [0u8; WIRE_MAX];
+    g.bench_function("encode_sensor_frame_slice_bytewise_crc_baseline", |b| {
+        b.iter(|| {
+            let n = postcard::to_slice(black_box(&frame), &mut base[..WIRE_MAX - 4]).unwrap().len();
+            let crc = BYTEWISE.checksum(&base[..n]);
+            base[n..n + 4].copy_from_slice(&crc.to_le_bytes());
+            n + 4
+        })
+    });
     g.bench_function("decode_sensor_frame", |b| {
         b.iter(|| wire::decode::<SensorFrame>(black_box(&bytes[..n])).unwrap())
     });

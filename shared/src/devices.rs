@@ -23,7 +23,7 @@
 //!   period's average force, so that a demand of tick k acts over
 //!   [t_(k+d), t_(k+d+1)] as DESIGN.md has it, with no hidden extra lag.
 
-use crc::{Crc, CRC_16_IBM_3740};
+use crc::{Crc, Table, CRC_16_IBM_3740};
 use heapless::Deque;
 use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -53,7 +53,40 @@ pub const CH_PROBE_X: usize = 2;
 /// Horizontal accelerometer channel.
 pub const CH_ACCEL_X: usize = 3;
 
-const CRC16: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_3740);
+/// CRC-16/CCITT of the 15 bytes before it, as the ADC computes it.
+///
+/// The bytes go through the table sliced by 16 in one step, behind one
+/// leading zero byte, from the register value that this zero byte takes to
+/// the algorithm's initial 0xFFFF: the same CRC, without the byte-by-byte
+/// chain of dependent table lookups (half the ADC codec's time).
+fn adc_crc(bytes: &[u8]) -> u16 {
+    const SLICED: Crc<u16, Table<16>> = Crc::<u16, Table<16>>::new(&CRC_16_IBM_3740);
+    let mut block = [0u8; 16];
+    block[1..].copy_from_slice(&bytes[..15]);
+    let mut digest = SLICED.digest_with_initial(BEFORE_INIT);
+    digest.update(&block);
+    digest.finalize()
+}
+
+/// The register value R with R·x⁸ + T[R >> 8] = 0xFFFF: one zero byte from R
+/// leaves the CRC register at CRC-16/IBM-3740's initial value.
+const BEFORE_INIT: u16 = {
+    let poly = CRC_16_IBM_3740.poly;
+    let mut hi = 0u16;
+    loop {
+        // T[hi]: the byte hi shifted through the register (non-reflected).
+        let mut t = hi << 8;
+        let mut bit = 0;
+        while bit < 8 {
+            t = if t & 0x8000 != 0 { (t << 1) ^ poly } else { t << 1 };
+            bit += 1;
+        }
+        if t & 0xFF == 0xFF {
+            break (hi << 8) | ((t >> 8) ^ 0xFF);
+        }
+        hi += 1;
+    }
+};
 
 /// One decoded ADC conversion.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -88,7 +121,7 @@ impl AdcFrame {
             b[at + 1] = (w >> 8) as u8;
             b[at + 2] = w as u8;
         }
-        let crc = CRC16.checksum(&b[..15]);
+        let crc = adc_crc(&b[..15]);
         b[15..17].copy_from_slice(&crc.to_be_bytes());
         b
     }
@@ -96,7 +129,7 @@ impl AdcFrame {
     /// Checks the CRC and unpacks.
     pub fn decode(b: &[u8; ADC_FRAME_LEN]) -> Result<Self, AdcError> {
         let received = u16::from_be_bytes([b[15], b[16]]);
-        let computed = CRC16.checksum(&b[..15]);
+        let computed = adc_crc(&b[..15]);
         if received != computed {
             return Err(AdcError::Crc { received, computed });
         }
@@ -354,6 +387,17 @@ impl ActuatorModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sliced_adc_crc_is_crc16_ibm_3740() {
+        const BYTEWISE: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_3740);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        for _ in 0..10_000 {
+            let mut b = [0u8; 15];
+            b.iter_mut().for_each(|x| *x = rng.next_u64() as u8);
+            assert_eq!(adc_crc(&b), BYTEWISE.checksum(&b));
+        }
+    }
 
     #[test]
     fn adc_frame_round_trips_and_the_crc_catches_a_flipped_bit() {

@@ -54,7 +54,9 @@ pub struct SensorFrame {
     pub tick: u64,
     /// `SENSOR_*` bits.
     pub status: u16,
-    /// The ADC's SPI bytes for this tick.
+    /// The ADC's SPI bytes for this tick (one byte string on the wire: a
+    /// length and the bytes, copied whole rather than element by element).
+    #[serde(with = "serde_bytes")]
     pub adc: [u8; ADC_FRAME_LEN],
 }
 

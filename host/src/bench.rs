@@ -20,7 +20,7 @@ use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
 /// Runs per figure.
-pub const REPEATS: usize = 5;
+pub const REPEATS: usize = 7;
 
 /// Ticks run before the clock starts (caches, page faults, the peer's start).
 const WARM_UP: u64 = 1000;

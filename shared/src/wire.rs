@@ -3,9 +3,16 @@
 //! followed by a CRC-32 (ISO-HDLC) of the encoded bytes, little-endian. The
 //! same bytes would go over a serial or CAN-FD link to a real board.
 //!
-//! A sensor frame carries the ADC's own SPI bytes, so that the board's ADC
-//! driver reads on the virtual board exactly what it would read on the real
-//! one; an actuator frame carries the DAC write.
+//! A sensor frame carries the ADC's own SPI bytes (one postcard byte
+//! string), so that the board's ADC driver reads on the virtual board exactly
+//! what it would read on the real one; an actuator frame carries the DAC
+//! write.
+//!
+//! Speed: the CRC goes through the table sliced by 16 (16 KiB of flash on a
+//! board; a byte-wise table is a chain of dependent lookups, about twice as
+//! slow for these 20–40 byte frames at the same instruction count), and
+//! postcard writes into the frame buffer a byte at a time
+//! (`shared/benches/plant.rs` has the baseline beside it).
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};

@@ -53,16 +53,17 @@ pub const CH_PROBE_X: usize = 2;
 /// Horizontal accelerometer channel.
 pub const CH_ACCEL_X: usize = 3;
 
-/// CRC-16/CCITT of the 15 bytes before it, as the ADC computes it.
+/// CRC-16/CCITT of an ADC frame's first 15 bytes (status and channel
+/// words), as the ADC computes it.
 ///
 /// The bytes go through the table sliced by 16 in one step, behind one
 /// leading zero byte, from the register value that this zero byte takes to
 /// the algorithm's initial 0xFFFF: the same CRC, without the byte-by-byte
 /// chain of dependent table lookups (half the ADC codec's time).
-fn adc_crc(bytes: &[u8]) -> u16 {
+fn adc_crc(frame: &[u8; ADC_FRAME_LEN]) -> u16 {
     const SLICED: Crc<u16, Table<16>> = Crc::<u16, Table<16>>::new(&CRC_16_IBM_3740);
     let mut block = [0u8; 16];
-    block[1..].copy_from_slice(&bytes[..15]);
+    block[1..].copy_from_slice(&frame[..15]);
     let mut digest = SLICED.digest_with_initial(BEFORE_INIT);
     digest.update(&block);
     digest.finalize()
@@ -121,7 +122,7 @@ impl AdcFrame {
             b[at + 1] = (w >> 8) as u8;
             b[at + 2] = w as u8;
         }
-        let crc = adc_crc(&b[..15]);
+        let crc = adc_crc(&b);
         b[15..17].copy_from_slice(&crc.to_be_bytes());
         b
     }
@@ -129,7 +130,7 @@ impl AdcFrame {
     /// Checks the CRC and unpacks.
     pub fn decode(b: &[u8; ADC_FRAME_LEN]) -> Result<Self, AdcError> {
         let received = u16::from_be_bytes([b[15], b[16]]);
-        let computed = adc_crc(&b[..15]);
+        let computed = adc_crc(b);
         if received != computed {
             return Err(AdcError::Crc { received, computed });
         }
@@ -393,9 +394,9 @@ mod tests {
         const BYTEWISE: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_3740);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         for _ in 0..10_000 {
-            let mut b = [0u8; 15];
+            let mut b = [0u8; ADC_FRAME_LEN];
             b.iter_mut().for_each(|x| *x = rng.next_u64() as u8);
-            assert_eq!(adc_crc(&b), BYTEWISE.checksum(&b));
+            assert_eq!(adc_crc(&b), BYTEWISE.checksum(&b[..15]));
         }
     }
 

@@ -30,6 +30,19 @@ fn a_clean_run_injects_and_counts_nothing() {
 }
 
 #[test]
+fn frames_passed_as_values_in_process_give_the_run_of_frames_passed_as_bytes() {
+    // A fault too rare ever to strike still sends both links' frames through
+    // the codec and the fault channels as bytes; without it they pass as values.
+    for delay in ["0", "1"] {
+        let sets = [format!("actuator.delay_samples={delay}")];
+        let values = run(&[&sets[0]]);
+        let bytes = run(&[&sets[0], "fault.sensor_delay=1e-300", "fault.actuator_delay=1e-300"]);
+        assert_eq!(bytes.faults, FaultStats::default(), "nothing struck");
+        assert_eq!(values.digest, bytes.digest, "delay {delay}");
+    }
+}
+
+#[test]
 fn lost_sensor_frames_are_missing_ticks_on_the_board_that_hold_the_last_sample() {
     let s = run(&["fault.sensor_drop=0.01"]);
     let f = s.faults;

@@ -37,6 +37,13 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
         assert_eq!(stats.ticks, 3000);
         assert_eq!(stats.latency_ns.len(), 3000);
     }
+    // Without the actuator's delay the period needs the answer: nothing is
+    // sampled or sent ahead, and the run is the same too.
+    let sc = scenario(&["sim.duration_s=0.1", "controller.law=velocity", "actuator.delay_samples=0"]);
+    let inproc = simulate_inproc(&sc, None).unwrap();
+    let ipc = simulate_ipc(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+    assert_eq!(inproc.digest, ipc.digest, "no actuator delay");
+    assert_eq!(ipc.link.unwrap().ticks, 1000);
     // The event and hybrid waits change how the ends wait, not what they compute.
     let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity"]);
     let inproc = simulate_inproc(&sc, None).unwrap();

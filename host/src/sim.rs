@@ -274,16 +274,9 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
 /// bytes when it does.
 pub struct Inproc {
     board: VirtualBoard,
-    sent: Option<(u64, Sent)>,
+    /// The tick sent and what came with it (bytes in `bytes`).
+    sent: Option<(u64, Carried)>,
     bytes: Bundle,
-}
-
-/// What the sensor link handed to an [`Inproc`] board.
-#[derive(Clone, Copy)]
-enum Sent {
-    Frame(SensorFrame),
-    /// In `bytes`.
-    Bytes,
 }
 
 impl Inproc {
@@ -297,7 +290,7 @@ impl Inproc {
 impl Link for Inproc {
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
         self.bytes = sensor.iter().copied().collect();
-        self.sent = Some((tick, Sent::Bytes));
+        self.sent = Some((tick, Carried::Bytes));
         Ok(())
     }
 
@@ -306,7 +299,7 @@ impl Link for Inproc {
     }
 
     fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
-        self.sent = Some((tick, Sent::Frame(*sensor)));
+        self.sent = Some((tick, Carried::Frame(*sensor)));
         Ok(())
     }
 
@@ -316,8 +309,8 @@ impl Link for Inproc {
             .take()
             .ok_or_else(|| LinkError { message: format!("tick {tick} received before it was sent"), peer: false })?;
         let (out, _) = match what {
-            Sent::Frame(f) => self.board.tick_decoded(sent, Some(f)),
-            Sent::Bytes => self.board.tick(sent, &self.bytes),
+            Carried::Frame(f) => self.board.tick_decoded(sent, Some(f)),
+            Carried::Bytes => self.board.tick(sent, &self.bytes),
         };
         Ok(Reply::Decoded(out))
     }
@@ -394,12 +387,12 @@ struct Sample {
 }
 
 /// What the sensor link carries in one tick.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 enum Carried {
     /// A link without faults to a board that takes values: the frame itself.
     Frame(SensorFrame),
-    /// What arrived through the link's faults, encoded: in the loop's
-    /// `sensor_arrived` (sent before the next sample refills it).
+    /// What arrived through the link's faults, encoded, in a buffer beside
+    /// it (the loop's `sensor_arrived`, refilled only after it was sent).
     Bytes,
 }
 

@@ -5,7 +5,8 @@
 //! per control tick. No allocation, no panic on a bad sample.
 //!
 //! [`board::VirtualBoard`] backs the devices with the frames of the link; the
-//! host runs it in-process, and `mill-firmware` across processes.
+//! host runs it in-process, the `ipc` crate's `mill-firmware` as its own
+//! process. Nothing here needs `std`.
 #![no_std]
 #![deny(missing_docs)]
 
@@ -13,9 +14,5 @@ pub mod board;
 pub mod controller;
 pub mod drivers;
 pub mod fixture;
-#[cfg(feature = "std")]
-pub mod ipc;
-#[cfg(feature = "std")]
-pub mod uds;
 
 pub use controller::{BoardConfig, Controller, TickReport};

@@ -11,11 +11,11 @@
 use std::time::Instant;
 
 use firmware::fixture::{link_frame, sensor_frame};
-use firmware::ipc::{self, WaitMode};
+use ipc::WaitMode;
 use serde::Serialize;
 use shared::plant::Fidelity;
 
-use crate::link::{IpcLink, Link, LinkOptions, Pacing, Transport};
+use crate::link::{EndpointKind, FirmwareProcess, LinkOptions, Pacing, Transport};
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
@@ -78,11 +78,11 @@ impl Bench {
     }
 }
 
-fn link_opts(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str) -> LinkOptions {
+fn link_opts(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str) -> LinkOptions {
     LinkOptions {
         pacing: Pacing::Lockstep,
         wait,
-        transport,
+        endpoint,
         prefix: prefix.to_string(),
         telemetry_every: 0,
         ..sc.link.clone()
@@ -93,15 +93,19 @@ fn link_opts(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str) 
 fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     let model = sim::build_model(&sc.plant)?;
     let d = crate::design::design(sc, &model)?;
-    let opts = LinkOptions { echo: true, ..link_opts(sc, Transport::Iceoryx2, WaitMode::Poll, prefix) };
-    let mut link = IpcLink::start(&d.board, sc.plant.control_rate_hz, ticks, opts)?;
+    let opts = LinkOptions { echo: true, ..link_opts(sc, EndpointKind::Iceoryx2, WaitMode::Poll, prefix) };
+    let mut link = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, ticks, opts)?;
     let frame = link_frame(&sensor_frame(0, 1e-4));
+    let mut echo = |k| {
+        link.send(k, &[frame])?;
+        link.receive(k)
+    };
     for k in 0..WARM_UP {
-        link.exchange(k, &[frame])?;
+        echo(k)?;
     }
     let t = Instant::now();
     for k in WARM_UP..WARM_UP + ticks {
-        link.exchange(k, &[frame])?;
+        echo(k)?;
     }
     let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
     link.finish()?;
@@ -109,8 +113,8 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
 }
 
 /// ns per control period of the closed loop over a transport and wait.
-fn cycle_ns(sc: &Scenario, transport: Transport, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
-    let mut lp = sim::ipc_loop(sc, link_opts(sc, transport, wait, prefix))?;
+fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
+    let mut lp = sim::process_loop(sc, link_opts(sc, endpoint, wait, prefix))?;
     for _ in 0..WARM_UP {
         lp.step()?;
     }
@@ -142,7 +146,7 @@ fn machine() -> String {
         .lines()
         .find_map(|l| l.strip_prefix("model name").and_then(|r| r.split_once(':')).map(|(_, m)| m.trim().to_string()))
         .unwrap_or_else(|| "unknown CPU".into());
-    format!("{model}, {} CPUs online", ipc::online_cpus())
+    format!("{model}, {} CPUs online", ipc::os::online_cpus())
 }
 
 /// Measures everything, the velocity law on, the scenario's plant.
@@ -160,7 +164,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     let sc = Scenario { duration_s: (WARM_UP + inproc_ticks) as f64 / sc.plant.control_rate_hz, ..sc };
     let mut full = sc.clone();
     full.plant.fidelity = Fidelity::Full;
-    let i = Transport::Iceoryx2;
+    let i = EndpointKind::Iceoryx2;
     type Measure<'a> = Box<dyn Fn() -> Result<f64, RunError> + 'a>;
     let plan: Vec<(&'static str, &'static str, u64, Measure)> = vec![
         (
@@ -191,13 +195,13 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             "uds_cycle_ns",
             "closed loop over a Unix domain socket, non-blocking busy-polling",
             fast,
-            Box::new(|| cycle_ns(&sc, Transport::Uds, WaitMode::Poll, prefix, fast)),
+            Box::new(|| cycle_ns(&sc, EndpointKind::Uds, WaitMode::Poll, prefix, fast)),
         ),
         (
             "uds_blocking_cycle_ns",
             "the same, blocking reads",
             slow,
-            Box::new(|| cycle_ns(&sc, Transport::Uds, WaitMode::Event, prefix, slow)),
+            Box::new(|| cycle_ns(&sc, EndpointKind::Uds, WaitMode::Event, prefix, slow)),
         ),
         (
             "inproc_realtime_factor",
@@ -223,7 +227,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     let figures = plan.iter().zip(runs).map(|((name, what, ticks, _), r)| figure(name, what, *ticks, r)).collect();
     let mut b = Bench {
         machine: machine(),
-        pinning: if ipc::online_cpus() >= 2 { "host on CPU 0, firmware on CPU 1" } else { "one CPU: not pinned" }
+        pinning: if ipc::os::online_cpus() >= 2 { "host on CPU 0, firmware on CPU 1" } else { "one CPU: not pinned" }
             .into(),
         figures,
         goals: Vec::new(),

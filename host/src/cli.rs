@@ -20,11 +20,11 @@ use shared::resonance::PrimaryResonance;
 
 use crate::report::{AfcPanel, Report, Trace};
 
-use crate::link::{percentile_us, sorted, LinkOptions, LinkStats, Pacing, Transport};
+use crate::link::{percentile_us, sorted, EndpointKind, LinkOptions, LinkStats, Pacing};
 use crate::output::AtomicFile;
 use crate::scenario::{InputError, Kind, Scenario, KEYS};
 use crate::sim::{self, Direction, RunError};
-use firmware::ipc::WaitMode;
+use ipc::WaitMode;
 
 /// Exit code of a failed run.
 pub const EXIT_RUN_FAILED: i32 = 1;
@@ -122,7 +122,7 @@ struct LinkArgs {
     #[arg(long)]
     no_pin: bool,
     /// iceoryx2 prefix of the run's resources.
-    #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+    #[arg(long, value_name = "PREFIX", default_value = ipc::iceoryx::DEFAULT_PREFIX)]
     ipc_prefix: String,
     /// Run id: the services are mill/<RUN_ID>/… (default: generated).
     #[arg(long, value_name = "RUN_ID")]
@@ -145,7 +145,7 @@ impl LinkArgs {
             }
         }
         let mut o = sc.link.clone();
-        o.transport = if self.link == LinkKind::Uds { Transport::Uds } else { Transport::Iceoryx2 };
+        o.endpoint = if self.link == LinkKind::Uds { EndpointKind::Uds } else { EndpointKind::Iceoryx2 };
         o.pacing = if self.pacing == PacingArg::Realtime { Pacing::Realtime } else { Pacing::Lockstep };
         o.wait = match self.wait {
             WaitArg::Poll => WaitMode::Poll,
@@ -177,7 +177,7 @@ enum Command {
         #[arg(long)]
         no_pin: bool,
         /// iceoryx2 prefix of the run's resources.
-        #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+        #[arg(long, value_name = "PREFIX", default_value = ipc::iceoryx::DEFAULT_PREFIX)]
         ipc_prefix: String,
         #[command(flatten)]
         common: Common,
@@ -282,7 +282,7 @@ enum Command {
         #[arg(long)]
         json: bool,
         /// iceoryx2 prefix of the runs' resources.
-        #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+        #[arg(long, value_name = "PREFIX", default_value = ipc::iceoryx::DEFAULT_PREFIX)]
         ipc_prefix: String,
         #[command(flatten)]
         common: Common,
@@ -882,7 +882,7 @@ fn simulate_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path)
 fn simulate(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
     match opts {
         None => sim::simulate_inproc(sc, out),
-        Some(o) => sim::simulate_ipc(sc, o, out),
+        Some(o) => sim::simulate_process(sc, o, out),
     }
 }
 

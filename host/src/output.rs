@@ -166,7 +166,7 @@ impl Fingerprint {
 }
 
 /// A CSV trace with its digest, written atomically when `path` is given.
-pub struct Trace {
+pub struct TraceWriter {
     file: Option<AtomicFile>,
     digest: TraceDigest,
     fingerprint: Option<Fingerprint>,
@@ -174,7 +174,7 @@ pub struct Trace {
     width: usize,
 }
 
-impl Trace {
+impl TraceWriter {
     /// Writes the header; `path` `None` computes the digest only.
     pub fn create(path: Option<&Path>, columns: &[&str]) -> io::Result<Self> {
         let mut file = path.map(AtomicFile::create).transpose()?;
@@ -279,7 +279,7 @@ mod tests {
     #[test]
     fn nan_is_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let mut t = Trace::create(Some(&dir.path().join("t.csv")), &["a"]).unwrap();
+        let mut t = TraceWriter::create(Some(&dir.path().join("t.csv")), &["a"]).unwrap();
         assert!(t.row(&[f64::NAN]).is_err());
     }
 }

@@ -11,7 +11,7 @@ use shared::resonance::PrimaryResonance;
 use crate::link::LinkStats;
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
-use crate::sim::TRACE_COLUMNS;
+use crate::sim::TraceRow;
 
 /// Time plots keep at most this many points a series.
 const MAX_POINTS: usize = 4000;
@@ -24,15 +24,15 @@ pub struct Trace {
 }
 
 impl Trace {
-    /// Reads a trace CSV written by a run (columns of [`TRACE_COLUMNS`]).
+    /// Reads a trace CSV written by a run (columns of [`TraceRow::COLUMNS`]).
     pub fn read(path: &Path, label: &str) -> io::Result<Self> {
         let text = std::fs::read_to_string(path)?;
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        if header != TRACE_COLUMNS {
+        if header != TraceRow::COLUMNS {
             return Err(io::Error::other(format!("{}: not a trace (header {header:?})", path.display())));
         }
-        let mut columns = vec![Vec::new(); TRACE_COLUMNS.len()];
+        let mut columns = vec![Vec::new(); TraceRow::COLUMNS.len()];
         for line in lines {
             for (col, field) in columns.iter_mut().zip(line.split(',')) {
                 col.push(field.parse().unwrap_or(f64::NAN));
@@ -42,7 +42,7 @@ impl Trace {
     }
 
     fn col(&self, name: &str) -> &[f64] {
-        let i = TRACE_COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
+        let i = TraceRow::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
         &self.columns[i]
     }
 

@@ -218,7 +218,7 @@ fn enabling_mid_run_is_bumpless_and_an_interlock_ramps_the_force_to_zero() {
             &format!("controller.ramp_s={ramp_s}"),
         ]);
         let mut lp = inproc_loop(&sc).unwrap();
-        let cmd: Vec<f64> = (0..sc.periods(sc.duration_s)).map(|_| lp.step().unwrap().row[7]).collect();
+        let cmd: Vec<f64> = (0..sc.periods(sc.duration_s)).map(|_| lp.step().unwrap().u_cmd_n).collect();
         (sc, cmd)
     };
     let (sc, cmd) = commands(0.05);

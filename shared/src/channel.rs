@@ -1,7 +1,7 @@
 //! The link between plant and board as a faulty channel, and the receiver's
 //! checks that find what it did.
 //!
-//! A [`Channel`] carries one direction: once per control tick the sender hands
+//! A [`FaultChannel`] carries one direction: once per control tick the sender hands
 //! it one frame (or none: an overrun), and it delivers a [`Bundle`] of the
 //! frames that arrive in that tick: none, the frame, older frames it held
 //! back, copies. The faults are drawn per frame from a seeded generator, six
@@ -109,7 +109,7 @@ struct Pending {
 
 /// One direction of the link with its faults.
 #[derive(Clone, Debug)]
-pub struct Channel {
+pub struct FaultChannel {
     faults: ChannelFaults,
     thresholds: [u64; 5],
     rng: Xoshiro256PlusPlus,
@@ -129,7 +129,7 @@ fn threshold(p: f64) -> u64 {
     }
 }
 
-impl Channel {
+impl FaultChannel {
     /// A channel with these faults.
     pub fn new(faults: ChannelFaults) -> Self {
         let t = [faults.drop, faults.delay, faults.duplicate, faults.reorder, faults.corrupt].map(threshold);
@@ -307,7 +307,7 @@ mod tests {
 
     /// Runs `ticks` ticks through a channel into a receiver.
     fn run(faults: ChannelFaults, ticks: u64) -> (Injected, RxCounters, u64) {
-        let mut ch = Channel::new(faults);
+        let mut ch = FaultChannel::new(faults);
         let mut rx = Receiver::default();
         let mut kept = 0;
         for k in 0..ticks {

@@ -15,6 +15,7 @@
 //! (`shared/benches/plant.rs` has the baseline beside it).
 
 use crc::{Crc, CRC_32_ISO_HDLC};
+use postcard::experimental::max_size::MaxSize;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::channel::{RxCounters, Sequenced};
@@ -143,6 +144,37 @@ impl core::fmt::Display for WireError {
     }
 }
 
+/// Bytes of the CRC-32 behind every frame.
+pub const CRC_LEN: usize = 4;
+
+// The largest encoding of each frame type, field by field as serde lays it
+// out (test `the_largest_frames_encode_to_their_max_size` checks it), so
+// that "it fits in WIRE_MAX" is a fact the compiler checks.
+impl MaxSize for SensorFrame {
+    const POSTCARD_MAX_SIZE: usize = u32::POSTCARD_MAX_SIZE
+        + u64::POSTCARD_MAX_SIZE
+        + u16::POSTCARD_MAX_SIZE
+        + 1 // the byte string's length, a one-byte varint below 128
+        + ADC_FRAME_LEN;
+}
+
+impl MaxSize for ActuatorFrame {
+    const POSTCARD_MAX_SIZE: usize = u32::POSTCARD_MAX_SIZE
+        + u64::POSTCARD_MAX_SIZE
+        + u16::POSTCARD_MAX_SIZE
+        + DAC_FRAME_LEN
+        + u32::POSTCARD_MAX_SIZE
+        + 4 * u32::POSTCARD_MAX_SIZE;
+}
+
+/// Encodes a frame whose largest encoding fits [`WIRE_MAX`] (checked at
+/// compile time) and its CRC into `buf`; returns the length.
+pub fn encode_frame<T: Serialize + MaxSize>(frame: &T, buf: &mut [u8; WIRE_MAX]) -> usize {
+    const { assert!(T::POSTCARD_MAX_SIZE + CRC_LEN <= WIRE_MAX, "a frame type outgrew WIRE_MAX") };
+    // Cannot fail: the buffer is large enough for any value of T.
+    encode(frame, buf).unwrap_or(0)
+}
+
 /// Encodes `frame` and its CRC into `buf`; returns the length.
 pub fn encode<T: Serialize>(frame: &T, buf: &mut [u8; WIRE_MAX]) -> Result<usize, WireError> {
     let body = FrameBody { buf: &mut buf[..WIRE_MAX - 4], len: 0 };
@@ -217,6 +249,17 @@ mod tests {
         };
         let n = encode(&a, &mut buf).unwrap();
         assert_eq!(decode::<ActuatorFrame>(&buf[..n]), Ok(a));
+    }
+
+    #[test]
+    fn the_largest_frames_encode_to_their_max_size() {
+        let mut buf = [0u8; WIRE_MAX];
+        let s = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: u16::MAX, adc: [0xFF; ADC_FRAME_LEN] };
+        assert_eq!(encode_frame(&s, &mut buf), SensorFrame::POSTCARD_MAX_SIZE + CRC_LEN);
+        let m = u32::MAX;
+        let rx = RxCounters { missing: m, corrupt: m, duplicate: m, late: m };
+        let a = ActuatorFrame { seq: m, tick: u64::MAX, status: u16::MAX, dac: [0xFF; DAC_FRAME_LEN], exec_ns: m, rx };
+        assert_eq!(encode_frame(&a, &mut buf), ActuatorFrame::POSTCARD_MAX_SIZE + CRC_LEN);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! and handled by its policy; nothing is used that failed a check.
 
 use host::link::{LinkOptions, Pacing};
-use host::sim::{simulate_inproc, simulate_ipc, FaultStats, RunSummary};
+use host::sim::{simulate_inproc, simulate_process, FaultStats, RunSummary};
 use shared::channel::{Injected, RxCounters};
 use shared::wire::{ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT};
 use tests::{scenario, serial, Prefix};
@@ -195,6 +195,6 @@ fn faults_are_seeded_and_the_same_over_iceoryx2_as_in_process() {
     // is answered), and the run is the in-process one bit for bit.
     let prefix = Prefix::unique();
     let o = LinkOptions { pacing: Pacing::Lockstep, prefix: prefix.0.clone(), ..sc.link.clone() };
-    let b = simulate_ipc(&sc, o, None).unwrap();
+    let b = simulate_process(&sc, o, None).unwrap();
     assert_eq!((b.digest, b.faults), (a.digest, a.faults));
 }

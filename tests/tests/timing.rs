@@ -24,9 +24,10 @@ use std::cell::Cell;
 use std::process::Command;
 
 use firmware::board::VirtualBoard;
-use firmware::ipc::{self, Delivery, Endpoint, Kind, Role, WaitMode};
+use ipc::iceoryx::{self, Role};
+use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
 use host::link::{percentile_us, LinkOptions, Pacing};
-use host::sim::{inproc_loop, ipc_loop, simulate_ipc};
+use host::sim::{inproc_loop, process_loop, simulate_process};
 use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 use tests::{binary, scenario, serial, Prefix};
@@ -156,7 +157,7 @@ fn realtime(extra: &[&str], prefix: &Prefix) -> Realtime {
     sets.extend_from_slice(extra);
     let sc = scenario(&sets);
     let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
-    let s = simulate_ipc(&sc, o, None).unwrap().link.unwrap();
+    let s = simulate_process(&sc, o, None).unwrap().link.unwrap();
     let lat = s.sorted_latency();
     let counted = (s.ticks - (0.1 * 10_000.0) as u64) as f64;
     let r = Realtime {
@@ -212,7 +213,7 @@ fn allocations_during(mut f: impl FnMut()) -> u64 {
 /// (plant, sensors, codec, board, actuator), both ends of the iceoryx2 frame
 /// exchange in this process, and the host's loop with the firmware as a
 /// process. (Publish-subscribe would allocate an `Arc` per loaned sample in
-/// iceoryx2 0.10: the frames go through blackboards, see `firmware::ipc`.
+/// iceoryx2 0.10: the frames go through blackboards, see `ipc::iceoryx`.
 /// Telemetry is publish-subscribe, so it is off here: one loan per sample.)
 #[test]
 fn no_allocation_in_a_tick_on_either_side() {
@@ -235,9 +236,9 @@ fn no_allocation_in_a_tick_on_either_side() {
     // Both ends of the iceoryx2 link in this process: the host's send and
     // receive, the firmware's receive, board tick and send.
     let prefix = Prefix::unique();
-    let config = ipc::config(&prefix.0).unwrap();
-    let mut host = Endpoint::open(&config, "alloc", Role::Host, WaitMode::Poll).unwrap();
-    let mut fw = Endpoint::open(&config, "alloc", Role::Firmware, WaitMode::Poll).unwrap();
+    let config = iceoryx::config(&prefix.0).unwrap();
+    let mut host = Iceoryx2Endpoint::open(&config, "alloc", Role::Host, WaitMode::Poll).unwrap();
+    let mut fw = Iceoryx2Endpoint::open(&config, "alloc", Role::Firmware, WaitMode::Poll).unwrap();
     let model = host::sim::build_model(&sc.plant).unwrap();
     let mut board = VirtualBoard::new(host::design::design(&sc, &model).unwrap().board).unwrap();
     let adc = shared::devices::AdcFrame::default().encode();
@@ -246,12 +247,12 @@ fn no_allocation_in_a_tick_on_either_side() {
         let mut buf = [0u8; WIRE_MAX];
         let frame = SensorFrame { seq: k as u32, tick: k, status: shared::wire::SENSOR_ENABLE, adc };
         let n = wire::encode(&frame, &mut buf).unwrap();
-        host.send(k, Kind::Data, &[Frame::new(&buf[..n])]).unwrap();
+        host.send(k, EnvelopeKind::Data, &[Frame::new(&buf[..n])]).unwrap();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
         assert!(fw.recv_until(&mut at_fw, deadline).unwrap());
         let (out, _) = board.tick(at_fw.tick, &at_fw.frames);
         let m = wire::encode(&out, &mut buf).unwrap();
-        fw.send(out.tick, Kind::Data, &[Frame::new(&buf[..m])]).unwrap();
+        fw.send(out.tick, EnvelopeKind::Data, &[Frame::new(&buf[..m])]).unwrap();
         assert!(host.recv_until(&mut at_host, deadline).unwrap());
         let a: ActuatorFrame = wire::decode(at_host.frames[0].bytes()).unwrap();
         assert_eq!((a.tick, a.rx.total()), (k, 0));
@@ -270,7 +271,7 @@ fn no_allocation_in_a_tick_on_either_side() {
     // each telemetry sample is one more loan).
     let sc = scenario(&["controller.law=velocity", "sim.duration_s=2", "link.telemetry_every=0"]);
     let o = LinkOptions { prefix: prefix.0.clone(), ..sc.link.clone() };
-    let mut lp = ipc_loop(&sc, o).unwrap();
+    let mut lp = process_loop(&sc, o).unwrap();
     for _ in 0..1000 {
         lp.step().unwrap();
     }

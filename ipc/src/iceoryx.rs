@@ -20,30 +20,23 @@
 //! was read (the reader fell behind in real time) is an overrun, which the
 //! host counts. The CRC of every frame would catch a torn read.
 //!
-//! A sample is an envelope: the tick (the line that clocks a board in a
-//! hardware-in-the-loop rig), what it is ([`Kind`]: data, the firmware's
-//! ready, the host's stop), and the frames the link delivered in that tick
-//! (none to [`BUNDLE_MAX`]; the injected faults of `shared::channel` act on
-//! these, never on the envelope).
+//! A sample is one envelope (see the crate's documentation).
 //!
 //! Two wait modes: busy-polling (default, dedicated cores) and event-based
 //! (shared machines): the writer notifies the paired event service after each
 //! update, the reader blocks on it.
 
-extern crate std;
+use std::time::{Duration, Instant};
 
-use core::time::Duration;
-use std::format;
-use std::string::{String, ToString};
-use std::time::Instant;
-
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::*;
-use shared::channel::{Bundle, Frame, BUNDLE_MAX};
+use shared::channel::{Frame, BUNDLE_MAX};
 use shared::wire::WIRE_MAX;
+
+use crate::{Delivery, Endpoint, EnvelopeKind, WaitMode, HYBRID_SPIN};
 
 /// One tick's envelope as a shared-memory sample.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -52,7 +45,7 @@ use shared::wire::WIRE_MAX;
 pub struct WireSample {
     /// The tick.
     pub tick: u64,
-    /// [`Kind`] as a number.
+    /// [`EnvelopeKind`] as a number.
     pub kind: u32,
     /// Frames used.
     pub count: u32,
@@ -60,92 +53,6 @@ pub struct WireSample {
     pub lens: [u32; BUNDLE_MAX],
     /// The encoded frames (postcard + CRC-32).
     pub bytes: [[u8; WIRE_MAX]; BUNDLE_MAX],
-}
-
-/// What an envelope is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kind {
-    /// A control tick's frames.
-    Data = 1,
-    /// The firmware is up.
-    Ready = 2,
-    /// The host is stopping: the board goes safe and exits.
-    Stop = 3,
-}
-
-/// An envelope as received.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Delivery {
-    /// The tick.
-    pub tick: u64,
-    /// What it is.
-    pub kind: Kind,
-    /// The frames, in order of arrival.
-    pub frames: Bundle,
-}
-
-impl Default for Delivery {
-    fn default() -> Self {
-        Self { tick: 0, kind: Kind::Data, frames: Bundle::new() }
-    }
-}
-
-/// What an outside tap sees each (decimated) tick.
-#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("MillTelemetry")]
-pub struct Telemetry {
-    /// Plant tick.
-    pub tick: u64,
-    /// Simulated time.
-    pub t_s: f64,
-    /// Horizontal roll displacement.
-    pub x_m: f64,
-    /// Vertical roll displacement.
-    pub y_m: f64,
-    /// Entry film thickness.
-    pub z_m: f64,
-    /// Horizontal velocity.
-    pub xdot_m_s: f64,
-    /// Vertical velocity.
-    pub ydot_m_s: f64,
-    /// Applied actuator force.
-    pub u_y_n: f64,
-    /// Commanded actuator force.
-    pub u_cmd_n: f64,
-    /// Actuator frame status bits.
-    pub status: u32,
-    /// Reserved (keeps the layout 8-byte aligned).
-    pub _reserved: u32,
-}
-
-/// How a receiver waits.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum WaitMode {
-    /// Spin on the subscriber (dedicated cores).
-    Poll,
-    /// Block on the paired event service.
-    Event,
-    /// Spin for [`HYBRID_SPIN`], then block on the event service: the
-    /// polled latency when the answer comes quickly (it does, in lockstep),
-    /// a free core when it does not.
-    Hybrid,
-}
-
-/// How long [`WaitMode::Hybrid`] spins before it blocks: half a 10 kHz
-/// period, 25 times the lockstep round trip (2 µs), so that a healthy
-/// peer's answer is caught spinning.
-pub const HYBRID_SPIN: Duration = Duration::from_micros(50);
-
-impl WaitMode {
-    /// Command-line word.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Poll => "poll",
-            Self::Event => "event",
-            Self::Hybrid => "hybrid",
-        }
-    }
 }
 
 /// Which end of the link.
@@ -196,27 +103,9 @@ fn service_name(run_id: &str, leaf: &str) -> Result<ServiceName, String> {
 /// The key of the one entry of each frame blackboard.
 const FRAME_KEY: u64 = 0;
 
-/// One end of a link, whatever carries it: iceoryx2 ([`Endpoint`]) or a
-/// Unix domain socket ([`crate::uds::UdsEndpoint`]).
-pub trait Port {
-    /// Sends one tick's envelope.
-    fn send(&mut self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String>;
-    /// Waits for the next envelope until `deadline`; `false` when it passed.
-    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String>;
-}
-
-impl Port for Endpoint {
-    fn send(&mut self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String> {
-        Endpoint::send(self, tick, kind, frames)
-    }
-    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
-        Endpoint::recv_until(self, out, deadline)
-    }
-}
-
 /// One end of the link: a writer on its outgoing frame blackboard, a reader
 /// on the incoming one, with the paired notifier and listener.
-pub struct Endpoint {
+pub struct Iceoryx2Endpoint {
     // Entry handles before their ports: fields drop in order.
     outgoing: EntryHandleMut<ipc::Service, u64, WireSample>,
     incoming: EntryHandle<ipc::Service, u64, WireSample>,
@@ -229,7 +118,7 @@ pub struct Endpoint {
     node: Node<ipc::Service>,
 }
 
-impl Endpoint {
+impl Iceoryx2Endpoint {
     /// The host creates the run's services, the firmware opens them; then
     /// each opens this end's ports.
     pub fn open(config: &Config, run_id: &str, role: Role, wait: WaitMode) -> Result<Self, String> {
@@ -296,7 +185,7 @@ impl Endpoint {
     }
 
     /// Writes one tick's envelope (and wakes the peer in event mode).
-    pub fn send(&self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String> {
+    fn write(&self, tick: u64, kind: EnvelopeKind, frames: &[Frame]) -> Result<(), String> {
         let mut sample = WireSample {
             tick,
             kind: kind as u32,
@@ -325,9 +214,9 @@ impl Endpoint {
         }
         let value = self.incoming.get();
         let kind = match value.kind {
-            1 => Kind::Data,
-            2 => Kind::Ready,
-            3 => Kind::Stop,
+            1 => EnvelopeKind::Data,
+            2 => EnvelopeKind::Ready,
+            3 => EnvelopeKind::Stop,
             // The entry's initial value (kind 0) is not an envelope.
             _ => {
                 self.last_seen = Some(value);
@@ -346,7 +235,7 @@ impl Endpoint {
     }
 
     /// Waits for the next envelope until `deadline`; `false` when it passed.
-    pub fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
+    fn wait_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
         let spin_until = match self.wait {
             WaitMode::Poll => deadline,
             WaitMode::Event => Instant::now(),
@@ -373,49 +262,24 @@ impl Endpoint {
                     return Ok(false);
                 }
                 let slice = (deadline - now).min(Duration::from_millis(5));
-                self.listener.timed_wait(|_| {}, slice).map_err(|x| format!("iceoryx2: wait: {x:?}"))?;
+                match self.listener.timed_wait(|_| {}, slice) {
+                    // A signal (Ctrl-C, a stop and continue, a debugger)
+                    // interrupts the wait: wait again; the loop's own
+                    // check of the interrupt flag decides whether to stop.
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(x) => return Err(format!("iceoryx2: wait: {x:?}")),
+                }
             }
         }
     }
 }
 
-/// CPUs online on the machine (not the process's affinity mask, which
-/// pinning narrows: a second run in the same process must still see two).
-pub fn online_cpus() -> usize {
-    // SAFETY: sysconf has no preconditions.
-    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
-    if n > 0 {
-        n as usize
-    } else {
-        1
-    }
-}
 
-/// Pins the calling process to one CPU.
-pub fn pin_to_cpu(cpu: usize) -> Result<(), String> {
-    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it;
-    // sched_setaffinity reads `size` bytes of it for the calling process.
-    let rc = unsafe {
-        let mut set: libc::cpu_set_t = core::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set)
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(format!("cannot pin to CPU {cpu}: {}", std::io::Error::last_os_error()))
+impl Endpoint for Iceoryx2Endpoint {
+    fn send(&mut self, tick: u64, kind: EnvelopeKind, frames: &[Frame]) -> Result<(), String> {
+        self.write(tick, kind, frames)
     }
-}
-
-/// Encodes bytes as lower-case hex (the board configuration on the command line).
-pub fn to_hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// Decodes [`to_hex`].
-pub fn from_hex(text: &str) -> Option<std::vec::Vec<u8>> {
-    if !text.len().is_multiple_of(2) {
-        return None;
+    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String> {
+        self.wait_until(out, deadline)
     }
-    (0..text.len()).step_by(2).map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok()).collect()
 }

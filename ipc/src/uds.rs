@@ -1,5 +1,5 @@
 //! The same link over a Unix domain socket: the transport a user would pick
-//! without shared memory, behind the same [`Port`] interface as iceoryx2, so
+//! without shared memory, behind the same [`Endpoint`] interface as iceoryx2, so
 //! that the two are measured on the same closed loop (`mill-host bench`,
 //! `simulate --link uds`).
 //!
@@ -10,17 +10,14 @@
 //! non-blocking socket in a spin, `event` blocks in `read` (with the
 //! deadline as its timeout), `hybrid` spins [`HYBRID_SPIN`] then blocks.
 
-extern crate std;
-
 use std::io::{ErrorKind, Read, Write};
 use std::os::unix::net::UnixStream;
-use std::string::{String, ToString};
 use std::time::Instant;
 
 use shared::channel::{Frame, BUNDLE_MAX};
 use shared::wire::WIRE_MAX;
 
-use crate::ipc::{Delivery, Kind, Port, WaitMode, HYBRID_SPIN};
+use crate::{Delivery, Endpoint, EnvelopeKind, WaitMode, HYBRID_SPIN};
 
 /// Bytes of one envelope on the socket.
 pub const ENVELOPE_LEN: usize = 8 + 1 + 1 + BUNDLE_MAX + BUNDLE_MAX * WIRE_MAX;
@@ -37,7 +34,7 @@ pub struct UdsEndpoint {
 }
 
 fn io(what: &str) -> impl Fn(std::io::Error) -> String + '_ {
-    move |e| std::format!("socket: {what}: {e}")
+    move |e| format!("socket: {what}: {e}")
 }
 
 impl UdsEndpoint {
@@ -93,9 +90,9 @@ impl UdsEndpoint {
         let b = &self.pending;
         self.filled = 0;
         let kind = match b[8] {
-            1 => Kind::Data,
-            2 => Kind::Ready,
-            3 => Kind::Stop,
+            1 => EnvelopeKind::Data,
+            2 => EnvelopeKind::Ready,
+            3 => EnvelopeKind::Stop,
             _ => return false,
         };
         out.tick = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
@@ -110,8 +107,8 @@ impl UdsEndpoint {
     }
 }
 
-impl Port for UdsEndpoint {
-    fn send(&mut self, tick: u64, kind: Kind, frames: &[Frame]) -> Result<(), String> {
+impl Endpoint for UdsEndpoint {
+    fn send(&mut self, tick: u64, kind: EnvelopeKind, frames: &[Frame]) -> Result<(), String> {
         let mut b = [0u8; ENVELOPE_LEN];
         b[..8].copy_from_slice(&tick.to_le_bytes());
         b[8] = kind as u8;

@@ -1,5 +1,6 @@
 //! `mill-firmware`: the controller core on a virtual board whose SPI ADC, SPI
-//! DAC and input pins are backed by iceoryx2 frames from `mill-host`.
+//! DAC and input pins are backed by the frames `mill-host` sends over
+//! iceoryx2 shared memory or a Unix domain socket.
 //!
 //! Started by `mill-host` (`simulate --link ipc`, `run`), not by hand:
 //!
@@ -22,12 +23,12 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use firmware::board::VirtualBoard;
 use std::os::unix::net::UnixStream;
 
-use firmware::ipc::{self, Delivery, Endpoint, Kind, Port, Role, WaitMode};
-use firmware::uds::UdsEndpoint;
+use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
+use ipc::iceoryx::{self, Role};
+use ipc::{os, Delivery, Endpoint, Iceoryx2Endpoint, EnvelopeKind, UdsEndpoint, WaitMode};
 use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
@@ -62,16 +63,11 @@ fn parse() -> Result<Args, String> {
             "--echo" => echo = true,
             "--config" => {
                 let v = value()?;
-                let bytes = ipc::from_hex(&v).ok_or("--config: not hex")?;
+                let bytes = os::from_hex(&v).ok_or("--config: not hex")?;
                 config = Some(postcard::from_bytes::<BoardConfig>(&bytes).map_err(|e| format!("--config: {e}"))?);
             }
             "--wait" => {
-                wait = match value()?.as_str() {
-                    "poll" => WaitMode::Poll,
-                    "event" => WaitMode::Event,
-                    "hybrid" => WaitMode::Hybrid,
-                    other => return Err(format!("--wait {other}: must be poll, event or hybrid")),
-                }
+                wait = value()?.parse::<WaitMode>().map_err(|e| format!("--wait {e}"))?
             }
             "--cpu" => cpu = Some(value()?.parse().map_err(|_| "--cpu: not a CPU number")?),
             "--host-timeout-ms" => {
@@ -93,7 +89,30 @@ fn parse() -> Result<Args, String> {
     Ok(Args { transport, config: config.ok_or("--config is required")?, wait, cpu, host_timeout, tick_delay, echo })
 }
 
+/// `--help`: what the module documentation says, in short.
+const USAGE: &str = "\
+mill-firmware: the chatter-suppression controller on a virtual board, as its own process.
+Started by mill-host (simulate --link ipc|uds, run, bench), not by hand.
+
+Usage: mill-firmware (--prefix P --run-id R | --uds PATH) --config HEX [--wait poll|event|hybrid]
+                     [--cpu N] [--host-timeout-ms MS] [--tick-delay-us US] [--echo]
+
+  --prefix, --run-id   the iceoryx2 services mill/<R>/... under prefix P
+  --uds PATH           the Unix domain socket mill-host listens on, instead
+  --config HEX         the board configuration, postcard bytes in hex (mill-host designs it)
+  --wait               busy-poll (default), block on events, or spin 50 µs then block
+  --cpu N              pin to CPU N
+  --host-timeout-ms    safe state and exit after this long without a frame (default 2000)
+  --tick-delay-us      fault injection: sleep this long in every tick
+  --echo               answer every envelope with its own frames, run no board (transport floor)
+
+Exit: 0 stopped by the host, 1 link failure, 2 bad arguments, 3 host gone or silent.";
+
 fn main() -> ExitCode {
+    if std::env::args().skip(1).any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
     let args = match parse() {
         Ok(a) => a,
         Err(e) => {
@@ -110,19 +129,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn send(port: &mut dyn Port, frame: &ActuatorFrame) -> Result<(), String> {
+fn send(port: &mut dyn Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
     let mut buf = [0u8; WIRE_MAX];
     let n = wire::encode(frame, &mut buf).map_err(|e| e.to_string())?;
-    port.send(frame.tick, Kind::Data, &[Frame::new(&buf[..n])])
+    port.send(frame.tick, EnvelopeKind::Data, &[Frame::new(&buf[..n])])
 }
 
 /// This end of the link the arguments name.
-fn open(args: &Args) -> Result<Box<dyn Port>, String> {
+fn open(args: &Args) -> Result<Box<dyn Endpoint>, String> {
     match &args.transport {
         Transport::Iceoryx2 { prefix, run_id } => {
-            let config = ipc::config(prefix)?;
-            ipc::cleanup_dead_nodes(&config);
-            Ok(Box::new(Endpoint::open(&config, run_id, Role::Firmware, args.wait)?))
+            let config = iceoryx::config(prefix)?;
+            iceoryx::cleanup_dead_nodes(&config);
+            Ok(Box::new(Iceoryx2Endpoint::open(&config, run_id, Role::Firmware, args.wait)?))
         }
         Transport::Uds(path) => {
             let stream = UnixStream::connect(path).map_err(|e| format!("cannot connect to {path}: {e}"))?;
@@ -132,7 +151,7 @@ fn open(args: &Args) -> Result<Box<dyn Port>, String> {
 }
 
 fn serve(args: &Args) -> Result<u8, String> {
-    ipc::quiet();
+    iceoryx::quiet();
     // Ctrl-C in a terminal signals the whole process group: the host stops
     // the run (and this process) itself, with the trace flushed.
     // SAFETY: installing SIG_IGN has no preconditions.
@@ -140,14 +159,14 @@ fn serve(args: &Args) -> Result<u8, String> {
         libc::signal(libc::SIGINT, libc::SIG_IGN);
     }
     if let Some(cpu) = args.cpu {
-        ipc::pin_to_cpu(cpu)?;
+        os::pin_to_cpu(cpu)?;
     }
     let parent = std::os::unix::process::parent_id();
     let mut port = open(args)?;
     let ep = port.as_mut();
     let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
     // Tell the host we are up.
-    ep.send(0, Kind::Ready, &[])?;
+    ep.send(0, EnvelopeKind::Ready, &[])?;
     let mut got = Delivery::default();
     // One clock read per frame: it times the tick, dates the last frame and
     // starts the wait for the next (every 20 ms of silence: a health check).
@@ -173,12 +192,12 @@ fn serve(args: &Args) -> Result<u8, String> {
         last_frame = started;
         waiting_since = started;
         match got.kind {
-            Kind::Stop => return Ok(0),
-            Kind::Ready => continue,
-            Kind::Data => {}
+            EnvelopeKind::Stop => return Ok(0),
+            EnvelopeKind::Ready => continue,
+            EnvelopeKind::Data => {}
         }
         if args.echo {
-            ep.send(got.tick, Kind::Data, &got.frames)?;
+            ep.send(got.tick, EnvelopeKind::Data, &got.frames)?;
             continue;
         }
         // Every tick is answered, whatever arrived: the board's receiver

@@ -1,7 +1,7 @@
-//! The plant's side of the inter-process link: starts `mill-firmware`, paces
-//! the ticks, watches the peer, and measures. The frames go over iceoryx2
-//! (`Transport::Iceoryx2`, `firmware::ipc`) or a Unix domain socket
-//! (`Transport::Uds`, `firmware::uds`), behind one `Port` interface.
+//! The firmware as its own process, a [`Transport`]: starts `mill-firmware`,
+//! paces the ticks, watches the peer, and measures. The envelopes go over
+//! iceoryx2 ([`EndpointKind::Iceoryx2`]) or a Unix domain socket
+//! ([`EndpointKind::Uds`]), behind the `ipc` crate's one `Endpoint` trait.
 //!
 //! Timing rules, all here:
 //! - **lockstep**: the host waits for actuator frame k before the command
@@ -32,13 +32,14 @@ use std::time::{Duration, Instant};
 
 use std::os::unix::net::{UnixListener, UnixStream};
 
-use firmware::ipc::{self, Delivery, Endpoint, Kind, Port, Role, Telemetry, WaitMode};
-use firmware::uds::UdsEndpoint;
 use firmware::BoardConfig;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::*;
+use ipc::iceoryx::{self, Role};
+use ipc::telemetry::{Telemetry, TelemetryPublisher};
+use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
 use shared::channel::Frame;
-use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
+use shared::wire::ActuatorFrame;
+
+use super::{nanos, LinkError, LinkStats, Transport};
 
 /// Realtime: sleep towards a tick only when it is further away than this…
 const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
@@ -91,16 +92,16 @@ pub struct LinkOptions {
     pub telemetry_every: u32,
     /// Fault injection: the firmware sleeps this long in every tick.
     pub firmware_delay_us: u32,
-    /// What carries the frames.
-    pub transport: Transport,
+    /// What carries the envelopes.
+    pub endpoint: EndpointKind,
     /// The firmware echoes every envelope and runs no board (`bench`'s
     /// transport floor).
     pub echo: bool,
 }
 
-/// What carries the frames between the processes.
+/// What carries the envelopes between the processes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Transport {
+pub enum EndpointKind {
     /// iceoryx2 shared memory (blackboards).
     Iceoryx2,
     /// A Unix domain stream socket.
@@ -113,7 +114,7 @@ impl Default for LinkOptions {
             pacing: Pacing::Lockstep,
             wait: WaitMode::Poll,
             pin: true,
-            prefix: ipc::DEFAULT_PREFIX.to_string(),
+            prefix: iceoryx::DEFAULT_PREFIX.to_string(),
             run_id: None,
             timeout_s: 5.0,
             response_budget: 0.5,
@@ -122,7 +123,7 @@ impl Default for LinkOptions {
             watchdog_periods: 500,
             telemetry_every: 10,
             firmware_delay_us: 0,
-            transport: Transport::Iceoryx2,
+            endpoint: EndpointKind::Iceoryx2,
             echo: false,
         }
     }
@@ -132,130 +133,6 @@ impl Default for LinkOptions {
 pub fn default_run_id() -> String {
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
     format!("{:x}-{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
-}
-
-/// What a link answers for one tick.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Reply {
-    /// The board's actuator frame.
-    Frame(Frame),
-    /// The board's actuator frame as a value (a board in this process).
-    Decoded(ActuatorFrame),
-    /// No answer in time (realtime): hold the previous command.
-    Missed,
-}
-
-/// A link failure; `peer` when the other process failed.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct LinkError {
-    /// One line naming what failed.
-    pub message: String,
-    /// The peer (firmware) failed, not this process.
-    pub peer: bool,
-}
-
-impl LinkError {
-    fn local(message: String) -> Self {
-        Self { message, peer: false }
-    }
-}
-
-/// Measurements of a paced run.
-#[derive(Clone, Debug, Default)]
-pub struct LinkStats {
-    /// Send → answer, per answered tick, in time or late (a late answer is
-    /// measured when it arrives and is discarded), ns.
-    pub latency_ns: Vec<u32>,
-    /// Answers that came after their deadline (realtime).
-    pub late_answers: u64,
-    /// Host work between an answer and the next tick's wait (plant, sensor
-    /// model, codec, trace), ns.
-    pub host_exec_ns: Vec<u32>,
-    /// Realtime: how late the host sent each tick after its scheduled start, ns.
-    pub start_lag_ns: Vec<u32>,
-    /// Realtime: ticks after the grace period sent more than one period late.
-    pub late_starts: u64,
-    /// Firmware tick time as it reports it, ns.
-    pub firmware_exec_ns: Vec<u32>,
-    /// Overruns after the grace period.
-    pub overruns: u64,
-    /// Overruns during the grace period.
-    pub grace_overruns: u64,
-    /// Ticks exchanged.
-    pub ticks: u64,
-    /// Firmware process id.
-    pub firmware_pid: u32,
-}
-
-impl LinkStats {
-    /// Response latencies, sorted (for percentiles).
-    pub fn sorted_latency(&self) -> Vec<u32> {
-        sorted(&self.latency_ns)
-    }
-}
-
-/// A duration as a sample, saturating at `u32::MAX` ns (4.3 s).
-fn nanos(d: Duration) -> u32 {
-    d.as_nanos().min(u128::from(u32::MAX)) as u32
-}
-
-/// A copy of a sample, sorted.
-pub fn sorted(v: &[u32]) -> Vec<u32> {
-    let mut s = v.to_vec();
-    s.sort_unstable();
-    s
-}
-
-/// Percentile (nearest rank) of a sorted sample, in µs.
-pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil().max(1.0) as usize;
-    f64::from(sorted[rank.min(sorted.len()) - 1]) / 1000.0
-}
-
-/// A transport between the plant and the board.
-pub trait Link {
-    /// Delivers what the sensor link carried in tick `tick` (see
-    /// `shared::channel`); in real time, at the tick's start.
-    fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError>;
-
-    /// The board takes frames as values ([`Link::send_frame`], no codec): a
-    /// board in this process. A transport takes bytes, encoded ahead.
-    fn takes_frames(&self) -> bool {
-        false
-    }
-
-    /// [`Link::send`] of one frame through a link without faults: the board
-    /// takes it as it is where [`Link::takes_frames`], else it is encoded.
-    fn send_frame(&mut self, tick: u64, sensor: &SensorFrame) -> Result<(), LinkError> {
-        let mut buf = [0u8; WIRE_MAX];
-        let n = wire::encode(sensor, &mut buf).map_err(|e| LinkError::local(e.to_string()))?;
-        self.send(tick, &[Frame::new(&buf[..n])])
-    }
-
-    /// The board's answer to tick `tick`, sent before. Between the two the
-    /// host may work (the plant's period, when the actuator's delay makes it
-    /// independent of this answer) while the board computes.
-    fn receive(&mut self, tick: u64) -> Result<Reply, LinkError>;
-
-    /// [`Link::send`] then [`Link::receive`].
-    fn exchange(&mut self, tick: u64, sensor: &[Frame]) -> Result<Reply, LinkError> {
-        self.send(tick, sensor)?;
-        self.receive(tick)
-    }
-
-    /// Publishes one telemetry sample for outside taps (if the link has them).
-    fn telemetry(&mut self, _sample: &Telemetry) {}
-
-    /// Ends the run: the peer is told to stop and is reaped.
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        Ok(None)
-    }
-
-    /// Transport name for summaries.
-    fn name(&self) -> &'static str;
 }
 
 /// Finds `mill-firmware` beside this executable, or builds it with cargo
@@ -276,7 +153,7 @@ pub fn firmware_binary() -> Result<PathBuf, LinkError> {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     eprintln!("mill-host: building mill-firmware (first use) …");
     let mut cmd = Command::new(cargo);
-    cmd.current_dir(&workspace).args(["build", "-q", "-p", "firmware", "--bin", "mill-firmware"]);
+    cmd.current_dir(&workspace).args(["build", "-q", "-p", "ipc", "--bin", "mill-firmware"]);
     if release {
         cmd.arg("--release");
     }
@@ -291,21 +168,6 @@ pub fn firmware_binary() -> Result<PathBuf, LinkError> {
     })
 }
 
-/// The telemetry publisher of a run (`mill/<run>/telemetry`).
-fn telemetry_publisher(
-    ep: &Endpoint,
-    run_id: &str,
-) -> Result<Publisher<iceoryx2::service::ipc::Service, Telemetry, ()>, LinkError> {
-    let name = format!("mill/{run_id}/telemetry");
-    let service = ep
-        .node()
-        .service_builder(&ServiceName::new(&name).map_err(|e| LinkError::local(format!("{name}: {e:?}")))?)
-        .publish_subscribe::<Telemetry>()
-        .open_or_create()
-        .map_err(|e| LinkError::local(format!("iceoryx2: telemetry service: {e:?}")))?;
-    service.publisher_builder().create().map_err(|e| LinkError::local(format!("iceoryx2: telemetry publisher: {e:?}")))
-}
-
 /// The firmware's connection on the run's socket, within `timeout`, while it runs.
 fn accept(l: &UnixListener, child: &mut Child, timeout: Duration) -> Result<UnixStream, LinkError> {
     let deadline = Instant::now() + timeout;
@@ -316,25 +178,22 @@ fn accept(l: &UnixListener, child: &mut Child, timeout: Duration) -> Result<Unix
             Err(e) => return Err(LinkError::local(format!("socket: accept: {e}"))),
         }
         if let Ok(Some(status)) = child.try_wait() {
-            return Err(LinkError {
-                message: format!("mill-firmware (pid {}) exited: {status}", child.id()),
-                peer: true,
-            });
+            return Err(LinkError::peer(format!("mill-firmware (pid {}) exited: {status}", child.id())));
         }
         if Instant::now() >= deadline {
-            return Err(LinkError {
-                message: format!("mill-firmware (pid {}) did not connect within {timeout:?}", child.id()),
-                peer: true,
-            });
+            return Err(LinkError::peer(format!(
+                "mill-firmware (pid {}) did not connect within {timeout:?}",
+                child.id()
+            )));
         }
         std::thread::sleep(Duration::from_millis(1));
     }
 }
 
-/// The link to a `mill-firmware` child over iceoryx2 or a Unix domain socket.
-pub struct IpcLink {
-    port: Box<dyn Port>,
-    telemetry: Option<Publisher<iceoryx2::service::ipc::Service, Telemetry, ()>>,
+/// A `mill-firmware` child over iceoryx2 or a Unix domain socket.
+pub struct FirmwareProcess {
+    endpoint: Box<dyn Endpoint>,
+    telemetry: Option<TelemetryPublisher>,
     child: Option<Child>,
     opts: LinkOptions,
     period: Duration,
@@ -347,12 +206,9 @@ pub struct IpcLink {
     /// Send time of recent ticks, by tick % 64, to time late answers.
     sent_at: [Option<(u64, Instant)>; 64],
     got: Delivery,
-    /// The last answer, its execution time still to be read: decoded after
-    /// the next send, off the loop's critical path.
-    unread_answer: Option<Frame>,
 }
 
-impl IpcLink {
+impl FirmwareProcess {
     /// Cleans stale resources, opens the services, starts the firmware and
     /// waits for its "ready" frame.
     pub fn start(
@@ -361,24 +217,28 @@ impl IpcLink {
         ticks: u64,
         mut opts: LinkOptions,
     ) -> Result<Self, LinkError> {
-        ipc::quiet();
+        iceoryx::quiet();
         let run_id = opts.run_id.get_or_insert_with(default_run_id).clone();
-        let two_cores = ipc::online_cpus() >= 2;
+        let two_cores = os::online_cpus() >= 2;
         let pin = opts.pin && two_cores;
         if pin {
-            ipc::pin_to_cpu(0).map_err(LinkError::local)?;
+            os::pin_to_cpu(0).map_err(LinkError::local)?;
         }
         // Open this end before the firmware starts: it creates the iceoryx2
         // services, or listens on the socket.
-        let (mut port, telemetry, listener) = match opts.transport {
-            Transport::Iceoryx2 => {
-                let config = ipc::config(&opts.prefix).map_err(LinkError::local)?;
-                ipc::cleanup_dead_nodes(&config);
-                let ep = Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
-                let telemetry = if opts.telemetry_every > 0 { Some(telemetry_publisher(&ep, &run_id)?) } else { None };
-                (Some(Box::new(ep) as Box<dyn Port>), telemetry, None)
+        let (mut endpoint, telemetry, listener) = match opts.endpoint {
+            EndpointKind::Iceoryx2 => {
+                let config = iceoryx::config(&opts.prefix).map_err(LinkError::local)?;
+                iceoryx::cleanup_dead_nodes(&config);
+                let ep = Iceoryx2Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
+                let telemetry = if opts.telemetry_every > 0 {
+                    Some(TelemetryPublisher::open(&ep, &run_id).map_err(LinkError::local)?)
+                } else {
+                    None
+                };
+                (Some(Box::new(ep) as Box<dyn Endpoint>), telemetry, None)
             }
-            Transport::Uds => {
+            EndpointKind::Uds => {
                 let path = std::env::temp_dir().join(format!("mill-{run_id}.sock"));
                 let _ = std::fs::remove_file(&path);
                 let l = UnixListener::bind(&path)
@@ -396,7 +256,7 @@ impl IpcLink {
             Some((_, path)) => cmd.arg("--uds").arg(path),
             None => cmd.args(["--prefix", &opts.prefix, "--run-id", &run_id]),
         };
-        cmd.args(["--config", &ipc::to_hex(config_bytes)])
+        cmd.args(["--config", &os::to_hex(config_bytes)])
             .args(["--wait", opts.wait.as_str()])
             .args(["--host-timeout-ms", &format!("{}", (opts.timeout_s * 1000.0).max(500.0) as u64)])
             .args(["--tick-delay-us", &opts.firmware_delay_us.to_string()])
@@ -415,13 +275,13 @@ impl IpcLink {
                 let _ = child.kill();
                 let _ = child.wait();
             })?;
-            port = Some(Box::new(UdsEndpoint::new(stream, opts.wait).map_err(LinkError::local)?));
+            endpoint = Some(Box::new(UdsEndpoint::new(stream, opts.wait).map_err(LinkError::local)?));
         }
-        let port = port.ok_or_else(|| LinkError::local("no transport".into()))?;
+        let endpoint = endpoint.ok_or_else(|| LinkError::local("no endpoint".into()))?;
         let period = Duration::from_secs_f64(1.0 / control_rate_hz);
         let n = ticks as usize;
         let mut link = Self {
-            port,
+            endpoint,
             telemetry,
             stats: LinkStats {
                 latency_ns: Vec::with_capacity(n),
@@ -437,7 +297,6 @@ impl IpcLink {
             period,
             t0: None,
             last_answer: None,
-            unread_answer: None,
             next_child_check: Instant::now(),
             misses_in_a_row: 0,
             sent_at: [None; 64],
@@ -447,9 +306,9 @@ impl IpcLink {
         let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
         loop {
             link.check_child()?;
-            match link.port.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
+            match link.endpoint.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
                 Ok(true) => {
-                    if link.got.kind == Kind::Ready {
+                    if link.got.kind == EnvelopeKind::Ready {
                         break;
                     }
                 }
@@ -467,20 +326,10 @@ impl IpcLink {
         Ok(link)
     }
 
-    /// The run id.
-    pub fn run_id(&self) -> &str {
-        self.opts.run_id.as_deref().unwrap_or_default()
-    }
-
-    /// Statistics so far.
-    pub fn stats(&self) -> &LinkStats {
-        &self.stats
-    }
-
     /// Kills and reaps the child, returns the error to report.
     fn fail(&mut self, message: String) -> LinkError {
         self.reap(Duration::ZERO);
-        LinkError { message, peer: true }
+        LinkError::peer(message)
     }
 
     /// Whether the child is still running; an error naming it if not.
@@ -489,7 +338,7 @@ impl IpcLink {
             if let Ok(Some(status)) = child.try_wait() {
                 let pid = child.id();
                 self.child = None;
-                return Err(LinkError { message: format!("mill-firmware (pid {pid}) exited: {status}"), peer: true });
+                return Err(LinkError::peer(format!("mill-firmware (pid {pid}) exited: {status}")));
             }
         }
         Ok(())
@@ -510,15 +359,6 @@ impl IpcLink {
         }
     }
 
-    /// The firmware's execution time, from the last answer not yet read.
-    fn read_exec_time(&mut self) {
-        if let Some(frame) = self.unread_answer.take() {
-            if let Ok(f) = wire::decode::<ActuatorFrame>(frame.bytes()) {
-                self.stats.firmware_exec_ns.push(f.exec_ns);
-            }
-        }
-    }
-
     /// Receives tick `tick`'s answer until `deadline`, dropping stale ones.
     fn answer(&mut self, tick: u64, deadline: Instant) -> Result<Option<Frame>, LinkError> {
         loop {
@@ -529,13 +369,12 @@ impl IpcLink {
                 self.next_child_check = now + Duration::from_millis(10);
             }
             let slice = deadline.min(self.next_child_check);
-            if self.port.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
+            if self.endpoint.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
                 let got = &self.got;
-                let Some(&frame) = got.frames.first().filter(|_| got.kind == Kind::Data) else {
+                let Some(&frame) = got.frames.first().filter(|_| got.kind == EnvelopeKind::Data) else {
                     continue;
                 };
                 if got.tick == tick {
-                    self.unread_answer = (!self.opts.echo).then_some(frame);
                     return Ok(Some(frame));
                 }
                 // A late answer to an earlier tick (realtime): timed and dropped.
@@ -552,7 +391,7 @@ impl IpcLink {
     }
 }
 
-impl Link for IpcLink {
+impl Transport for FirmwareProcess {
     fn send(&mut self, tick: u64, sensor: &[Frame]) -> Result<(), LinkError> {
         let entered = Instant::now();
         if let Some(last) = self.last_answer {
@@ -577,16 +416,15 @@ impl Link for IpcLink {
             }
         }
         let sent = Instant::now();
-        if let Err(e) = self.port.send(tick, Kind::Data, sensor) {
+        if let Err(e) = self.endpoint.send(tick, EnvelopeKind::Data, sensor) {
             return Err(self.fail(format!("sending to mill-firmware: {e}")));
         }
         self.sent_at[(tick % 64) as usize] = Some((tick, sent));
         self.stats.ticks += 1;
-        self.read_exec_time();
         Ok(())
     }
 
-    fn receive(&mut self, tick: u64) -> Result<Reply, LinkError> {
+    fn receive(&mut self, tick: u64) -> Result<Option<Frame>, LinkError> {
         let Some((_, sent)) = self.sent_at[(tick % 64) as usize].filter(|(t, _)| *t == tick) else {
             return Err(LinkError::local(format!("tick {tick} received before it was sent")));
         };
@@ -605,7 +443,7 @@ impl Link for IpcLink {
                 self.stats.latency_ns.push(nanos(now - sent));
                 self.last_answer = Some(now);
                 self.misses_in_a_row = 0;
-                Ok(Reply::Frame(frame))
+                Ok(Some(frame))
             }
             None if self.opts.pacing == Pacing::Lockstep => {
                 let pid = self.stats.firmware_pid;
@@ -639,35 +477,36 @@ impl Link for IpcLink {
                         1.0 / self.period.as_secs_f64()
                     )));
                 }
-                Ok(Reply::Missed)
+                Ok(None)
             }
         }
+    }
+
+    fn kept(&mut self, frame: &ActuatorFrame) {
+        self.stats.firmware_exec_ns.push(frame.exec_ns);
     }
 
     fn telemetry(&mut self, sample: &Telemetry) {
         if let Some(p) = &self.telemetry {
-            if let Ok(s) = p.loan_uninit() {
-                let _ = s.write_payload(*sample).send();
-            }
+            p.publish(sample);
         }
     }
 
     fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        self.read_exec_time();
-        let _ = self.port.send(u64::MAX, Kind::Stop, &[]);
+        let _ = self.endpoint.send(u64::MAX, EnvelopeKind::Stop, &[]);
         self.reap(Duration::from_secs(2));
         Ok(Some(std::mem::take(&mut self.stats)))
     }
 
     fn name(&self) -> &'static str {
-        match self.opts.transport {
-            Transport::Iceoryx2 => "ipc",
-            Transport::Uds => "uds",
+        match self.opts.endpoint {
+            EndpointKind::Iceoryx2 => "ipc",
+            EndpointKind::Uds => "uds",
         }
     }
 }
 
-impl Drop for IpcLink {
+impl Drop for FirmwareProcess {
     fn drop(&mut self) {
         self.reap(Duration::ZERO);
     }

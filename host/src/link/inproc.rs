@@ -1,0 +1,84 @@
+//! The board in this process: the same `VirtualBoard` that `mill-firmware`
+//! runs, called directly. [`Direct`] hands it values (a link without
+//! faults); [`Loopback`] is a byte [`Transport`] for [`super::Framed`] when
+//! the scenario injects frame faults.
+
+use firmware::board::VirtualBoard;
+use shared::channel::{Bundle, Frame};
+use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
+
+use super::{Framed, Link, LinkError, Transport};
+use crate::design::Design;
+use crate::scenario::{FaultSpec, InputError};
+
+fn board(design: &Design) -> Result<VirtualBoard, InputError> {
+    VirtualBoard::new(design.board).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))
+}
+
+/// The in-process link of a scenario: values when its frame faults are
+/// off, bytes through the fault channels when they are on.
+pub fn link(design: &Design, faults: &FaultSpec) -> Result<Box<dyn Link>, InputError> {
+    let board = board(design)?;
+    Ok(if faults.sensor.any() || faults.actuator.any() {
+        Box::new(Framed::new(Loopback { board, arrived: Bundle::new(), answer: None }, faults.sensor, faults.actuator))
+    } else {
+        Box::new(Direct { board, sent: None, answer: None })
+    })
+}
+
+/// The board called with the frames as values. It computes tick k in
+/// [`Link::receive`], as a board elsewhere computes between the send and the
+/// answer: the next tick's frame may be sent before answer k is taken.
+pub struct Direct {
+    board: VirtualBoard,
+    sent: Option<SensorFrame>,
+    answer: Option<ActuatorFrame>,
+}
+
+impl Link for Direct {
+    fn send(&mut self, frame: &SensorFrame) -> Result<(), LinkError> {
+        self.sent = Some(*frame);
+        Ok(())
+    }
+
+    fn receive(&mut self, tick: u64) -> Result<(), LinkError> {
+        let frame = self.sent.take().filter(|f| f.tick == tick);
+        self.answer = Some(self.board.tick_decoded(tick, frame).0);
+        Ok(())
+    }
+
+    fn answer(&mut self, tick: u64) -> Option<ActuatorFrame> {
+        self.answer.take().filter(|a| a.tick == tick)
+    }
+
+    fn name(&self) -> &'static str {
+        "inproc"
+    }
+}
+
+/// The board behind bytes: it takes what the sensor channel let through and
+/// answers with its encoded actuator frame.
+pub struct Loopback {
+    board: VirtualBoard,
+    arrived: Bundle,
+    answer: Option<(u64, Frame)>,
+}
+
+impl Transport for Loopback {
+    fn send(&mut self, tick: u64, frames: &[Frame]) -> Result<(), LinkError> {
+        self.arrived = frames.iter().copied().collect();
+        let (out, _) = self.board.tick(tick, &self.arrived);
+        let mut buf = [0u8; WIRE_MAX];
+        let n = wire::encode_frame(&out, &mut buf);
+        self.answer = Some((tick, Frame::new(&buf[..n])));
+        Ok(())
+    }
+
+    fn receive(&mut self, tick: u64) -> Result<Option<Frame>, LinkError> {
+        Ok(self.answer.take().filter(|(t, _)| *t == tick).map(|(_, f)| f))
+    }
+
+    fn name(&self) -> &'static str {
+        "inproc"
+    }
+}

@@ -1,0 +1,125 @@
+//! The amplifier and actuator stage: the DAC command of each fresh actuator
+//! frame, held when none comes (then forced to zero by the amplifier's
+//! watchdog), through the actuator's delay and dynamics, with the
+//! plant-side actuator faults (saturation below the rating, a failed
+//! amplifier).
+
+use shared::devices::{dac_decode, ActuatorModel};
+use shared::wire::ActuatorFrame;
+
+use crate::design::Design;
+use crate::scenario::{InputError, Scenario};
+
+/// Trace status bit set by the host: no usable actuator frame this tick (a
+/// realtime overrun, or a frame lost, late or corrupt on the link); the
+/// amplifier held the previous command. The board's `ACT_*` bits are below.
+pub const STATUS_HELD: u16 = 1 << 15;
+/// Trace status bit set by the host: held longer than `actuator.hold_ticks`,
+/// the amplifier's watchdog forced zero force.
+pub const STATUS_ZEROED: u16 = 1 << 14;
+
+/// Ticks the amplifier's policies and the actuator faults acted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AmplifierTicks {
+    /// Held the last command (no fresh frame).
+    pub held: u64,
+    /// Forced zero force (held too long).
+    pub zeroed: u64,
+    /// Clipped at `fault.actuator_limit_n`.
+    pub saturated: u64,
+    /// Failed (`fault.actuator_fail_at_s`).
+    pub failed: u64,
+}
+
+/// What the amplifier holds: the last fresh command, the board status that
+/// came with it, and the ticks since.
+#[derive(Clone, Copy, Debug, Default)]
+struct Held {
+    command_n: f64,
+    status: u16,
+    ticks: u32,
+}
+
+/// The amplifier, the actuator's model and its faults.
+pub struct Amplifier {
+    model: ActuatorModel,
+    dac_full_scale_n: f64,
+    held: Held,
+    hold_ticks: u32,
+    limit_n: Option<f64>,
+    fail_at: u64,
+    counts: AmplifierTicks,
+}
+
+impl Amplifier {
+    /// The amplifier of a scenario's design, at the plant's period.
+    pub fn new(sc: &Scenario, design: &Design, period_s: f64) -> Result<Self, InputError> {
+        let model = ActuatorModel::new(design.actuator, period_s)
+            .ok_or_else(|| InputError("actuator: configuration outside the model".into()))?;
+        Ok(Self {
+            model,
+            dac_full_scale_n: design.actuator.dac_full_scale_n,
+            held: Held::default(),
+            hold_ticks: sc.actuator.hold_ticks,
+            limit_n: sc.fault.actuator_limit_n,
+            fail_at: sc.fault.actuator_fail_at_s.map_or(u64::MAX, |s| super::tick_at(sc, s)),
+            counts: AmplifierTicks::default(),
+        })
+    }
+
+    /// Ticks the policies and faults acted so far.
+    pub fn ticks(&self) -> AmplifierTicks {
+        self.counts
+    }
+
+    /// Whether the amplifier has failed by tick `tick` (its fault contact is open).
+    pub fn failed(&self, tick: u64) -> bool {
+        tick >= self.fail_at
+    }
+
+    /// The force over the coming period: the actuator model's output, zero
+    /// when the amplifier failed, clipped at an injected saturation.
+    pub fn force(&mut self, failed: bool) -> f64 {
+        let mut applied = self.model.advance();
+        if failed {
+            // A failed amplifier drives nothing, whatever the valve's state.
+            applied = 0.0;
+            self.counts.failed += 1;
+        }
+        if let Some(limit) = self.limit_n {
+            if applied.abs() > limit {
+                applied = applied.clamp(-limit, limit);
+                self.counts.saturated += 1;
+            }
+        }
+        applied
+    }
+
+    /// Takes this tick's answer: the command it carries, or the held one
+    /// (then zero); queues it as the actuator's demand. Returns the command
+    /// and the trace status (the board's bits, and the host's when held).
+    pub fn command(&mut self, answer: Option<&ActuatorFrame>, failed: bool) -> (f64, u16) {
+        let (command, status) = match answer {
+            Some(f) => {
+                let command = dac_decode(&f.dac, self.dac_full_scale_n).unwrap_or(0.0);
+                self.held = Held { command_n: command, status: f.status, ticks: 0 };
+                (command, f.status)
+            }
+            // No fresh command: the amplifier holds its last one, then its
+            // watchdog forces zero force.
+            None => {
+                let h = &mut self.held;
+                h.ticks = h.ticks.saturating_add(1);
+                self.counts.held += 1;
+                if h.ticks > self.hold_ticks {
+                    self.counts.zeroed += 1;
+                    (0.0, h.status | STATUS_HELD | STATUS_ZEROED)
+                } else {
+                    (h.command_n, h.status | STATUS_HELD)
+                }
+            }
+        };
+        self.model.push(if failed { 0.0 } else { command });
+        (command, status)
+    }
+}

@@ -1,0 +1,173 @@
+//! Time-domain runs: the closed loop of plant, sensors, link and board
+//! ([`closed_loop`], its stages [`sensor_chain`] and [`amplifier`]), one
+//! run of it with its observers ([`run`]), and the detuning sweeps
+//! ([`sweep`]).
+
+pub mod amplifier;
+pub mod closed_loop;
+pub mod run;
+pub mod sensor_chain;
+pub mod sweep;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
+
+use crate::design::{design, Design};
+use crate::link::{inproc, FirmwareProcess, Framed, LinkError, LinkOptions};
+use crate::scenario::{InputError, Scenario};
+
+pub use amplifier::{STATUS_HELD, STATUS_ZEROED};
+pub use closed_loop::{ClosedLoop, TraceRow};
+pub use run::{run_loop, run_loop_with, BadSamples, FaultStats, RunSummary, Window};
+pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint};
+
+/// Why a run did not complete.
+#[derive(Debug)]
+pub enum RunError {
+    /// The scenario cannot be built (bad or non-physical input).
+    Input(InputError),
+    /// The plant failed during the run; the rows so far are kept.
+    Plant {
+        /// What failed, when, which signal.
+        error: PlantError,
+        /// Where the rows written so far were kept.
+        partial: Option<PathBuf>,
+    },
+    /// An output could not be written.
+    Io(String),
+    /// The link between plant and board failed on this side.
+    Link(String),
+    /// Regression cases did not match their golden fingerprints.
+    Mismatch(String),
+    /// Stopped by Ctrl-C (SIGINT) or SIGTERM; the rows so far are kept.
+    Interrupted {
+        /// Simulated time reached.
+        t_s: f64,
+        /// Where the rows written so far were kept.
+        partial: Option<PathBuf>,
+    },
+    /// The peer (firmware) failed: died, hung, fell silent.
+    Peer {
+        /// What happened, naming the firmware.
+        message: String,
+        /// Where the rows written so far were kept.
+        partial: Option<PathBuf>,
+    },
+}
+
+impl From<LinkError> for RunError {
+    fn from(e: LinkError) -> Self {
+        if e.peer {
+            Self::Peer { message: e.message, partial: None }
+        } else {
+            Self::Link(e.message)
+        }
+    }
+}
+
+/// "; the trace so far is in NAME (incomplete)" when rows were kept.
+fn kept(partial: &Option<PathBuf>) -> String {
+    partial.as_ref().map_or_else(String::new, |p| format!("; the trace so far is in {} (incomplete)", p.display()))
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Input(e) => write!(f, "{e}"),
+            Self::Plant { error, partial } => write!(f, "{error}{}", kept(partial)),
+            Self::Io(e) => write!(f, "{e}"),
+            Self::Link(e) => write!(f, "link: {e}"),
+            Self::Mismatch(e) => write!(f, "{e}"),
+            Self::Interrupted { t_s, partial } => write!(f, "interrupted at t = {t_s:.4} s{}", kept(partial)),
+            Self::Peer { message, partial } => write!(f, "{message}{}", kept(partial)),
+        }
+    }
+}
+
+impl RunError {
+    /// The error with the place where the rows so far were kept (a failed
+    /// plant, a dead peer, a stop); other errors keep no rows.
+    fn with_partial(self, kept: Option<PathBuf>) -> Self {
+        match self {
+            Self::Plant { error, .. } => Self::Plant { error, partial: kept },
+            Self::Peer { message, .. } => Self::Peer { message, partial: kept },
+            Self::Interrupted { t_s, .. } => Self::Interrupted { t_s, partial: kept },
+            other => other,
+        }
+    }
+}
+
+impl From<InputError> for RunError {
+    fn from(e: InputError) -> Self {
+        Self::Input(e)
+    }
+}
+
+/// Maps a model-building failure to the input it concerns.
+pub fn setup_error(e: SetupError) -> InputError {
+    InputError(format!("scenario: {e}"))
+}
+
+/// Builds the plant of a scenario.
+pub fn build_plant(spec: &PlantSpec) -> Result<Plant, InputError> {
+    Plant::new(spec).map_err(setup_error)
+}
+
+/// Builds the linearised model of a scenario (steady state, coefficients).
+pub fn build_model(spec: &PlantSpec) -> Result<Model, InputError> {
+    // Plant::new also refuses overrides with the full model: build through it.
+    build_plant(spec).map(|p| *p.model())
+}
+
+fn io(path: Option<&Path>, e: std::io::Error) -> RunError {
+    match path {
+        Some(p) => RunError::Io(format!("cannot write {}: {}", p.display(), crate::scenario::io_reason(&e))),
+        None => RunError::Io(crate::scenario::io_reason(&e)),
+    }
+}
+
+/// Set by the signal handler of `mill-host` (Ctrl-C, SIGTERM); every run
+/// checks it once per tick and stops cleanly.
+pub static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Control ticks simulated by this process so far, in every run and sweep:
+/// the command line draws its progress bar from it.
+pub static PROGRESS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The tick of time `s` at the scenario's control rate.
+pub fn tick_at(sc: &Scenario, s: f64) -> u64 {
+    (s * sc.plant.control_rate_hz).round() as u64
+}
+
+/// The model and the controller design of a scenario.
+fn designed(sc: &Scenario) -> Result<(Model, Design), InputError> {
+    let model = build_model(&sc.plant)?;
+    let d = design(sc, &model)?;
+    Ok((model, d))
+}
+
+/// Builds the in-process loop of a scenario: the board called directly.
+pub fn inproc_loop(sc: &Scenario) -> Result<ClosedLoop, InputError> {
+    let (model, d) = designed(sc)?;
+    ClosedLoop::new(sc, &model, d, inproc::link(&d, &sc.fault)?)
+}
+
+/// One run in-process; trace to `out` if given.
+pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop(sc, inproc_loop(sc)?, out)
+}
+
+/// Builds the loop of a scenario with the firmware in its own process.
+pub fn process_loop(sc: &Scenario, opts: LinkOptions) -> Result<ClosedLoop, RunError> {
+    let (model, d) = designed(sc)?;
+    let process = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, sc.periods(sc.duration_s), opts)?;
+    let link = Framed::new(process, sc.fault.sensor, sc.fault.actuator);
+    Ok(ClosedLoop::new(sc, &model, d, Box::new(link))?)
+}
+
+/// One run with the firmware in its own process; trace to `out` if given.
+pub fn simulate_process(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop(sc, process_loop(sc, opts)?, out)
+}

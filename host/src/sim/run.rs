@@ -1,0 +1,319 @@
+//! One closed-loop run: the loop stepped over the scenario's ticks, each
+//! [`TraceRow`] handed to its observers: the trace file, the run's
+//! statistics ([`RunStats`]: peaks, steady windows, Poincaré strobes,
+//! status counts) and the telemetry taps.
+
+use std::path::Path;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::Instant;
+
+use ipc::telemetry::Telemetry;
+use shared::channel::{Injected, RxCounters};
+use shared::plant::State;
+use shared::wire;
+
+use super::closed_loop::{ClosedLoop, TraceRow};
+use super::{io, RunError, INTERRUPTED, PROGRESS};
+use crate::design::Design;
+use crate::link::LinkStats;
+use crate::output::{Fingerprint, TraceWriter};
+use crate::scenario::Scenario;
+
+/// Half the peak-to-peak of a signal, and its stroboscopic (Poincaré) samples.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Window {
+    min: f64,
+    max: f64,
+    strobe_min: f64,
+    strobe_max: f64,
+    strobes: u64,
+}
+
+impl Window {
+    pub(crate) fn new() -> Self {
+        Self {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            strobe_min: f64::INFINITY,
+            strobe_max: f64::NEG_INFINITY,
+            strobes: 0,
+        }
+    }
+
+    pub(crate) fn add(&mut self, v: f64) {
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+    }
+
+    fn strobe(&mut self, v: f64) {
+        self.strobe_min = self.strobe_min.min(v);
+        self.strobe_max = self.strobe_max.max(v);
+        self.strobes += 1;
+    }
+
+    /// (max − min)/2.
+    pub fn amplitude(&self) -> f64 {
+        if self.max >= self.min {
+            0.5 * (self.max - self.min)
+        } else {
+            0.0
+        }
+    }
+
+    /// Spread of the Poincaré section: 0 for a single-period motion.
+    pub fn strobe_spread(&self) -> f64 {
+        if self.strobes > 1 {
+            self.strobe_max - self.strobe_min
+        } else {
+            0.0
+        }
+    }
+}
+
+/// What a completed run reports.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// Trace digest (`sha256:…`).
+    pub digest: String,
+    /// Rows in the trace.
+    pub samples: u64,
+    /// Simulated time.
+    pub duration_s: f64,
+    /// Steady window (last quarter of the run), horizontal.
+    pub x: Window,
+    /// Steady window, vertical.
+    pub y: Window,
+    /// Largest |y| over the whole run.
+    pub peak_y_m: f64,
+    /// Largest |applied actuator force| over the run.
+    pub peak_force_n: f64,
+    /// Largest |force command| over the run.
+    pub peak_command_n: f64,
+    /// Ticks whose command was clipped by a limit.
+    pub limited_ticks: u64,
+    /// Ticks with the fault latched.
+    pub fault_ticks: u64,
+    /// OR of every actuator status seen.
+    pub status_seen: u16,
+    /// The controller design.
+    pub design: Design,
+    /// Wall time of the loop alone (no start-up: the firmware's build and
+    /// start, the link's set-up), s.
+    pub loop_s: f64,
+    /// Transport name.
+    pub link_name: &'static str,
+    /// Timing of a paced inter-process run.
+    pub link: Option<LinkStats>,
+    /// Block hashes of the trace, when asked for (`regress`).
+    pub fingerprint: Option<Fingerprint>,
+    /// What was injected, and what each side found.
+    pub faults: FaultStats,
+}
+
+/// Injected faults and what the receiving sides counted (the README's fault
+/// table is made of these).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultStats {
+    /// What the sensor link did to the frames.
+    pub sensor_injected: Injected,
+    /// What the actuator link did to the frames.
+    pub actuator_injected: Injected,
+    /// What the board's receiver counted of the sensor link (as its last
+    /// accepted actuator frame reported it).
+    pub board_rx: RxCounters,
+    /// What the plant's receiver counted of the actuator link.
+    pub host_rx: RxCounters,
+    /// Ticks the amplifier held the last command (no fresh frame).
+    pub held_ticks: u64,
+    /// Ticks the amplifier's watchdog forced zero force (held too long).
+    pub zeroed_ticks: u64,
+    /// Ticks the actuator force was clipped at `fault.actuator_limit_n`.
+    pub saturated_ticks: u64,
+    /// Ticks with the amplifier failed.
+    pub failed_ticks: u64,
+    /// Ticks the probe was dropped out.
+    pub dropout_ticks: u64,
+    /// Ticks the sensor chain was frozen.
+    pub stuck_ticks: u64,
+    /// Ticks the board flagged a bad sample, by kind.
+    pub bad_samples: BadSamples,
+}
+
+/// Ticks whose actuator frame carried each of the board's bad-sample flags.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BadSamples {
+    /// No new conversion (`ACT_ADC_STALE`): a sensor frame missing or refused.
+    pub stale: u64,
+    /// A used channel at full scale (`ACT_ADC_RANGE`).
+    pub out_of_range: u64,
+    /// Unchanged for `stuck_samples` conversions (`ACT_ADC_STUCK`).
+    pub stuck: u64,
+    /// The ADC frame's own CRC failed (`ACT_ADC_CRC`).
+    pub crc: u64,
+}
+
+
+/// Cubic Hermite value at fraction `s` of a step of length `h`, from values
+/// and slopes at both ends: the Poincaré samples fall between control ticks.
+fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
+    let s2 = s * s;
+    let s3 = s2 * s;
+    (2.0 * s3 - 3.0 * s2 + 1.0) * y0 + (s3 - 2.0 * s2 + s) * h * d0 + (-2.0 * s3 + 3.0 * s2) * y1 + (s3 - s2) * h * d1
+}
+
+/// The statistics of a run, built row by row.
+pub struct RunStats {
+    /// Rows from which the steady windows are measured (the last quarter).
+    steady_from: u64,
+    /// Strobe on the vertical axis (else the horizontal).
+    vertical: bool,
+    drive_period_s: f64,
+    dt: f64,
+    x: Window,
+    y: Window,
+    peak_y_m: f64,
+    peak_force_n: f64,
+    peak_command_n: f64,
+    limited_ticks: u64,
+    fault_ticks: u64,
+    status_seen: u16,
+}
+
+impl RunStats {
+    /// Statistics of a run of `periods` ticks of the loop's plant.
+    pub fn new(sc: &Scenario, lp: &ClosedLoop, periods: u64) -> Self {
+        // Strobe at the vertical drive period (or horizontal when only it is driven).
+        let d = &sc.plant.disturbance;
+        let vertical = !(d.p2_n == 0.0 && d.p1_n != 0.0);
+        Self {
+            steady_from: periods - periods / 4,
+            vertical,
+            drive_period_s: std::f64::consts::TAU / lp.plant().drive_rad_s(usize::from(vertical)),
+            dt: lp.plant().period_s(),
+            x: Window::new(),
+            y: Window::new(),
+            peak_y_m: 0.0,
+            peak_force_n: 0.0,
+            peak_command_n: 0.0,
+            limited_ticks: 0,
+            fault_ticks: 0,
+            status_seen: 0,
+        }
+    }
+
+    /// Row `k`, and the state at the end of its period.
+    pub fn observe(&mut self, k: u64, r: &TraceRow, after: &State) {
+        self.peak_force_n = self.peak_force_n.max(r.u_y_n.abs());
+        self.peak_command_n = self.peak_command_n.max(r.u_cmd_n.abs());
+        self.limited_ticks += u64::from(r.status & wire::ACT_LIMITED != 0);
+        self.fault_ticks += u64::from(r.status & wire::ACT_FAULT != 0);
+        self.status_seen |= r.status;
+        self.peak_y_m = self.peak_y_m.max(after.y_m.abs());
+        if k < self.steady_from {
+            return;
+        }
+        self.x.add(after.x_m);
+        self.y.add(after.y_m);
+        // Every drive period that ends inside (t0, t0 + dt]: a Poincaré point.
+        let (t0, dt, period) = (r.t_s, self.dt, self.drive_period_s);
+        let n0 = (t0 / period).floor() as u64;
+        let n1 = ((t0 + dt) / period).floor() as u64;
+        for n in (n0 + 1)..=n1 {
+            let frac = (n as f64 * period - t0) / dt;
+            if self.vertical {
+                self.y.strobe(hermite(r.y_m, r.ydot_m_s, after.y_m, after.ydot_m_s, dt, frac));
+            } else {
+                self.x.strobe(hermite(r.x_m, r.xdot_m_s, after.x_m, after.xdot_m_s, dt, frac));
+            }
+        }
+    }
+}
+
+/// The telemetry sample of row `k`.
+fn telemetry(k: u64, r: &TraceRow) -> Telemetry {
+    Telemetry {
+        tick: k,
+        t_s: r.t_s,
+        x_m: r.x_m,
+        y_m: r.y_m,
+        z_m: r.z_m,
+        xdot_m_s: r.xdot_m_s,
+        ydot_m_s: r.ydot_m_s,
+        u_y_n: r.u_y_n,
+        u_cmd_n: r.u_cmd_n,
+        status: u32::from(r.status),
+        _reserved: 0,
+    }
+}
+
+/// One closed-loop run; trace to `out` if given.
+pub fn run_loop(sc: &Scenario, lp: ClosedLoop, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    run_loop_with(sc, lp, out, false)
+}
+
+/// [`run_loop`], keeping a [`Fingerprint`] of the trace when `fingerprint`.
+pub fn run_loop_with(
+    sc: &Scenario,
+    mut lp: ClosedLoop,
+    out: Option<&Path>,
+    fingerprint: bool,
+) -> Result<RunSummary, RunError> {
+    let periods = sc.periods(sc.duration_s);
+    let mut trace = TraceWriter::create(out, &TraceRow::COLUMNS).map_err(|e| io(out, e))?;
+    if fingerprint {
+        trace = trace.with_fingerprint(&TraceRow::COLUMNS, periods as usize);
+    }
+    let telemetry_every = u64::from(sc.link.telemetry_every);
+    let mut stats = RunStats::new(sc, &lp, periods);
+    let started = Instant::now();
+    for k in 0..periods {
+        PROGRESS.fetch_add(1, Relaxed);
+        let stopped = if INTERRUPTED.load(Relaxed) {
+            Err(RunError::Interrupted { t_s: lp.plant().time_s(), partial: None })
+        } else {
+            lp.step()
+        };
+        let row = match stopped {
+            Ok(row) => row,
+            Err(e) => {
+                // A dead peer cannot be told to stop; everything else can.
+                if !matches!(e, RunError::Peer { .. }) {
+                    let _ = lp.link_mut().finish();
+                }
+                let partial = trace.abandon().map_err(|e| io(out, e))?;
+                return Err(e.with_partial(partial));
+            }
+        };
+        stats.observe(k, &row, lp.plant().state());
+        if k % u64::from(sc.record_every) == 0 {
+            trace.row(&row.values()).map_err(|e| io(out, e))?;
+        }
+        if telemetry_every > 0 && k % telemetry_every == 0 {
+            lp.link_mut().telemetry(&telemetry(k, &row));
+        }
+    }
+    let loop_s = started.elapsed().as_secs_f64();
+    let link = lp.link_mut().finish()?;
+    let fingerprint = trace.take_fingerprint();
+    let samples = trace.rows();
+    let digest = trace.finish().map_err(|e| io(out, e))?;
+    Ok(RunSummary {
+        digest,
+        samples,
+        duration_s: lp.plant().time_s(),
+        x: stats.x,
+        y: stats.y,
+        peak_y_m: stats.peak_y_m,
+        peak_force_n: stats.peak_force_n,
+        peak_command_n: stats.peak_command_n,
+        limited_ticks: stats.limited_ticks,
+        fault_ticks: stats.fault_ticks,
+        status_seen: stats.status_seen,
+        design: *lp.design(),
+        loop_s,
+        link_name: lp.link_mut().name(),
+        link,
+        fingerprint,
+        faults: lp.fault_stats(),
+    })
+}

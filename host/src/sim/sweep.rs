@@ -1,0 +1,127 @@
+//! Eq. 43 for one axis of a scenario, and the same curve in the time
+//! domain: the detuning stepped up and down through the closed loop.
+
+use std::sync::atomic::Ordering::Relaxed;
+
+use shared::plant::Model;
+use shared::resonance::PrimaryResonance;
+
+use super::run::Window;
+use super::{build_model, ClosedLoop, RunError, INTERRUPTED, PROGRESS};
+use crate::design::design;
+use crate::link::inproc;
+use crate::scenario::{InputError, Scenario};
+
+/// Eq. 43 for one axis (0 horizontal, 1 vertical) of the scenario.
+pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryResonance, InputError> {
+    let c = &model.modal;
+    let m = sc.plant.mill.mass_kg;
+    let d = &sc.plant.disturbance;
+    let (r, key) = if axis == 1 {
+        let r = PrimaryResonance {
+            alpha_1_s: c.alpha2_1_s,
+            omega_rad_s: c.omega2_rad_s,
+            cubic_1_m2_s2: c.eta2,
+            forcing_m_s2: d.p2_n / m,
+        };
+        (r, "disturbance.p2_n")
+    } else {
+        let r = PrimaryResonance {
+            alpha_1_s: c.alpha1_1_s,
+            omega_rad_s: c.omega1_rad_s,
+            cubic_1_m2_s2: c.xi1,
+            forcing_m_s2: d.p1_n / m,
+        };
+        (r, "disturbance.p1_n")
+    };
+    if r.forcing_m_s2 == 0.0 {
+        let name = if axis == 1 { "vertical" } else { "horizontal" };
+        return Err(InputError(format!(
+            "{key} = 0: the {name} response is identically zero; set e.g. --set {key}=5e5"
+        )));
+    }
+    Ok(r)
+}
+
+/// Sweep direction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    /// Detuning rising.
+    Up,
+    /// Detuning falling.
+    Down,
+}
+
+impl Direction {
+    /// CSV word.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Up => "up",
+            Self::Down => "down",
+        }
+    }
+}
+
+/// One measured point of a sweep.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepPoint {
+    /// Detuning.
+    pub sigma_rad_s: f64,
+    /// Direction of the sweep it belongs to.
+    pub direction: Direction,
+    /// Steady amplitude (half peak-to-peak over the measuring window).
+    pub amplitude_m: f64,
+}
+
+/// Steps the detuning of `axis` (0 horizontal, 1 vertical) through `sigmas` up,
+/// and back down, each direction on its own thread starting from the
+/// equilibrium at its first detuning; the state carries over between steps, so
+/// each direction follows its branch until the branch ends.
+pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
+    let model = build_model(&sc.plant)?;
+    let d = design(sc, &model)?;
+    let settle = sc.periods(sc.settle_s);
+    let measure = sc.periods(sc.measure_s);
+    let one = |dir: Direction| -> Result<Vec<SweepPoint>, RunError> {
+        let order: Vec<f64> = match dir {
+            Direction::Up => sigmas.to_vec(),
+            Direction::Down => sigmas.iter().rev().copied().collect(),
+        };
+        let mut lp = ClosedLoop::new(sc, &model, d, inproc::link(&d, &sc.fault)?)?;
+        let mut points = Vec::with_capacity(order.len());
+        for sigma in order {
+            if INTERRUPTED.load(Relaxed) {
+                return Err(RunError::Interrupted { t_s: lp.plant().time_s(), partial: None });
+            }
+            lp.plant_mut().set_detuning(axis, sigma);
+            let mut w = Window::new();
+            for k in 0..(settle + measure) {
+                PROGRESS.fetch_add(1, Relaxed);
+                lp.step()?;
+                if k >= settle {
+                    let s = lp.plant().state();
+                    w.add(if axis == 0 { s.x_m } else { s.y_m });
+                }
+            }
+            points.push(SweepPoint { sigma_rad_s: sigma, direction: dir, amplitude_m: w.amplitude() });
+        }
+        Ok(points)
+    };
+    let (up, down) = std::thread::scope(|s| {
+        let down = s.spawn(|| one(Direction::Down));
+        let up = one(Direction::Up);
+        (up, down.join().unwrap_or_else(|_| Err(RunError::Io("sweep thread panicked".into()))))
+    });
+    let mut all = up?;
+    all.extend(down?);
+    Ok(all)
+}
+
+/// The largest amplitude change between neighbouring points of one direction:
+/// (σ before, σ after, amplitude before, amplitude after).
+pub fn largest_step(points: &[SweepPoint], dir: Direction) -> Option<(f64, f64, f64, f64)> {
+    let pts: Vec<&SweepPoint> = points.iter().filter(|p| p.direction == dir).collect();
+    pts.windows(2)
+        .map(|w| (w[0].sigma_rad_s, w[1].sigma_rad_s, w[0].amplitude_m, w[1].amplitude_m))
+        .max_by(|a, b| (a.3 - a.2).abs().total_cmp(&(b.3 - b.2).abs()))
+}

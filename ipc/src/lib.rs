@@ -1,0 +1,107 @@
+//! The process link: the board (`mill-firmware`) as its own process beside
+//! `mill-host`, one envelope per tick each way over an [`Endpoint`]:
+//! iceoryx2 shared memory ([`iceoryx::Iceoryx2Endpoint`]) or a Unix domain
+//! socket ([`uds::UdsEndpoint`]). Telemetry for outside taps
+//! ([`telemetry`]) and the process helpers (pinning, the configuration on
+//! the command line: [`os`]) live here too, so that `firmware` stays a plain
+//! `no_std` crate.
+//!
+//! An envelope is the tick (the line that clocks a board in a
+//! hardware-in-the-loop rig), what it is ([`EnvelopeKind`]: data, the firmware's
+//! ready, the host's stop), and the frames the link delivered in that tick
+//! (none to [`BUNDLE_MAX`]; the injected faults of `shared::channel` act on
+//! the frames, never on the envelope).
+#![deny(missing_docs)]
+
+use std::time::{Duration, Instant};
+
+use shared::channel::{Bundle, Frame};
+#[allow(unused_imports)] // named in the docs
+use shared::channel::BUNDLE_MAX;
+
+pub mod iceoryx;
+pub mod os;
+pub mod telemetry;
+pub mod uds;
+
+pub use iceoryx::Iceoryx2Endpoint;
+pub use uds::UdsEndpoint;
+
+/// What an envelope is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnvelopeKind {
+    /// A control tick's frames.
+    Data = 1,
+    /// The firmware is up.
+    Ready = 2,
+    /// The host is stopping: the board goes safe and exits.
+    Stop = 3,
+}
+
+/// An envelope as received.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Delivery {
+    /// The tick.
+    pub tick: u64,
+    /// What it is.
+    pub kind: EnvelopeKind,
+    /// The frames, in order of arrival.
+    pub frames: Bundle,
+}
+
+impl Default for Delivery {
+    fn default() -> Self {
+        Self { tick: 0, kind: EnvelopeKind::Data, frames: Bundle::new() }
+    }
+}
+
+/// How a receiver waits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Spin on the subscriber (dedicated cores).
+    Poll,
+    /// Block on the paired event service.
+    Event,
+    /// Spin for [`HYBRID_SPIN`], then block on the event service: the
+    /// polled latency when the answer comes quickly (it does, in lockstep),
+    /// a free core when it does not.
+    Hybrid,
+}
+
+/// How long [`WaitMode::Hybrid`] spins before it blocks: half a 10 kHz
+/// period, 25 times the lockstep round trip (2 µs), so that a healthy
+/// peer's answer is caught spinning.
+pub const HYBRID_SPIN: Duration = Duration::from_micros(50);
+
+impl WaitMode {
+    /// Every mode, in the order of [`WaitMode::WORDS`].
+    pub const ALL: [Self; 3] = [Self::Poll, Self::Event, Self::Hybrid];
+    /// The command-line words.
+    pub const WORDS: [&'static str; 3] = ["poll", "event", "hybrid"];
+
+    /// Command-line word.
+    pub fn as_str(self) -> &'static str {
+        Self::WORDS[self as usize]
+    }
+}
+
+impl std::str::FromStr for WaitMode {
+    type Err = String;
+
+    fn from_str(word: &str) -> Result<Self, String> {
+        Self::WORDS
+            .iter()
+            .position(|w| *w == word)
+            .map(|i| Self::ALL[i])
+            .ok_or_else(|| format!("{word}: must be one of {}", Self::WORDS.join(", ")))
+    }
+}
+
+
+/// One end of the process link, whatever carries it.
+pub trait Endpoint {
+    /// Sends one tick's envelope.
+    fn send(&mut self, tick: u64, kind: EnvelopeKind, frames: &[Frame]) -> Result<(), String>;
+    /// Waits for the next envelope until `deadline`; `false` when it passed.
+    fn recv_until(&mut self, out: &mut Delivery, deadline: Instant) -> Result<bool, String>;
+}

@@ -1,0 +1,43 @@
+//! Process helpers of both ends: CPUs, pinning, and the board
+//! configuration as hex on `mill-firmware`'s command line.
+
+/// CPUs online on the machine (not the process's affinity mask, which
+/// pinning narrows: a second run in the same process must still see two).
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if n > 0 {
+        n as usize
+    } else {
+        1
+    }
+}
+
+/// Pins the calling process to one CPU.
+pub fn pin_to_cpu(cpu: usize) -> Result<(), String> {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it;
+    // sched_setaffinity reads `size` bytes of it for the calling process.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("cannot pin to CPU {cpu}: {}", std::io::Error::last_os_error()))
+    }
+}
+
+/// Encodes bytes as lower-case hex (the board configuration on the command line).
+pub fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Decodes [`to_hex`].
+pub fn from_hex(text: &str) -> Option<std::vec::Vec<u8>> {
+    if !text.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..text.len()).step_by(2).map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok()).collect()
+}

@@ -1,4 +1,4 @@
-//! The command-line contracts of DESIGN.md, end to end through the binary.
+//! The command-line contracts of the README, end to end through the binary.
 
 use std::path::Path;
 use std::process::{Command, Output};

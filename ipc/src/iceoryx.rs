@@ -9,7 +9,7 @@
 //! | `mill/<run>/sensor` | blackboard, key 0 | host → firmware | [`WireSample`]: a tick and the sensor frames that arrived in it |
 //! | `mill/<run>/actuator` | blackboard, key 0 | firmware → host | [`WireSample`]: a tick and the actuator frame |
 //! | `mill/<run>/sensor-event`, `mill/<run>/actuator-event` | event | paired with the above | wake-ups for the event wait |
-//! | `mill/<run>/telemetry` | publish-subscribe | host → outside taps | [`Telemetry`], `#[repr(C)]`, type name `MillTelemetry` |
+//! | `mill/<run>/telemetry` | publish-subscribe | host → outside taps | [`Telemetry`](crate::telemetry::Telemetry), `#[repr(C)]`, type name `MillTelemetry` |
 //!
 //! The frames go through blackboards, not publish-subscribe: a blackboard
 //! entry is updated in place by a lock-free single-writer store, while every
@@ -273,7 +273,6 @@ impl Iceoryx2Endpoint {
         }
     }
 }
-
 
 impl Endpoint for Iceoryx2Endpoint {
     fn send(&mut self, tick: u64, kind: EnvelopeKind, frames: &[Frame]) -> Result<(), String> {

@@ -15,9 +15,9 @@
 
 use std::time::{Duration, Instant};
 
-use shared::channel::{Bundle, Frame};
 #[allow(unused_imports)] // named in the docs
 use shared::channel::BUNDLE_MAX;
+use shared::channel::{Bundle, Frame};
 
 pub mod iceoryx;
 pub mod os;
@@ -69,7 +69,8 @@ pub enum WaitMode {
 }
 
 /// How long [`WaitMode::Hybrid`] spins before it blocks: half a 10 kHz
-/// period, 25 times the lockstep round trip (2 µs), so that a healthy
+/// period, about 40 times the busy-polled lockstep round trip (1.1–1.3 µs,
+/// `docs/link.md`), so that a healthy
 /// peer's answer is caught spinning.
 pub const HYBRID_SPIN: Duration = Duration::from_micros(50);
 
@@ -96,7 +97,6 @@ impl std::str::FromStr for WaitMode {
             .ok_or_else(|| format!("{word}: must be one of {}", Self::WORDS.join(", ")))
     }
 }
-
 
 /// One end of the process link, whatever carries it.
 pub trait Endpoint {

@@ -7,7 +7,7 @@
 //! ΔF_y = b1 x + b2 y + b3 ẋ + b4 ẏ + b5 δz + b6 x³ + b7 y³
 //! ```
 //!
-//! with F = −Q (the force term on the left of Eq. 30, MODEL-NOTES item 15) and
+//! with F = −Q (the force term on the left of Eq. 30, docs/paper-notes.md §3 item 15) and
 //! δz the film's deviation from its steady value (item 5). As in the paper,
 //! the quadratic terms are dropped; the `full` plant keeps everything.
 
@@ -178,7 +178,7 @@ fn derivative(
     Ok(value)
 }
 
-/// The per-unit-mass constants of Eq. 31 (MODEL-NOTES typo 6).
+/// The per-unit-mass constants of Eq. 31 (docs/paper-notes.md §3 item 6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModalConstants {
     /// α1 = (c1 + a3)/m1.
@@ -270,7 +270,7 @@ mod tests {
     fn strip_stiffens_the_gap_and_signs_follow_the_physics() {
         let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
         let c = Coefficients::derive(&gap).unwrap();
-        // Closing the gap raises the rolling force: b2 > 0 (MODEL-NOTES item 15).
+        // Closing the gap raises the rolling force: b2 > 0 (docs/paper-notes.md §3 item 15).
         assert!(c.b[1] > 0.0, "b2 = {}", c.b[1]);
         // The force rises ever faster as the gap closes: F'' of a √(Δh) law.
         assert!(c.b[6] > 0.0, "b7 = {}", c.b[6]);

@@ -21,7 +21,7 @@
 //!   second-order), then its force limit. The dynamics are discretised
 //!   exactly at an eighth of the control period and the plant receives the
 //!   period's average force, so that a demand of tick k acts over
-//!   [t_(k+d), t_(k+d+1)] as DESIGN.md has it, with no hidden extra lag.
+//!   [t_(k+d), t_(k+d+1)] as the link contract has it (`docs/link.md`), with no hidden extra lag.
 
 use crc::{Crc, Table, CRC_16_IBM_3740};
 use heapless::Deque;
@@ -266,7 +266,7 @@ pub struct ActuatorConfig {
 }
 
 impl ActuatorConfig {
-    /// Piezo-assisted chatter damper (MODEL-NOTES §4: usable to about 1 kHz).
+    /// Piezo-assisted chatter damper (docs/paper-notes.md §4: usable to about 1 kHz).
     pub fn piezo() -> Self {
         Self {
             kind: ActuatorKind::Piezo,
@@ -278,7 +278,7 @@ impl ActuatorConfig {
         }
     }
 
-    /// Hydraulic gap cylinder (MODEL-NOTES §4: 4.8 MN stall, hydraulics
+    /// Hydraulic gap cylinder (docs/paper-notes.md §4: 4.8 MN stall, hydraulics
     /// resonating at 220–300 Hz).
     pub fn hydraulic() -> Self {
         Self {

@@ -60,7 +60,7 @@ mod tests {
     #[test]
     fn film_rate_and_steady_thickness_match_the_model_notes() {
         let f = Film::new(&Mill::default(), &Lubrication::default());
-        // MODEL-NOTES §2: θ ≈ 0.1185 rad, φ ≈ 2.65e5 1/s, z* ≈ 0.45 µm per m/s of ū.
+        // docs/paper-notes.md §2: θ ≈ 0.1185 rad, φ ≈ 2.65e5 1/s, z* ≈ 0.45 µm per m/s of ū.
         assert!((f.theta_rad - 0.1185).abs() < 5e-4);
         assert!((f.phi_1_s / 2.65e5 - 1.0).abs() < 2e-3);
         let per_speed = f.steady(1.0, 1.0, 0.0); // ū = 1 m/s

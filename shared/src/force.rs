@@ -12,7 +12,7 @@
 //! v'    = v_R + ẋ_c                                           (Eq. 2)
 //! ξ_n   : p_exit(ξ_n) = p_entry(ξ_n), u(ξ_n) = v'             (Eq. 14; replaces 15)
 //! τ_f   = λ (σ/2) sgn(v' − u) + (1 − λ) μ0 (v' − u)/z(ξ)       (Eqs. 18–20)
-//! z(ξ)  = z_c (u_e + v')/(u + v')      (film continuity; MODEL-NOTES typo 4)
+//! z(ξ)  = z_c (u_e + v')/(u + v')      (film continuity; docs/paper-notes.md §3 item 4)
 //! h p'  = σ h' − 2 τ_f                                        (Eqs. 17, 22)
 //! p(0)  = σ,  p(L) = σ − s                                    (Eq. 7)
 //! Q_x   = ∫ (−p tan φ + τ_f) dξ,   Q_y = ∫ (p + τ_f tan φ) dξ  (Eq. 23)
@@ -20,7 +20,7 @@
 //! ```
 //!
 //! τ_f is the shear on the strip in the rolling direction, so its sign is the
-//! sign of the slip and the friction hill comes out of the physics (MODEL-NOTES
+//! sign of the slip and the friction hill comes out of the physics (docs/paper-notes.md
 //! typos 14–15). Q is the force the strip exerts on the upper work roll along
 //! +x_c, +y_c, times the strip width; the paper's F of Eqs. 26–30 is −Q.
 //!
@@ -111,7 +111,7 @@ pub enum ForceError {
     /// A non-finite input or result.
     NonFinite,
     /// In the steady state the strip is never faster than the roll: friction
-    /// cannot draw it in (the contact ratio is too low, MODEL-NOTES item 16).
+    /// cannot draw it in (the contact ratio is too low, docs/paper-notes.md §3 item 16).
     NoNeutralPoint {
         /// λ in use.
         contact_ratio: f64,

@@ -217,7 +217,7 @@ mod tests {
     use super::*;
 
     /// The vertical axis of the 1780 mill with the paper's b7 = 1.87e16 N/m³
-    /// and P2 = 7.7e5 N (MODEL-NOTES §2).
+    /// and P2 = 7.7e5 N (docs/paper-notes.md §2).
     fn jump_case() -> PrimaryResonance {
         let m = 1.44e5;
         PrimaryResonance {
@@ -286,7 +286,7 @@ mod tests {
 
     #[test]
     fn jump_threshold_matches_the_model_notes() {
-        // MODEL-NOTES §2: three-valued once the peak exceeds about 0.33 mm.
+        // docs/paper-notes.md §2: three-valued once the peak exceeds about 0.33 mm.
         let base = jump_case();
         let at_peak = |a: f64| PrimaryResonance { forcing_m_s2: a * base.alpha_1_s * base.omega_rad_s, ..base };
         assert!(at_peak(0.32e-3).jump_points().is_none());

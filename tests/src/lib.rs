@@ -87,3 +87,42 @@ pub fn signal(pid: u32, sig: i32) {
         libc::kill(pid as i32, sig);
     }
 }
+
+/// The contract every transport keeps (`docs/link.md`, "Adding a
+/// transport"): in lockstep over `run`, each law, the seeded sensor noise
+/// and a scenario with every frame fault in both directions give the
+/// in-process digest, and the faults are counted the same on both sides.
+/// `duration_s` keeps slow transports short.
+pub fn assert_transport_contract(name: &str, duration_s: f64, run: impl Fn(&Scenario) -> host::sim::RunSummary) {
+    let duration = format!("sim.duration_s={duration_s}");
+    let cases: [&[&str]; 5] = [
+        &["controller.law=off"],
+        &["controller.law=velocity"],
+        &["controller.law=delayed-displacement"],
+        &["controller.law=velocity", "sensor.probe_noise_m=2e-7", "sensor.accel_noise_m_s2=0.05", "sensor.seed=7"],
+        &[
+            "controller.law=velocity",
+            "fault.seed=42",
+            "fault.sensor_drop=0.02",
+            "fault.sensor_delay=0.01",
+            "fault.sensor_duplicate=0.01",
+            "fault.sensor_reorder=0.01",
+            "fault.sensor_corrupt=0.01",
+            "fault.actuator_drop=0.01",
+            "fault.actuator_delay=0.01",
+            "fault.actuator_duplicate=0.01",
+            "fault.actuator_reorder=0.01",
+            "fault.actuator_corrupt=0.01",
+        ],
+    ];
+    for sets in cases {
+        let mut all = vec!["force.b7=1.87e16", duration.as_str()];
+        all.extend_from_slice(sets);
+        let sc = scenario(&all);
+        let inproc = host::sim::simulate_inproc(&sc, None).expect("in-process run");
+        let other = run(&sc);
+        assert_eq!(other.digest, inproc.digest, "{name}: digest of {sets:?}");
+        assert_eq!(other.faults, inproc.faults, "{name}: fault counts of {sets:?}");
+        assert_eq!(other.samples, inproc.samples, "{name}: rows of {sets:?}");
+    }
+}

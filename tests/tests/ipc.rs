@@ -8,10 +8,10 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use ipc::WaitMode;
 use host::link::{LinkOptions, Pacing};
 use host::scenario::Scenario;
 use host::sim::{simulate_inproc, simulate_process};
+use ipc::WaitMode;
 use tests::{alive, binary, pids_with, scenario, serial, signal, Prefix};
 
 /// The scenario's link rules with this test's prefix, pacing and wait.
@@ -54,13 +54,26 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
 }
 
 #[test]
+fn both_process_endpoints_keep_the_transport_contract() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    for endpoint in [host::link::EndpointKind::Iceoryx2, host::link::EndpointKind::Uds] {
+        tests::assert_transport_contract(&format!("{endpoint:?}"), 0.1, |sc| {
+            let o = LinkOptions { endpoint, ..opts_for(sc, &prefix, Pacing::Lockstep, WaitMode::Poll) };
+            simulate_process(sc, o, None).expect("process run")
+        });
+    }
+}
+
+#[test]
 fn the_socket_transport_gives_the_same_run_with_every_wait() {
     let _g = serial();
     let prefix = Prefix::unique();
     let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity", "fault.actuator_drop=0.01"]);
     let inproc = simulate_inproc(&sc, None).unwrap();
     for wait in [WaitMode::Poll, WaitMode::Event, WaitMode::Hybrid] {
-        let o = LinkOptions { endpoint: host::link::EndpointKind::Uds, ..opts_for(&sc, &prefix, Pacing::Lockstep, wait) };
+        let o =
+            LinkOptions { endpoint: host::link::EndpointKind::Uds, ..opts_for(&sc, &prefix, Pacing::Lockstep, wait) };
         let uds = simulate_process(&sc, o, None).unwrap();
         assert_eq!((uds.digest, uds.faults), (inproc.digest.clone(), inproc.faults), "{wait:?}");
         assert_eq!(uds.link_name, "uds");

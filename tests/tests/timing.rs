@@ -24,10 +24,10 @@ use std::cell::Cell;
 use std::process::Command;
 
 use firmware::board::VirtualBoard;
-use ipc::iceoryx::{self, Role};
-use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
 use host::link::{percentile_us, LinkOptions, Pacing};
 use host::sim::{inproc_loop, process_loop, simulate_process};
+use ipc::iceoryx::{self, Role};
+use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
 use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 use tests::{binary, scenario, serial, Prefix};

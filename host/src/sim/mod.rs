@@ -1,7 +1,7 @@
 //! Time-domain runs: the closed loop of plant, sensors, link and board
 //! ([`closed_loop`], its stages [`sensor_chain`] and [`amplifier`]), one
 //! run of it with its observers ([`run`]), and the detuning sweeps
-//! ([`sweep`]).
+//! ([`mod@sweep`]).
 
 pub mod amplifier;
 pub mod closed_loop;

@@ -152,7 +152,6 @@ pub struct BadSamples {
     pub crc: u64,
 }
 
-
 /// Cubic Hermite value at fraction `s` of a step of length `h`, from values
 /// and slopes at both ends: the Poincaré samples fall between control ticks.
 fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {

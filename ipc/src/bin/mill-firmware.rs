@@ -28,7 +28,7 @@ use std::os::unix::net::UnixStream;
 use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
-use ipc::{os, Delivery, Endpoint, Iceoryx2Endpoint, EnvelopeKind, UdsEndpoint, WaitMode};
+use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
 use shared::channel::Frame;
 use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
@@ -66,9 +66,7 @@ fn parse() -> Result<Args, String> {
                 let bytes = os::from_hex(&v).ok_or("--config: not hex")?;
                 config = Some(postcard::from_bytes::<BoardConfig>(&bytes).map_err(|e| format!("--config: {e}"))?);
             }
-            "--wait" => {
-                wait = value()?.parse::<WaitMode>().map_err(|e| format!("--wait {e}"))?
-            }
+            "--wait" => wait = value()?.parse::<WaitMode>().map_err(|e| format!("--wait {e}"))?,
             "--cpu" => cpu = Some(value()?.parse().map_err(|_| "--cpu: not a CPU number")?),
             "--host-timeout-ms" => {
                 host_timeout = Duration::from_millis(value()?.parse().map_err(|_| "--host-timeout-ms: not a number")?)

@@ -90,6 +90,13 @@ pub fn cleanup_dead_nodes(config: &Config) -> usize {
     cleaned
 }
 
+/// Whether a run with this id is live under the configuration's prefix (its
+/// sensor blackboard exists after the dead nodes were cleaned).
+pub fn run_in_use(config: &Config, run_id: &str) -> bool {
+    service_name(run_id, "sensor")
+        .is_ok_and(|name| ipc::Service::does_exist(&name, config, MessagingPattern::Blackboard).unwrap_or(false))
+}
+
 /// Quiet iceoryx2's log (it warns about the missing config file).
 pub fn quiet() {
     set_log_level(LogLevel::Error);

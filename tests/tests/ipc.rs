@@ -150,7 +150,11 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
 #[allow(clippy::zombie_processes)]
 fn start_host(prefix: &Prefix, run_id: &str, out: &std::path::Path, extra: &[&str]) -> (std::process::Child, u32) {
     let mut cmd = Command::new(binary("mill-host"));
-    cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", run_id])
+    cmd.arg("simulate");
+    if !extra.contains(&"--link") {
+        cmd.args(["--link", "ipc"]);
+    }
+    cmd.args(["--ipc-prefix", &prefix.0, "--run-id", run_id])
         .args(["--out", out.to_str().unwrap(), "--set", "sim.duration_s=60"])
         .args(extra)
         .stdout(Stdio::null())
@@ -251,6 +255,105 @@ fn ctrl_c_stops_the_run_cleanly_with_the_partial_trace_flushed_and_marked() {
     let partial = std::fs::read_to_string(dir.path().join("trace.incomplete.csv")).unwrap();
     assert!(partial.lines().count() > 100 && partial.ends_with('\n'), "flushed, whole rows");
     assert!(!alive(fw), "the firmware was stopped and reaped");
+}
+
+#[test]
+fn ctrl_c_while_blocking_on_events_is_an_interrupt_not_a_firmware_failure() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    for wait in ["event", "hybrid"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("trace.csv");
+        let (child, fw) = start_host(&prefix, &format!("sigint-{wait}"), &out, &["--wait", wait]);
+        signal(child.id(), libc::SIGINT);
+        let result = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(130), "{wait}: {err}");
+        assert!(err.contains("interrupted at t = ") && !err.contains("InterruptSignal"), "{wait}: {err}");
+        assert!(dir.path().join("trace.incomplete.csv").exists(), "{wait}");
+        assert!(!alive(fw), "{wait}: the firmware was stopped and reaped");
+    }
+}
+
+#[test]
+fn a_stopped_and_continued_run_goes_on() {
+    // Ctrl-Z and `fg` (or a debugger) stop the whole process group: the
+    // time neither process ran is nobody's silence.
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace.csv");
+    for wait in ["poll", "event"] {
+        let mut cmd = Command::new(binary("mill-host"));
+        cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", &format!("stopped-{wait}")])
+            .args(["--out", out.to_str().unwrap(), "--wait", wait, "--set", "sim.duration_s=1"])
+            .args(["--set", "link.timeout_s=1", "--no-pin"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let child = cmd.spawn().unwrap();
+        let group = child.id() as i32;
+        std::thread::sleep(Duration::from_millis(400));
+        // SAFETY: kill(2) on the process group we made; no memory involved.
+        unsafe { libc::kill(-group, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(2500)); // longer than both timeouts
+                                                         // SAFETY: as above.
+        unsafe { libc::kill(-group, libc::SIGCONT) };
+        let result = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(0), "{wait}: {err}");
+        assert!(out.exists(), "{wait}");
+    }
+}
+
+#[test]
+fn process_names_are_checked_before_any_resource_is_made() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let run = |args: &[&str]| {
+        let out = Command::new(binary("mill-host"))
+            .args(["simulate", "--link", "ipc", "--set", "sim.duration_s=0.01"])
+            .args(args)
+            .output()
+            .unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    for (args, says) in [
+        (vec!["--ipc-prefix", ""], "--ipc-prefix \"\": use 1 to 32"),
+        (vec!["--ipc-prefix", "../etc/x"], "--ipc-prefix \"../etc/x\""),
+        (vec!["--ipc-prefix", &prefix.0, "--run-id", "a/b"], "--run-id \"a/b\": use"),
+    ] {
+        let (code, err) = run(&args);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains(says) && err.lines().count() == 1, "{args:?}: {err}");
+    }
+    let long = "r".repeat(200);
+    let (code, err) = run(&["--ipc-prefix", &prefix.0, "--run-id", &long]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains('…') && err.len() < 200, "long values are cut: {err}");
+    // A run id a live run uses.
+    let dir = tempfile::tempdir().unwrap();
+    let (child, _fw) = start_host(&prefix, "taken", &dir.path().join("t.csv"), &[]);
+    let (code, err) = run(&["--ipc-prefix", &prefix.0, "--run-id", "taken"]);
+    signal(child.id(), libc::SIGINT);
+    let _ = child.wait_with_output();
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("a live run uses it"), "{err}");
+}
+
+#[test]
+fn a_killed_firmware_over_the_socket_is_named_with_its_pid() {
+    let _g = serial();
+    let prefix = Prefix::unique();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace.csv");
+    let (child, fw) = start_host(&prefix, "uds-killed", &out, &["--link", "uds"]);
+    signal(fw, libc::SIGKILL);
+    let result = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(3), "{err}");
+    assert!(err.contains(&format!("mill-firmware (pid {fw})")), "{err}");
+    assert!(dir.path().join("trace.incomplete.csv").exists());
 }
 
 #[test]

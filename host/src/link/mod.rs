@@ -29,24 +29,41 @@ use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 pub use process::{EndpointKind, FirmwareProcess, LinkOptions, Pacing};
 
-/// A link failure; `peer` when the other side (the firmware) failed.
+/// A link failure: one line naming what failed, and whose failure it is.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LinkError {
     /// One line naming what failed.
     pub message: String,
-    /// The peer (firmware) failed, not this process.
-    pub peer: bool,
+    /// Whose failure.
+    pub cause: Cause,
+}
+
+/// Whose failure a [`LinkError`] is (it decides the exit code).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cause {
+    /// This process (exit 1).
+    Local,
+    /// The peer, the firmware: died, hung, fell silent (exit 3).
+    Peer,
+    /// What the user asked for cannot be had: a name in use or not allowed
+    /// (exit 2, before any resource is made).
+    Input,
 }
 
 impl LinkError {
     /// A failure on this side.
     pub fn local(message: String) -> Self {
-        Self { message, peer: false }
+        Self { message, cause: Cause::Local }
     }
 
     /// A failure of the peer.
     pub fn peer(message: String) -> Self {
-        Self { message, peer: true }
+        Self { message, cause: Cause::Peer }
+    }
+
+    /// A request that cannot be had.
+    pub fn input(message: String) -> Self {
+        Self { message, cause: Cause::Input }
     }
 }
 

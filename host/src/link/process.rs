@@ -46,6 +46,16 @@ const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
 /// …and wake this early, to spin the rest.
 const SLEEP_MARGIN: Duration = Duration::from_micros(500);
 
+/// A wait that returns this much past its slice means this process did not
+/// run meanwhile (stopped, or a debugger attached).
+const STOPPED: Duration = Duration::from_millis(200);
+
+/// Longest run id: the service names (`mill/<run>/sensor-event`) and the
+/// socket path (`$TMPDIR/mill-<run>.sock`, 108 bytes at most) stay in bounds.
+pub const RUN_ID_MAX: usize = 64;
+/// Longest iceoryx2 prefix (it starts every file name of a run's resources).
+pub const PREFIX_MAX: usize = 32;
+
 /// How ticks are paced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pacing {
@@ -106,6 +116,31 @@ pub enum EndpointKind {
     Iceoryx2,
     /// A Unix domain stream socket.
     Uds,
+}
+
+impl LinkOptions {
+    /// Checks the process names before any resource is made: the prefix and
+    /// the run id are file-name parts, so letters, digits, '-' and '_' only
+    /// (and '.' in the prefix), bounded in length.
+    pub fn check_names(&self) -> Result<(), LinkError> {
+        let word = |name: &str, what: &str, max: usize, extra: &[char]| {
+            let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_' || extra.contains(&c);
+            if name.is_empty() || name.len() > max || !name.chars().all(ok_char) || name.starts_with('.') {
+                let shown: String = name.chars().take(40).collect();
+                let cut = if name.chars().count() > 40 { "…" } else { "" };
+                let more = if extra.is_empty() { "" } else { ", '.' inside" };
+                return Err(LinkError::input(format!(
+                    "{what} {shown:?}{cut}: use 1 to {max} letters, digits, '-' and '_'{more}"
+                )));
+            }
+            Ok(())
+        };
+        word(&self.prefix, "--ipc-prefix", PREFIX_MAX, &['.'])?;
+        if let Some(id) = &self.run_id {
+            word(id, "--run-id", RUN_ID_MAX, &[])?;
+        }
+        Ok(())
+    }
 }
 
 impl Default for LinkOptions {
@@ -218,6 +253,7 @@ impl FirmwareProcess {
         mut opts: LinkOptions,
     ) -> Result<Self, LinkError> {
         iceoryx::quiet();
+        opts.check_names()?;
         let run_id = opts.run_id.get_or_insert_with(default_run_id).clone();
         let two_cores = os::online_cpus() >= 2;
         let pin = opts.pin && two_cores;
@@ -230,6 +266,12 @@ impl FirmwareProcess {
             EndpointKind::Iceoryx2 => {
                 let config = iceoryx::config(&opts.prefix).map_err(LinkError::local)?;
                 iceoryx::cleanup_dead_nodes(&config);
+                if iceoryx::run_in_use(&config, &run_id) {
+                    return Err(LinkError::input(format!(
+                        "--run-id {run_id}: a live run uses it (mill/{run_id}/… under prefix {}); choose another",
+                        opts.prefix
+                    )));
+                }
                 let ep = Iceoryx2Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
                 let telemetry = if opts.telemetry_every > 0 {
                     Some(TelemetryPublisher::open(&ep, &run_id).map_err(LinkError::local)?)
@@ -344,6 +386,21 @@ impl FirmwareProcess {
         Ok(())
     }
 
+    /// The error of a failed endpoint: a peer that died closes its end, so
+    /// the child's exit is looked for first (its status can lag the closed
+    /// socket by a few ms) and named with its pid.
+    fn endpoint_failed(&mut self, e: &str) -> LinkError {
+        let until = Instant::now() + Duration::from_millis(200);
+        while Instant::now() < until {
+            if let Err(exited) = self.check_child() {
+                return self.fail(exited.message);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let pid = self.stats.firmware_pid;
+        self.fail(format!("mill-firmware (pid {pid}): the link failed: {e}"))
+    }
+
     /// Waits for the child up to `grace`, then kills it; always reaps.
     fn reap(&mut self, grace: Duration) {
         if let Some(mut child) = self.child.take() {
@@ -360,7 +417,7 @@ impl FirmwareProcess {
     }
 
     /// Receives tick `tick`'s answer until `deadline`, dropping stale ones.
-    fn answer(&mut self, tick: u64, deadline: Instant) -> Result<Option<Frame>, LinkError> {
+    fn answer(&mut self, tick: u64, mut deadline: Instant) -> Result<Option<Frame>, LinkError> {
         loop {
             // Poll the child's status every 10 ms while waiting.
             let now = Instant::now();
@@ -369,7 +426,19 @@ impl FirmwareProcess {
                 self.next_child_check = now + Duration::from_millis(10);
             }
             let slice = deadline.min(self.next_child_check);
-            if self.endpoint.recv_until(&mut self.got, slice).map_err(LinkError::local)? {
+            let got = self.endpoint.recv_until(&mut self.got, slice);
+            // Time this process did not run (stopped by Ctrl-Z or a
+            // debugger, then continued) is not the peer's silence: in
+            // lockstep the deadline moves by it.
+            let overshoot = Instant::now().saturating_duration_since(slice);
+            if overshoot > STOPPED && self.opts.pacing == Pacing::Lockstep {
+                deadline += overshoot;
+            }
+            let got = match got {
+                Ok(g) => g,
+                Err(e) => return Err(self.endpoint_failed(&e)),
+            };
+            if got {
                 let got = &self.got;
                 let Some(&frame) = got.frames.first().filter(|_| got.kind == EnvelopeKind::Data) else {
                     continue;
@@ -417,7 +486,7 @@ impl Transport for FirmwareProcess {
         }
         let sent = Instant::now();
         if let Err(e) = self.endpoint.send(tick, EnvelopeKind::Data, sensor) {
-            return Err(self.fail(format!("sending to mill-firmware: {e}")));
+            return Err(self.endpoint_failed(&e));
         }
         self.sent_at[(tick % 64) as usize] = Some((tick, sent));
         self.stats.ticks += 1;

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
 
 use crate::design::{design, Design};
-use crate::link::{inproc, FirmwareProcess, Framed, LinkError, LinkOptions};
+use crate::link::{inproc, Cause, FirmwareProcess, Framed, LinkError, LinkOptions};
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::{STATUS_HELD, STATUS_ZEROED};
@@ -59,10 +59,10 @@ pub enum RunError {
 
 impl From<LinkError> for RunError {
     fn from(e: LinkError) -> Self {
-        if e.peer {
-            Self::Peer { message: e.message, partial: None }
-        } else {
-            Self::Link(e.message)
+        match e.cause {
+            Cause::Peer => Self::Peer { message: e.message, partial: None },
+            Cause::Local => Self::Link(e.message),
+            Cause::Input => Self::Input(InputError(e.message)),
         }
     }
 }

@@ -171,8 +171,16 @@ fn serve(args: &Args) -> Result<u8, String> {
     let mut last_frame = Instant::now();
     let mut waiting_since = last_frame;
     loop {
-        if !ep.recv_until(&mut got, waiting_since + Duration::from_millis(20))? {
-            waiting_since = Instant::now();
+        let until = waiting_since + Duration::from_millis(20);
+        if !ep.recv_until(&mut got, until)? {
+            let now = Instant::now();
+            // Time this process did not run (the process group stopped by
+            // Ctrl-Z, a debugger) is not the host's silence.
+            let overshoot = now.saturating_duration_since(until);
+            if overshoot > Duration::from_millis(200) {
+                last_frame += overshoot;
+            }
+            waiting_since = now;
             // Silence: is the host still there?
             if std::os::unix::process::parent_id() != parent {
                 eprintln!("mill-firmware: host process gone; safe state, exiting");

@@ -1,0 +1,95 @@
+//! `mill-host afc`: the amplitude–frequency curve of Eq. 43, every real root
+//! with its stability, as CSV.
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use shared::resonance::PrimaryResonance;
+
+use super::common::{check_out, parse_range, print_json, terminal_table, write_error, Axis, Common};
+use crate::output::AtomicFile;
+use crate::sim::{self, RunError};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Which axis.
+    #[arg(long, value_enum)]
+    axis: Axis,
+    /// Detuning range MIN:MAX:N in rad/s (write --sigma=-20:60:401 for a negative MIN).
+    #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+    sigma: String,
+    /// CSV sigma_rad_s,amplitude_m,stable, one row per real root.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    #[command(flatten)]
+    common: Common,
+}
+
+/// A point of the curve.
+#[derive(Serialize)]
+pub struct Point {
+    sigma_rad_s: f64,
+    amplitude_m: f64,
+}
+
+/// The two ends of the three-root band; `None` when the curve does not fold.
+pub fn jump_points(r: &PrimaryResonance) -> Option<Vec<Point>> {
+    r.jump_points()
+        .map(|j| j.iter().map(|p| Point { sigma_rad_s: p.sigma_rad_s, amplitude_m: p.amplitude_m }).collect())
+}
+
+#[derive(Serialize)]
+struct Summary {
+    axis: &'static str,
+    out: String,
+    rows: usize,
+    omega_rad_s: f64,
+    alpha_1_s: f64,
+    cubic_1_m2_s2: f64,
+    forcing_m_s2: f64,
+    peak: Option<Point>,
+    jump_points: Option<Vec<Point>>,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let sigmas = parse_range(&a.sigma)?;
+    let out = a.out;
+    check_out(Some(&out))?;
+    let model = sim::build_model(&sc.plant)?;
+    let r = sim::resonance(&sc, &model, a.axis.index())?;
+    let mut csv = String::from("sigma_rad_s,amplitude_m,stable\n");
+    let mut rows = 0;
+    for s in &sigmas {
+        for b in r.roots(*s) {
+            csv.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+            rows += 1;
+        }
+    }
+    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+    print_json(&Summary {
+        axis: a.axis.name(),
+        out: out.display().to_string(),
+        rows,
+        omega_rad_s: r.omega_rad_s,
+        alpha_1_s: r.alpha_1_s,
+        cubic_1_m2_s2: r.cubic_1_m2_s2,
+        forcing_m_s2: r.forcing_m_s2,
+        peak: r.peak().map(|p| Point { sigma_rad_s: p.sigma_rad_s, amplitude_m: p.amplitude_m }),
+        jump_points: jump_points(&r),
+    });
+    let jumps = r.jump_points().map(|[a, b]| (a.sigma_rad_s, b.sigma_rad_s));
+    terminal_table(&[
+        (
+            "peak".into(),
+            r.peak().map_or("none".into(), |p| format!("{:.4e} m at σ = {:.2} rad/s", p.amplitude_m, p.sigma_rad_s)),
+        ),
+        (
+            "three roots".into(),
+            jumps.map_or("nowhere (no jump)".into(), |(a, b)| format!("σ from {a:.2} to {b:.2} rad/s")),
+        ),
+        ("rows".into(), format!("{rows} in {}", out.display())),
+    ]);
+    Ok(())
+}

@@ -1,0 +1,226 @@
+//! What the subcommands share: the scenario and link arguments, and the
+//! output helpers (JSON on stdout, a table for a person on stderr, progress).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::ValueEnum;
+use serde::Serialize;
+
+use crate::link::{LinkOptions, Pacing, Transport};
+use crate::scenario::{InputError, Scenario};
+use crate::sim::{self, RunError};
+use firmware::ipc::WaitMode;
+
+/// The scenario and its overrides, accepted by every subcommand that runs one.
+#[derive(clap::Args, Debug, Clone)]
+pub struct Common {
+    /// Scenario file (TOML); the built-in 1780-mill scenario when absent.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Override one scenario key, e.g. --set force.b7=1.87e16 (repeatable; see `mill-host keys`).
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+impl Common {
+    /// The default scenario, the file, then the overrides.
+    pub fn load(&self) -> Result<Scenario, InputError> {
+        Scenario::load(self.scenario.as_deref(), &self.sets)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Axis {
+    Vertical,
+    Horizontal,
+}
+
+impl Axis {
+    pub fn index(self) -> usize {
+        match self {
+            Self::Horizontal => 0,
+            Self::Vertical => 1,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Horizontal => "horizontal",
+            Self::Vertical => "vertical",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LinkKind {
+    /// The plant and the firmware in one process, through the same frames.
+    Inproc,
+    /// The firmware as its own process (`mill-firmware`), over iceoryx2.
+    Ipc,
+    /// The firmware as its own process, over a Unix domain socket.
+    Uds,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PacingArg {
+    /// Wait for every answer: bit-identical to in-process.
+    Lockstep,
+    /// Absolute deadlines at the control rate; late answers are overruns.
+    Realtime,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum WaitArg {
+    /// Busy-poll (dedicated cores).
+    Poll,
+    /// Block on iceoryx2 events (shared machines).
+    Event,
+    /// Spin 50 µs, then block on iceoryx2 events.
+    Hybrid,
+}
+
+/// How the firmware is reached.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LinkArgs {
+    /// Transport between plant and firmware.
+    #[arg(long, value_enum, default_value_t = LinkKind::Inproc)]
+    pub link: LinkKind,
+    /// Pacing of an ipc run.
+    #[arg(long, value_enum, default_value_t = PacingArg::Lockstep)]
+    pub pacing: PacingArg,
+    /// How both ends wait for a frame.
+    #[arg(long, value_enum, default_value_t = WaitArg::Poll)]
+    pub wait: WaitArg,
+    /// Do not pin host and firmware to CPUs 0 and 1.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// iceoryx2 prefix of the run's resources.
+    #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+    pub ipc_prefix: String,
+    /// Run id: the services are mill/<RUN_ID>/… (default: generated).
+    #[arg(long, value_name = "RUN_ID")]
+    pub run_id: Option<String>,
+}
+
+impl LinkArgs {
+    /// The link's options from the scenario's timing rules; `None` in-process.
+    pub fn options(&self, sc: &Scenario) -> Result<Option<LinkOptions>, InputError> {
+        if self.link == LinkKind::Inproc {
+            if self.pacing == PacingArg::Realtime {
+                return Err(InputError(
+                    "--pacing realtime needs --link ipc or uds: in-process runs are lockstep".into(),
+                ));
+            }
+            return Ok(None);
+        }
+        if let Some(id) = &self.run_id {
+            if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                return Err(InputError(format!("--run-id {id:?}: use letters, digits, '-' and '_'")));
+            }
+        }
+        let mut o = sc.link.clone();
+        o.transport = if self.link == LinkKind::Uds { Transport::Uds } else { Transport::Iceoryx2 };
+        o.pacing = if self.pacing == PacingArg::Realtime { Pacing::Realtime } else { Pacing::Lockstep };
+        o.wait = match self.wait {
+            WaitArg::Poll => WaitMode::Poll,
+            WaitArg::Event => WaitMode::Event,
+            WaitArg::Hybrid => WaitMode::Hybrid,
+        };
+        o.pin = !self.no_pin;
+        o.prefix = self.ipc_prefix.clone();
+        o.run_id = self.run_id.clone();
+        Ok(Some(o))
+    }
+}
+
+/// One run over the chosen link (`None`: in-process).
+pub fn one_run(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
+    match opts {
+        None => sim::simulate_inproc(sc, out),
+        Some(o) => sim::simulate_ipc(sc, o, out),
+    }
+}
+
+/// A summary as pretty JSON. Through `serde_json::Value`, whose map is
+/// ordered by key: the keys come out sorted, as they always have, whatever
+/// the order of a struct's fields. Non-finite numbers become `null`.
+pub fn json_text<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).and_then(|v| serde_json::to_string_pretty(&v)).unwrap_or_default()
+}
+
+/// A summary as pretty JSON on stdout, for programs.
+pub fn print_json<T: Serialize>(v: &T) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{}", json_text(v));
+}
+
+/// A compact table on stderr, when a person is watching (stdout keeps the
+/// JSON for programs).
+pub fn terminal_table(rows: &[(String, String)]) {
+    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        for (k, v) in rows {
+            eprintln!("  {k:<18} {v}");
+        }
+    }
+}
+
+/// Runs `f` with a progress bar of `total` control ticks on stderr when it
+/// is a terminal (none in pipes and CI), fed by [`sim::PROGRESS`].
+pub fn with_progress<T: Send>(label: &str, total: u64, f: impl FnOnce() -> T + Send) -> T {
+    use std::sync::atomic::Ordering::Relaxed;
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return f();
+    }
+    let bar = indicatif::ProgressBar::new(total).with_message(label.to_string());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>14} [{bar:40}] {percent:>3}% {elapsed_precise} (eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let start = sim::PROGRESS.load(Relaxed);
+    let out = std::thread::scope(|scope| {
+        let work = scope.spawn(f);
+        while !work.is_finished() {
+            bar.set_position(sim::PROGRESS.load(Relaxed) - start);
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        work.join()
+    });
+    bar.finish_and_clear();
+    out.unwrap_or_else(|p| std::panic::resume_unwind(p))
+}
+
+/// A failed write, naming the path.
+pub fn write_error(path: &Path, e: std::io::Error) -> RunError {
+    RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
+}
+
+/// Fails early, before any work, when an output's folder does not exist.
+pub fn check_out(out: Option<&Path>) -> Result<(), InputError> {
+    if let Some(p) = out {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(InputError(format!("--out {}: folder {} does not exist", p.display(), dir.display())));
+        }
+    }
+    Ok(())
+}
+
+/// `--sigma MIN:MAX:N` → N evenly spaced values.
+pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
+    crate::scenario::parse_range(text).map_err(|e| InputError(format!("--sigma {}", e.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges() {
+        assert_eq!(parse_range("-1:1:3").unwrap(), vec![-1.0, 0.0, 1.0]);
+        assert_eq!(parse_range("2:2:1").unwrap(), vec![2.0]);
+        for bad in ["1:0:3", "0:1", "a:1:2", "0:1:0", "0:1:1", "0:nan:3", "0:1:2.5"] {
+            assert!(parse_range(bad).is_err(), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,141 @@
+//! The command line: the clap types, dispatch and exit codes. Each subcommand
+//! is its own module; the pieces they share are in [`common`].
+//!
+//! Exit codes: 0 success; 1 the run failed (plant left its domain, an output
+//! could not be written, too many overruns); 2 bad input (usage, scenario
+//! syntax, unknown key, out-of-range or non-physical value); 3 the peer failed
+//! (the firmware process died, hung or fell silent); 130 stopped by Ctrl-C or
+//! SIGTERM (the trace so far kept as incomplete). Errors are one line on
+//! stderr.
+
+use clap::{Parser, Subcommand};
+
+use crate::sim::{self, RunError};
+
+mod afc;
+mod bench;
+mod coefficients;
+mod common;
+mod keys;
+mod regress;
+mod run;
+mod simulate;
+mod study;
+mod sweep;
+
+pub use common::parse_range;
+
+/// Exit code of a failed run.
+pub const EXIT_RUN_FAILED: i32 = 1;
+/// Exit code of bad input.
+pub const EXIT_BAD_INPUT: i32 = 2;
+/// Exit code of a failed peer (the firmware died, hung or fell silent).
+pub const EXIT_PEER_FAILED: i32 = 3;
+/// Exit code of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "mill-host",
+    version,
+    about = "Controller-in-the-loop simulator of rolling-mill chatter (1780 hot strip mill, mixed lubrication)",
+    after_help = "Examples:\n  mill-host run\n  mill-host coefficients --json\n  mill-host afc --axis vertical --sigma=-30:60:181 --set force.b7=1.87e16 --out afc.csv\n  mill-host simulate --out trace.csv --set disturbance.sigma2_rad_s=5\n\nExit codes: 0 success, 1 run failed, 2 bad input, 3 firmware process failed, 130 interrupted."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The main job: the default scenario at the vertical primary resonance, with a summary table and an output folder.
+    #[command(after_help = "Example:\n  mill-host run --out-dir runs/today")]
+    Run(run::Args),
+    /// One time-domain run; prints a JSON summary with the trace digest.
+    #[command(
+        after_help = "Examples:\n  mill-host simulate --out trace.csv --set sim.duration_s=1 --set sim.model=full\n  mill-host simulate --link ipc --pacing realtime --set controller.law=velocity\n  mill-host simulate --set controller.law=velocity --set fault.sensor_drop=0.01 --set fault.actuator_corrupt=0.01   # the summary's \"faults\""
+    )]
+    Simulate(simulate::Args),
+    /// The equilibrium and the Taylor coefficients a1..a7, b1..b7 (Eq. 27) derived from the force model.
+    #[command(after_help = "Example:\n  mill-host coefficients --json --set lubrication.contact_ratio=0.7")]
+    Coefficients(coefficients::Args),
+    /// Amplitude–frequency curve of the primary resonance (Eq. 43): every real root, with its stability.
+    #[command(
+        after_help = "Example:\n  mill-host afc --axis vertical --sigma=-20:60:401 --set force.b7=1.87e16 --out afc.csv"
+    )]
+    Afc(afc::Args),
+    /// The same curve by time-domain simulation, the detuning stepped up and down (jumps and hysteresis).
+    #[command(
+        after_help = "Example:\n  mill-host sweep --axis vertical --sigma=-10:50:31 --set force.b7=1.87e16 --out sweep.csv"
+    )]
+    Sweep(sweep::Args),
+    /// Every scenario of scenarios/ against its golden digest in golden/ (in parallel).
+    #[command(
+        after_help = "Examples:\n  mill-host regress\n  mill-host regress --bless      # after a deliberate change\n  mill-host regress --threads 1"
+    )]
+    Regress(regress::Args),
+    /// One of the paper's parameter studies (Figs. 8–16): Eq. 43 and time-domain sweeps for each value, and which of the paper's claims they support.
+    #[command(
+        after_help = "Studies: contact-ratio (Fig. 8), b2 (9), b4 (10), b7 (11), c2 (12), f2 (13), f1 (14), a1 (15), a3 (16), or all.\n\nExamples:\n  mill-host study b7 --out studies\n  mill-host study all --out studies --points 21\n  mill-host study c2 --out studies --set sweep.settle_s=3   # longer settling per sweep point"
+    )]
+    Study(study::Args),
+    /// Measures the closed loop over iceoryx2 (each wait) and a Unix domain socket, the bare transport, and the in-process speed, in one run on the pinned cores.
+    #[command(after_help = "Examples:\n  mill-host bench\n  mill-host bench --json > bench.json")]
+    Bench(bench::Args),
+    /// Lists every scenario key with its range.
+    #[command(after_help = "Examples:\n  mill-host keys\n  mill-host keys | grep fault.")]
+    Keys,
+}
+
+/// Runs the command line; returns the exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print(); // --help, --version
+            return 0;
+        }
+        Err(e) => {
+            // One line: clap's message without the usage block.
+            let text = e.to_string();
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .collect();
+            eprintln!("{}", line.join(" "));
+            return EXIT_BAD_INPUT;
+        }
+    };
+    // Ctrl-C and SIGTERM stop a run at the next tick: the trace so far is
+    // kept as NAME.incomplete.csv, the firmware is told to stop and reaped.
+    let _ = ctrlc::set_handler(|| sim::INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed));
+    let result = dispatch(cli.command);
+    if let Err(e) = &result {
+        eprintln!("error: {e}");
+    }
+    match result {
+        Ok(()) => 0,
+        Err(RunError::Interrupted { .. }) => EXIT_INTERRUPTED,
+        Err(RunError::Input(_)) => EXIT_BAD_INPUT,
+        Err(RunError::Peer { .. }) => EXIT_PEER_FAILED,
+        Err(_) => EXIT_RUN_FAILED,
+    }
+}
+
+fn dispatch(cmd: Command) -> Result<(), RunError> {
+    match cmd {
+        Command::Run(a) => run::main(a),
+        Command::Simulate(a) => simulate::main(a),
+        Command::Coefficients(a) => coefficients::main(a),
+        Command::Afc(a) => afc::main(a),
+        Command::Sweep(a) => sweep::main(a),
+        Command::Regress(a) => regress::main(a),
+        Command::Study(a) => study::main(a),
+        Command::Bench(a) => bench::main(a),
+        Command::Keys => {
+            keys::main();
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,67 @@
+//! `mill-host regress`: every scenario against its golden digest ([`crate::regress`]).
+
+use std::path::PathBuf;
+
+use super::common::write_error;
+use crate::regress::{self, Verdict};
+use crate::scenario::InputError;
+use crate::sim::RunError;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Write the golden files from this run instead of checking.
+    #[arg(long)]
+    bless: bool,
+    /// Worker threads (default: the CPUs).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Folder of the scenarios.
+    #[arg(long, value_name = "DIR", default_value = "scenarios")]
+    scenarios: PathBuf,
+    /// Folder of the golden files.
+    #[arg(long, value_name = "DIR", default_value = "golden")]
+    golden: PathBuf,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let cases = regress::cases(&a.scenarios)?;
+    if a.threads == Some(0) {
+        return Err(InputError("--threads 0: need at least one worker".into()).into());
+    }
+    let golden = &a.golden;
+    if a.bless {
+        std::fs::create_dir_all(golden).map_err(|e| write_error(golden, e))?;
+    } else if !golden.is_dir() {
+        return Err(InputError(format!(
+            "{}: no golden folder (run `mill-host regress --bless` first)",
+            golden.display()
+        ))
+        .into());
+    }
+    let n = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let started = std::time::Instant::now();
+    let outcomes = regress::regress(&cases, golden, a.bless, n);
+    let mut failed = Vec::new();
+    for o in &outcomes {
+        let (word, detail) = match &o.verdict {
+            Verdict::Pass => ("pass", String::new()),
+            Verdict::Blessed => ("blessed", String::new()),
+            Verdict::Fail(why) => {
+                failed.push(o.name.clone());
+                ("FAIL", format!("  {why}"))
+            }
+        };
+        println!("{:<24} {:<8} {:>6.2} s  {}{detail}", o.name, word, o.seconds, &o.digest.get(..23).unwrap_or(""));
+    }
+    println!(
+        "{} scenarios, {} failed, {:.2} s on {n} worker(s)",
+        outcomes.len(),
+        failed.len(),
+        started.elapsed().as_secs_f64()
+    );
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::Mismatch(format!("regression failed: {}", failed.join(", "))))
+    }
+}

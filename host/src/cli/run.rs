@@ -1,0 +1,268 @@
+//! `mill-host run`: the main job. The scenario at the vertical primary
+//! resonance with control off and on, the Eq. 43 curve beside them, a summary
+//! table on stdout and a folder with the traces, `summary.json`, the plots and
+//! `index.html`.
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use shared::control::LawKind;
+use shared::plant::Fidelity;
+
+use super::common::{json_text, one_run, with_progress, write_error, Common, LinkArgs, LinkKind, PacingArg, WaitArg};
+use super::{coefficients, simulate};
+use crate::link::{percentile_us, sorted, LinkOptions};
+use crate::output::AtomicFile;
+use crate::report::{AfcPanel, Report, Trace};
+use crate::scenario::Scenario;
+use crate::sim::{self, RunError};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output folder: traces, summary, plots and index.html (default: runs/run-YYYYMMDD-HHMMSS).
+    #[arg(long, visible_alias = "report", value_name = "DIR")]
+    out_dir: Option<PathBuf>,
+    /// Run the firmware in this process instead of over iceoryx2.
+    #[arg(long)]
+    inproc: bool,
+    /// Wait mode of the iceoryx2 link.
+    #[arg(long, value_enum, default_value_t = WaitArg::Poll)]
+    wait: WaitArg,
+    /// Do not pin host and firmware to CPUs 0 and 1.
+    #[arg(long)]
+    no_pin: bool,
+    /// iceoryx2 prefix of the run's resources.
+    #[arg(long, value_name = "PREFIX", default_value = firmware::ipc::DEFAULT_PREFIX)]
+    ipc_prefix: String,
+    #[command(flatten)]
+    common: Common,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let link = LinkArgs {
+        link: if a.inproc { LinkKind::Inproc } else { LinkKind::Ipc },
+        pacing: PacingArg::Lockstep,
+        wait: a.wait,
+        no_pin: a.no_pin,
+        ipc_prefix: a.ipc_prefix,
+        run_id: None,
+    };
+    let opts = link.options(&sc)?;
+    run(&sc, a.out_dir, opts)
+}
+
+/// `summary.json` of a run.
+#[derive(Serialize)]
+struct Summary {
+    scenario: &'static str,
+    link: &'static str,
+    coefficients: coefficients::Summary,
+    off: simulate::Summary,
+    on: simulate::Summary,
+    analytic_stable_amplitudes_m: Vec<f64>,
+    suppression_db: f64,
+    wall_time_per_tick_us: f64,
+}
+
+/// Scenario word of a law.
+pub fn law_name(kind: LawKind) -> &'static str {
+    match kind {
+        LawKind::Off => "off",
+        LawKind::Velocity => "velocity",
+        LawKind::DelayedDisplacement => "delayed-displacement",
+    }
+}
+
+/// `runs/run-YYYYMMDD-HHMMSS` in UTC.
+fn default_run_dir() -> PathBuf {
+    PathBuf::from(chrono::Utc::now().format("runs/run-%Y%m%d-%H%M%S").to_string())
+}
+
+/// The job: control off, then on, the Eq. 43 curve, the summary and the report.
+fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
+    let dir = out_dir.unwrap_or_else(default_run_dir);
+    let model = sim::build_model(&sc.plant)?;
+    let r = sim::resonance(sc, &model, 1)?;
+    // Control off, then on: the scenario's law, or velocity feedback when it names none.
+    let mut off = sc.clone();
+    off.controller.law = LawKind::Off;
+    let mut on = sc.clone();
+    if on.controller.law == LawKind::Off {
+        on.controller.law = LawKind::Velocity;
+    }
+    std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
+    let started = std::time::Instant::now();
+    let total = off.periods(off.duration_s) + on.periods(on.duration_s);
+    let (s_off, s_on) = with_progress("run", total, || {
+        let s_off = one_run(&off, link.clone(), Some(&dir.join("trace-off.csv")))?;
+        let s_on = one_run(&on, link.clone(), Some(&dir.join("trace-on.csv")))?;
+        Ok::<_, RunError>((s_off, s_on))
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    let sigma = sc.plant.disturbance.sigma2_rad_s;
+    let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
+    for i in 0..=400 {
+        let s = -40.0 + 0.25 * i as f64;
+        for b in r.roots(s) {
+            afc.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+        }
+    }
+    AtomicFile::write_all(&dir.join("afc.csv"), &afc).map_err(|e| write_error(&dir, e))?;
+    let analytic: Vec<f64> = r.roots(sigma).iter().filter(|b| b.stable).map(|b| b.amplitude_m).collect();
+    let suppression_db = 20.0 * (s_on.y.amplitude() / s_off.y.amplitude()).log10();
+    let g = crate::design::margins(&s_on.design, &model);
+    let ticks = (s_off.samples + s_on.samples) as f64;
+    let doc = Summary {
+        scenario: "built-in 1780 mill, vertical primary resonance",
+        link: s_on.link_name,
+        coefficients: coefficients::Summary::new(sc, &model),
+        off: simulate::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
+        on: simulate::Summary::new(&on, &s_on, Some(&dir.join("trace-on.csv"))),
+        analytic_stable_amplitudes_m: analytic.clone(),
+        suppression_db,
+        wall_time_per_tick_us: 1e6 * wall / ticks,
+    };
+    AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(&dir, e))?;
+    let c = &model.modal;
+    let law = &s_on.design.board.law;
+    let read = |name: &str, label: &str| {
+        let path = dir.join(name);
+        Trace::read(&path, label).map(|t| (t, path.clone())).map_err(|e| write_error(&path, e))
+    };
+    let report = Report {
+        title: format!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s)"),
+        summary: vec![
+            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law_name(law.kind))),
+            ("amplitude, control off".into(), format!("{:.4} mm", 1e3 * s_off.y.amplitude())),
+            ("amplitude, control on".into(), format!("{:.4} mm", 1e3 * s_on.y.amplitude())),
+            (
+                "Eq. 43 amplitude".into(),
+                analytic.iter().map(|a| format!("{:.4} mm", 1e3 * a)).collect::<Vec<_>>().join(" / "),
+            ),
+            ("peak actuator force".into(), format!("{:.0} kN", 1e-3 * s_on.peak_force_n)),
+            ("margins".into(), format!("gain {:.1} dB, phase {:.0}°", g.gain_margin_db(), g.phase_margin_deg)),
+            ("link".into(), s_on.link_name.to_string()),
+            ("wall time per tick".into(), format!("{:.2} µs", 1e6 * wall / ticks)),
+        ],
+        runs: vec![read("trace-off.csv", "control off")?, read("trace-on.csv", "control on")?],
+        drive_rad_s: c.omega2_rad_s + sigma,
+        afc: Some(AfcPanel {
+            resonance: r,
+            sigma_range: (-40.0, 60.0),
+            sigma,
+            measured: vec![s_off.y.amplitude(), s_on.y.amplitude()],
+        }),
+        latency: s_on.link.as_ref(),
+        files: vec!["summary.json".into(), "afc.csv".into()],
+    };
+    report.write(&dir).map_err(|e| write_error(&dir, e))?;
+    println!(
+        "mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)",
+        sc.plant.disturbance.p2_n
+    );
+    println!(
+        "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",
+        if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+        sc.plant.control_rate_hz,
+        sc.plant.substeps,
+        sc.duration_s
+    );
+    println!(
+        "  mode               ω2 = {:.2} rad/s ({:.2} Hz), ζ2 = {:.4}; Eq. 43 amplitude {}",
+        c.omega2_rad_s,
+        c.omega2_rad_s / std::f64::consts::TAU,
+        c.alpha2_1_s / (2.0 * c.omega2_rad_s),
+        analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
+    );
+    let transport = match &s_on.link {
+        Some(l) => format!("mill-firmware process (pid {}) over iceoryx2, lockstep", l.firmware_pid),
+        None => "firmware in-process over the frame codec".to_string(),
+    };
+    println!(
+        "  controller         {} law ({}), {} actuator, {transport}",
+        law_name(law.kind),
+        match law.kind {
+            LawKind::Velocity => format!("c_a = {:.3e} N·s/m", law.velocity_gain_n_s_m),
+            LawKind::DelayedDisplacement => format!(
+                "g = {:.3e} N/m, τ = {:.2} ms",
+                law.delay_gain_n_m,
+                1e3 * f64::from(law.delay_samples) * f64::from(law.period_s)
+            ),
+            LawKind::Off => String::new(),
+        },
+        on.actuator.kind_name()
+    );
+    println!("                     control off        control on");
+    println!(
+        "  steady amplitude   {:<18} {:<18} {:+.1} dB",
+        format!("{:.4e} m", s_off.y.amplitude()),
+        format!("{:.4e} m", s_on.y.amplitude()),
+        suppression_db
+    );
+    println!(
+        "  peak force         {:<18} {:<18} limit {:.2e} N",
+        format!("{:.3e} N", s_off.peak_force_n),
+        format!("{:.3e} N", s_on.peak_force_n),
+        s_on.design.actuator.force_limit_n
+    );
+    println!(
+        "  Poincaré spread    {:<18} {:<18} (0: single-period)",
+        format!("{:.2e} m", s_off.y.strobe_spread()),
+        format!("{:.2e} m", s_on.y.strobe_spread())
+    );
+    println!(
+        "  margins            gain {:.1} dB at {:.0} Hz, phase {:.0}° at {:.0} Hz",
+        g.gain_margin_db(),
+        g.gain_margin_hz,
+        g.phase_margin_deg,
+        g.crossover_hz
+    );
+    if s_on.faults != sim::FaultStats::default() {
+        let f = &s_on.faults;
+        println!(
+            "  faults             sensor link: board found {} missing, {} corrupt, {} duplicate, {} late; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",
+            f.board_rx.missing,
+            f.board_rx.corrupt,
+            f.board_rx.duplicate,
+            f.board_rx.late,
+            f.host_rx.missing,
+            f.host_rx.corrupt,
+            f.host_rx.duplicate,
+            f.host_rx.late,
+            f.held_ticks,
+            f.zeroed_ticks
+        );
+    }
+    match &s_on.link {
+        Some(l) => {
+            let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));
+            println!(
+                "  round trip         p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.1} µs over {} ticks",
+                percentile_us(&lat, 50.0),
+                percentile_us(&lat, 99.0),
+                percentile_us(&lat, 99.9),
+                percentile_us(&lat, 100.0),
+                l.ticks
+            );
+            println!(
+                "  execution          host p50 {:.2} µs (p99 {:.2}), firmware p50 {:.2} µs (p99 {:.2}); {:.2} µs per tick in all",
+                percentile_us(&hx, 50.0),
+                percentile_us(&hx, 99.0),
+                percentile_us(&fx, 50.0),
+                percentile_us(&fx, 99.0),
+                1e6 * wall / ticks
+            );
+        }
+        None => println!(
+            "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",
+            1e6 * wall / ticks
+        ),
+    }
+    println!(
+        "  outputs            {}/{{index.html, trace-off.csv, trace-on.csv, afc.csv, summary.json, *.svg}}",
+        dir.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,358 @@
+//! `mill-host simulate`: one time-domain run over the chosen link, its JSON
+//! summary, and optionally a report folder.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use shared::channel::{Injected, RxCounters};
+use shared::control::LawKind;
+use shared::plant::Fidelity;
+
+use super::common::{check_out, json_text, one_run, print_json, with_progress, write_error, Common, LinkArgs};
+use crate::link::{percentile_us, sorted, LinkStats};
+use crate::output::AtomicFile;
+use crate::report::{AfcPanel, Report, Trace};
+use crate::scenario::Scenario;
+use crate::sim::{self, BadSamples, RunError};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    link: LinkArgs,
+    /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s,u_y_n,u_cmd_n,y_meas_m,ydd_meas_m_s2,status); the digest is computed either way.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Report folder: the trace (unless --out names it), summary.json, plots and index.html.
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let opts = a.link.options(&sc)?;
+    let out = match (&a.out, &a.report) {
+        (None, Some(dir)) => Some(dir.join("trace.csv")),
+        _ => a.out,
+    };
+    if let Some(dir) = &a.report {
+        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    }
+    check_out(out.as_deref())?;
+    let summary = with_progress("simulate", sc.periods(sc.duration_s), || one_run(&sc, opts, out.as_deref()))?;
+    let doc = Summary::new(&sc, &summary, out.as_deref());
+    if let (Some(dir), Some(trace)) = (&a.report, &out) {
+        AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
+        write_report(&sc, &summary, trace, dir)?;
+    }
+    print_json(&doc);
+    print_table(&summary);
+    Ok(())
+}
+
+/// The JSON summary of one run (also `off` and `on` of a `run`'s summary).
+#[derive(Serialize)]
+pub struct Summary {
+    digest: String,
+    complete: bool,
+    link: &'static str,
+    /// Over a link; `null` in-process.
+    overruns: Option<u64>,
+    p99_us: Option<f64>,
+    timing: Option<Timing>,
+    model: &'static str,
+    samples: u64,
+    duration_s: f64,
+    out: Option<String>,
+    x_amplitude_m: f64,
+    y_amplitude_m: f64,
+    poincare_y_spread_m: f64,
+    poincare_x_spread_m: f64,
+    peak_y_m: f64,
+    controller: Controller,
+    actuator: Actuator,
+    peak_force_n: f64,
+    peak_command_n: f64,
+    limited_ticks: u64,
+    fault_ticks: u64,
+    status_seen: u16,
+    faults: Faults,
+}
+
+#[derive(Serialize)]
+struct Controller {
+    law: &'static str,
+    velocity_gain_n_s_m: f32,
+    delay_gain_n_m: f32,
+    /// τ of the delayed law; `null` for the others.
+    delay_s: Option<f64>,
+    observer_gains: [f32; 2],
+    target_damping_ratio: Option<f64>,
+    loop_lag_deg: f64,
+    force_limit_n: f32,
+    bad_sample_tolerance: u16,
+    stuck_samples: u16,
+    /// `null` when the law is off (or the model could not be built).
+    margins: Option<Margins>,
+}
+
+/// Stability margins; the infinite ones (no crossing) are `null`.
+#[derive(Serialize)]
+struct Margins {
+    gain_margin_db: f64,
+    gain_margin_hz: f64,
+    phase_margin_deg: f64,
+    crossover_hz: f64,
+    delay_margin_s: f64,
+}
+
+#[derive(Serialize)]
+struct Actuator {
+    kind: &'static str,
+    force_limit_n: f64,
+    bandwidth_hz: f64,
+    delay_samples: u16,
+    hold_ticks: u32,
+}
+
+/// What was injected and what each receiving side counted.
+#[derive(Serialize)]
+struct Faults {
+    sensor_link: SensorLink,
+    actuator_link: ActuatorLink,
+    held_ticks: u64,
+    zeroed_ticks: u64,
+    saturated_ticks: u64,
+    failed_ticks: u64,
+    dropout_ticks: u64,
+    stuck_ticks: u64,
+    bad_sample_ticks: BadSamples,
+}
+
+#[derive(Serialize)]
+struct SensorLink {
+    injected: Injected,
+    detected_by_board: RxCounters,
+}
+
+#[derive(Serialize)]
+struct ActuatorLink {
+    injected: Injected,
+    detected_by_host: RxCounters,
+}
+
+/// Latency and execution statistics of a run over a link.
+#[derive(Serialize)]
+struct Timing {
+    ticks: u64,
+    overruns: u64,
+    grace_overruns: u64,
+    late_answers: u64,
+    late_starts: u64,
+    start_lag_us: Distribution,
+    grace_s: f64,
+    response_budget_us: f64,
+    latency_us: Distribution,
+    p99_us: f64,
+    host_exec_us: Distribution,
+    firmware_exec_us: Distribution,
+    firmware_pid: u32,
+}
+
+/// Percentiles of a set of durations.
+#[derive(Serialize)]
+struct Distribution {
+    p50_us: f64,
+    p99_us: f64,
+    p99_9_us: f64,
+    max_us: f64,
+    count: usize,
+}
+
+impl Distribution {
+    fn new(ns: &[u32]) -> Self {
+        let s = sorted(ns);
+        Self {
+            p50_us: percentile_us(&s, 50.0),
+            p99_us: percentile_us(&s, 99.0),
+            p99_9_us: percentile_us(&s, 99.9),
+            max_us: percentile_us(&s, 100.0),
+            count: s.len(),
+        }
+    }
+}
+
+impl Timing {
+    fn new(sc: &Scenario, link: &LinkStats) -> Self {
+        Self {
+            ticks: link.ticks,
+            overruns: link.overruns,
+            grace_overruns: link.grace_overruns,
+            late_answers: link.late_answers,
+            late_starts: link.late_starts,
+            start_lag_us: Distribution::new(&link.start_lag_ns),
+            grace_s: sc.link.grace_s,
+            response_budget_us: 1e6 * sc.link.response_budget / sc.plant.control_rate_hz,
+            latency_us: Distribution::new(&link.latency_ns),
+            p99_us: percentile_us(&link.sorted_latency(), 99.0),
+            host_exec_us: Distribution::new(&link.host_exec_ns),
+            firmware_exec_us: Distribution::new(&link.firmware_exec_ns),
+            firmware_pid: link.firmware_pid,
+        }
+    }
+}
+
+impl Faults {
+    fn new(f: &sim::FaultStats) -> Self {
+        Self {
+            sensor_link: SensorLink { injected: f.sensor_injected, detected_by_board: f.board_rx },
+            actuator_link: ActuatorLink { injected: f.actuator_injected, detected_by_host: f.host_rx },
+            held_ticks: f.held_ticks,
+            zeroed_ticks: f.zeroed_ticks,
+            saturated_ticks: f.saturated_ticks,
+            failed_ticks: f.failed_ticks,
+            dropout_ticks: f.dropout_ticks,
+            stuck_ticks: f.stuck_ticks,
+            bad_sample_ticks: f.bad_samples,
+        }
+    }
+}
+
+impl Summary {
+    pub fn new(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Self {
+        let law = &s.design.board.law;
+        let margins = match law.kind {
+            LawKind::Off => None,
+            _ => sim::build_model(&sc.plant).ok().map(|m| {
+                let g = crate::design::margins(&s.design, &m);
+                Margins {
+                    gain_margin_db: g.gain_margin_db(),
+                    gain_margin_hz: g.gain_margin_hz,
+                    phase_margin_deg: g.phase_margin_deg,
+                    crossover_hz: g.crossover_hz,
+                    delay_margin_s: g.delay_margin_s,
+                }
+            }),
+        };
+        Self {
+            digest: s.digest.clone(),
+            complete: true,
+            link: s.link_name,
+            overruns: s.link.as_ref().map(|l| l.overruns),
+            p99_us: s.link.as_ref().map(|l| percentile_us(&l.sorted_latency(), 99.0)),
+            timing: s.link.as_ref().map(|l| Timing::new(sc, l)),
+            model: if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+            samples: s.samples,
+            duration_s: s.duration_s,
+            out: out.map(|p| p.display().to_string()),
+            x_amplitude_m: s.x.amplitude(),
+            y_amplitude_m: s.y.amplitude(),
+            poincare_y_spread_m: s.y.strobe_spread(),
+            poincare_x_spread_m: s.x.strobe_spread(),
+            peak_y_m: s.peak_y_m,
+            controller: Controller {
+                law: super::run::law_name(law.kind),
+                velocity_gain_n_s_m: law.velocity_gain_n_s_m,
+                delay_gain_n_m: law.delay_gain_n_m,
+                delay_s: (law.kind == LawKind::DelayedDisplacement)
+                    .then(|| f64::from(law.delay_samples) * f64::from(law.period_s)),
+                observer_gains: law.observer_gains,
+                target_damping_ratio: s.design.target_damping_ratio,
+                loop_lag_deg: s.design.loop_lag_rad.to_degrees(),
+                force_limit_n: law.force_limit_n,
+                bad_sample_tolerance: s.design.board.bad_sample_tolerance,
+                stuck_samples: s.design.board.stuck_samples,
+                margins,
+            },
+            actuator: Actuator {
+                kind: sc.actuator.kind_name(),
+                force_limit_n: s.design.actuator.force_limit_n,
+                bandwidth_hz: s.design.actuator.bandwidth_hz,
+                delay_samples: s.design.actuator.delay_samples,
+                hold_ticks: sc.actuator.hold_ticks,
+            },
+            peak_force_n: s.peak_force_n,
+            peak_command_n: s.peak_command_n,
+            limited_ticks: s.limited_ticks,
+            fault_ticks: s.fault_ticks,
+            status_seen: s.status_seen,
+            faults: Faults::new(&s.faults),
+        }
+    }
+}
+
+/// A compact table of the run on stderr, when a person is watching (stdout
+/// keeps the JSON for programs).
+fn print_table(s: &sim::RunSummary) {
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return;
+    }
+    let f = &s.faults;
+    eprintln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
+    eprintln!(
+        "  actuator           peak {:.3e} N, limited {} ticks, fault {} ticks",
+        s.peak_force_n, s.limited_ticks, s.fault_ticks
+    );
+    if let Some(l) = &s.link {
+        let lat = l.sorted_latency();
+        eprintln!(
+            "  link               {}: {} ticks, overruns {}, round trip p50 {:.2} µs, p99 {:.2} µs",
+            s.link_name,
+            l.ticks,
+            l.overruns,
+            percentile_us(&lat, 50.0),
+            percentile_us(&lat, 99.0)
+        );
+    }
+    if *f != sim::FaultStats::default() {
+        eprintln!(
+            "  faults             board found {} of the sensor link, host {} of the actuator link; held {} ticks",
+            f.board_rx.total(),
+            f.host_rx.total(),
+            f.held_ticks
+        );
+    }
+    eprintln!("  digest             {}", s.digest);
+}
+
+/// The report of the run: its plots and `index.html` in `dir`.
+fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<(), RunError> {
+    let model = sim::build_model(&sc.plant)?;
+    let d = &sc.plant.disturbance;
+    let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
+    let afc = if vertical {
+        sim::resonance(sc, &model, 1).ok().map(|resonance| AfcPanel {
+            resonance,
+            sigma_range: (-40.0, 60.0),
+            sigma: d.sigma2_rad_s,
+            measured: vec![s.y.amplitude()],
+        })
+    } else {
+        None
+    };
+    let law = super::run::law_name(s.design.board.law.kind);
+    let run = Trace::read(trace, &format!("{law} law")).map_err(|e| write_error(trace, e))?;
+    let report = Report {
+        title: format!(
+            "mill-host simulate: {} model, {law} law, {} link",
+            if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+            s.link_name
+        ),
+        summary: vec![
+            ("vertical amplitude".into(), format!("{:.4} mm", 1e3 * s.y.amplitude())),
+            ("horizontal amplitude".into(), format!("{:.3} µm", 1e6 * s.x.amplitude())),
+            ("peak actuator force".into(), format!("{:.0} kN", 1e-3 * s.peak_force_n)),
+            ("simulated".into(), format!("{} s, {} samples", s.duration_s, s.samples)),
+            ("digest".into(), s.digest.clone()),
+        ],
+        runs: vec![(run, trace.to_path_buf())],
+        drive_rad_s: model.modal.omega2_rad_s + d.sigma2_rad_s,
+        afc,
+        latency: s.link.as_ref(),
+        files: vec!["summary.json".into()],
+    };
+    report.write(dir).map_err(|e| write_error(dir, e))?;
+    Ok(())
+}

@@ -1,0 +1,46 @@
+//! `mill-host study`: the paper's parameter studies ([`crate::study`]).
+
+use std::path::PathBuf;
+
+use super::common::{with_progress, Common};
+use crate::scenario::InputError;
+use crate::sim::RunError;
+use crate::study::{self, Study, STUDIES};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Study name, or `all`.
+    name: String,
+    /// Output folder: NAME.csv (series,sigma_rad_s,amplitude_m,stable,source) and NAME.svg.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Sweep detunings per direction.
+    #[arg(long, value_name = "N", default_value_t = 26)]
+    points: usize,
+    #[command(flatten)]
+    common: Common,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let points = a.points;
+    if !(2..=1000).contains(&points) {
+        return Err(InputError(format!("--points {points}: must be in [2, 1000]")).into());
+    }
+    let studies: Vec<&'static Study> =
+        if a.name == "all" { STUDIES.iter().collect() } else { vec![study::find(&a.name)?] };
+    let mut unsupported = 0;
+    for st in studies {
+        let per_point = sc.periods(sc.settle_s) + sc.periods(sc.measure_s);
+        let total = st.values.len() as u64 * 2 * points as u64 * per_point;
+        let r = with_progress(st.name, total, || study::run(st, &sc, points))?;
+        let [csv, svg] = r.write(&a.out)?;
+        print!("{}", r.report());
+        println!("  wrote {} and {}", csv.display(), svg.display());
+        unsupported += r.verdicts.iter().filter(|v| !v.supported).count();
+    }
+    if unsupported > 0 {
+        println!("{unsupported} of the paper's claims not supported by this model (docs/model.md §3.4 says why)");
+    }
+    Ok(())
+}

@@ -1,0 +1,92 @@
+//! `mill-host sweep`: the resonance curve by time-domain simulation, the
+//! detuning stepped up and down (jumps and hysteresis), as CSV.
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use super::afc::{jump_points, Point};
+use super::common::{check_out, parse_range, print_json, terminal_table, with_progress, write_error, Axis, Common};
+use crate::output::AtomicFile;
+use crate::sim::{self, Direction, RunError};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Which axis.
+    #[arg(long, value_enum)]
+    axis: Axis,
+    /// Detuning range MIN:MAX:N in rad/s.
+    #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
+    sigma: String,
+    /// CSV sigma_rad_s,direction,amplitude_m.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    #[command(flatten)]
+    common: Common,
+}
+
+/// The largest amplitude change between neighbouring detunings of one direction.
+#[derive(Serialize)]
+struct Step {
+    from_sigma_rad_s: f64,
+    to_sigma_rad_s: f64,
+    from_amplitude_m: f64,
+    to_amplitude_m: f64,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    axis: &'static str,
+    out: String,
+    points: usize,
+    largest_step_up: Option<Step>,
+    largest_step_down: Option<Step>,
+    analytic_jump_points: Option<Vec<Point>>,
+    settle_s: f64,
+    measure_s: f64,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let sigmas = parse_range(&a.sigma)?;
+    let out = a.out;
+    check_out(Some(&out))?;
+    let model = sim::build_model(&sc.plant)?;
+    let r = sim::resonance(&sc, &model, a.axis.index())?;
+    let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
+    let points = with_progress("sweep", total, || sim::sweep(&sc, a.axis.index(), &sigmas))?;
+    let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
+    for p in &points {
+        csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
+    }
+    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+    let step = |d| {
+        sim::largest_step(&points, d).map(|(s0, s1, a0, a1)| Step {
+            from_sigma_rad_s: s0,
+            to_sigma_rad_s: s1,
+            from_amplitude_m: a0,
+            to_amplitude_m: a1,
+        })
+    };
+    print_json(&Summary {
+        axis: a.axis.name(),
+        out: out.display().to_string(),
+        points: points.len(),
+        largest_step_up: step(Direction::Up),
+        largest_step_down: step(Direction::Down),
+        analytic_jump_points: jump_points(&r),
+        settle_s: sc.settle_s,
+        measure_s: sc.measure_s,
+    });
+    let show = |d| {
+        sim::largest_step(&points, d).map_or("none".into(), |(s0, s1, a0, a1)| {
+            format!("{a0:.3e} m → {a1:.3e} m between σ = {s0:.2} and {s1:.2} rad/s")
+        })
+    };
+    terminal_table(&[
+        ("largest step up".into(), show(Direction::Up)),
+        ("largest step down".into(), show(Direction::Down)),
+        ("points".into(), format!("{} in {}", points.len(), out.display())),
+    ]);
+    Ok(())
+}

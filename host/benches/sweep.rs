@@ -10,6 +10,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use host::scenario::Scenario;
 use host::sim;
+use shared::Axis;
 
 fn sweep(c: &mut Criterion) {
     let sc = Scenario { settle_s: 0.1, measure_s: 0.02, ..Scenario::default() };
@@ -20,7 +21,7 @@ fn sweep(c: &mut Criterion) {
     let mut g = c.benchmark_group("sweep");
     g.sample_size(20);
     g.bench_function("up_and_down_5_points_two_threads", |b| {
-        b.iter(|| sim::sweep(black_box(&sc), 1, &sigmas).expect("sweeps"))
+        b.iter(|| sim::sweep(black_box(&sc), Axis::Vertical, &sigmas).expect("sweeps"))
     });
     g.bench_function("one_run_as_long_as_one_direction_baseline", |b| {
         b.iter(|| sim::simulate_inproc(black_box(&one), None).expect("runs"))

@@ -9,6 +9,7 @@ use std::path::Path;
 use shared::control::{Estimator, LawKind};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::plant::{Fidelity, PlantSpec};
+use shared::{Axis, Words};
 
 use shared::channel::{ChannelFaults, DELAY_TICKS_MAX};
 
@@ -102,17 +103,17 @@ pub const KEYS: &[Key] = &[
     Key { name: "sim.control_rate_hz", kind: real(100.0, 1e6), help: "control rate (one plant period per tick)" },
     Key { name: "sim.plant_substeps", kind: Kind::Integer { min: 1, max: 1000 }, help: "plant sub-steps per control period" },
     Key { name: "sim.duration_s", kind: pos(3600.0), help: "simulated time" },
-    Key { name: "sim.model", kind: Kind::Choice(&["reduced", "full"]), help: "reduced (Taylor, Eq. 27) or full (slab forces)" },
+    Key { name: "sim.model", kind: Kind::Choice(Fidelity::WORDS), help: "reduced (Taylor, Eq. 27) or full (slab forces)" },
     Key { name: "sim.record_every", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "trace decimation, in control periods" },
     Key { name: "sim.initial_x_m", kind: real(-0.01, 0.01), help: "initial horizontal displacement" },
     Key { name: "sim.initial_y_m", kind: real(-0.01, 0.01), help: "initial vertical displacement" },
     Key { name: "sweep.settle_s", kind: pos(60.0), help: "time to settle at each detuning of a sweep" },
-    Key { name: "controller.law", kind: Kind::Choice(&["off", "velocity", "delayed-displacement"]), help: "damping law of the firmware" },
+    Key { name: "controller.law", kind: Kind::Choice(LawKind::WORDS), help: "damping law of the firmware" },
     Key { name: "controller.target_damping_ratio", kind: pos(0.5), help: "design the gain for this ζ of the vertical mode (default 0.08 velocity, 0.012 delayed)" },
     Key { name: "controller.velocity_gain_n_s_m", kind: real(-1e10, 1e10), help: "velocity gain c_a, instead of the design" },
     Key { name: "controller.delay_gain_n_m", kind: real(-1e12, 1e12), help: "delayed-displacement gain g, instead of the design" },
     Key { name: "controller.delay_s", kind: nonneg(0.05), help: "delay τ (default: quarter period less the loop's lag)" },
-    Key { name: "controller.estimator", kind: Kind::Choice(&["observer", "differentiator"]), help: "velocity from probe + accelerometer, or probe alone" },
+    Key { name: "controller.estimator", kind: Kind::Choice(Estimator::WORDS), help: "velocity from probe + accelerometer, or probe alone" },
     Key { name: "controller.observer_hz", kind: pos(5000.0), help: "observer bandwidth when the sensor noise is zero (else Kalman)" },
     Key { name: "controller.differentiator_hz", kind: pos(50_000.0), help: "differentiator bandwidth" },
     Key { name: "controller.washout_hz", kind: nonneg(100.0), help: "displacement washout of the delayed law" },
@@ -126,7 +127,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "controller.interlock_at_s", kind: nonneg(3600.0), help: "an external interlock (fault) from this time" },
     Key { name: "controller.bad_sample_tolerance", kind: Kind::Integer { min: 0, max: 1000 }, help: "consecutive bad samples held before the fault latches (default 3)" },
     Key { name: "controller.stuck_samples", kind: Kind::Integer { min: 0, max: 60_000 }, help: "unchanged samples that make a sensor stuck (default 50 with probe noise ≥ 1 LSB, else 0: off)" },
-    Key { name: "actuator.kind", kind: Kind::Choice(&["piezo", "hydraulic"]), help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)" },
+    Key { name: "actuator.kind", kind: Kind::Choice(ActuatorKind::WORDS), help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)" },
     Key { name: "actuator.force_limit_n", kind: pos(1e8), help: "stall force (piezo 1.5e6, hydraulic 4.8e6)" },
     Key { name: "actuator.bandwidth_hz", kind: pos(1e5), help: "corner (piezo 1000) or natural frequency (hydraulic 250)" },
     Key { name: "actuator.damping_ratio", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "hydraulic resonance damping (0.5), < 1" },
@@ -164,7 +165,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "fault.actuator_fail_at_s", kind: nonneg(3600.0), help: "the actuator's amplifier fails (zero force, fault contact open) from this time" },
     Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
     Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
-    Key { name: "sweep.axis", kind: Kind::Choice(&["vertical", "horizontal"]), help: "axis of a scenario that is a sweep (for regress)" },
+    Key { name: "sweep.axis", kind: Kind::Choice(Axis::WORDS), help: "axis of a scenario that is a sweep (for regress)" },
     Key { name: "sweep.sigma_rad_s", kind: Kind::Range, help: "MIN:MAX:N: makes the scenario a detuning sweep (for regress)" },
 ];
 
@@ -203,9 +204,8 @@ pub struct Scenario {
     pub link: LinkOptions,
     /// Injected faults (`fault.*`).
     pub fault: FaultSpec,
-    /// When set, the scenario is a detuning sweep: axis (0 horizontal, 1
-    /// vertical) and the detunings.
-    pub sweep: Option<(usize, Vec<f64>)>,
+    /// When set, the scenario is a detuning sweep: the axis and the detunings.
+    pub sweep: Option<(Axis, Vec<f64>)>,
 }
 
 /// The controller as the scenario describes it; the gains are designed from
@@ -281,8 +281,8 @@ impl Default for ControllerSpec {
 /// The actuator: its kind gives the defaults, each field may override them.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatorSpec {
-    /// Hydraulic when set, piezo-assisted otherwise.
-    pub hydraulic: bool,
+    /// Piezo-assisted damper or hydraulic gap cylinder: gives the defaults.
+    pub kind: ActuatorKind,
     /// Stall force.
     pub force_limit_n: Option<f64>,
     /// Bandwidth.
@@ -298,7 +298,7 @@ pub struct ActuatorSpec {
 impl Default for ActuatorSpec {
     fn default() -> Self {
         Self {
-            hydraulic: false,
+            kind: ActuatorKind::Piezo,
             force_limit_n: None,
             bandwidth_hz: None,
             damping_ratio: None,
@@ -362,7 +362,10 @@ impl Default for FaultSpec {
 impl ActuatorSpec {
     /// The actuator configuration (the DAC spans the force limit).
     pub fn resolve(&self) -> ActuatorConfig {
-        let mut c = if self.hydraulic { ActuatorConfig::hydraulic() } else { ActuatorConfig::piezo() };
+        let mut c = match self.kind {
+            ActuatorKind::Piezo => ActuatorConfig::piezo(),
+            ActuatorKind::Hydraulic => ActuatorConfig::hydraulic(),
+        };
         if let Some(v) = self.force_limit_n {
             c.force_limit_n = v;
         }
@@ -377,14 +380,6 @@ impl ActuatorSpec {
             c.delay_samples = v;
         }
         c
-    }
-
-    /// `piezo` or `hydraulic`.
-    pub fn kind_name(&self) -> &'static str {
-        match self.resolve().kind {
-            ActuatorKind::Piezo => "piezo",
-            ActuatorKind::Hydraulic => "hydraulic",
-        }
     }
 }
 
@@ -480,7 +475,7 @@ impl Scenario {
         let m = &mut p.mill;
         let real = match v {
             Value::Range(sigmas) => {
-                let axis = self.sweep.as_ref().map_or(1, |s| s.0);
+                let axis = self.sweep.as_ref().map_or(Axis::Vertical, |s| s.0);
                 self.sweep = Some((axis, sigmas));
                 return;
             }
@@ -497,21 +492,12 @@ impl Scenario {
             Value::Integer(i) => i as f64,
             Value::Word(w) => {
                 match key {
-                    "sim.model" => p.fidelity = if w == "full" { Fidelity::Full } else { Fidelity::Reduced },
-                    "controller.law" => {
-                        self.controller.law = match w.as_str() {
-                            "velocity" => LawKind::Velocity,
-                            "delayed-displacement" => LawKind::DelayedDisplacement,
-                            _ => LawKind::Off,
-                        }
-                    }
-                    "controller.estimator" => {
-                        self.controller.estimator =
-                            if w == "differentiator" { Estimator::Differentiator } else { Estimator::Observer }
-                    }
-                    "actuator.kind" => self.actuator.hydraulic = w == "hydraulic",
+                    "sim.model" => p.fidelity = word(&w),
+                    "controller.law" => self.controller.law = word(&w),
+                    "controller.estimator" => self.controller.estimator = word(&w),
+                    "actuator.kind" => self.actuator.kind = word(&w),
                     "sweep.axis" => {
-                        let axis = if w == "horizontal" { 0 } else { 1 };
+                        let axis = word(&w);
                         let sigmas = self.sweep.take().map(|s| s.1).unwrap_or_default();
                         self.sweep = Some((axis, sigmas));
                     }
@@ -664,6 +650,11 @@ fn check(spec: &Key, value: &toml::Value) -> Result<Value, InputError> {
             _ => Err(InputError(format!("{name} = {shown}: must be a string \"MIN:MAX:N\""))),
         },
     }
+}
+
+/// The value of a word `check` accepted from the same table.
+fn word<E: Words>(w: &str) -> E {
+    E::from_word(w).unwrap_or(E::ALL[0])
 }
 
 /// `MIN:MAX:N` → N evenly spaced values.

@@ -10,6 +10,7 @@ use shared::devices::{code_to_si, dac_decode, ActuatorModel, AdcFrame, SensorMod
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError, State};
 use shared::resonance::PrimaryResonance;
 use shared::wire::{self, ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT, WIRE_MAX};
+use shared::{Axis, Words};
 
 use crate::design::{design, Design};
 use crate::link::{IpcLink, Link, LinkError, LinkOptions, LinkStats, Reply};
@@ -693,7 +694,11 @@ pub fn run_loop_with<L: Link>(
     let (mut peak_y, mut peak_u, mut peak_cmd) = (0.0f64, 0.0f64, 0.0f64);
     let (mut limited, mut faults, mut seen) = (0u64, 0u64, 0u16);
     // Strobe at the vertical drive period (or horizontal when only it is driven).
-    let axis = if sc.plant.disturbance.p2_n == 0.0 && sc.plant.disturbance.p1_n != 0.0 { 0 } else { 1 };
+    let axis = if sc.plant.disturbance.p2_n == 0.0 && sc.plant.disturbance.p1_n != 0.0 {
+        Axis::Horizontal
+    } else {
+        Axis::Vertical
+    };
     let drive_period = std::f64::consts::TAU / lp.plant().drive_rad_s(axis);
     let dt = lp.plant().period_s();
     for k in 0..periods {
@@ -736,13 +741,13 @@ pub fn run_loop_with<L: Link>(
             let n1 = ((t0 + dt) / drive_period).floor() as u64;
             for n in (n0 + 1)..=n1 {
                 let frac = (n as f64 * drive_period - t0) / dt;
-                let (a, da, b, db) = if axis == 1 {
+                let (a, da, b, db) = if axis == Axis::Vertical {
                     (r[2], r[5], after.y_m, after.ydot_m_s)
                 } else {
                     (r[1], r[4], after.x_m, after.xdot_m_s)
                 };
                 let v = hermite(a, da, b, db, dt, frac);
-                if axis == 1 {
+                if axis == Axis::Vertical {
                     y.strobe(v);
                 } else {
                     x.strobe(v);
@@ -811,12 +816,12 @@ pub fn simulate_ipc(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Res
     run_loop(sc, ipc_loop(sc, opts)?, out)
 }
 
-/// Eq. 43 for one axis (0 horizontal, 1 vertical) of the scenario.
-pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryResonance, InputError> {
+/// Eq. 43 for one axis of the scenario.
+pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryResonance, InputError> {
     let c = &model.modal;
     let m = sc.plant.mill.mass_kg;
     let d = &sc.plant.disturbance;
-    let (r, key) = if axis == 1 {
+    let (r, key) = if axis == Axis::Vertical {
         let r = PrimaryResonance {
             alpha_1_s: c.alpha2_1_s,
             omega_rad_s: c.omega2_rad_s,
@@ -834,7 +839,7 @@ pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryRes
         (r, "disturbance.p1_n")
     };
     if r.forcing_m_s2 == 0.0 {
-        let name = if axis == 1 { "vertical" } else { "horizontal" };
+        let name = axis.as_str();
         return Err(InputError(format!(
             "{key} = 0: the {name} response is identically zero; set e.g. --set {key}=5e5"
         )));
@@ -872,11 +877,11 @@ pub struct SweepPoint {
     pub amplitude_m: f64,
 }
 
-/// Steps the detuning of `axis` (0 horizontal, 1 vertical) through `sigmas` up,
+/// Steps the detuning of `axis` through `sigmas` up,
 /// and back down, each direction on its own thread starting from the
 /// equilibrium at its first detuning; the state carries over between steps, so
 /// each direction follows its branch until the branch ends.
-pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
+pub fn sweep(sc: &Scenario, axis: Axis, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
     let settle = sc.periods(sc.settle_s);
@@ -899,7 +904,7 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
                 lp.step()?;
                 if k >= settle {
                     let s = lp.plant().state();
-                    w.add(if axis == 0 { s.x_m } else { s.y_m });
+                    w.add(if axis == Axis::Horizontal { s.x_m } else { s.y_m });
                 }
             }
             points.push(SweepPoint { sigma_rad_s: sigma, direction: dir, amplitude_m: w.amplitude() });

@@ -12,6 +12,8 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use shared::{Axis, Words};
+
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
 use crate::scenario::{InputError, Scenario};
@@ -43,8 +45,8 @@ pub struct Study {
     pub name: &'static str,
     /// The paper's figure.
     pub figure: u8,
-    /// 0 horizontal, 1 vertical.
-    pub axis: usize,
+    /// The axis driven and swept.
+    pub axis: Axis,
     /// The scenario key varied.
     pub key: &'static str,
     /// Its values, one series each.
@@ -63,29 +65,29 @@ const HORIZONTAL: &[&str] = &["disturbance.p1_n=5e5", "disturbance.p2_n=0"];
 /// The studies, in the paper's order.
 #[rustfmt::skip]
 pub const STUDIES: &[Study] = &[
-    Study { name: "contact-ratio", figure: 8, axis: 1, key: "lubrication.contact_ratio", values: &[0.3, 0.5, 0.8], base: JUMP_B7, sigma: (-10.0, 40.0),
+    Study { name: "contact-ratio", figure: 8, axis: Axis::Vertical, key: "lubrication.contact_ratio", values: &[0.3, 0.5, 0.8], base: JUMP_B7, sigma: (-10.0, 40.0),
         claims: &[(Claim::PeakFalls, "Fig. 8 text: as λ increases the amplitude decreases"),
                   (Claim::JumpGrows, "Fig. 8 text: as λ increases the jump is more obvious"),
                   (Claim::JumpShrinks, "conclusion 3: more hydrodynamic lubrication (smaller λ), stronger jump")] },
-    Study { name: "b2", figure: 9, axis: 1, key: "force.b2", values: &[1e9, 3.52e9, 1e10], base: JUMP_B7, sigma: (-10.0, 40.0),
+    Study { name: "b2", figure: 9, axis: Axis::Vertical, key: "force.b2", values: &[1e9, 3.52e9, 1e10], base: JUMP_B7, sigma: (-10.0, 40.0),
         claims: &[(Claim::PeakFalls, "Figs. 9–10 text: the amplitude decreases as b2 increases"),
                   (Claim::JumpShrinks, "Figs. 9–10 text: the jump is curbed as b2 increases")] },
-    Study { name: "b4", figure: 10, axis: 1, key: "force.b4", values: &[1.43e5, 5e5, 1e6], base: JUMP_B7, sigma: (-10.0, 40.0),
+    Study { name: "b4", figure: 10, axis: Axis::Vertical, key: "force.b4", values: &[1.43e5, 5e5, 1e6], base: JUMP_B7, sigma: (-10.0, 40.0),
         claims: &[(Claim::PeakFalls, "Figs. 9–10 text: the amplitude decreases as b4 increases"),
                   (Claim::JumpShrinks, "Figs. 9–10 text: the jump is curbed as b4 increases")] },
-    Study { name: "b7", figure: 11, axis: 1, key: "force.b7", values: &[-1.87e16, 1.87e14, 1.87e16], base: &[], sigma: (-30.0, 30.0),
+    Study { name: "b7", figure: 11, axis: Axis::Vertical, key: "force.b7", values: &[-1.87e16, 1.87e14, 1.87e16], base: &[], sigma: (-30.0, 30.0),
         claims: &[(Claim::JumpFor(&[true, false, true]), "Fig. 11, conclusion 2: b7 causes the jump")] },
-    Study { name: "c2", figure: 12, axis: 1, key: "mill.c2_n_s_m", values: &[4e5, 8.65e5, 1.5e6], base: &[], sigma: (-20.0, 20.0),
+    Study { name: "c2", figure: 12, axis: Axis::Vertical, key: "mill.c2_n_s_m", values: &[4e5, 8.65e5, 1.5e6], base: &[], sigma: (-20.0, 20.0),
         claims: &[(Claim::PeakFalls, "Fig. 12, conclusion 2: the amplitude decreases as c2 increases")] },
-    Study { name: "f2", figure: 13, axis: 1, key: "disturbance.p2_n", values: &[3e5, 7.7e5, 1.2e6], base: &[], sigma: (-20.0, 20.0),
+    Study { name: "f2", figure: 13, axis: Axis::Vertical, key: "disturbance.p2_n", values: &[3e5, 7.7e5, 1.2e6], base: &[], sigma: (-20.0, 20.0),
         claims: &[(Claim::PeakRises, "Fig. 13, conclusion 2: a larger F2 raises the amplitude")] },
-    Study { name: "f1", figure: 14, axis: 0, key: "disturbance.p1_n", values: &[2.5e5, 5e5, 1e6], base: &["disturbance.p2_n=0"], sigma: (-20.0, 20.0),
+    Study { name: "f1", figure: 14, axis: Axis::Horizontal, key: "disturbance.p1_n", values: &[2.5e5, 5e5, 1e6], base: &["disturbance.p2_n=0"], sigma: (-20.0, 20.0),
         claims: &[(Claim::PeakRises, "Fig. 14: a larger F1 raises the amplitude"),
                   (Claim::NoJump, "Figs. 14–16, conclusion 2: no jump in the horizontal direction")] },
-    Study { name: "a1", figure: 15, axis: 0, key: "force.a1", values: &[0.0, 2.5e9, 5e9], base: HORIZONTAL, sigma: (-20.0, 20.0),
+    Study { name: "a1", figure: 15, axis: Axis::Horizontal, key: "force.a1", values: &[0.0, 2.5e9, 5e9], base: HORIZONTAL, sigma: (-20.0, 20.0),
         claims: &[(Claim::PeakChanges, "Figs. 14–16: the parameter affects the amplitude"),
                   (Claim::NoJump, "Figs. 14–16, conclusion 2: no jump in the horizontal direction")] },
-    Study { name: "a3", figure: 16, axis: 0, key: "force.a3", values: &[1e5, 5e5, 1e6], base: HORIZONTAL, sigma: (-20.0, 20.0),
+    Study { name: "a3", figure: 16, axis: Axis::Horizontal, key: "force.a3", values: &[1e5, 5e5, 1e6], base: HORIZONTAL, sigma: (-20.0, 20.0),
         claims: &[(Claim::PeakChanges, "Figs. 14–16: the parameter affects the amplitude"),
                   (Claim::NoJump, "Figs. 14–16, conclusion 2: no jump in the horizontal direction")] },
 ];
@@ -271,10 +273,10 @@ impl StudyResult {
     /// the sweeps as triangles (up) and crosses (down), one colour a value.
     pub fn chart(&self) -> Chart {
         let st = self.study;
-        let axis = if st.axis == 1 { "vertical" } else { "horizontal" };
+        let axis = st.axis.as_str();
         let mut c = Chart::new(
             &format!("Fig. {}: primary resonance ({axis}) for {}", st.figure, st.key),
-            &format!("detuning σ{} (rad/s)", st.axis + 1),
+            &format!("detuning σ{} (rad/s)", st.axis.index() + 1),
             "amplitude (mm)",
         );
         for (i, s) in self.series.iter().enumerate() {

@@ -4,6 +4,7 @@
 use host::design::{design, margins};
 use host::scenario::Scenario;
 use host::sim::{self, build_model, inproc_loop, largest_step, simulate_inproc, Direction, RunSummary};
+use shared::Axis;
 
 fn scenario(sets: &[&str]) -> Scenario {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -87,7 +88,7 @@ fn with_control_the_sweep_has_no_jump() {
         let law_set = format!("controller.law={law}");
         sets.push(&law_set);
         let sc = scenario(&sets);
-        let pts = sim::sweep(&sc, 1, &sigmas).unwrap();
+        let pts = sim::sweep(&sc, Axis::Vertical, &sigmas).unwrap();
         let top = pts.iter().map(|p| p.amplitude_m).fold(0.0, f64::max);
         let (_, _, a0, a1) = largest_step(&pts, Direction::Up).unwrap();
         let jump = (a1 - a0).abs() / top;

@@ -37,6 +37,8 @@ pub enum LawKind {
     DelayedDisplacement,
 }
 
+crate::words!(LawKind { Off => "off", Velocity => "velocity", DelayedDisplacement => "delayed-displacement" });
+
 /// How the velocity is estimated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Estimator {
@@ -45,6 +47,8 @@ pub enum Estimator {
     /// Probe only, first-order band-limited differentiator (Tustin).
     Differentiator,
 }
+
+crate::words!(Estimator { Observer => "observer", Differentiator => "differentiator" });
 
 /// Everything a law needs; designed on the host, sent to the board.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

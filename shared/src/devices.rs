@@ -248,6 +248,8 @@ pub enum ActuatorKind {
     Hydraulic,
 }
 
+crate::words!(ActuatorKind { Piezo => "piezo", Hydraulic => "hydraulic" });
+
 /// Actuator of the plant side.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ActuatorConfig {

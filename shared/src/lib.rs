@@ -12,6 +12,7 @@
 // `!(x > 0.0)` is meant: it rejects NaN along with the non-positive.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod axis;
 pub mod channel;
 pub mod coefficients;
 pub mod control;
@@ -23,3 +24,7 @@ pub mod plant;
 pub mod quadrature;
 pub mod resonance;
 pub mod wire;
+pub mod words;
+
+pub use axis::Axis;
+pub use words::Words;

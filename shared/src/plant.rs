@@ -20,6 +20,7 @@
 //! source gives the exact steady film. Sub-steps run inside each control
 //! period; the actuator force is held over the period (zero-order hold).
 
+use crate::axis::Axis;
 use crate::coefficients::{CoefficientError, Coefficients, ModalConstants, NotOscillatory};
 use crate::film::Film;
 use crate::force::{ForceError, GapState, RollGap};
@@ -33,6 +34,8 @@ pub enum Fidelity {
     /// Slab forces (Eqs. 11–25) at every stage.
     Full,
 }
+
+crate::words!(Fidelity { Reduced => "reduced", Full => "full" });
 
 /// Scenario overrides of the Taylor coefficients; `None` means derived.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -423,17 +426,20 @@ impl Plant {
         self.period_s
     }
 
-    /// Drive frequency Ω of axis 0 (horizontal) or 1 (vertical).
-    pub fn drive_rad_s(&self, axis: usize) -> f64 {
-        self.drive[axis].omega_rad_s
+    /// Drive frequency Ω of an axis.
+    pub fn drive_rad_s(&self, axis: Axis) -> f64 {
+        self.drive[axis.index()].omega_rad_s
     }
 
-    /// Changes the detuning of one axis (0 horizontal, 1 vertical) keeping the
-    /// drive phase continuous at the current time, as a frequency sweep does.
-    pub fn set_detuning(&mut self, axis: usize, sigma_rad_s: f64) {
-        let omega = if axis == 0 { self.model.modal.omega1_rad_s } else { self.model.modal.omega2_rad_s };
+    /// Changes the detuning of one axis keeping the drive phase continuous at
+    /// the current time, as a frequency sweep does.
+    pub fn set_detuning(&mut self, axis: Axis, sigma_rad_s: f64) {
+        let omega = match axis {
+            Axis::Horizontal => self.model.modal.omega1_rad_s,
+            Axis::Vertical => self.model.modal.omega2_rad_s,
+        };
         let t = self.time_s();
-        let d = &mut self.drive[axis];
+        let d = &mut self.drive[axis.index()];
         let new = omega + sigma_rad_s;
         let phase = d.phase_rad + (d.omega_rad_s - new) * t;
         *d = Drive { phase_rad: phase, ..Drive::new(d.accel_m_s2, new, self.h_s) };

@@ -7,14 +7,15 @@ use serde::Serialize;
 
 use shared::resonance::PrimaryResonance;
 
-use super::common::{check_out, parse_range, print_json, terminal_table, write_error, Axis, Common};
+use super::common::{check_out, parse_range, print_json, terminal_table, words, write_error, Common};
 use crate::output::AtomicFile;
 use crate::sim::{self, RunError};
+use shared::{Axis, Words};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Which axis.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = words::<Axis>())]
     axis: Axis,
     /// Detuning range MIN:MAX:N in rad/s (write --sigma=-20:60:401 for a negative MIN).
     #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
@@ -58,7 +59,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let out = a.out;
     check_out(Some(&out))?;
     let model = sim::build_model(&sc.plant)?;
-    let r = sim::resonance(&sc, &model, a.axis.index())?;
+    let r = sim::resonance(&sc, &model, a.axis)?;
     let mut csv = String::from("sigma_rad_s,amplitude_m,stable\n");
     let mut rows = 0;
     for s in &sigmas {
@@ -69,7 +70,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
     }
     AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
     print_json(&Summary {
-        axis: a.axis.name(),
+        axis: a.axis.as_str(),
         out: out.display().to_string(),
         rows,
         omega_rad_s: r.omega_rad_s,

@@ -4,6 +4,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::ValueEnum;
 use serde::Serialize;
 
@@ -11,6 +12,7 @@ use crate::link::{LinkOptions, Pacing, Transport};
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
 use firmware::ipc::WaitMode;
+use shared::Words;
 
 /// The scenario and its overrides, accepted by every subcommand that runs one.
 #[derive(clap::Args, Debug, Clone)]
@@ -30,25 +32,10 @@ impl Common {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Axis {
-    Vertical,
-    Horizontal,
-}
-
-impl Axis {
-    pub fn index(self) -> usize {
-        match self {
-            Self::Horizontal => 0,
-            Self::Vertical => 1,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Horizontal => "horizontal",
-            Self::Vertical => "vertical",
-        }
-    }
+/// A clap parser of an enum's words (`shared`'s table, so that the command
+/// line, the scenario keys and the summaries spell it alike).
+pub fn words<E: Words + Send + Sync>() -> impl TypedValueParser<Value = E> {
+    PossibleValuesParser::new(E::WORDS).map(|w| E::from_word(&w).unwrap_or(E::ALL[0]))
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]

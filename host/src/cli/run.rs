@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use shared::control::LawKind;
-use shared::plant::Fidelity;
+use shared::{Axis, Words};
 
 use super::common::{json_text, one_run, with_progress, write_error, Common, LinkArgs, LinkKind, PacingArg, WaitArg};
 use super::{coefficients, simulate};
@@ -66,15 +66,6 @@ struct Summary {
     wall_time_per_tick_us: f64,
 }
 
-/// Scenario word of a law.
-pub fn law_name(kind: LawKind) -> &'static str {
-    match kind {
-        LawKind::Off => "off",
-        LawKind::Velocity => "velocity",
-        LawKind::DelayedDisplacement => "delayed-displacement",
-    }
-}
-
 /// `runs/run-YYYYMMDD-HHMMSS` in UTC.
 fn default_run_dir() -> PathBuf {
     PathBuf::from(chrono::Utc::now().format("runs/run-%Y%m%d-%H%M%S").to_string())
@@ -84,7 +75,7 @@ fn default_run_dir() -> PathBuf {
 fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
     let dir = out_dir.unwrap_or_else(default_run_dir);
     let model = sim::build_model(&sc.plant)?;
-    let r = sim::resonance(sc, &model, 1)?;
+    let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
     let mut off = sc.clone();
     off.controller.law = LawKind::Off;
@@ -134,7 +125,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     let report = Report {
         title: format!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s)"),
         summary: vec![
-            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law_name(law.kind))),
+            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law.kind.as_str())),
             ("amplitude, control off".into(), format!("{:.4} mm", 1e3 * s_off.y.amplitude())),
             ("amplitude, control on".into(), format!("{:.4} mm", 1e3 * s_on.y.amplitude())),
             (
@@ -164,7 +155,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     );
     println!(
         "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",
-        if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+        sc.plant.fidelity.as_str(),
         sc.plant.control_rate_hz,
         sc.plant.substeps,
         sc.duration_s
@@ -182,7 +173,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     };
     println!(
         "  controller         {} law ({}), {} actuator, {transport}",
-        law_name(law.kind),
+        law.kind.as_str(),
         match law.kind {
             LawKind::Velocity => format!("c_a = {:.3e} N·s/m", law.velocity_gain_n_s_m),
             LawKind::DelayedDisplacement => format!(
@@ -192,7 +183,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
             ),
             LawKind::Off => String::new(),
         },
-        on.actuator.kind_name()
+        on.actuator.kind.as_str()
     );
     println!("                     control off        control on");
     println!(

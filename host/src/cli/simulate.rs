@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use shared::channel::{Injected, RxCounters};
 use shared::control::LawKind;
-use shared::plant::Fidelity;
+use shared::{Axis, Words};
 
 use super::common::{check_out, json_text, one_run, print_json, with_progress, write_error, Common, LinkArgs};
 use crate::link::{percentile_us, sorted, LinkStats};
@@ -243,7 +243,7 @@ impl Summary {
             overruns: s.link.as_ref().map(|l| l.overruns),
             p99_us: s.link.as_ref().map(|l| percentile_us(&l.sorted_latency(), 99.0)),
             timing: s.link.as_ref().map(|l| Timing::new(sc, l)),
-            model: if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
+            model: sc.plant.fidelity.as_str(),
             samples: s.samples,
             duration_s: s.duration_s,
             out: out.map(|p| p.display().to_string()),
@@ -253,7 +253,7 @@ impl Summary {
             poincare_x_spread_m: s.x.strobe_spread(),
             peak_y_m: s.peak_y_m,
             controller: Controller {
-                law: super::run::law_name(law.kind),
+                law: law.kind.as_str(),
                 velocity_gain_n_s_m: law.velocity_gain_n_s_m,
                 delay_gain_n_m: law.delay_gain_n_m,
                 delay_s: (law.kind == LawKind::DelayedDisplacement)
@@ -267,7 +267,7 @@ impl Summary {
                 margins,
             },
             actuator: Actuator {
-                kind: sc.actuator.kind_name(),
+                kind: sc.actuator.kind.as_str(),
                 force_limit_n: s.design.actuator.force_limit_n,
                 bandwidth_hz: s.design.actuator.bandwidth_hz,
                 delay_samples: s.design.actuator.delay_samples,
@@ -323,7 +323,7 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
     let d = &sc.plant.disturbance;
     let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
     let afc = if vertical {
-        sim::resonance(sc, &model, 1).ok().map(|resonance| AfcPanel {
+        sim::resonance(sc, &model, Axis::Vertical).ok().map(|resonance| AfcPanel {
             resonance,
             sigma_range: (-40.0, 60.0),
             sigma: d.sigma2_rad_s,
@@ -332,14 +332,10 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
     } else {
         None
     };
-    let law = super::run::law_name(s.design.board.law.kind);
+    let law = s.design.board.law.kind.as_str();
     let run = Trace::read(trace, &format!("{law} law")).map_err(|e| write_error(trace, e))?;
     let report = Report {
-        title: format!(
-            "mill-host simulate: {} model, {law} law, {} link",
-            if sc.plant.fidelity == Fidelity::Full { "full" } else { "reduced" },
-            s.link_name
-        ),
+        title: format!("mill-host simulate: {} model, {law} law, {} link", sc.plant.fidelity.as_str(), s.link_name),
         summary: vec![
             ("vertical amplitude".into(), format!("{:.4} mm", 1e3 * s.y.amplitude())),
             ("horizontal amplitude".into(), format!("{:.3} µm", 1e6 * s.x.amplitude())),

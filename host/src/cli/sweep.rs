@@ -6,14 +6,15 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use super::afc::{jump_points, Point};
-use super::common::{check_out, parse_range, print_json, terminal_table, with_progress, write_error, Axis, Common};
+use super::common::{check_out, parse_range, print_json, terminal_table, with_progress, words, write_error, Common};
 use crate::output::AtomicFile;
 use crate::sim::{self, Direction, RunError};
+use shared::{Axis, Words};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Which axis.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = words::<Axis>())]
     axis: Axis,
     /// Detuning range MIN:MAX:N in rad/s.
     #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
@@ -52,9 +53,9 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let out = a.out;
     check_out(Some(&out))?;
     let model = sim::build_model(&sc.plant)?;
-    let r = sim::resonance(&sc, &model, a.axis.index())?;
+    let r = sim::resonance(&sc, &model, a.axis)?;
     let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
-    let points = with_progress("sweep", total, || sim::sweep(&sc, a.axis.index(), &sigmas))?;
+    let points = with_progress("sweep", total, || sim::sweep(&sc, a.axis, &sigmas))?;
     let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
     for p in &points {
         csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
@@ -69,7 +70,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
         })
     };
     print_json(&Summary {
-        axis: a.axis.name(),
+        axis: a.axis.as_str(),
         out: out.display().to_string(),
         points: points.len(),
         largest_step_up: step(Direction::Up),

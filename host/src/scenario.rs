@@ -15,10 +15,11 @@ use shared::channel::{ChannelFaults, DELAY_TICKS_MAX};
 
 use crate::link::LinkOptions;
 
-/// What a key accepts.
+/// What a key accepts, and where it stores it: a key is one entry of
+/// [`KEYS`], so that its range, its help and its field cannot drift apart.
 #[derive(Clone, Copy, Debug)]
 pub enum Kind {
-    /// A finite real in [min, max]; `open_min` excludes min.
+    /// A finite real between min and max; `open_min`/`open_max` exclude the end.
     Real {
         /// Lower bound.
         min: f64,
@@ -26,6 +27,10 @@ pub enum Kind {
         max: f64,
         /// Whether min itself is excluded.
         open_min: bool,
+        /// Whether max itself is excluded.
+        open_max: bool,
+        /// Stores the checked value.
+        set: fn(&mut Scenario, f64),
     },
     /// An integer in [min, max].
     Integer {
@@ -33,11 +38,35 @@ pub enum Kind {
         min: i64,
         /// Upper bound.
         max: i64,
+        /// Stores the checked value.
+        set: fn(&mut Scenario, i64),
     },
     /// One of a set of words.
-    Choice(&'static [&'static str]),
+    Choice {
+        /// The words (an enum's table in `shared`).
+        words: &'static [&'static str],
+        /// Stores the checked word.
+        set: fn(&mut Scenario, &str),
+    },
     /// A range `MIN:MAX:N` (a string).
-    Range,
+    Range {
+        /// Stores the detunings.
+        set: fn(&mut Scenario, Vec<f64>),
+    },
+}
+
+impl Kind {
+    /// What is accepted, as `mill-host keys` and the errors show it.
+    pub fn range(&self) -> String {
+        match *self {
+            Kind::Real { min, max, open_min, open_max, .. } => {
+                format!("{}{min:e}, {max:e}{}", if open_min { "(" } else { "[" }, if open_max { ")" } else { "]" })
+            }
+            Kind::Integer { min, max, .. } => format!("[{min}, {max}]"),
+            Kind::Choice { words, .. } => words.join("|"),
+            Kind::Range { .. } => "\"MIN:MAX:N\"".into(),
+        }
+    }
 }
 
 /// One scenario key.
@@ -45,128 +74,160 @@ pub enum Kind {
 pub struct Key {
     /// Dotted name, SI unit in the suffix.
     pub name: &'static str,
-    /// Accepted values.
-    pub kind: Kind,
     /// One line for `--help` and the docs.
     pub help: &'static str,
+    /// Accepted values and the field they set.
+    pub kind: Kind,
 }
 
-const fn pos(max: f64) -> Kind {
-    Kind::Real { min: 0.0, max, open_min: true }
+const fn real(min: f64, max: f64, set: fn(&mut Scenario, f64)) -> Kind {
+    Kind::Real { min, max, open_min: false, open_max: false, set }
 }
-const fn nonneg(max: f64) -> Kind {
-    Kind::Real { min: 0.0, max, open_min: false }
+const fn pos(max: f64, set: fn(&mut Scenario, f64)) -> Kind {
+    Kind::Real { min: 0.0, max, open_min: true, open_max: false, set }
 }
-const fn real(min: f64, max: f64) -> Kind {
-    Kind::Real { min, max, open_min: false }
+const fn nonneg(max: f64, set: fn(&mut Scenario, f64)) -> Kind {
+    real(0.0, max, set)
 }
-const COEFF: Kind = real(-1e22, 1e22);
-const PROBABILITY: Kind = real(0.0, 1.0);
+/// Both ends excluded.
+const fn open(min: f64, max: f64, set: fn(&mut Scenario, f64)) -> Kind {
+    Kind::Real { min, max, open_min: true, open_max: true, set }
+}
+const fn coeff(set: fn(&mut Scenario, f64)) -> Kind {
+    real(-1e22, 1e22, set)
+}
+const fn probability(set: fn(&mut Scenario, f64)) -> Kind {
+    real(0.0, 1.0, set)
+}
+const fn int(min: i64, max: i64, set: fn(&mut Scenario, i64)) -> Kind {
+    Kind::Integer { min, max, set }
+}
 
 /// Every key a scenario may set. The defaults are in `shared::params` (Table 1
 /// plus the documented assumptions) and [`Scenario::default`].
 #[rustfmt::skip]
 pub const KEYS: &[Key] = &[
-    Key { name: "mill.mass_kg", kind: pos(1e8), help: "equivalent work-roll mass m1" },
-    Key { name: "mill.entry_thickness_m", kind: pos(0.5), help: "strip entry thickness y_e" },
-    Key { name: "mill.exit_thickness_m", kind: pos(0.5), help: "strip exit thickness y_d (< y_e)" },
-    Key { name: "mill.roll_radius_m", kind: pos(5.0), help: "work-roll radius R" },
-    Key { name: "mill.roll_speed_m_s", kind: pos(50.0), help: "roll surface speed v_R" },
-    Key { name: "mill.yield_stress_pa", kind: pos(5e9), help: "deformation resistance σ" },
-    Key { name: "mill.back_tension_pa", kind: nonneg(5e9), help: "back tension s (< σ)" },
-    Key { name: "mill.strip_width_m", kind: pos(5.0), help: "strip width" },
-    Key { name: "mill.k1_n_m", kind: pos(1e14), help: "horizontal stiffness k1" },
-    Key { name: "mill.k2_n_m", kind: pos(1e14), help: "vertical stiffness k2" },
-    Key { name: "mill.c1_n_s_m", kind: nonneg(1e10), help: "horizontal damping c1" },
-    Key { name: "mill.c2_n_s_m", kind: nonneg(1e10), help: "vertical damping c2" },
-    Key { name: "lubrication.viscosity_pa_s", kind: pos(1e3), help: "emulsion viscosity μ0" },
-    Key { name: "lubrication.pressure_viscosity_1_pa", kind: pos(1e-6), help: "Barus coefficient γ" },
-    Key { name: "lubrication.contact_ratio", kind: real(0.0, 1.0), help: "contact ratio λ (dry share)" },
-    Key { name: "force.a1", kind: COEFF, help: "override ∂F_x/∂x (N/m)" },
-    Key { name: "force.a2", kind: COEFF, help: "override ∂F_x/∂y (N/m)" },
-    Key { name: "force.a3", kind: COEFF, help: "override ∂F_x/∂ẋ (N·s/m)" },
-    Key { name: "force.a4", kind: COEFF, help: "override ∂F_x/∂ẏ (N·s/m)" },
-    Key { name: "force.a5", kind: COEFF, help: "override ∂F_x/∂z (N/m)" },
-    Key { name: "force.a6", kind: COEFF, help: "override x³ coefficient of F_x (N/m³)" },
-    Key { name: "force.a7", kind: COEFF, help: "override y³ coefficient of F_x (N/m³)" },
-    Key { name: "force.b1", kind: COEFF, help: "override ∂F_y/∂x (N/m)" },
-    Key { name: "force.b2", kind: COEFF, help: "override ∂F_y/∂y (N/m)" },
-    Key { name: "force.b3", kind: COEFF, help: "override ∂F_y/∂ẋ (N·s/m)" },
-    Key { name: "force.b4", kind: COEFF, help: "override ∂F_y/∂ẏ (N·s/m)" },
-    Key { name: "force.b5", kind: COEFF, help: "override ∂F_y/∂z (N/m)" },
-    Key { name: "force.b6", kind: COEFF, help: "override x³ coefficient of F_y (N/m³)" },
-    Key { name: "force.b7", kind: COEFF, help: "override y³ coefficient of F_y (N/m³)" },
-    Key { name: "disturbance.p1_n", kind: nonneg(1e9), help: "horizontal disturbance amplitude P1" },
-    Key { name: "disturbance.p2_n", kind: nonneg(1e9), help: "vertical disturbance amplitude P2" },
-    Key { name: "disturbance.sigma1_rad_s", kind: real(-1e4, 1e4), help: "horizontal detuning σ1 = Ω1 − ω1" },
-    Key { name: "disturbance.sigma2_rad_s", kind: real(-1e4, 1e4), help: "vertical detuning σ2 = Ω2 − ω2" },
-    Key { name: "sim.control_rate_hz", kind: real(100.0, 1e6), help: "control rate (one plant period per tick)" },
-    Key { name: "sim.plant_substeps", kind: Kind::Integer { min: 1, max: 1000 }, help: "plant sub-steps per control period" },
-    Key { name: "sim.duration_s", kind: pos(3600.0), help: "simulated time" },
-    Key { name: "sim.model", kind: Kind::Choice(Fidelity::WORDS), help: "reduced (Taylor, Eq. 27) or full (slab forces)" },
-    Key { name: "sim.record_every", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "trace decimation, in control periods" },
-    Key { name: "sim.initial_x_m", kind: real(-0.01, 0.01), help: "initial horizontal displacement" },
-    Key { name: "sim.initial_y_m", kind: real(-0.01, 0.01), help: "initial vertical displacement" },
-    Key { name: "sweep.settle_s", kind: pos(60.0), help: "time to settle at each detuning of a sweep" },
-    Key { name: "controller.law", kind: Kind::Choice(LawKind::WORDS), help: "damping law of the firmware" },
-    Key { name: "controller.target_damping_ratio", kind: pos(0.5), help: "design the gain for this ζ of the vertical mode (default 0.08 velocity, 0.012 delayed)" },
-    Key { name: "controller.velocity_gain_n_s_m", kind: real(-1e10, 1e10), help: "velocity gain c_a, instead of the design" },
-    Key { name: "controller.delay_gain_n_m", kind: real(-1e12, 1e12), help: "delayed-displacement gain g, instead of the design" },
-    Key { name: "controller.delay_s", kind: nonneg(0.05), help: "delay τ (default: quarter period less the loop's lag)" },
-    Key { name: "controller.estimator", kind: Kind::Choice(Estimator::WORDS), help: "velocity from probe + accelerometer, or probe alone" },
-    Key { name: "controller.observer_hz", kind: pos(5000.0), help: "observer bandwidth when the sensor noise is zero (else Kalman)" },
-    Key { name: "controller.differentiator_hz", kind: pos(50_000.0), help: "differentiator bandwidth" },
-    Key { name: "controller.washout_hz", kind: nonneg(100.0), help: "displacement washout of the delayed law" },
-    Key { name: "controller.dc_reject_hz", kind: nonneg(100.0), help: "DC rejection of the command (0: off)" },
-    Key { name: "controller.force_limit_n", kind: pos(1e8), help: "command limit (default: the actuator's)" },
-    Key { name: "controller.rate_limit_n_s", kind: pos(1e13), help: "command rate limit" },
-    Key { name: "controller.ramp_s", kind: nonneg(10.0), help: "bumpless enable/disable ramp" },
-    Key { name: "controller.fault_ramp_s", kind: nonneg(10.0), help: "ramp to zero force on a fault (safe state)" },
-    Key { name: "controller.enable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes high at this time" },
-    Key { name: "controller.disable_at_s", kind: nonneg(3600.0), help: "the supervisory enable goes low at this time" },
-    Key { name: "controller.interlock_at_s", kind: nonneg(3600.0), help: "an external interlock (fault) from this time" },
-    Key { name: "controller.bad_sample_tolerance", kind: Kind::Integer { min: 0, max: 1000 }, help: "consecutive bad samples held before the fault latches (default 3)" },
-    Key { name: "controller.stuck_samples", kind: Kind::Integer { min: 0, max: 60_000 }, help: "unchanged samples that make a sensor stuck (default 50 with probe noise ≥ 1 LSB, else 0: off)" },
-    Key { name: "actuator.kind", kind: Kind::Choice(ActuatorKind::WORDS), help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)" },
-    Key { name: "actuator.force_limit_n", kind: pos(1e8), help: "stall force (piezo 1.5e6, hydraulic 4.8e6)" },
-    Key { name: "actuator.bandwidth_hz", kind: pos(1e5), help: "corner (piezo 1000) or natural frequency (hydraulic 250)" },
-    Key { name: "actuator.damping_ratio", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "hydraulic resonance damping (0.5), < 1" },
-    Key { name: "actuator.delay_samples", kind: Kind::Integer { min: 0, max: 64 }, help: "transport delay (piezo 1, hydraulic 2)" },
-    Key { name: "actuator.hold_ticks", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks the amplifier holds its last command without a fresh frame, then zero force (default 10)" },
-    Key { name: "sensor.probe_noise_m", kind: nonneg(1e-3), help: "displacement probe noise, rms (both axes; default 0.2e-6)" },
-    Key { name: "sensor.accel_noise_m_s2", kind: nonneg(100.0), help: "accelerometer noise, rms (both axes; default 0.05)" },
-    Key { name: "sensor.probe_range_m", kind: pos(0.1), help: "vertical probe full scale, ± (default 2.5e-3)" },
-    Key { name: "sensor.accel_range_m_s2", kind: pos(1e5), help: "vertical accelerometer full scale, ± (default 1000)" },
-    Key { name: "sensor.adc_bits", kind: Kind::Integer { min: 8, max: 24 }, help: "effective ADC resolution" },
-    Key { name: "link.timeout_s", kind: Kind::Real { min: 0.01, max: 3600.0, open_min: false }, help: "lockstep: longest wait for an answer (watchdog), and start-up" },
-    Key { name: "link.response_budget", kind: Kind::Real { min: 0.0, max: 1.0, open_min: true }, help: "realtime: share of the period an answer may take" },
-    Key { name: "link.grace_s", kind: nonneg(60.0), help: "realtime: start-up period whose overruns are counted apart" },
-    Key { name: "link.max_overruns", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "realtime: overruns after the grace period that abort the run" },
-    Key { name: "link.watchdog_periods", kind: Kind::Integer { min: 1, max: 1_000_000 }, help: "realtime: consecutive overruns that declare the firmware hung" },
-    Key { name: "link.telemetry_every", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "ticks per telemetry sample for outside taps (0: off)" },
-    Key { name: "fault.firmware_delay_us", kind: Kind::Integer { min: 0, max: 1_000_000 }, help: "fault injection: the firmware sleeps this long in every tick (ipc)" },
-    Key { name: "fault.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the frame faults (default 1)" },
-    Key { name: "fault.delay_ticks", kind: Kind::Integer { min: 1, max: DELAY_TICKS_MAX as i64 }, help: "ticks a delayed frame is late (default 2)" },
-    Key { name: "fault.sensor_drop", kind: PROBABILITY, help: "probability that a sensor frame is lost" },
-    Key { name: "fault.sensor_delay", kind: PROBABILITY, help: "probability that a sensor frame is delayed fault.delay_ticks" },
-    Key { name: "fault.sensor_duplicate", kind: PROBABILITY, help: "probability that a sensor frame arrives twice" },
-    Key { name: "fault.sensor_reorder", kind: PROBABILITY, help: "probability that a sensor frame arrives after the next" },
-    Key { name: "fault.sensor_corrupt", kind: PROBABILITY, help: "probability that a sensor frame has a bit flipped" },
-    Key { name: "fault.actuator_drop", kind: PROBABILITY, help: "probability that an actuator frame is lost" },
-    Key { name: "fault.actuator_delay", kind: PROBABILITY, help: "probability that an actuator frame is delayed fault.delay_ticks" },
-    Key { name: "fault.actuator_duplicate", kind: PROBABILITY, help: "probability that an actuator frame arrives twice" },
-    Key { name: "fault.actuator_reorder", kind: PROBABILITY, help: "probability that an actuator frame arrives after the next" },
-    Key { name: "fault.actuator_corrupt", kind: PROBABILITY, help: "probability that an actuator frame has a bit flipped" },
-    Key { name: "fault.sensor_dropout_at_s", kind: nonneg(3600.0), help: "the vertical probe drops out (reads full scale) from this time" },
-    Key { name: "fault.sensor_dropout_s", kind: pos(3600.0), help: "for this long (default: to the end)" },
-    Key { name: "fault.sensor_stuck_at_s", kind: nonneg(3600.0), help: "the sensor chain freezes (repeats its last conversion) from this time" },
-    Key { name: "fault.sensor_stuck_s", kind: pos(3600.0), help: "for this long (default: to the end)" },
-    Key { name: "fault.actuator_limit_n", kind: pos(1e8), help: "the actuator saturates at this force, below its rating" },
-    Key { name: "fault.actuator_fail_at_s", kind: nonneg(3600.0), help: "the actuator's amplifier fails (zero force, fault contact open) from this time" },
-    Key { name: "sensor.seed", kind: Kind::Integer { min: 0, max: i64::MAX }, help: "seed of the sensor noise" },
-    Key { name: "sweep.measure_s", kind: pos(10.0), help: "time over which a sweep point's amplitude is measured" },
-    Key { name: "sweep.axis", kind: Kind::Choice(Axis::WORDS), help: "axis of a scenario that is a sweep (for regress)" },
-    Key { name: "sweep.sigma_rad_s", kind: Kind::Range, help: "MIN:MAX:N: makes the scenario a detuning sweep (for regress)" },
+    Key { name: "mill.mass_kg", help: "equivalent work-roll mass m1", kind: pos(1e8, |s, x| s.plant.mill.mass_kg = x) },
+    Key { name: "mill.entry_thickness_m", help: "strip entry thickness y_e", kind: pos(0.5, |s, x| s.plant.mill.entry_thickness_m = x) },
+    Key { name: "mill.exit_thickness_m", help: "strip exit thickness y_d (< y_e)", kind: pos(0.5, |s, x| s.plant.mill.exit_thickness_m = x) },
+    Key { name: "mill.roll_radius_m", help: "work-roll radius R", kind: pos(5.0, |s, x| s.plant.mill.roll_radius_m = x) },
+    Key { name: "mill.roll_speed_m_s", help: "roll surface speed v_R", kind: pos(50.0, |s, x| s.plant.mill.roll_speed_m_s = x) },
+    Key { name: "mill.yield_stress_pa", help: "deformation resistance σ", kind: pos(5e9, |s, x| s.plant.mill.yield_stress_pa = x) },
+    Key { name: "mill.back_tension_pa", help: "back tension s (< σ)", kind: nonneg(5e9, |s, x| s.plant.mill.back_tension_pa = x) },
+    Key { name: "mill.strip_width_m", help: "strip width", kind: pos(5.0, |s, x| s.plant.mill.strip_width_m = x) },
+    Key { name: "mill.k1_n_m", help: "horizontal stiffness k1", kind: pos(1e14, |s, x| s.plant.mill.k1_n_m = x) },
+    Key { name: "mill.k2_n_m", help: "vertical stiffness k2", kind: pos(1e14, |s, x| s.plant.mill.k2_n_m = x) },
+    Key { name: "mill.c1_n_s_m", help: "horizontal damping c1", kind: nonneg(1e10, |s, x| s.plant.mill.c1_n_s_m = x) },
+    Key { name: "mill.c2_n_s_m", help: "vertical damping c2", kind: nonneg(1e10, |s, x| s.plant.mill.c2_n_s_m = x) },
+    Key { name: "lubrication.viscosity_pa_s", help: "emulsion viscosity μ0", kind: pos(1e3, |s, x| s.plant.lubrication.viscosity_pa_s = x) },
+    Key { name: "lubrication.pressure_viscosity_1_pa", help: "Barus coefficient γ", kind: pos(1e-6, |s, x| s.plant.lubrication.pressure_viscosity_1_pa = x) },
+    Key { name: "lubrication.contact_ratio", help: "contact ratio λ (dry share)", kind: real(0.0, 1.0, |s, x| s.plant.lubrication.contact_ratio = x) },
+    Key { name: "force.a1", help: "override ∂F_x/∂x (N/m)", kind: coeff(|s, x| s.plant.overrides.a[0] = Some(x)) },
+    Key { name: "force.a2", help: "override ∂F_x/∂y (N/m)", kind: coeff(|s, x| s.plant.overrides.a[1] = Some(x)) },
+    Key { name: "force.a3", help: "override ∂F_x/∂ẋ (N·s/m)", kind: coeff(|s, x| s.plant.overrides.a[2] = Some(x)) },
+    Key { name: "force.a4", help: "override ∂F_x/∂ẏ (N·s/m)", kind: coeff(|s, x| s.plant.overrides.a[3] = Some(x)) },
+    Key { name: "force.a5", help: "override ∂F_x/∂z (N/m)", kind: coeff(|s, x| s.plant.overrides.a[4] = Some(x)) },
+    Key { name: "force.a6", help: "override x³ coefficient of F_x (N/m³)", kind: coeff(|s, x| s.plant.overrides.a[5] = Some(x)) },
+    Key { name: "force.a7", help: "override y³ coefficient of F_x (N/m³)", kind: coeff(|s, x| s.plant.overrides.a[6] = Some(x)) },
+    Key { name: "force.b1", help: "override ∂F_y/∂x (N/m)", kind: coeff(|s, x| s.plant.overrides.b[0] = Some(x)) },
+    Key { name: "force.b2", help: "override ∂F_y/∂y (N/m)", kind: coeff(|s, x| s.plant.overrides.b[1] = Some(x)) },
+    Key { name: "force.b3", help: "override ∂F_y/∂ẋ (N·s/m)", kind: coeff(|s, x| s.plant.overrides.b[2] = Some(x)) },
+    Key { name: "force.b4", help: "override ∂F_y/∂ẏ (N·s/m)", kind: coeff(|s, x| s.plant.overrides.b[3] = Some(x)) },
+    Key { name: "force.b5", help: "override ∂F_y/∂z (N/m)", kind: coeff(|s, x| s.plant.overrides.b[4] = Some(x)) },
+    Key { name: "force.b6", help: "override x³ coefficient of F_y (N/m³)", kind: coeff(|s, x| s.plant.overrides.b[5] = Some(x)) },
+    Key { name: "force.b7", help: "override y³ coefficient of F_y (N/m³)", kind: coeff(|s, x| s.plant.overrides.b[6] = Some(x)) },
+    Key { name: "disturbance.p1_n", help: "horizontal disturbance amplitude P1", kind: nonneg(1e9, |s, x| s.plant.disturbance.p1_n = x) },
+    Key { name: "disturbance.p2_n", help: "vertical disturbance amplitude P2", kind: nonneg(1e9, |s, x| s.plant.disturbance.p2_n = x) },
+    Key { name: "disturbance.sigma1_rad_s", help: "horizontal detuning σ1 = Ω1 − ω1", kind: real(-1e4, 1e4, |s, x| s.plant.disturbance.sigma1_rad_s = x) },
+    Key { name: "disturbance.sigma2_rad_s", help: "vertical detuning σ2 = Ω2 − ω2", kind: real(-1e4, 1e4, |s, x| s.plant.disturbance.sigma2_rad_s = x) },
+    Key { name: "sim.control_rate_hz", help: "control rate (one plant period per tick)", kind: real(100.0, 1e6, |s, x| s.plant.control_rate_hz = x) },
+    Key { name: "sim.plant_substeps", help: "plant sub-steps per control period", kind: int(1, 1000, |s, i| s.plant.substeps = i as u32) },
+    Key { name: "sim.duration_s", help: "simulated time", kind: pos(3600.0, |s, x| s.duration_s = x) },
+    Key { name: "sim.model", help: "reduced (Taylor, Eq. 27) or full (slab forces)", kind: Kind::Choice { words: Fidelity::WORDS, set: |s, w| s.plant.fidelity = word(w) } },
+    Key { name: "sim.record_every", help: "trace decimation, in control periods", kind: int(1, 1_000_000, |s, i| s.record_every = i as u32) },
+    Key { name: "sim.initial_x_m", help: "initial horizontal displacement", kind: real(-0.01, 0.01, |s, x| s.plant.initial_m[0] = x) },
+    Key { name: "sim.initial_y_m", help: "initial vertical displacement", kind: real(-0.01, 0.01, |s, x| s.plant.initial_m[1] = x) },
+    Key { name: "sweep.settle_s", help: "time to settle at each detuning of a sweep", kind: pos(60.0, |s, x| s.settle_s = x) },
+    Key { name: "controller.law", help: "damping law of the firmware", kind: Kind::Choice { words: LawKind::WORDS, set: |s, w| s.controller.law = word(w) } },
+    Key { name: "controller.target_damping_ratio", help: "design the gain for this ζ of the vertical mode (default 0.08 velocity, 0.012 delayed)", kind: pos(0.5, |s, x| s.controller.target_damping_ratio = Some(x)) },
+    Key { name: "controller.velocity_gain_n_s_m", help: "velocity gain c_a, instead of the design", kind: real(-1e10, 1e10, |s, x| s.controller.velocity_gain_n_s_m = Some(x)) },
+    Key { name: "controller.delay_gain_n_m", help: "delayed-displacement gain g, instead of the design", kind: real(-1e12, 1e12, |s, x| s.controller.delay_gain_n_m = Some(x)) },
+    Key { name: "controller.delay_s", help: "delay τ (default: quarter period less the loop's lag)", kind: nonneg(0.05, |s, x| s.controller.delay_s = Some(x)) },
+    Key { name: "controller.estimator", help: "velocity from probe + accelerometer, or probe alone", kind: Kind::Choice { words: Estimator::WORDS, set: |s, w| s.controller.estimator = word(w) } },
+    Key { name: "controller.observer_hz", help: "observer bandwidth when the sensor noise is zero (else Kalman)", kind: pos(5000.0, |s, x| s.controller.observer_hz = x) },
+    Key { name: "controller.differentiator_hz", help: "differentiator bandwidth", kind: pos(50_000.0, |s, x| s.controller.differentiator_hz = x) },
+    Key { name: "controller.washout_hz", help: "displacement washout of the delayed law", kind: nonneg(100.0, |s, x| s.controller.washout_hz = x) },
+    Key { name: "controller.dc_reject_hz", help: "DC rejection of the command (0: off)", kind: nonneg(100.0, |s, x| s.controller.dc_reject_hz = x) },
+    Key { name: "controller.force_limit_n", help: "command limit (default: the actuator's)", kind: pos(1e8, |s, x| s.controller.force_limit_n = Some(x)) },
+    Key { name: "controller.rate_limit_n_s", help: "command rate limit", kind: pos(1e13, |s, x| s.controller.rate_limit_n_s = x) },
+    Key { name: "controller.ramp_s", help: "bumpless enable/disable ramp", kind: nonneg(10.0, |s, x| s.controller.ramp_s = x) },
+    Key { name: "controller.fault_ramp_s", help: "ramp to zero force on a fault (safe state)", kind: nonneg(10.0, |s, x| s.controller.fault_ramp_s = x) },
+    Key { name: "controller.enable_at_s", help: "the supervisory enable goes high at this time", kind: nonneg(3600.0, |s, x| s.controller.enable_at_s = x) },
+    Key { name: "controller.disable_at_s", help: "the supervisory enable goes low at this time", kind: nonneg(3600.0, |s, x| s.controller.disable_at_s = Some(x)) },
+    Key { name: "controller.interlock_at_s", help: "an external interlock (fault) from this time", kind: nonneg(3600.0, |s, x| s.controller.interlock_at_s = Some(x)) },
+    Key { name: "controller.bad_sample_tolerance", help: "consecutive bad samples held before the fault latches (default 3)", kind: int(0, 1000, |s, i| s.controller.bad_sample_tolerance = i as u16) },
+    Key { name: "controller.stuck_samples", help: "unchanged samples that make a sensor stuck (default 50 with probe noise ≥ 1 LSB, else 0: off)", kind: int(0, 60_000, |s, i| s.controller.stuck_samples = Some(i as u16)) },
+    Key { name: "actuator.kind", help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)", kind: Kind::Choice { words: ActuatorKind::WORDS, set: |s, w| s.actuator.kind = word(w) } },
+    Key { name: "actuator.force_limit_n", help: "stall force (piezo 1.5e6, hydraulic 4.8e6)", kind: pos(1e8, |s, x| s.actuator.force_limit_n = Some(x)) },
+    Key { name: "actuator.bandwidth_hz", help: "corner (piezo 1000) or natural frequency (hydraulic 250)", kind: pos(1e5, |s, x| s.actuator.bandwidth_hz = Some(x)) },
+    Key { name: "actuator.damping_ratio", help: "hydraulic resonance damping (0.5), < 1", kind: open(0.0, 1.0, |s, x| s.actuator.damping_ratio = Some(x)) },
+    Key { name: "actuator.delay_samples", help: "transport delay (piezo 1, hydraulic 2)", kind: int(0, 64, |s, i| s.actuator.delay_samples = Some(i as u16)) },
+    Key { name: "actuator.hold_ticks", help: "ticks the amplifier holds its last command without a fresh frame, then zero force (default 10)", kind: int(0, 1_000_000, |s, i| s.actuator.hold_ticks = i as u32) },
+    Key { name: "sensor.probe_noise_m", help: "displacement probe noise, rms (both axes; default 0.2e-6)", kind: nonneg(1e-3, |s, x| (s.sensor.noise_rms[0], s.sensor.noise_rms[2]) = (x, x)) },
+    Key { name: "sensor.accel_noise_m_s2", help: "accelerometer noise, rms (both axes; default 0.05)", kind: nonneg(100.0, |s, x| (s.sensor.noise_rms[1], s.sensor.noise_rms[3]) = (x, x)) },
+    Key { name: "sensor.probe_range_m", help: "vertical probe full scale, ± (default 2.5e-3)", kind: pos(0.1, |s, x| s.sensor.full_scale[0] = x) },
+    Key { name: "sensor.accel_range_m_s2", help: "vertical accelerometer full scale, ± (default 1000)", kind: pos(1e5, |s, x| s.sensor.full_scale[1] = x) },
+    Key { name: "sensor.adc_bits", help: "effective ADC resolution", kind: int(8, 24, |s, i| s.sensor.bits = i as u8) },
+    Key { name: "link.timeout_s", help: "lockstep: longest wait for an answer (watchdog), and start-up", kind: real(0.01, 3600.0, |s, x| s.link.timeout_s = x) },
+    Key { name: "link.response_budget", help: "realtime: share of the period an answer may take", kind: pos(1.0, |s, x| s.link.response_budget = x) },
+    Key { name: "link.grace_s", help: "realtime: start-up period whose overruns are counted apart", kind: nonneg(60.0, |s, x| s.link.grace_s = x) },
+    Key { name: "link.max_overruns", help: "realtime: overruns after the grace period that abort the run", kind: int(0, i64::MAX, |s, i| s.link.max_overruns = i as u64) },
+    Key { name: "link.watchdog_periods", help: "realtime: consecutive overruns that declare the firmware hung", kind: int(1, 1_000_000, |s, i| s.link.watchdog_periods = i as u32) },
+    Key { name: "link.telemetry_every", help: "ticks per telemetry sample for outside taps (0: off)", kind: int(0, 1_000_000, |s, i| s.link.telemetry_every = i as u32) },
+    Key { name: "fault.firmware_delay_us", help: "fault injection: the firmware sleeps this long in every tick (ipc)", kind: int(0, 1_000_000, |s, i| s.link.firmware_delay_us = i as u32) },
+    Key { name: "fault.seed", help: "seed of the frame faults (default 1)", kind: int(0, i64::MAX, |s, i| {
+        s.fault.sensor.seed = i as u64;
+        s.fault.actuator.seed = i as u64 ^ ACTUATOR_SEED_SALT;
+    }) },
+    Key { name: "fault.delay_ticks", help: "ticks a delayed frame is late (default 2)", kind: int(1, DELAY_TICKS_MAX as i64, |s, i| (s.fault.sensor.delay_ticks, s.fault.actuator.delay_ticks) = (i as u8, i as u8)) },
+    Key { name: "fault.sensor_drop", help: "probability that a sensor frame is lost", kind: probability(|s, x| s.fault.sensor.drop = x) },
+    Key { name: "fault.sensor_delay", help: "probability that a sensor frame is delayed fault.delay_ticks", kind: probability(|s, x| s.fault.sensor.delay = x) },
+    Key { name: "fault.sensor_duplicate", help: "probability that a sensor frame arrives twice", kind: probability(|s, x| s.fault.sensor.duplicate = x) },
+    Key { name: "fault.sensor_reorder", help: "probability that a sensor frame arrives after the next", kind: probability(|s, x| s.fault.sensor.reorder = x) },
+    Key { name: "fault.sensor_corrupt", help: "probability that a sensor frame has a bit flipped", kind: probability(|s, x| s.fault.sensor.corrupt = x) },
+    Key { name: "fault.actuator_drop", help: "probability that an actuator frame is lost", kind: probability(|s, x| s.fault.actuator.drop = x) },
+    Key { name: "fault.actuator_delay", help: "probability that an actuator frame is delayed fault.delay_ticks", kind: probability(|s, x| s.fault.actuator.delay = x) },
+    Key { name: "fault.actuator_duplicate", help: "probability that an actuator frame arrives twice", kind: probability(|s, x| s.fault.actuator.duplicate = x) },
+    Key { name: "fault.actuator_reorder", help: "probability that an actuator frame arrives after the next", kind: probability(|s, x| s.fault.actuator.reorder = x) },
+    Key { name: "fault.actuator_corrupt", help: "probability that an actuator frame has a bit flipped", kind: probability(|s, x| s.fault.actuator.corrupt = x) },
+    Key { name: "fault.sensor_dropout_at_s", help: "the vertical probe drops out (reads full scale) from this time", kind: nonneg(3600.0, |s, x| {
+        let for_s = s.fault.sensor_dropout.map_or(f64::INFINITY, |w| w.for_s);
+        s.fault.sensor_dropout = Some(FaultWindow { at_s: x, for_s });
+    }) },
+    Key { name: "fault.sensor_dropout_s", help: "for this long (default: to the end)", kind: pos(3600.0, |s, x| {
+        let at_s = s.fault.sensor_dropout.map_or(0.0, |w| w.at_s);
+        s.fault.sensor_dropout = Some(FaultWindow { at_s, for_s: x });
+    }) },
+    Key { name: "fault.sensor_stuck_at_s", help: "the sensor chain freezes (repeats its last conversion) from this time", kind: nonneg(3600.0, |s, x| {
+        let for_s = s.fault.sensor_stuck.map_or(f64::INFINITY, |w| w.for_s);
+        s.fault.sensor_stuck = Some(FaultWindow { at_s: x, for_s });
+    }) },
+    Key { name: "fault.sensor_stuck_s", help: "for this long (default: to the end)", kind: pos(3600.0, |s, x| {
+        let at_s = s.fault.sensor_stuck.map_or(0.0, |w| w.at_s);
+        s.fault.sensor_stuck = Some(FaultWindow { at_s, for_s: x });
+    }) },
+    Key { name: "fault.actuator_limit_n", help: "the actuator saturates at this force, below its rating", kind: pos(1e8, |s, x| s.fault.actuator_limit_n = Some(x)) },
+    Key { name: "fault.actuator_fail_at_s", help: "the actuator's amplifier fails (zero force, fault contact open) from this time", kind: nonneg(3600.0, |s, x| s.fault.actuator_fail_at_s = Some(x)) },
+    Key { name: "sensor.seed", help: "seed of the sensor noise", kind: int(0, i64::MAX, |s, i| s.sensor.seed = i as u64) },
+    Key { name: "sweep.measure_s", help: "time over which a sweep point's amplitude is measured", kind: pos(10.0, |s, x| s.measure_s = x) },
+    Key { name: "sweep.axis", help: "axis of a scenario that is a sweep (for regress)", kind: Kind::Choice { words: Axis::WORDS, set: |s, w| {
+        let sigmas = s.sweep.take().map(|s| s.1).unwrap_or_default();
+        s.sweep = Some((word(w), sigmas));
+    } } },
+    Key { name: "sweep.sigma_rad_s", help: "MIN:MAX:N: makes the scenario a detuning sweep (for regress)", kind: Kind::Range { set: |s, sigmas| {
+        let axis = s.sweep.as_ref().map_or(Axis::Vertical, |s| s.0);
+        s.sweep = Some((axis, sigmas));
+    } } },
 ];
 
 /// A bad input: one line, naming what is wrong and what is allowed.
@@ -411,14 +472,6 @@ impl Default for Scenario {
     }
 }
 
-/// A parsed value before it is stored.
-enum Value {
-    Real(f64),
-    Integer(i64),
-    Word(String),
-    Range(Vec<f64>),
-}
-
 impl Scenario {
     /// The default scenario, then the file (if any), then each `--set` in order.
     pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self, InputError> {
@@ -451,7 +504,10 @@ impl Scenario {
     /// Applies one `KEY=VALUE`; VALUE is a TOML value, or a bare word.
     pub fn apply_set(&mut self, set: &str) -> Result<(), InputError> {
         let Some((key, raw)) = set.split_once('=') else {
-            return Err(InputError(format!("--set {set:?}: expected KEY=VALUE, e.g. --set force.b7=1.87e16")));
+            return Err(InputError(format!(
+                "--set {}: expected KEY=VALUE, e.g. --set force.b7=1.87e16",
+                clip(&format!("{set:?}"))
+            )));
         };
         let (key, raw) = (key.trim(), raw.trim());
         let value = match format!("v = {raw}").parse::<toml::Table>() {
@@ -463,155 +519,9 @@ impl Scenario {
 
     fn apply(&mut self, key: &str, value: &toml::Value) -> Result<(), InputError> {
         let Some(spec) = KEYS.iter().find(|k| k.name == key) else {
-            return Err(InputError(format!("unknown key `{key}`{}", suggestion(key))));
+            return Err(InputError(format!("unknown key `{}`{}", clip(key), suggestion(key))));
         };
-        let v = check(spec, value)?;
-        self.store(spec.name, v);
-        Ok(())
-    }
-
-    fn store(&mut self, key: &'static str, v: Value) {
-        let p = &mut self.plant;
-        let m = &mut p.mill;
-        let real = match v {
-            Value::Range(sigmas) => {
-                let axis = self.sweep.as_ref().map_or(Axis::Vertical, |s| s.0);
-                self.sweep = Some((axis, sigmas));
-                return;
-            }
-            Value::Real(x) => x,
-            Value::Integer(i) if key == "sensor.seed" => {
-                self.sensor.seed = i as u64; // every bit of it, not through f64
-                return;
-            }
-            Value::Integer(i) if key == "fault.seed" => {
-                self.fault.sensor.seed = i as u64;
-                self.fault.actuator.seed = i as u64 ^ ACTUATOR_SEED_SALT;
-                return;
-            }
-            Value::Integer(i) => i as f64,
-            Value::Word(w) => {
-                match key {
-                    "sim.model" => p.fidelity = word(&w),
-                    "controller.law" => self.controller.law = word(&w),
-                    "controller.estimator" => self.controller.estimator = word(&w),
-                    "actuator.kind" => self.actuator.kind = word(&w),
-                    "sweep.axis" => {
-                        let axis = word(&w);
-                        let sigmas = self.sweep.take().map(|s| s.1).unwrap_or_default();
-                        self.sweep = Some((axis, sigmas));
-                    }
-                    _ => {}
-                }
-                return;
-            }
-        };
-        if let Some(name) = key.strip_prefix("force.") {
-            let idx = name[1..].parse::<usize>().unwrap_or(1) - 1;
-            if name.starts_with('a') {
-                p.overrides.a[idx] = Some(real);
-            } else {
-                p.overrides.b[idx] = Some(real);
-            }
-            return;
-        }
-        match key {
-            "mill.mass_kg" => m.mass_kg = real,
-            "mill.entry_thickness_m" => m.entry_thickness_m = real,
-            "mill.exit_thickness_m" => m.exit_thickness_m = real,
-            "mill.roll_radius_m" => m.roll_radius_m = real,
-            "mill.roll_speed_m_s" => m.roll_speed_m_s = real,
-            "mill.yield_stress_pa" => m.yield_stress_pa = real,
-            "mill.back_tension_pa" => m.back_tension_pa = real,
-            "mill.strip_width_m" => m.strip_width_m = real,
-            "mill.k1_n_m" => m.k1_n_m = real,
-            "mill.k2_n_m" => m.k2_n_m = real,
-            "mill.c1_n_s_m" => m.c1_n_s_m = real,
-            "mill.c2_n_s_m" => m.c2_n_s_m = real,
-            "lubrication.viscosity_pa_s" => p.lubrication.viscosity_pa_s = real,
-            "lubrication.pressure_viscosity_1_pa" => p.lubrication.pressure_viscosity_1_pa = real,
-            "lubrication.contact_ratio" => p.lubrication.contact_ratio = real,
-            "disturbance.p1_n" => p.disturbance.p1_n = real,
-            "disturbance.p2_n" => p.disturbance.p2_n = real,
-            "disturbance.sigma1_rad_s" => p.disturbance.sigma1_rad_s = real,
-            "disturbance.sigma2_rad_s" => p.disturbance.sigma2_rad_s = real,
-            "sim.control_rate_hz" => p.control_rate_hz = real,
-            "sim.plant_substeps" => p.substeps = real as u32,
-            "sim.duration_s" => self.duration_s = real,
-            "sim.record_every" => self.record_every = real as u32,
-            "sim.initial_x_m" => p.initial_m[0] = real,
-            "sim.initial_y_m" => p.initial_m[1] = real,
-            "sweep.settle_s" => self.settle_s = real,
-            "sweep.measure_s" => self.measure_s = real,
-            "controller.target_damping_ratio" => self.controller.target_damping_ratio = Some(real),
-            "controller.velocity_gain_n_s_m" => self.controller.velocity_gain_n_s_m = Some(real),
-            "controller.delay_gain_n_m" => self.controller.delay_gain_n_m = Some(real),
-            "controller.delay_s" => self.controller.delay_s = Some(real),
-            "controller.observer_hz" => self.controller.observer_hz = real,
-            "controller.differentiator_hz" => self.controller.differentiator_hz = real,
-            "controller.washout_hz" => self.controller.washout_hz = real,
-            "controller.dc_reject_hz" => self.controller.dc_reject_hz = real,
-            "controller.force_limit_n" => self.controller.force_limit_n = Some(real),
-            "controller.rate_limit_n_s" => self.controller.rate_limit_n_s = real,
-            "controller.ramp_s" => self.controller.ramp_s = real,
-            "controller.fault_ramp_s" => self.controller.fault_ramp_s = real,
-            "controller.enable_at_s" => self.controller.enable_at_s = real,
-            "controller.disable_at_s" => self.controller.disable_at_s = Some(real),
-            "controller.interlock_at_s" => self.controller.interlock_at_s = Some(real),
-            "controller.bad_sample_tolerance" => self.controller.bad_sample_tolerance = real as u16,
-            "actuator.force_limit_n" => self.actuator.force_limit_n = Some(real),
-            "actuator.bandwidth_hz" => self.actuator.bandwidth_hz = Some(real),
-            "actuator.damping_ratio" => self.actuator.damping_ratio = Some(real),
-            "actuator.delay_samples" => self.actuator.delay_samples = Some(real as u16),
-            "link.timeout_s" => self.link.timeout_s = real,
-            "link.response_budget" => self.link.response_budget = real,
-            "link.grace_s" => self.link.grace_s = real,
-            "link.max_overruns" => self.link.max_overruns = real as u64,
-            "link.watchdog_periods" => self.link.watchdog_periods = real as u32,
-            "link.telemetry_every" => self.link.telemetry_every = real as u32,
-            "fault.firmware_delay_us" => self.link.firmware_delay_us = real as u32,
-            "fault.delay_ticks" => {
-                (self.fault.sensor.delay_ticks, self.fault.actuator.delay_ticks) = (real as u8, real as u8)
-            }
-            "fault.sensor_drop" => self.fault.sensor.drop = real,
-            "fault.sensor_delay" => self.fault.sensor.delay = real,
-            "fault.sensor_duplicate" => self.fault.sensor.duplicate = real,
-            "fault.sensor_reorder" => self.fault.sensor.reorder = real,
-            "fault.sensor_corrupt" => self.fault.sensor.corrupt = real,
-            "fault.actuator_drop" => self.fault.actuator.drop = real,
-            "fault.actuator_delay" => self.fault.actuator.delay = real,
-            "fault.actuator_duplicate" => self.fault.actuator.duplicate = real,
-            "fault.actuator_reorder" => self.fault.actuator.reorder = real,
-            "fault.actuator_corrupt" => self.fault.actuator.corrupt = real,
-            "fault.sensor_dropout_at_s" => {
-                let for_s = self.fault.sensor_dropout.map_or(f64::INFINITY, |w| w.for_s);
-                self.fault.sensor_dropout = Some(FaultWindow { at_s: real, for_s });
-            }
-            "fault.sensor_dropout_s" => {
-                let at_s = self.fault.sensor_dropout.map_or(0.0, |w| w.at_s);
-                self.fault.sensor_dropout = Some(FaultWindow { at_s, for_s: real });
-            }
-            "fault.sensor_stuck_at_s" => {
-                let for_s = self.fault.sensor_stuck.map_or(f64::INFINITY, |w| w.for_s);
-                self.fault.sensor_stuck = Some(FaultWindow { at_s: real, for_s });
-            }
-            "fault.sensor_stuck_s" => {
-                let at_s = self.fault.sensor_stuck.map_or(0.0, |w| w.at_s);
-                self.fault.sensor_stuck = Some(FaultWindow { at_s, for_s: real });
-            }
-            "fault.actuator_limit_n" => self.fault.actuator_limit_n = Some(real),
-            "fault.actuator_fail_at_s" => self.fault.actuator_fail_at_s = Some(real),
-            "controller.stuck_samples" => self.controller.stuck_samples = Some(real as u16),
-            "actuator.hold_ticks" => self.actuator.hold_ticks = real as u32,
-            "sensor.probe_noise_m" => (self.sensor.noise_rms[0], self.sensor.noise_rms[2]) = (real, real),
-            "sensor.accel_noise_m_s2" => (self.sensor.noise_rms[1], self.sensor.noise_rms[3]) = (real, real),
-            "sensor.probe_range_m" => self.sensor.full_scale[0] = real,
-            "sensor.accel_range_m_s2" => self.sensor.full_scale[1] = real,
-            "sensor.adc_bits" => self.sensor.bits = real as u8,
-            // Every key of KEYS is handled above; a new key without a field is
-            // caught by the test `every_key_is_stored`.
-            _ => {}
-        }
+        check_and_set(self, spec, value)
     }
 
     /// Control periods in a run of `duration_s`.
@@ -620,46 +530,60 @@ impl Scenario {
     }
 }
 
-fn check(spec: &Key, value: &toml::Value) -> Result<Value, InputError> {
+/// Checks `value` against the key's kind and stores it.
+fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) -> Result<(), InputError> {
     let name = spec.name;
-    let shown = value.to_string();
+    let shown = clip(&value.to_string());
     match spec.kind {
-        Kind::Real { min, max, open_min } => {
+        Kind::Real { min, max, open_min, open_max, set } => {
             let x = match value {
                 toml::Value::Float(f) => *f,
                 toml::Value::Integer(i) => *i as f64,
                 _ => return Err(InputError(format!("{name} = {shown}: expected a number"))),
             };
             let lo_ok = if open_min { x > min } else { x >= min };
-            if !x.is_finite() || !lo_ok || x > max {
-                let lo = if open_min { "(" } else { "[" };
-                return Err(InputError(format!("{name} = {shown}: must be in {lo}{min:e}, {max:e}]")));
+            let hi_ok = if open_max { x < max } else { x <= max };
+            if !x.is_finite() || !lo_ok || !hi_ok {
+                return Err(InputError(format!("{name} = {shown}: must be in {}", spec.kind.range())));
             }
-            Ok(Value::Real(x))
+            set(sc, x);
         }
-        Kind::Integer { min, max } => match value {
-            toml::Value::Integer(i) if (min..=max).contains(i) => Ok(Value::Integer(*i)),
-            _ => Err(InputError(format!("{name} = {shown}: must be an integer in [{min}, {max}]"))),
+        Kind::Integer { min, max, set } => match value {
+            toml::Value::Integer(i) if (min..=max).contains(i) => set(sc, *i),
+            _ => return Err(InputError(format!("{name} = {shown}: must be an integer in [{min}, {max}]"))),
         },
-        Kind::Choice(words) => match value {
-            toml::Value::String(w) if words.contains(&w.as_str()) => Ok(Value::Word(w.clone())),
-            _ => Err(InputError(format!("{name} = {shown}: must be one of {}", words.join(", ")))),
+        Kind::Choice { words, set } => match value {
+            toml::Value::String(w) if words.contains(&w.as_str()) => set(sc, w),
+            _ => return Err(InputError(format!("{name} = {shown}: must be one of {}", words.join(", ")))),
         },
-        Kind::Range => match value {
-            toml::Value::String(w) => parse_range(w).map(Value::Range).map_err(|e| InputError(format!("{name}: {e}"))),
-            _ => Err(InputError(format!("{name} = {shown}: must be a string \"MIN:MAX:N\""))),
+        Kind::Range { set } => match value {
+            toml::Value::String(w) => set(sc, parse_range(w).map_err(|e| InputError(format!("{name}: {e}")))?),
+            _ => return Err(InputError(format!("{name} = {shown}: must be a string \"MIN:MAX:N\""))),
         },
+    }
+    Ok(())
+}
+
+/// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.
+fn clip(text: &str) -> String {
+    match text.char_indices().nth(SHOWN_MAX) {
+        Some((at, _)) => format!("{}…", &text[..at]),
+        None => text.to_owned(),
     }
 }
 
-/// The value of a word `check` accepted from the same table.
+/// Longest value an error message repeats in full.
+const SHOWN_MAX: usize = 40;
+
+/// The value of a word that `check_and_set` found in the same table.
 fn word<E: Words>(w: &str) -> E {
     E::from_word(w).unwrap_or(E::ALL[0])
 }
 
 /// `MIN:MAX:N` → N evenly spaced values.
 pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
-    let bad = |why: &str| InputError(format!("{text:?}: {why}; expected MIN:MAX:N, e.g. -20:60:401"));
+    let bad =
+        |why: &str| InputError(format!("{}: {why}; expected MIN:MAX:N, e.g. -20:60:401", clip(&format!("{text:?}"))));
     let parts: Vec<&str> = text.split(':').collect();
     if parts.len() != 3 {
         return Err(bad("three fields needed"));
@@ -728,13 +652,52 @@ mod tests {
                 Kind::Real { min, max, .. } => toml::Value::Float(min + 0.3141 * (max - min)),
                 // Off the defaults (sub-steps 3, delay ticks 2, seeds 1).
                 Kind::Integer { min, .. } => toml::Value::Integer(min + 4),
-                Kind::Choice(w) => toml::Value::String(w[w.len() - 1].to_owned()),
-                Kind::Range => toml::Value::String("0:1:3".into()),
+                Kind::Choice { words, .. } => toml::Value::String(words[words.len() - 1].to_owned()),
+                Kind::Range { .. } => toml::Value::String("0:1:3".into()),
             };
             let before = s.clone();
             s.apply(key.name, &value).unwrap();
             assert_ne!(s, before, "{} has no field", key.name);
         }
+    }
+
+    /// Each end of a real key's range, as `mill-host keys` prints it, is what
+    /// `apply` accepts: `[` and `]` take the end, `(` and `)` refuse it, and
+    /// just beyond either end is refused.
+    #[test]
+    fn printed_ends_are_the_validated_ends() {
+        for key in KEYS {
+            let Kind::Real { min, max, .. } = key.kind else { continue };
+            let printed = key.kind.range();
+            let takes = |x: f64| Scenario::default().apply(key.name, &toml::Value::Float(x)).is_ok();
+            assert_eq!(takes(min), printed.starts_with('['), "{} at {min}: {printed}", key.name);
+            assert_eq!(takes(max), printed.ends_with(']'), "{} at {max}: {printed}", key.name);
+            assert!(!takes(min - min.abs().max(1.0) * 1e-9), "{} below {printed}", key.name);
+            assert!(!takes(max + max.abs().max(1.0) * 1e-9), "{} above {printed}", key.name);
+            assert_eq!(printed, format!("{}{min:e}, {max:e}{}", &printed[..1], &printed[printed.len() - 1..]));
+        }
+    }
+
+    /// The model refuses a hydraulic damping ratio of 1 (no second-order
+    /// resonance): the key refuses it too, and takes a value just below.
+    #[test]
+    fn damping_ratio_of_one_is_refused_where_it_is_set() {
+        let e = Scenario::load(None, &["actuator.damping_ratio=1".into()]).unwrap_err();
+        assert_eq!(e.0, "--set actuator.damping_ratio = 1: must be in (0e0, 1e0)");
+        assert!(Scenario::load(None, &["actuator.damping_ratio=0.999".into()]).is_ok());
+    }
+
+    #[test]
+    fn long_values_are_cut_in_errors() {
+        let long = "x".repeat(200);
+        for set in
+            [format!("mill.mass_kg={long}"), format!("{long}=1"), long.clone(), format!("sweep.sigma_rad_s={long}")]
+        {
+            let e = Scenario::load(None, &[set]).unwrap_err();
+            assert!(e.0.contains('…') && e.0.len() < 200, "{e}");
+        }
+        assert_eq!(clip("short"), "short");
+        assert_eq!(clip(&"é".repeat(41)), format!("{}…", "é".repeat(40)));
     }
 
     #[test]

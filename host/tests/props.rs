@@ -29,14 +29,14 @@ fn value_for(kind: Kind) -> BoxedStrategy<String> {
             let (lo, hi) = (min.max(-1e30), max.min(1e30));
             prop_oneof![4 => (lo..=hi).prop_map(|v| format!("{v:e}")), 1 => any_number, 1 => words].boxed()
         }
-        Kind::Integer { min, max } => {
+        Kind::Integer { min, max, .. } => {
             prop_oneof![4 => (min..=max.min(1 << 40)).prop_map(|v| v.to_string()), 1 => any_number, 1 => words].boxed()
         }
-        Kind::Choice(w) => {
+        Kind::Choice { words: w, .. } => {
             let w: Vec<String> = w.iter().map(|s| s.to_string()).collect();
             prop_oneof![4 => proptest::sample::select(w), 1 => words].boxed()
         }
-        Kind::Range => prop_oneof![
+        Kind::Range { .. } => prop_oneof![
             (-100.0f64..100.0, 0.0f64..100.0, 1usize..5).prop_map(|(a, d, n)| format!("\"{a}:{}:{n}\"", a + d)),
             words
         ]

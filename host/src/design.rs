@@ -141,7 +141,14 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         bad_sample_tolerance: c.bad_sample_tolerance,
         stuck_samples: c.stuck_samples.unwrap_or_else(|| default_stuck_samples(&sc.sensor)),
     };
-    shared::control::Law::new(board.law).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))?;
+    shared::control::Law::new(board.law).map_err(|e| {
+        // The command limit defaults to the actuator's: name the key that set it.
+        let key = match e.key {
+            "controller.force_limit_n" if c.force_limit_n.is_none() => "actuator.force_limit_n",
+            key => key,
+        };
+        InputError(format!("{key}: {}", e.allowed))
+    })?;
     if shared::devices::ActuatorModel::new(actuator, t).is_none() {
         return Err(InputError(
             "actuator: the configuration is outside the model (hydraulic damping_ratio must be in (0, 1))".into(),

@@ -1,4 +1,4 @@
-//! The command-line contracts of DESIGN.md, end to end through the binary.
+//! The command-line contracts (README, `docs/*.md`), end to end through the binary.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -178,6 +178,24 @@ fn run_writes_its_folder() {
     assert!(text.contains("mill-firmware process") && text.contains("round trip"), "over iceoryx2: {text}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert!(summary["suppression_db"].as_f64().unwrap() < -20.0, "{}", summary["suppression_db"]);
+    assert_eq!(summary["scenario"], "built-in 1780 mill, vertical primary resonance");
+}
+
+#[test]
+fn run_is_titled_by_its_scenario_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("my-stand.toml");
+    std::fs::write(&file, "[disturbance]\nsigma2_rad_s = 5\n").unwrap();
+    let run = dir.path().join("run");
+    let args = ["run", "--inproc", "--scenario", file.to_str().unwrap(), "--set", "sim.duration_s=0.05", "--out-dir"];
+    let out = mill(&[&args[..], &[run.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("mill-host run: my-stand.toml, vertical primary resonance (σ2 = 5 rad/s"), "{text}");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["scenario"], "my-stand.toml, vertical primary resonance");
+    let html = std::fs::read_to_string(run.join("index.html")).unwrap();
+    assert!(html.contains("<title>mill-host run: my-stand.toml, vertical primary resonance"), "{html}");
 }
 
 #[test]
@@ -202,6 +220,13 @@ fn bad_input_is_one_line_exit_2_and_writes_nothing() {
     bad_input(&["afc", "--axis", "horizontal", "--sigma=0:1:3", "--out", o], "disturbance.p1_n = 0");
     bad_input(&["afc", "--axis", "sideways", "--sigma=0:1:3", "--out", o], "sideways");
     bad_input(&["simulate", "--out", "/no/such/dir/t.csv"], "does not exist");
+    // The command limit defaults to the actuator's: the error names the key set.
+    let law = "controller.law=velocity";
+    bad_input(
+        &["simulate", "--set", law, "--set", "actuator.force_limit_n=1e-50", "--out", o],
+        "actuator.force_limit_n",
+    );
+    bad_input(&["simulate", "--set", "actuator.damping_ratio=1", "--out", o], "must be in (0e0, 1e0)");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "only the scenario file");
 }
 

@@ -30,6 +30,14 @@ impl Common {
     pub fn load(&self) -> Result<Scenario, InputError> {
         Scenario::load(self.scenario.as_deref(), &self.sets)
     }
+
+    /// What titles call the scenario: the file's name, or the built-in one.
+    pub fn scenario_name(&self) -> String {
+        match &self.scenario {
+            Some(path) => path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into()),
+            None => "built-in 1780 mill".into(),
+        }
+    }
 }
 
 /// A clap parser of an enum's words (`shared`'s table, so that the command

@@ -50,13 +50,15 @@ pub fn main(a: Args) -> Result<(), RunError> {
         run_id: None,
     };
     let opts = link.options(&sc)?;
-    run(&sc, a.out_dir, opts)
+    let title = format!("{}, vertical primary resonance", a.common.scenario_name());
+    run(&sc, &title, a.out_dir, opts)
 }
 
 /// `summary.json` of a run.
 #[derive(Serialize)]
 struct Summary {
-    scenario: &'static str,
+    /// The scenario's name and what the run does with it.
+    scenario: String,
     link: &'static str,
     coefficients: coefficients::Summary,
     off: simulate::Summary,
@@ -71,8 +73,8 @@ fn default_run_dir() -> PathBuf {
     PathBuf::from(chrono::Utc::now().format("runs/run-%Y%m%d-%H%M%S").to_string())
 }
 
-/// The job: control off, then on, the Eq. 43 curve, the summary and the report.
-fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
+/// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
+fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
     let dir = out_dir.unwrap_or_else(default_run_dir);
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
@@ -106,7 +108,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
     let g = crate::design::margins(&s_on.design, &model);
     let ticks = (s_off.samples + s_on.samples) as f64;
     let doc = Summary {
-        scenario: "built-in 1780 mill, vertical primary resonance",
+        scenario: title.to_string(),
         link: s_on.link_name,
         coefficients: coefficients::Summary::new(sc, &model),
         off: simulate::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
@@ -123,7 +125,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
         Trace::read(&path, label).map(|t| (t, path.clone())).map_err(|e| write_error(&path, e))
     };
     let report = Report {
-        title: format!("mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s)"),
+        title: format!("mill-host run: {title} (σ2 = {sigma} rad/s)"),
         summary: vec![
             ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law.kind.as_str())),
             ("amplitude, control off".into(), format!("{:.4} mm", 1e3 * s_off.y.amplitude())),
@@ -149,10 +151,7 @@ fn run(sc: &Scenario, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Re
         files: vec!["summary.json".into(), "afc.csv".into()],
     };
     report.write(&dir).map_err(|e| write_error(&dir, e))?;
-    println!(
-        "mill-host run: 1780 mill, vertical primary resonance (σ2 = {sigma} rad/s, P2 = {:.3e} N)",
-        sc.plant.disturbance.p2_n
-    );
+    println!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n);
     println!(
         "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",
         sc.plant.fidelity.as_str(),

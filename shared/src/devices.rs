@@ -21,7 +21,7 @@
 //!   second-order), then its force limit. The dynamics are discretised
 //!   exactly at an eighth of the control period and the plant receives the
 //!   period's average force, so that a demand of tick k acts over
-//!   [t_(k+d), t_(k+d+1)] as DESIGN.md has it, with no hidden extra lag.
+//!   [t_(k+d), t_(k+d+1)] as `docs/model.md` §5 has it, with no hidden extra lag.
 
 use crc::{Crc, Table, CRC_16_IBM_3740};
 use heapless::Deque;
@@ -268,7 +268,8 @@ pub struct ActuatorConfig {
 }
 
 impl ActuatorConfig {
-    /// Piezo-assisted chatter damper (MODEL-NOTES §4: usable to about 1 kHz).
+    /// Piezo-assisted chatter damper (usable to about 1 kHz; `docs/control.md`,
+    /// devices and their defaults).
     pub fn piezo() -> Self {
         Self {
             kind: ActuatorKind::Piezo,
@@ -280,8 +281,8 @@ impl ActuatorConfig {
         }
     }
 
-    /// Hydraulic gap cylinder (MODEL-NOTES §4: 4.8 MN stall, hydraulics
-    /// resonating at 220–300 Hz).
+    /// Hydraulic gap cylinder (4.8 MN stall, hydraulics resonating at 220–300 Hz;
+    /// `docs/control.md`, devices and their defaults).
     pub fn hydraulic() -> Self {
         Self {
             kind: ActuatorKind::Hydraulic,

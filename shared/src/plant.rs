@@ -2,7 +2,7 @@
 //!
 //! Two fidelities share one integrator:
 //! - [`Fidelity::Reduced`]: the paper's model, forces from the Taylor
-//!   coefficients of Eq. 27 (MODEL-NOTES typo 6 for the symbols):
+//!   coefficients of Eq. 27 (`docs/model.md` §3, typo 6, for the symbols):
 //!   ```text
 //!   ẍ + α1ẋ + ω1²x + β1y + ρ1ẏ + ς1δz + ξ1x³ + η1y³ = F1 cos Ω1t + u_x/m1
 //!   ÿ + α2ẏ + ω2²y + β2x + ρ2ẋ + ς2δz + ξ2x³ + η2y³ = F2 cos Ω2t + u_y/m1

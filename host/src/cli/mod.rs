@@ -1,5 +1,5 @@
 //! The command line: the clap types, dispatch and exit codes. Each subcommand
-//! is its own module; the pieces they share are in [`common`].
+//! is its own module; the pieces they share are in `common.rs`.
 //!
 //! Exit codes: 0 success; 1 the run failed (plant left its domain, an output
 //! could not be written, too many overruns); 2 bad input (usage, scenario

@@ -57,11 +57,11 @@ pub const RUN_ID_MAX: usize = 64;
 pub const PREFIX_MAX: usize = 32;
 
 /// How ticks are paced.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Pacing {
-    /// Wait for every answer.
+    /// Wait for every answer: bit-identical to in-process.
     Lockstep,
-    /// Absolute deadlines at the control rate.
+    /// Absolute deadlines at the control rate; late answers are overruns.
     Realtime,
 }
 

@@ -11,6 +11,7 @@ use ipc::telemetry::Telemetry;
 use shared::channel::{Injected, RxCounters};
 use shared::plant::State;
 use shared::wire;
+use shared::Axis;
 
 use super::closed_loop::{ClosedLoop, TraceRow};
 use super::{io, RunError, INTERRUPTED, PROGRESS};
@@ -164,8 +165,8 @@ fn hermite(y0: f64, d0: f64, y1: f64, d1: f64, h: f64, s: f64) -> f64 {
 pub struct RunStats {
     /// Rows from which the steady windows are measured (the last quarter).
     steady_from: u64,
-    /// Strobe on the vertical axis (else the horizontal).
-    vertical: bool,
+    /// The axis strobed.
+    axis: Axis,
     drive_period_s: f64,
     dt: f64,
     x: Window,
@@ -183,11 +184,11 @@ impl RunStats {
     pub fn new(sc: &Scenario, lp: &ClosedLoop, periods: u64) -> Self {
         // Strobe at the vertical drive period (or horizontal when only it is driven).
         let d = &sc.plant.disturbance;
-        let vertical = !(d.p2_n == 0.0 && d.p1_n != 0.0);
+        let axis = if d.p2_n == 0.0 && d.p1_n != 0.0 { Axis::Horizontal } else { Axis::Vertical };
         Self {
             steady_from: periods - periods / 4,
-            vertical,
-            drive_period_s: std::f64::consts::TAU / lp.plant().drive_rad_s(usize::from(vertical)),
+            axis,
+            drive_period_s: std::f64::consts::TAU / lp.plant().drive_rad_s(axis),
             dt: lp.plant().period_s(),
             x: Window::new(),
             y: Window::new(),
@@ -219,7 +220,7 @@ impl RunStats {
         let n1 = ((t0 + dt) / period).floor() as u64;
         for n in (n0 + 1)..=n1 {
             let frac = (n as f64 * period - t0) / dt;
-            if self.vertical {
+            if self.axis == Axis::Vertical {
                 self.y.strobe(hermite(r.y_m, r.ydot_m_s, after.y_m, after.ydot_m_s, dt, frac));
             } else {
                 self.x.strobe(hermite(r.x_m, r.xdot_m_s, after.x_m, after.xdot_m_s, dt, frac));

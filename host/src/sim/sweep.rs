@@ -5,6 +5,7 @@ use std::sync::atomic::Ordering::Relaxed;
 
 use shared::plant::Model;
 use shared::resonance::PrimaryResonance;
+use shared::{Axis, Words};
 
 use super::run::Window;
 use super::{build_model, ClosedLoop, RunError, INTERRUPTED, PROGRESS};
@@ -12,12 +13,12 @@ use crate::design::design;
 use crate::link::inproc;
 use crate::scenario::{InputError, Scenario};
 
-/// Eq. 43 for one axis (0 horizontal, 1 vertical) of the scenario.
-pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryResonance, InputError> {
+/// Eq. 43 for one axis of the scenario.
+pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryResonance, InputError> {
     let c = &model.modal;
     let m = sc.plant.mill.mass_kg;
     let d = &sc.plant.disturbance;
-    let (r, key) = if axis == 1 {
+    let (r, key) = if axis == Axis::Vertical {
         let r = PrimaryResonance {
             alpha_1_s: c.alpha2_1_s,
             omega_rad_s: c.omega2_rad_s,
@@ -35,7 +36,7 @@ pub fn resonance(sc: &Scenario, model: &Model, axis: usize) -> Result<PrimaryRes
         (r, "disturbance.p1_n")
     };
     if r.forcing_m_s2 == 0.0 {
-        let name = if axis == 1 { "vertical" } else { "horizontal" };
+        let name = axis.as_str();
         return Err(InputError(format!(
             "{key} = 0: the {name} response is identically zero; set e.g. --set {key}=5e5"
         )));
@@ -73,11 +74,11 @@ pub struct SweepPoint {
     pub amplitude_m: f64,
 }
 
-/// Steps the detuning of `axis` (0 horizontal, 1 vertical) through `sigmas` up,
+/// Steps the detuning of `axis` through `sigmas` up,
 /// and back down, each direction on its own thread starting from the
 /// equilibrium at its first detuning; the state carries over between steps, so
 /// each direction follows its branch until the branch ends.
-pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
+pub fn sweep(sc: &Scenario, axis: Axis, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
     let settle = sc.periods(sc.settle_s);
@@ -100,7 +101,7 @@ pub fn sweep(sc: &Scenario, axis: usize, sigmas: &[f64]) -> Result<Vec<SweepPoin
                 lp.step()?;
                 if k >= settle {
                     let s = lp.plant().state();
-                    w.add(if axis == 0 { s.x_m } else { s.y_m });
+                    w.add(if axis == Axis::Horizontal { s.x_m } else { s.y_m });
                 }
             }
             points.push(SweepPoint { sigma_rad_s: sigma, direction: dir, amplitude_m: w.amplitude() });

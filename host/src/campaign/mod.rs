@@ -1,0 +1,45 @@
+//! Campaigns: many cases of one kind of run, planned, sharded
+//! deterministically, run anywhere (one machine, a Slurm job array, a
+//! Kubernetes Indexed Job, a CI matrix), resumed, and merged into one table.
+//!
+//! - [`plan`]: the campaign file (TOML) → every case resolved and validated,
+//!   each with a stable id (a hash of the resolved scenario, the run and the
+//!   project version: the same case has the same id on every machine);
+//! - [`shard`]: which cases a worker runs (by id, the same split everywhere);
+//! - [`store`]: the campaign folder: the plan, one record per case (written
+//!   atomically; a case with a record is done), the logs;
+//! - [`merge`]: the records → the result table, byte-identical whatever the
+//!   sharding, and the summary (done, failed, missing, CPU and wall time);
+//! - [`slurm`]: the sbatch script, the submission, the wait.
+//!
+//! The format and the contracts are in `docs/campaigns.md`.
+
+pub mod merge;
+pub mod plan;
+pub mod shard;
+pub mod slurm;
+pub mod store;
+pub mod worker;
+
+pub use plan::{Campaign, Case, RunKind};
+pub use shard::Shard;
+
+/// One case's outcome as its record keeps it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Record {
+    /// The case's stable id.
+    pub id: String,
+    /// The campaign it belongs to.
+    pub campaign: String,
+    /// `ok` or `failed`.
+    pub status: String,
+    /// The error of a failed case (one line).
+    pub error: Option<String>,
+    /// The collected fields, in the order of the campaign's `fields`, as
+    /// their JSON text (`null` when the summary has no such value).
+    pub fields: Vec<String>,
+    /// CPU time of the case, s (this thread).
+    pub cpu_s: f64,
+    /// Wall time of the case, s.
+    pub wall_s: f64,
+}

@@ -1,0 +1,181 @@
+//! The campaign folder:
+//!
+//! ```text
+//! DIR/plan.json           the campaign: its id, fields, columns, every case (written once)
+//! DIR/records/ID.json     one per finished case (atomically: present means done)
+//! DIR/logs/…              one log per worker; the sbatch script and Slurm's output
+//! ```
+//!
+//! Any number of workers on any number of machines may share the folder (a
+//! shared file system): the plan is written once (the first worker links
+//! it into place, the others check theirs against it), each record by the
+//! one worker whose shard owns the case.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{Campaign, Record};
+use crate::output::AtomicFile;
+use crate::scenario::InputError;
+
+/// The plan as the folder keeps it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredPlan {
+    /// Campaign id.
+    pub id: String,
+    /// Campaign name.
+    pub name: String,
+    /// `mill-host` version that planned it.
+    pub version: String,
+    /// What each case runs.
+    pub run: String,
+    /// The collected fields.
+    pub fields: Vec<String>,
+    /// The override columns.
+    pub keys: Vec<String>,
+    /// Every case: id and overrides, in plan order.
+    pub cases: Vec<StoredCase>,
+}
+
+/// One case of the stored plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredCase {
+    /// Stable id.
+    pub id: String,
+    /// Its value for each of the plan's keys ("" when it does not set it).
+    pub values: Vec<String>,
+}
+
+impl StoredPlan {
+    /// The plan of a campaign.
+    pub fn of(c: &Campaign) -> Self {
+        Self {
+            id: c.id.clone(),
+            name: c.name.clone(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            run: c.kind.word().into(),
+            fields: c.fields.clone(),
+            keys: c.keys.clone(),
+            cases: c
+                .cases
+                .iter()
+                .map(|case| StoredCase {
+                    id: case.id.clone(),
+                    values: c.keys.iter().map(|k| c.override_of(case, k).to_string()).collect(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// An open campaign folder.
+pub struct Store {
+    dir: PathBuf,
+}
+
+fn io(path: &Path, e: std::io::Error) -> InputError {
+    InputError(format!("{}: {}", path.display(), crate::scenario::io_reason(&e)))
+}
+
+impl Store {
+    /// Opens `dir` for the campaign `c`: creates it with the plan, or checks
+    /// that the plan it holds is this campaign's. Refuses a folder that
+    /// holds another campaign or files that are not a campaign's.
+    pub fn create(dir: &Path, c: &Campaign) -> Result<Self, InputError> {
+        std::fs::create_dir_all(dir.join("records")).map_err(|e| io(dir, e))?;
+        std::fs::create_dir_all(dir.join("logs")).map_err(|e| io(dir, e))?;
+        let plan_path = dir.join("plan.json");
+        let plan = StoredPlan::of(c);
+        if !plan_path.exists() {
+            let strangers: Vec<String> = std::fs::read_dir(dir)
+                .map_err(|e| io(dir, e))?
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.json"))
+                .collect();
+            if !strangers.is_empty() {
+                return Err(InputError(format!(
+                    "{}: holds {} that no campaign wrote; give an empty or new folder",
+                    dir.display(),
+                    strangers.join(", ")
+                )));
+            }
+            // Written aside, then linked into place: of workers starting at
+            // once, one plan wins and the others compare theirs with it.
+            let tmp = dir.join(format!(".plan.json.tmp-{}", std::process::id()));
+            let text = serde_json::to_string_pretty(&plan).unwrap_or_default();
+            std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
+            let linked = std::fs::hard_link(&tmp, &plan_path);
+            let _ = std::fs::remove_file(&tmp);
+            if let Err(e) = linked {
+                if e.kind() != std::io::ErrorKind::AlreadyExists {
+                    return Err(io(&plan_path, e));
+                }
+            }
+        }
+        let theirs = Self::read_plan(dir)?;
+        if theirs.id != plan.id {
+            return Err(InputError(format!(
+                "{}: holds the records of campaign {:?} (id {}), not of {:?} (id {}); give another folder",
+                dir.display(),
+                theirs.name,
+                theirs.id,
+                c.name,
+                c.id
+            )));
+        }
+        Ok(Self { dir: dir.to_path_buf() })
+    }
+
+    /// The plan a campaign folder holds.
+    pub fn read_plan(dir: &Path) -> Result<StoredPlan, InputError> {
+        let path = dir.join("plan.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::scenario::io_reason(&e)))
+        })?;
+        serde_json::from_str(&text).map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))
+    }
+
+    /// The record of a case, if it finished (and the record is whole).
+    pub fn record(dir: &Path, id: &str) -> Option<Record> {
+        let text = std::fs::read_to_string(dir.join("records").join(format!("{id}.json"))).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// Whether the case has a record.
+    pub fn done(&self, id: &str) -> bool {
+        Self::record(&self.dir, id).is_some()
+    }
+
+    /// Writes a case's record atomically.
+    pub fn write(&self, r: &Record) -> Result<(), String> {
+        let path = self.dir.join("records").join(format!("{}.json", r.id));
+        let text = serde_json::to_string(r).map_err(|e| e.to_string())?;
+        AtomicFile::write_all(&path, &text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    }
+
+    /// A worker's log, appended line by line.
+    pub fn log(&self, name: &str) -> Result<Log, InputError> {
+        let path = self.dir.join("logs").join(name);
+        let file =
+            std::fs::OpenOptions::new().create(true).append(true).open(&path).map_err(|e| io(&path, e))?;
+        Ok(Log(file))
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+/// A worker's log file.
+pub struct Log(std::fs::File);
+
+impl Log {
+    /// One line (errors writing a log do not stop the campaign).
+    pub fn line(&mut self, text: &str) {
+        let _ = writeln!(self.0, "{text}");
+    }
+}

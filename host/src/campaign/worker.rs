@@ -1,0 +1,155 @@
+//! One worker: the shard's cases that have no record yet, on a pool of
+//! threads, each case's outcome written as its record the moment it ends. A
+//! failing case is recorded with its error and the worker goes on; a killed
+//! worker loses only the cases it was running (their records were never
+//! written), which the next run of the shard picks up.
+
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use serde_json::Value;
+
+use super::store::Store;
+use super::{Campaign, Case, Record, Shard};
+
+/// What runs one case: its summary as JSON, or the error (one line).
+pub type Runner = dyn Fn(&Campaign, &Case) -> Result<Value, String> + Sync;
+
+/// What a worker did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Worked {
+    /// Cases of the shard.
+    pub owned: usize,
+    /// Of them, done before this run (skipped).
+    pub skipped: usize,
+    /// Run now and recorded ok.
+    pub ok: usize,
+    /// Run now and recorded failed.
+    pub failed: usize,
+}
+
+/// The value at a dotted path of a summary, as table text (`null` when absent).
+pub fn field(summary: &Value, path: &str) -> Option<String> {
+    let v = path.split('.').try_fold(summary, |v, part| v.get(part))?;
+    Some(match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    })
+}
+
+/// This thread's CPU time, s.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        0.0
+    }
+}
+
+/// Runs one case into its record.
+fn run_case(c: &Campaign, case: &Case, runner: &Runner) -> Record {
+    let (cpu0, wall0) = (thread_cpu_s(), Instant::now());
+    let outcome = runner(c, case).and_then(|summary| {
+        c.fields
+            .iter()
+            .map(|f| field(&summary, f).ok_or_else(|| format!("the {} summary has no field {f:?}", c.kind.word())))
+            .collect::<Result<Vec<_>, _>>()
+    });
+    let (status, error, fields) = match outcome {
+        Ok(fields) => ("ok", None, fields),
+        Err(e) => ("failed", Some(e), Vec::new()),
+    };
+    Record {
+        id: case.id.clone(),
+        campaign: c.id.clone(),
+        status: status.into(),
+        error,
+        fields,
+        cpu_s: thread_cpu_s() - cpu0,
+        wall_s: wall0.elapsed().as_secs_f64(),
+    }
+}
+
+/// Runs the shard's unfinished cases on `threads` threads; `stop` ends it
+/// between cases (Ctrl-C), `progress` is told each finished case.
+pub fn run(
+    c: &Campaign,
+    store: &Store,
+    shard: Shard,
+    threads: usize,
+    runner: &Runner,
+    stop: &AtomicBool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Worked, String> {
+    let owned: Vec<&Case> = c.cases.iter().filter(|case| shard.owns(&case.id)).collect();
+    let todo: Vec<&Case> = owned.iter().copied().filter(|case| !store.done(&case.id)).collect();
+    let mut worked = Worked { owned: owned.len(), skipped: owned.len() - todo.len(), ..Worked::default() };
+    let log = Mutex::new(store.log(&format!("worker-{}-of-{}.log", shard.index, shard.count)).map_err(|e| e.0)?);
+    let line = |t: String| {
+        if let Ok(mut l) = log.lock() {
+            l.line(&t);
+        }
+    };
+    line(format!(
+        "campaign {} ({}), shard {}/{}: {} cases, {} done before, {} to run on {threads} thread(s), pid {}",
+        c.name,
+        c.id,
+        shard.index,
+        shard.count,
+        owned.len(),
+        worked.skipped,
+        todo.len(),
+        std::process::id()
+    ));
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let results = Mutex::new((0usize, 0usize, None::<String>));
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, todo.len().max(1)) {
+            s.spawn(|| loop {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let Some(case) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                let record = run_case(c, case, runner);
+                if stop.load(Ordering::Relaxed) && record.status != "ok" {
+                    // Stopped mid-case (Ctrl-C): not the case's failure; the
+                    // next run of the shard runs it again.
+                    break;
+                }
+                let written = store.write(&record);
+                let mut r = results.lock().unwrap_or_else(|e| e.into_inner());
+                match (&written, record.status.as_str()) {
+                    (Err(e), _) => r.2 = Some(e.clone()),
+                    (Ok(()), "ok") => r.0 += 1,
+                    (Ok(()), _) => r.1 += 1,
+                }
+                drop(r);
+                line(format!(
+                    "case {} {} {} in {:.3} s{}",
+                    case.index + 1,
+                    case.id,
+                    record.status,
+                    record.wall_s,
+                    record.error.as_deref().map_or(String::new(), |e| format!(": {e}"))
+                ));
+                progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
+                if written.is_err() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+            });
+        }
+    });
+    let (ok, failed, write_error) = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    worked.ok = ok;
+    worked.failed = failed;
+    if let Some(e) = write_error {
+        return Err(e);
+    }
+    line(format!("shard {}/{} ended: {ok} ok, {failed} failed", shard.index, shard.count));
+    Ok(worked)
+}

@@ -14,5 +14,6 @@ pub mod board;
 pub mod controller;
 pub mod drivers;
 pub mod fixture;
+pub mod stream;
 
 pub use controller::{BoardConfig, Controller, TickReport};

@@ -1,0 +1,767 @@
+//! The board's link as a byte stream (a UART, a semihosting pipe, a USB CDC
+//! port): records between the host and a board image, each postcard-encoded
+//! and COBS-framed, ended by a `0x00` delimiter.
+//!
+//! COBS leaves no `0x00` inside a record, so a reader that lost or received
+//! corrupt bytes is back in step at the next delimiter: the record in which
+//! the damage fell fails to decode (or, rarely, decodes to a record that the
+//! receiver then refuses), and the next one is whole. A sender may put a
+//! lone `0x00` before its first record to end whatever half record the line
+//! held; empty records are skipped.
+//!
+//! A session: the host sends [`HostRecord::Hello`] with the protocol version
+//! and the [`BoardConfig`]; the board answers [`BoardRecord::Ready`] or
+//! [`BoardRecord::Refused`]. Then, per control tick, the host sends
+//! [`HostRecord::Tick`] with the frames its sensor link delivered in that
+//! tick (possibly none; each the postcard + CRC bytes of
+//! [`shared::wire`]), and the board answers [`BoardRecord::Answer`] with the
+//! encoded actuator frame of [`VirtualBoard::tick`](crate::board::VirtualBoard::tick).
+//! [`HostRecord::Stop`] ends the session. A new `Hello` starts a new session
+//! on a fresh board.
+//!
+//! Compatibility: the variant order of both enums and the leading
+//! `protocol` field of `Hello` and `Ready` are fixed for every version, so
+//! that a board can always read the version of a `Hello` it cannot otherwise
+//! decode and refuse it as [`Refusal::Protocol`].
+//!
+//! No allocation and no panic on any input: every length is bounded by
+//! [`RECORD_MAX`].
+
+use core::fmt;
+
+use serde::de::{self, SeqAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use shared::channel::{Frame, BUNDLE_MAX};
+use shared::wire::WIRE_MAX;
+
+use core::sync::atomic::{compiler_fence, Ordering};
+
+use shared::wire;
+
+use crate::board::VirtualBoard;
+use crate::controller::{BoardConfig, TickReport};
+
+/// Version of this protocol; a `Hello` of another version is refused.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Bytes of the board's build id in [`BoardRecord::Ready`] (zero-padded ASCII).
+pub const BUILD_ID_LEN: usize = 16;
+
+/// Bytes of a refused configuration key in [`Refusal::Config`].
+pub const KEY_MAX: usize = 40;
+
+/// Longest postcard body of a record: a `Tick` with [`BUNDLE_MAX`] frames of
+/// [`WIRE_MAX`] bytes (variant 1, tick varint 10, count 1, each frame a
+/// length byte and its bytes). Every other record is shorter (tested).
+pub const BODY_MAX: usize = 1 + 10 + 1 + BUNDLE_MAX * (1 + WIRE_MAX);
+
+/// Longest record on the stream: [`BODY_MAX`] COBS-encoded (one overhead
+/// byte per 254 and one more) and its `0x00` delimiter.
+pub const RECORD_MAX: usize = BODY_MAX + BODY_MAX / 254 + 1 + 1;
+
+/// The frames that arrived in one tick (at most [`BUNDLE_MAX`]), each as the
+/// bytes of one postcard byte string.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Frames(pub heapless::Vec<Frame, BUNDLE_MAX>);
+
+impl Frames {
+    /// The frames.
+    pub fn as_slice(&self) -> &[Frame] {
+        &self.0
+    }
+
+    /// The first [`BUNDLE_MAX`] of `frames`.
+    pub fn from_slice(frames: &[Frame]) -> Self {
+        let n = frames.len().min(BUNDLE_MAX);
+        let mut v = heapless::Vec::new();
+        for f in &frames[..n] {
+            let _ = v.push(*f);
+        }
+        Self(v)
+    }
+}
+
+/// One frame's bytes as a postcard byte string.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WireFrame(pub Frame);
+
+struct Bytes<'a>(&'a [u8]);
+
+impl Serialize for Bytes<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(self.0)
+    }
+}
+
+impl Serialize for WireFrame {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(self.0.bytes())
+    }
+}
+
+impl<'de> Deserialize<'de> for WireFrame {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = WireFrame;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "at most {WIRE_MAX} bytes")
+            }
+            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<WireFrame, E> {
+                if v.len() > WIRE_MAX {
+                    return Err(E::invalid_length(v.len(), &self));
+                }
+                Ok(WireFrame(Frame::new(v)))
+            }
+        }
+        d.deserialize_bytes(V)
+    }
+}
+
+impl Serialize for Frames {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.iter().map(|f| Bytes(f.bytes())))
+    }
+}
+
+impl<'de> Deserialize<'de> for Frames {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Frames;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "at most {BUNDLE_MAX} frames")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Frames, A::Error> {
+                let mut v = heapless::Vec::new();
+                while let Some(WireFrame(f)) = seq.next_element()? {
+                    v.push(f).map_err(|_| de::Error::invalid_length(BUNDLE_MAX + 1, &self))?;
+                }
+                Ok(Frames(v))
+            }
+        }
+        d.deserialize_seq(V)
+    }
+}
+
+/// A short ASCII text of at most [`KEY_MAX`] bytes (a scenario key).
+#[derive(Clone, Default, PartialEq, Eq)]
+pub struct Key(pub heapless::Vec<u8, KEY_MAX>);
+
+impl fmt::Debug for Key {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+impl Key {
+    /// The first [`KEY_MAX`] bytes of `s`.
+    pub fn new(s: &str) -> Self {
+        let n = s.len().min(KEY_MAX);
+        let mut v = heapless::Vec::new();
+        let _ = v.extend_from_slice(&s.as_bytes()[..n]);
+        Self(v)
+    }
+
+    /// The text (empty if not UTF-8).
+    pub fn as_str(&self) -> &str {
+        core::str::from_utf8(&self.0).unwrap_or("")
+    }
+}
+
+impl Serialize for Key {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(&self.0)
+    }
+}
+
+impl<'de> Deserialize<'de> for Key {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Key;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "at most {KEY_MAX} bytes")
+            }
+            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<Key, E> {
+                let mut k = heapless::Vec::new();
+                k.extend_from_slice(v).map_err(|_| E::invalid_length(v.len(), &self))?;
+                Ok(Key(k))
+            }
+        }
+        d.deserialize_bytes(V)
+    }
+}
+
+/// Host → board.
+// No heap on the board to box the large variant in, and one record lives at
+// a time.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum HostRecord {
+    /// Start a session on a fresh board with this configuration.
+    Hello {
+        /// [`PROTOCOL_VERSION`] of the host.
+        protocol: u16,
+        /// The board's configuration.
+        config: BoardConfig,
+    },
+    /// Control tick `tick`: what the sensor link delivered in it.
+    Tick {
+        /// The tick.
+        tick: u64,
+        /// The frames that arrived, in order (none: nothing arrived).
+        frames: Frames,
+    },
+    /// End of the session: the board goes to its safe state and ends.
+    Stop,
+}
+
+/// Why the board refused a record.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Refusal {
+    /// A `Hello` of another protocol version.
+    Protocol {
+        /// The board's version.
+        board: u16,
+        /// The version the host sent.
+        host: u16,
+    },
+    /// Bytes that are not a record of this protocol (the board's state is
+    /// unchanged; if it was running, it still is).
+    Malformed,
+    /// A record longer than [`RECORD_MAX`] (dropped).
+    TooLong,
+    /// The law refuses the configuration ([`shared::control::ConfigError`]).
+    Config {
+        /// Scenario key of the refused field.
+        key: Key,
+    },
+    /// A `Tick` before any accepted `Hello`.
+    NoSession,
+}
+
+/// Board → host.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BoardRecord {
+    /// The `Hello` was accepted: the session runs.
+    Ready {
+        /// [`PROTOCOL_VERSION`] of the board.
+        protocol: u16,
+        /// The image's build id, zero-padded ASCII.
+        build: [u8; BUILD_ID_LEN],
+    },
+    /// A record was refused.
+    Refused {
+        /// Why.
+        reason: Refusal,
+    },
+    /// The answer to a `Tick`.
+    Answer {
+        /// The tick answered.
+        tick: u64,
+        /// The encoded actuator frame ([`shared::wire::encode`]).
+        frame: WireFrame,
+        /// Instructions the controller tick took ([`VirtualBoard::tick`](crate::board::VirtualBoard::tick)),
+        /// 0 when not counted.
+        instructions: u32,
+        /// Instructions of the whole record up to this answer: COBS and
+        /// postcard decoding, the tick, the actuator frame's encoding (not
+        /// the encoding of this answer record); 0 when not counted.
+        handling: u32,
+        /// [`digest`] of the tick's report: the law's f32 results bit for
+        /// bit, for a host that checks the board against a native run (the
+        /// DAC's 16 bits alone would hide a last-bit difference).
+        digest: u32,
+    },
+}
+
+/// FNV-1a over the bits of a tick's report: the law's force, demand,
+/// signal and ramp, the measurement, the limited flag and the status.
+pub fn digest(report: &TickReport) -> u32 {
+    let l = &report.law;
+    let words = [
+        l.force_n.to_bits(),
+        l.demand_n.to_bits(),
+        l.signal.to_bits(),
+        l.ramp.to_bits(),
+        report.measurement.y_m.to_bits(),
+        report.measurement.ydd_m_s2.to_bits(),
+        u32::from(l.limited) | u32::from(report.status) << 16,
+    ];
+    let mut h = 0x811C_9DC5u32;
+    for w in words {
+        for b in w.to_le_bytes() {
+            h = (h ^ u32::from(b)).wrapping_mul(0x0100_0193);
+        }
+    }
+    h
+}
+
+/// Why a record could not be written or read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StreamError {
+    /// The record does not fit [`RECORD_MAX`].
+    TooLong,
+    /// The bytes are not a record of this type (bad COBS or postcard).
+    Malformed,
+}
+
+impl fmt::Display for StreamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::TooLong => write!(f, "record exceeds {RECORD_MAX} bytes"),
+            Self::Malformed => write!(f, "bytes are not a record"),
+        }
+    }
+}
+
+/// Encodes `record` into `buf`, delimiter included; returns its length.
+pub fn encode<T: Serialize>(record: &T, buf: &mut [u8; RECORD_MAX]) -> Result<usize, StreamError> {
+    postcard::to_slice_cobs(record, buf).map(|s| s.len()).map_err(|_| StreamError::TooLong)
+}
+
+/// Decodes one record from its COBS bytes (with or without the delimiter),
+/// in place.
+pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a mut [u8]) -> Result<T, StreamError> {
+    postcard::from_bytes_cobs(bytes).map_err(|_| StreamError::Malformed)
+}
+
+/// The head of a `Hello` of any version: its variant and version.
+#[derive(Deserialize)]
+enum Head {
+    Hello { protocol: u16 },
+}
+
+/// The version of a `Hello` in postcard bytes, whatever follows it
+/// (`None`: not a `Hello`).
+pub fn hello_version(body: &[u8]) -> Option<u16> {
+    match postcard::take_from_bytes::<Head>(body) {
+        Ok((Head::Hello { protocol }, _)) => Some(protocol),
+        Err(_) => None,
+    }
+}
+
+/// A host record out of its COBS bytes (decoded in place), or the refusal
+/// the board answers: [`Refusal::Protocol`] for a `Hello` of another
+/// version, even when the rest of it does not decode in this version.
+pub fn decode_host(bytes: &mut [u8]) -> Result<HostRecord, Refusal> {
+    let n = cobs::decode_in_place(bytes).map_err(|_| Refusal::Malformed)?;
+    let body = &bytes[..n];
+    if body.first() == Some(&0) {
+        match hello_version(body) {
+            Some(v) if v != PROTOCOL_VERSION => return Err(Refusal::Protocol { board: PROTOCOL_VERSION, host: v }),
+            _ => {}
+        }
+    }
+    postcard::from_bytes::<HostRecord>(body).map_err(|_| Refusal::Malformed)
+}
+
+/// What the board does after a record.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reply {
+    /// Send these many bytes of the output buffer (one record).
+    Send(usize),
+    /// The host said stop: the session is over (nothing to send).
+    Stop,
+}
+
+/// The board's end of the protocol: a [`VirtualBoard`] per session, one
+/// reply per record. The image runs it over its byte link; a host can run
+/// it natively as the reference of the protocol.
+///
+/// `clock` reads a free-running counter of executed instructions (or any
+/// unit; 0 if none); `overhead` is what two back-to-back reads differ by, so
+/// that a count is `after − before − overhead`.
+pub struct Session<C: FnMut() -> u32> {
+    board: Option<VirtualBoard>,
+    clock: C,
+    overhead: u32,
+    build: [u8; BUILD_ID_LEN],
+}
+
+impl<C: FnMut() -> u32> Session<C> {
+    /// No session yet; `build` is the id sent in [`BoardRecord::Ready`].
+    pub fn new(clock: C, overhead: u32, build: [u8; BUILD_ID_LEN]) -> Self {
+        Self { board: None, clock, overhead, build }
+    }
+
+    /// Whether a `Hello` was accepted.
+    pub fn running(&self) -> bool {
+        self.board.is_some()
+    }
+
+    /// Handles one record as the [`Deframer`] framed it; writes the reply
+    /// record into `out`.
+    pub fn handle(&mut self, framed: Framed<'_>, out: &mut [u8; RECORD_MAX]) -> Reply {
+        let start = (self.clock)();
+        let bytes = match framed {
+            Framed::Record(bytes) => bytes,
+            Framed::TooLong => return self.send(&BoardRecord::Refused { reason: Refusal::TooLong }, out),
+        };
+        let record = match decode_host(bytes) {
+            Ok(r) => r,
+            Err(reason) => return self.send(&BoardRecord::Refused { reason }, out),
+        };
+        match record {
+            HostRecord::Hello { protocol, config } => {
+                if protocol != PROTOCOL_VERSION {
+                    let reason = Refusal::Protocol { board: PROTOCOL_VERSION, host: protocol };
+                    return self.send(&BoardRecord::Refused { reason }, out);
+                }
+                // A new session starts on a fresh board, whatever ran before.
+                self.board = None;
+                match VirtualBoard::new(config) {
+                    Ok(board) => {
+                        self.board = Some(board);
+                        self.send(&BoardRecord::Ready { protocol: PROTOCOL_VERSION, build: self.build }, out)
+                    }
+                    Err(e) => {
+                        self.send(&BoardRecord::Refused { reason: Refusal::Config { key: Key::new(e.key) } }, out)
+                    }
+                }
+            }
+            HostRecord::Tick { tick, frames } => {
+                let Some(board) = self.board.as_mut() else {
+                    return self.send(&BoardRecord::Refused { reason: Refusal::NoSession }, out);
+                };
+                compiler_fence(Ordering::SeqCst);
+                let t0 = (self.clock)();
+                compiler_fence(Ordering::SeqCst);
+                let (frame, report) = board.tick(tick, frames.as_slice());
+                compiler_fence(Ordering::SeqCst);
+                let t1 = (self.clock)();
+                compiler_fence(Ordering::SeqCst);
+                let mut buf = [0u8; WIRE_MAX];
+                // An actuator frame always fits WIRE_MAX (tested in `shared`).
+                let n = wire::encode(&frame, &mut buf).unwrap_or(0);
+                let instructions = t1.wrapping_sub(t0).saturating_sub(self.overhead);
+                let handling = (self.clock)().wrapping_sub(start).saturating_sub(self.overhead);
+                let frame = WireFrame(Frame::new(&buf[..n]));
+                let digest = digest(&report);
+                self.send(&BoardRecord::Answer { tick, frame, instructions, handling, digest }, out)
+            }
+            HostRecord::Stop => {
+                self.board = None;
+                Reply::Stop
+            }
+        }
+    }
+
+    fn send(&mut self, record: &BoardRecord, out: &mut [u8; RECORD_MAX]) -> Reply {
+        // Every board record fits RECORD_MAX (tested).
+        Reply::Send(encode(record, out).unwrap_or(0))
+    }
+}
+
+/// Splits a byte stream into records: bytes go in, at each delimiter a
+/// record (or why not) comes out. A record longer than [`RECORD_MAX`] is
+/// dropped up to the next delimiter and reported once as
+/// [`StreamError::TooLong`].
+pub struct Deframer {
+    buf: [u8; RECORD_MAX],
+    len: usize,
+    overflow: bool,
+}
+
+impl Default for Deframer {
+    fn default() -> Self {
+        Self { buf: [0; RECORD_MAX], len: 0, overflow: false }
+    }
+}
+
+/// What a delimiter ended.
+#[derive(Debug)]
+pub enum Framed<'a> {
+    /// A record's COBS bytes (without the delimiter), to [`decode`] in place.
+    Record(&'a mut [u8]),
+    /// A record that did not fit, dropped.
+    TooLong,
+}
+
+impl Deframer {
+    /// A deframer at the start of a record.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Takes bytes up to and including the next delimiter that ends a
+    /// non-empty record; returns how many bytes it took and, if a delimiter
+    /// ended a record, that record. Call again with the rest.
+    pub fn feed<'s>(&'s mut self, bytes: &[u8]) -> (usize, Option<Framed<'s>>) {
+        for (i, &b) in bytes.iter().enumerate() {
+            if b == 0 {
+                let (len, overflow) = (self.len, self.overflow);
+                self.len = 0;
+                self.overflow = false;
+                if overflow {
+                    return (i + 1, Some(Framed::TooLong));
+                }
+                if len > 0 {
+                    return (i + 1, Some(Framed::Record(&mut self.buf[..len])));
+                }
+                continue;
+            }
+            if self.len < RECORD_MAX {
+                self.buf[self.len] = b;
+                self.len += 1;
+            } else {
+                self.overflow = true;
+            }
+        }
+        (bytes.len(), None)
+    }
+
+    /// Bytes of the current record held so far.
+    pub fn pending(&self) -> usize {
+        self.len
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixture::{board_config, link_frame, sensor_frame};
+    use shared::control::LawKind;
+
+    fn tick_record(tick: u64, n: usize) -> HostRecord {
+        let frames: heapless::Vec<Frame, BUNDLE_MAX> =
+            (0..n as u64).map(|i| link_frame(&sensor_frame(tick + i, 1e-4))).collect();
+        HostRecord::Tick { tick, frames: Frames(frames) }
+    }
+
+    /// Every record out of `stream`, as the board reads it.
+    fn read_all(stream: &[u8]) -> heapless::Vec<Result<HostRecord, StreamError>, 64> {
+        let mut d = Deframer::new();
+        let mut out = heapless::Vec::new();
+        let mut rest = stream;
+        while !rest.is_empty() {
+            let (used, got) = d.feed(rest);
+            rest = &rest[used..];
+            match got {
+                Some(Framed::Record(bytes)) => out.push(decode::<HostRecord>(bytes)).unwrap(),
+                Some(Framed::TooLong) => out.push(Err(StreamError::TooLong)).unwrap(),
+                None => {}
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn records_round_trip_through_a_stream() {
+        let records = [
+            HostRecord::Hello { protocol: PROTOCOL_VERSION, config: board_config(LawKind::Velocity) },
+            tick_record(0, 0),
+            tick_record(1, 1),
+            tick_record(u64::MAX - 4, BUNDLE_MAX),
+            HostRecord::Stop,
+        ];
+        let mut stream = [0u8; 5 * RECORD_MAX];
+        let mut n = 0;
+        for r in &records {
+            let mut buf = [0u8; RECORD_MAX];
+            let len = encode(r, &mut buf).unwrap();
+            assert_eq!(buf[len - 1], 0);
+            assert!(!buf[..len - 1].contains(&0));
+            stream[n..n + len].copy_from_slice(&buf[..len]);
+            n += len;
+        }
+        let got = read_all(&stream[..n]);
+        assert_eq!(got.len(), records.len());
+        for (g, r) in got.iter().zip(&records) {
+            assert_eq!(g.as_ref().unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn the_longest_records_fit() {
+        let mut buf = [0u8; RECORD_MAX];
+        let big = [0xFFu8; WIRE_MAX];
+        let frames = Frames((0..BUNDLE_MAX).map(|_| Frame::new(&big)).collect());
+        let n = encode(&HostRecord::Tick { tick: u64::MAX, frames }, &mut buf).unwrap();
+        assert_eq!(n, RECORD_MAX, "BODY_MAX is the Tick's exact worst case");
+        let hello = HostRecord::Hello { protocol: u16::MAX, config: board_config(LawKind::DelayedDisplacement) };
+        assert!(encode(&hello, &mut buf).unwrap() < RECORD_MAX);
+        let answer = BoardRecord::Answer {
+            tick: u64::MAX,
+            frame: WireFrame(Frame::new(&big)),
+            instructions: u32::MAX,
+            handling: u32::MAX,
+            digest: u32::MAX,
+        };
+        assert!(encode(&answer, &mut buf).unwrap() < RECORD_MAX);
+        let refused = BoardRecord::Refused {
+            reason: Refusal::Config { key: Key::new(core::str::from_utf8(&[b'k'; 99]).unwrap()) },
+        };
+        let n = encode(&refused, &mut buf).unwrap();
+        let back: BoardRecord = decode(&mut buf[..n]).unwrap();
+        assert_eq!(back, refused);
+    }
+
+    #[test]
+    fn a_stream_resynchronises_after_lost_and_corrupt_bytes() {
+        let mut a = [0u8; RECORD_MAX];
+        let na = encode(&tick_record(7, 1), &mut a).unwrap();
+        let mut b = [0u8; RECORD_MAX];
+        let nb = encode(&tick_record(8, 1), &mut b).unwrap();
+        // Record a with its middle lost, then a whole record b.
+        let mut s = heapless::Vec::<u8, 1024>::new();
+        s.extend_from_slice(&a[..5]).unwrap();
+        s.extend_from_slice(&a[20..na]).unwrap();
+        s.extend_from_slice(&b[..nb]).unwrap();
+        let got = read_all(&s);
+        assert_eq!(got.len(), 2);
+        assert!(got[0].is_err() || got[0] != Ok(tick_record(7, 1)));
+        assert_eq!(got[1], Ok(tick_record(8, 1)));
+        // Every single-bit flip of a record: never a panic, and the next
+        // record always comes through whole. (A flip inside a frame's bytes
+        // decodes as a record whose frame the wire CRC then refuses.)
+        for i in 0..na - 1 {
+            for bit in 0..8 {
+                let mut c = a;
+                c[i] ^= 1 << bit;
+                let mut s = heapless::Vec::<u8, 1024>::new();
+                s.extend_from_slice(&c[..na]).unwrap();
+                s.extend_from_slice(&b[..nb]).unwrap();
+                let got = read_all(&s);
+                assert_eq!(got.last(), Some(&Ok(tick_record(8, 1))), "byte {i} bit {bit}");
+                assert!(got.len() <= 3);
+            }
+        }
+    }
+
+    #[test]
+    fn garbage_and_overlong_records_are_refused_without_panic() {
+        let mut junk = [0u8; 3 * RECORD_MAX];
+        let mut x = 0x1234_5678u32;
+        for b in junk.iter_mut() {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            *b = x as u8;
+        }
+        let _ = read_all(&junk);
+        // An overlong record is one TooLong, then the next record is fine.
+        let mut s = heapless::Vec::<u8, 2048>::new();
+        s.extend_from_slice(&[0x55; RECORD_MAX + 10]).unwrap();
+        s.push(0).unwrap();
+        let mut b = [0u8; RECORD_MAX];
+        let nb = encode(&HostRecord::Stop, &mut b).unwrap();
+        s.extend_from_slice(&b[..nb]).unwrap();
+        let got = read_all(&s);
+        assert_eq!(got.as_slice(), &[Err(StreamError::TooLong), Ok(HostRecord::Stop)]);
+        // Empty records (a leading delimiter) are skipped.
+        assert_eq!(read_all(&[0, 0, 0]).len(), 0);
+        // A frame longer than WIRE_MAX or a fifth frame is refused.
+        let mut raw = [0u8; 400];
+        raw[0] = 1; // Tick
+        raw[1] = 3; // tick
+        raw[2] = 1; // one frame
+        raw[3] = (WIRE_MAX + 1) as u8;
+        let mut enc = [0u8; 500];
+        let n = cobs::encode(&raw[..4 + WIRE_MAX + 1], &mut enc);
+        assert_eq!(decode::<HostRecord>(&mut enc[..n]), Err(StreamError::Malformed));
+        raw[2] = (BUNDLE_MAX + 1) as u8;
+        for i in 0..=BUNDLE_MAX {
+            raw[3 + 2 * i] = 1;
+            raw[4 + 2 * i] = 0xAA;
+        }
+        let n = cobs::encode(&raw[..3 + 2 * (BUNDLE_MAX + 1)], &mut enc);
+        assert_eq!(decode::<HostRecord>(&mut enc[..n]), Err(StreamError::Malformed));
+    }
+
+    #[test]
+    fn the_version_of_a_future_hello_can_be_read() {
+        // A Hello of version 9 whose config this version cannot decode.
+        let raw = [0u8, 9, 0xFF, 0xFF];
+        let mut enc = [0u8; 16];
+        let n = cobs::encode(&raw, &mut enc);
+        let mut copy = enc;
+        assert!(decode::<HostRecord>(&mut copy[..n]).is_err());
+        assert_eq!(decode_host(&mut enc[..n]), Err(Refusal::Protocol { board: PROTOCOL_VERSION, host: 9 }));
+        let mut stop = [0u8; RECORD_MAX];
+        let n = encode(&HostRecord::Stop, &mut stop).unwrap();
+        assert_eq!(decode_host(&mut stop[..n]), Ok(HostRecord::Stop));
+        assert_eq!(hello_version(&[2]), None);
+    }
+
+    fn session() -> Session<impl FnMut() -> u32> {
+        let mut t = 0u32;
+        Session::new(
+            move || {
+                t += 10;
+                t
+            },
+            3,
+            *b"test            ",
+        )
+    }
+
+    /// The session's reply to `record`.
+    fn reply<C: FnMut() -> u32>(s: &mut Session<C>, record: &HostRecord) -> Option<BoardRecord> {
+        let mut buf = [0u8; RECORD_MAX];
+        let n = encode(record, &mut buf).unwrap();
+        let mut d = Deframer::new();
+        let (_, framed) = d.feed(&buf[..n]);
+        let mut out = [0u8; RECORD_MAX];
+        match s.handle(framed.unwrap(), &mut out) {
+            Reply::Send(n) => Some(decode(&mut out[..n]).unwrap()),
+            Reply::Stop => None,
+        }
+    }
+
+    #[test]
+    fn a_session_answers_every_tick_as_the_board_does() {
+        let config = board_config(LawKind::Velocity);
+        let mut s = session();
+        assert_eq!(reply(&mut s, &tick_record(0, 1)), Some(BoardRecord::Refused { reason: Refusal::NoSession }));
+        let hello = HostRecord::Hello { protocol: PROTOCOL_VERSION, config };
+        assert_eq!(
+            reply(&mut s, &hello),
+            Some(BoardRecord::Ready { protocol: PROTOCOL_VERSION, build: *b"test            " })
+        );
+        let mut board = VirtualBoard::new(config).unwrap();
+        for k in 0..200u64 {
+            // Every fifth tick brings nothing.
+            let rec = tick_record(k, usize::from(k % 5 != 0));
+            let HostRecord::Tick { frames, .. } = &rec else { unreachable!() };
+            let (want, report) = board.tick(k, frames.as_slice());
+            let Some(BoardRecord::Answer { tick, frame, instructions, handling, digest: d }) = reply(&mut s, &rec)
+            else {
+                panic!("no answer")
+            };
+            assert_eq!(d, digest(&report));
+            // Reads at the start, around the tick, at the end: 10 apart.
+            assert_eq!((tick, instructions, handling), (k, 7, 27));
+            assert_eq!(wire::decode::<shared::wire::ActuatorFrame>(frame.0.bytes()), Ok(want));
+        }
+        assert_eq!(reply(&mut s, &HostRecord::Stop), None);
+        assert!(!s.running());
+    }
+
+    #[test]
+    fn bad_handshakes_are_refused() {
+        let mut s = session();
+        let config = board_config(LawKind::Velocity);
+        let old = HostRecord::Hello { protocol: PROTOCOL_VERSION + 1, config };
+        assert_eq!(
+            reply(&mut s, &old),
+            Some(BoardRecord::Refused {
+                reason: Refusal::Protocol { board: PROTOCOL_VERSION, host: PROTOCOL_VERSION + 1 }
+            })
+        );
+        let mut bad = config;
+        bad.law.period_s = -1.0;
+        let r = reply(&mut s, &HostRecord::Hello { protocol: PROTOCOL_VERSION, config: bad });
+        assert_eq!(r, Some(BoardRecord::Refused { reason: Refusal::Config { key: Key::new("sim.control_rate_hz") } }));
+        assert!(!s.running());
+        // Garbage between delimiters.
+        let mut d = Deframer::new();
+        let junk = [0x31u8, 0x99, 0x12, 0x00];
+        let (_, framed) = d.feed(&junk);
+        let mut out = [0u8; RECORD_MAX];
+        let Reply::Send(n) = s.handle(framed.unwrap(), &mut out) else { panic!() };
+        assert_eq!(decode::<BoardRecord>(&mut out[..n]), Ok(BoardRecord::Refused { reason: Refusal::Malformed }));
+    }
+}

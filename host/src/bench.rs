@@ -219,8 +219,12 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     // Round robin: every figure's runs spread over the whole bench, so that
     // a stretch of a noisy VM (or a vCPU placement) weighs on all alike.
     let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
+    let _active = sim::Active::start();
     for _ in 0..REPEATS {
         for (r, (_, _, _, measure)) in runs.iter_mut().zip(&plan) {
+            // Between measurements (each well under a second): Ctrl-C ends
+            // the bench promptly, its children reaped.
+            sim::check_interrupt(0.0)?;
             r.push(measure()?);
         }
     }

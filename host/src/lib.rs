@@ -6,6 +6,7 @@
 //! scenarios, runs the plant, and writes traces and curves.
 
 pub mod bench;
+pub mod campaign;
 pub mod cli;
 pub mod design;
 pub mod link;

@@ -80,6 +80,12 @@ pub fn fingerprint(sc: &Scenario) -> Result<(String, Fingerprint), RunError> {
     }
 }
 
+/// The digest a golden file holds, if it is readable.
+pub fn golden_digest(path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    from_json(&serde_json::from_str::<Value>(&text).ok()?).map(|(digest, _)| digest)
+}
+
 fn to_json(name: &str, digest: &str, f: &Fingerprint) -> Value {
     json!({
         "scenario": name,

@@ -477,8 +477,7 @@ impl Scenario {
     pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self, InputError> {
         let mut s = Self::default();
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| InputError(format!("cannot read scenario file {}: {}", path.display(), io_reason(&e))))?;
+            let text = read_bounded(path)?;
             s.apply_toml(&text, &path.display().to_string())?;
         }
         for set in sets {
@@ -629,6 +628,24 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, col)
+}
+
+/// Bytes a scenario or campaign file may have: far above any real one (the
+/// built-in scenario written out is 3 kB), so that a source that never ends
+/// (`--scenario /dev/zero`, a pipe from `yes`) is refused, not read forever.
+pub const FILE_MAX: u64 = 1 << 20;
+
+/// Reads a scenario or campaign file of at most [`FILE_MAX`] bytes of UTF-8.
+pub fn read_bounded(path: &Path) -> Result<String, InputError> {
+    use std::io::Read;
+    let what = |why: String| InputError(format!("cannot read {}: {why}", path.display()));
+    let file = std::fs::File::open(path).map_err(|e| what(io_reason(&e)))?;
+    let mut bytes = Vec::new();
+    file.take(FILE_MAX + 1).read_to_end(&mut bytes).map_err(|e| what(io_reason(&e)))?;
+    if bytes.len() as u64 > FILE_MAX {
+        return Err(what(format!("more than {} KiB (a scenario file is a few kB of TOML)", FILE_MAX >> 10)));
+    }
+    String::from_utf8(bytes).map_err(|_| what("not UTF-8 text".into()))
 }
 
 /// The reason of an I/O error without the "(os error N)" tail.

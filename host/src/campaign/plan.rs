@@ -213,7 +213,11 @@ fn expand(origin: &str, b: usize, block: &Block, force: bool) -> Result<Vec<Vec<
             return Err(what("an empty zip"));
         }
         if let Some((k, v)) = cols.iter().find(|c| c.1.len() != n) {
-            return Err(what(&format!("zip lists differ in length: {} has {n} values, {k} has {}", cols[0].0, v.len())));
+            return Err(what(&format!(
+                "zip lists differ in length: {} has {n} values, {k} has {}",
+                cols[0].0,
+                v.len()
+            )));
         }
         return Ok((0..n).map(|i| cols.iter().map(|(k, v)| (k.clone(), v[i].clone())).collect()).collect());
     }
@@ -297,7 +301,9 @@ impl Campaign {
                 RunKind::Sweep { axis, sigma }
             }
             "regress" => RunKind::Regress {
-                golden: relative(&h.golden.clone().ok_or_else(|| bad(origin, "run = \"regress\" needs golden".into()))?),
+                golden: relative(
+                    &h.golden.clone().ok_or_else(|| bad(origin, "run = \"regress\" needs golden".into()))?,
+                ),
             },
             other => return Err(bad(origin, format!("run = {other:?}: must be simulate, afc, sweep or regress"))),
         };
@@ -350,9 +356,8 @@ impl Campaign {
                 }
                 let mut sc = base_scenario.clone();
                 for (k, v) in &overrides {
-                    sc.apply_set(&format!("{k}={v}")).map_err(|e| {
-                        bad(origin, format!("case {} (cases block {}): {e}", cases.len() + 1, b + 1))
-                    })?;
+                    sc.apply_set(&format!("{k}={v}"))
+                        .map_err(|e| bad(origin, format!("case {} (cases block {}): {e}", cases.len() + 1, b + 1)))?;
                     if !keys.contains(k) {
                         keys.push(k.clone());
                     }

@@ -51,9 +51,10 @@ impl Shard {
                 };
             };
             let parsed = iv.trim().parse::<u64>().ok().zip(nv.trim().parse::<u64>().ok());
-            parsed.and_then(|(index, count)| Self::new(index, count)).map(Some).ok_or_else(|| {
-                InputError(format!("{i}={iv}, {n}={nv}: need 0 <= index < count <= {SHARDS_MAX}"))
-            })
+            parsed
+                .and_then(|(index, count)| Self::new(index, count))
+                .map(Some)
+                .ok_or_else(|| InputError(format!("{i}={iv}, {n}={nv}: need 0 <= index < count <= {SHARDS_MAX}")))
         };
         if let Some(s) = pair("SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT")? {
             return Ok(Some(s));

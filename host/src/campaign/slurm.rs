@@ -60,10 +60,19 @@ fn quoted(p: &Path) -> String {
 /// The sbatch script of a campaign: one array task runs one shard.
 pub fn script(c: &Campaign, file: &Path, dir: &Path, exe: &Path, o: &SubmitOptions) -> String {
     let mut s = String::from("#!/bin/bash\n");
-    s.push_str(&format!("# mill-host campaign {:?} (id {}), {} cases in {} shards.\n", c.name, c.id, c.cases.len(), o.array_tasks));
+    s.push_str(&format!(
+        "# mill-host campaign {:?} (id {}), {} cases in {} shards.\n",
+        c.name,
+        c.id,
+        c.cases.len(),
+        o.array_tasks
+    ));
     s.push_str("# Submitted by `mill-host campaign submit` as: sbatch --array=SHARDS%M THIS_FILE\n");
     s.push_str("# (task I runs shard I of N; the folder and the files must be on a shared file system).\n");
-    s.push_str(&format!("#SBATCH --job-name=mill-{}\n", c.name.chars().filter(|ch| ch.is_ascii_alphanumeric() || *ch == '-').collect::<String>()));
+    s.push_str(&format!(
+        "#SBATCH --job-name=mill-{}\n",
+        c.name.chars().filter(|ch| ch.is_ascii_alphanumeric() || *ch == '-').collect::<String>()
+    ));
     s.push_str(&format!("#SBATCH --cpus-per-task={}\n", o.threads));
     s.push_str(&format!("#SBATCH --output={}/logs/slurm-%A_%a.out\n", dir.display()));
     if let Some(p) = &o.partition {

@@ -159,8 +159,7 @@ impl Store {
     /// A worker's log, appended line by line.
     pub fn log(&self, name: &str) -> Result<Log, InputError> {
         let path = self.dir.join("logs").join(name);
-        let file =
-            std::fs::OpenOptions::new().create(true).append(true).open(&path).map_err(|e| io(&path, e))?;
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(&path).map_err(|e| io(&path, e))?;
         Ok(Log(file))
     }
 

@@ -29,9 +29,11 @@ pub struct Worked {
     pub failed: usize,
 }
 
-/// The value at a dotted path of a summary, as table text (`null` when absent).
+/// The value at a dotted path of a summary as table text; `None` when the
+/// summary has no such key (a path through a null is null: e.g. the margins
+/// of a run without control).
 pub fn field(summary: &Value, path: &str) -> Option<String> {
-    let v = path.split('.').try_fold(summary, |v, part| v.get(part))?;
+    let v = path.split('.').try_fold(summary, |v, part| if v.is_null() { Some(v) } else { v.get(part) })?;
     Some(match v {
         Value::String(s) => s.clone(),
         other => other.to_string(),

@@ -1,7 +1,7 @@
 //! `mill-host afc`: the amplitude–frequency curve of Eq. 43, every real root
 //! with its stability, as CSV.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
@@ -9,6 +9,7 @@ use shared::resonance::PrimaryResonance;
 
 use super::common::{check_out, parse_range, print_json, terminal_table, words, write_error, Common};
 use crate::output::AtomicFile;
+use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 use shared::{Axis, Words};
 
@@ -41,7 +42,7 @@ pub fn jump_points(r: &PrimaryResonance) -> Option<Vec<Point>> {
 }
 
 #[derive(Serialize)]
-struct Summary {
+pub struct Summary {
     axis: &'static str,
     out: String,
     rows: usize,
@@ -53,24 +54,21 @@ struct Summary {
     jump_points: Option<Vec<Point>>,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
-    let sc = a.common.load()?;
-    let sigmas = parse_range(&a.sigma)?;
-    let out = a.out;
-    check_out(Some(&out))?;
+/// The curve of a scenario over `sigmas` (CSV) and its summary; `out` is
+/// where the CSV is said to go.
+pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(String, Summary), RunError> {
     let model = sim::build_model(&sc.plant)?;
-    let r = sim::resonance(&sc, &model, a.axis)?;
+    let r = sim::resonance(sc, &model, axis)?;
     let mut csv = String::from("sigma_rad_s,amplitude_m,stable\n");
     let mut rows = 0;
-    for s in &sigmas {
+    for s in sigmas {
         for b in r.roots(*s) {
             csv.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
             rows += 1;
         }
     }
-    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
-    print_json(&Summary {
-        axis: a.axis.as_str(),
+    let summary = Summary {
+        axis: axis.as_str(),
         out: out.display().to_string(),
         rows,
         omega_rad_s: r.omega_rad_s,
@@ -79,7 +77,21 @@ pub fn main(a: Args) -> Result<(), RunError> {
         forcing_m_s2: r.forcing_m_s2,
         peak: r.peak().map(|p| Point { sigma_rad_s: p.sigma_rad_s, amplitude_m: p.amplitude_m }),
         jump_points: jump_points(&r),
-    });
+    };
+    Ok((csv, summary))
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let sigmas = parse_range(&a.sigma)?;
+    let out = a.out;
+    check_out(Some(&out))?;
+    let (csv, summary) = curve(&sc, a.axis, &sigmas, &out)?;
+    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+    print_json(&summary);
+    let rows = summary.rows;
+    let model = sim::build_model(&sc.plant)?;
+    let r = sim::resonance(&sc, &model, a.axis)?;
     let jumps = r.jump_points().map(|[a, b]| (a.sigma_rad_s, b.sigma_rad_s));
     terminal_table(&[
         (

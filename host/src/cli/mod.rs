@@ -14,6 +14,7 @@ use crate::sim::{self, RunError};
 
 mod afc;
 mod bench;
+mod campaign;
 mod coefficients;
 mod common;
 mod keys;
@@ -82,6 +83,9 @@ enum Command {
     /// Measures the closed loop over iceoryx2 (each wait) and a Unix domain socket, the bare transport, and the in-process speed, in one run on the pinned cores.
     #[command(after_help = "Examples:\n  mill-host bench\n  mill-host bench --json > bench.json")]
     Bench(bench::Args),
+    /// Many cases of one run over grids of scenario keys: plan, run (sharded, resumable), merge, submit to Slurm.
+    #[command(subcommand)]
+    Campaign(campaign::Args),
     /// Lists every scenario key with its range.
     #[command(after_help = "Examples:\n  mill-host keys\n  mill-host keys | grep fault.")]
     Keys,
@@ -109,7 +113,16 @@ pub fn main() -> i32 {
     };
     // Ctrl-C and SIGTERM stop a run at the next tick: the trace so far is
     // kept as NAME.incomplete.csv, the firmware is told to stop and reaped.
-    let _ = ctrlc::set_handler(|| sim::INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed));
+    // With no such work under way (reading input, writing a small file)
+    // they end the process at once.
+    let _ = ctrlc::set_handler(|| {
+        use std::sync::atomic::Ordering::SeqCst;
+        sim::INTERRUPTED.store(true, SeqCst);
+        if sim::ACTIVE.load(SeqCst) == 0 {
+            eprintln!("error: interrupted");
+            std::process::exit(EXIT_INTERRUPTED);
+        }
+    });
     let result = dispatch(cli.command);
     if let Err(e) = &result {
         eprintln!("error: {e}");
@@ -133,6 +146,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
         Command::Regress(a) => regress::main(a),
         Command::Study(a) => study::main(a),
         Command::Bench(a) => bench::main(a),
+        Command::Campaign(a) => campaign::main(a),
         Command::Keys => {
             keys::main();
             Ok(())

@@ -1,13 +1,14 @@
 //! `mill-host sweep`: the resonance curve by time-domain simulation, the
 //! detuning stepped up and down (jumps and hysteresis), as CSV.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::afc::{jump_points, Point};
 use super::common::{check_out, parse_range, print_json, terminal_table, with_progress, words, write_error, Common};
 use crate::output::AtomicFile;
+use crate::scenario::Scenario;
 use crate::sim::{self, Direction, RunError};
 use shared::{Axis, Words};
 
@@ -36,7 +37,7 @@ struct Step {
 }
 
 #[derive(Serialize)]
-struct Summary {
+pub struct Summary {
     axis: &'static str,
     out: String,
     points: usize,
@@ -47,20 +48,21 @@ struct Summary {
     measure_s: f64,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
-    let sc = a.common.load()?;
-    let sigmas = parse_range(&a.sigma)?;
-    let out = a.out;
-    check_out(Some(&out))?;
+/// The sweep of a scenario over `sigmas` (CSV), its points and its summary;
+/// `out` is where the CSV is said to go.
+pub fn sweep(
+    sc: &Scenario,
+    axis: Axis,
+    sigmas: &[f64],
+    out: &Path,
+) -> Result<(String, Vec<sim::SweepPoint>, Summary), RunError> {
     let model = sim::build_model(&sc.plant)?;
-    let r = sim::resonance(&sc, &model, a.axis)?;
-    let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
-    let points = with_progress("sweep", total, || sim::sweep(&sc, a.axis, &sigmas))?;
+    let r = sim::resonance(sc, &model, axis)?;
+    let points = sim::sweep(sc, axis, sigmas)?;
     let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
     for p in &points {
         csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
     }
-    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
     let step = |d| {
         sim::largest_step(&points, d).map(|(s0, s1, a0, a1)| Step {
             from_sigma_rad_s: s0,
@@ -69,8 +71,8 @@ pub fn main(a: Args) -> Result<(), RunError> {
             to_amplitude_m: a1,
         })
     };
-    print_json(&Summary {
-        axis: a.axis.as_str(),
+    let summary = Summary {
+        axis: axis.as_str(),
         out: out.display().to_string(),
         points: points.len(),
         largest_step_up: step(Direction::Up),
@@ -78,7 +80,19 @@ pub fn main(a: Args) -> Result<(), RunError> {
         analytic_jump_points: jump_points(&r),
         settle_s: sc.settle_s,
         measure_s: sc.measure_s,
-    });
+    };
+    Ok((csv, points, summary))
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    let sigmas = parse_range(&a.sigma)?;
+    let out = a.out;
+    check_out(Some(&out))?;
+    let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
+    let (csv, points, summary) = with_progress("sweep", total, || sweep(&sc, a.axis, &sigmas, &out))?;
+    AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
+    print_json(&summary);
     let show = |d| {
         sim::largest_step(&points, d).map_or("none".into(), |(s0, s1, a0, a1)| {
             format!("{a0:.3e} m → {a1:.3e} m between σ = {s0:.2} and {s1:.2} rad/s")

@@ -265,6 +265,7 @@ pub fn run_loop_with(
     }
     let telemetry_every = u64::from(sc.link.telemetry_every);
     let mut stats = RunStats::new(sc, &lp, periods);
+    let _active = super::Active::start();
     let started = Instant::now();
     for k in 0..periods {
         PROGRESS.fetch_add(1, Relaxed);

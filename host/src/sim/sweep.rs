@@ -81,6 +81,7 @@ pub struct SweepPoint {
 pub fn sweep(sc: &Scenario, axis: Axis, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
+    let _active = super::Active::start();
     let settle = sc.periods(sc.settle_s);
     let measure = sc.periods(sc.measure_s);
     let one = |dir: Direction| -> Result<Vec<SweepPoint>, RunError> {

@@ -1,0 +1,381 @@
+//! `mill-host campaign plan|run|merge|submit`: many cases of one run over a
+//! grid of scenario keys, sharded over machines ([`crate::campaign`]).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use serde_json::Value;
+
+use super::common::print_json;
+use crate::campaign::merge::{self, MergeSummary};
+use crate::campaign::slurm::{self, SubmitOptions};
+use crate::campaign::store::Store;
+use crate::campaign::worker::{self, Runner};
+use crate::campaign::{Campaign, Case, RunKind, Shard};
+use crate::scenario::{InputError, Scenario};
+use crate::sim::{self, RunError};
+
+/// Threads a worker may run.
+const THREADS_MAX: usize = 256;
+
+#[derive(clap::Subcommand, Debug)]
+pub enum Args {
+    /// Validates every case, prints the case count, the expected time and each case's stable id.
+    #[command(after_help = "Example:\n  mill-host campaign plan campaigns/gain-delay.toml")]
+    Plan {
+        /// Campaign file (TOML).
+        file: PathBuf,
+        /// Allow more than 1,000,000 cases.
+        #[arg(long)]
+        force: bool,
+        /// Print every case's id and overrides.
+        #[arg(long)]
+        cases: bool,
+    },
+    /// Runs the cases of one shard (all without --shard or a scheduler's variables), one record each; resumes.
+    #[command(
+        after_help = "Shard from --shard I/N, else SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT, else JOB_COMPLETION_INDEX/MILL_SHARD_COUNT (Kubernetes Indexed Job), else all.\n\nExamples:\n  mill-host campaign run campaigns/gain-delay.toml --out results/gd --threads 2\n  mill-host campaign run campaigns/gain-delay.toml --out results/gd --shard 3/8"
+    )]
+    Run {
+        /// Campaign file (TOML).
+        file: PathBuf,
+        /// Campaign folder: the plan, one record per case, the logs.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// This worker's shard, I/N.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Cases run at once (default: the CPUs).
+        #[arg(long, value_name = "T")]
+        threads: Option<usize>,
+        /// Allow more than 1,000,000 cases.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Writes the result table (CSV) of a campaign folder and prints what is done, failed and missing.
+    #[command(after_help = "Example:\n  mill-host campaign merge results/gd            # results/gd/results.csv")]
+    Merge {
+        /// Campaign folder.
+        dir: PathBuf,
+        /// The table (default DIR/results.csv).
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
+    /// Submits the campaign as a Slurm job array, waits, merges; again after a failure, only what is missing.
+    #[command(
+        after_help = "Example:\n  mill-host campaign submit campaigns/gain-delay.toml --out /shared/gd --slurm --array-tasks 8 --max-parallel 4 --time 30:00"
+    )]
+    Submit {
+        /// Campaign file (TOML).
+        file: PathBuf,
+        /// Campaign folder, on a file system every node sees.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Submit to Slurm (the scheduler this command drives).
+        #[arg(long, required = true)]
+        slurm: bool,
+        /// Array tasks (shards).
+        #[arg(long, value_name = "N", default_value_t = 8)]
+        array_tasks: u64,
+        /// Tasks running at once.
+        #[arg(long, value_name = "M", default_value_t = 8)]
+        max_parallel: u64,
+        /// Slurm partition.
+        #[arg(long, value_name = "P")]
+        partition: Option<String>,
+        /// Slurm time limit per task (e.g. 30:00).
+        #[arg(long, value_name = "T")]
+        time: Option<String>,
+        /// Threads per task.
+        #[arg(long, value_name = "T", default_value_t = 1)]
+        threads: usize,
+        /// Print the job id and return instead of waiting.
+        #[arg(long)]
+        no_wait: bool,
+        /// Allow more than 1,000,000 cases.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    match a {
+        Args::Plan { file, force, cases } => plan(&file, force, cases),
+        Args::Run { file, out, shard, threads, force } => {
+            let shard = match shard {
+                Some(s) => Shard::parse(&s)?,
+                None => Shard::from_env(|k| std::env::var(k).ok())?.unwrap_or(Shard::ALL),
+            };
+            run(&file, &out, shard, threads_of(threads)?, force)
+        }
+        Args::Merge { dir, out } => {
+            let s = merge::merge(&dir, out.as_deref())?;
+            report(&s)
+        }
+        Args::Submit { file, out, slurm: _, array_tasks, max_parallel, partition, time, threads, no_wait, force } => {
+            if !(1..=crate::campaign::shard::SHARDS_MAX).contains(&array_tasks) {
+                return Err(InputError(format!("--array-tasks {array_tasks}: must be in [1, 100000]")).into());
+            }
+            if max_parallel == 0 {
+                return Err(InputError("--max-parallel 0: at least one task must run".into()).into());
+            }
+            let o = SubmitOptions { array_tasks, max_parallel, partition, time, threads: threads_of(Some(threads))? };
+            submit(&file, &out, &o, no_wait, force)
+        }
+    }
+}
+
+fn threads_of(threads: Option<usize>) -> Result<usize, InputError> {
+    match threads {
+        Some(0) => Err(InputError("--threads 0: need at least one".into())),
+        Some(t) if t > THREADS_MAX => Err(InputError(format!("--threads {t}: at most {THREADS_MAX}"))),
+        Some(t) => Ok(t),
+        None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+    }
+}
+
+/// Loads and plans a campaign, with its fields checked against what a case
+/// of its kind reports (one short probe run).
+fn load(file: &Path, force: bool) -> Result<(Campaign, f64), RunError> {
+    let c = Campaign::load(file, force)?;
+    let first = c.cases.first().ok_or_else(|| InputError(format!("{}: no cases", file.display())))?;
+    let (summary, seconds) = probe(&c, first)?;
+    let missing: Vec<&String> = c.fields.iter().filter(|f| worker::field(&summary, f).is_none()).collect();
+    if let Some(f) = missing.first() {
+        let top: Vec<String> = summary.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+        return Err(InputError(format!(
+            "{}: fields: the {} summary has no {f:?} (it has {})",
+            file.display(),
+            c.kind.word(),
+            top.join(", ")
+        ))
+        .into());
+    }
+    Ok((c, seconds))
+}
+
+/// Runs a shortened copy of a case: its summary (to check the fields) and
+/// the seconds the whole case is expected to take.
+fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), RunError> {
+    let sc = c.scenario(case)?;
+    let (short, scale) = match c.kind {
+        RunKind::Simulate => {
+            let mut s = sc.clone();
+            s.duration_s = sc.duration_s.min(0.01);
+            (s, sc.duration_s / sc.duration_s.min(0.01))
+        }
+        RunKind::Sweep { .. } => {
+            let mut s = sc.clone();
+            s.settle_s = sc.settle_s.min(0.005);
+            s.measure_s = sc.measure_s.min(0.005);
+            let scale = (sc.settle_s + sc.measure_s) / (s.settle_s + s.measure_s);
+            (s, scale)
+        }
+        RunKind::Afc { .. } | RunKind::Regress { .. } => (sc.clone(), 1.0),
+    };
+    let started = Instant::now();
+    let summary = run_one(&c.kind, &short, case).map_err(|e| InputError(format!("case 1: {e}")))?;
+    Ok((summary, started.elapsed().as_secs_f64() * scale))
+}
+
+/// One case's summary as JSON.
+fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, String> {
+    let value = |v: Result<Value, serde_json::Error>| v.map_err(|e| e.to_string());
+    match kind {
+        RunKind::Simulate => {
+            let s = sim::simulate_inproc(sc, None).map_err(|e| e.to_string())?;
+            value(serde_json::to_value(super::simulate::Summary::new(sc, &s, None)))
+        }
+        RunKind::Afc { axis, sigma } => {
+            let sigmas = crate::scenario::parse_range(sigma).map_err(|e| e.0)?;
+            let (_, s) = super::afc::curve(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
+            value(serde_json::to_value(s))
+        }
+        RunKind::Sweep { axis, sigma } => {
+            let sigmas = crate::scenario::parse_range(sigma).map_err(|e| e.0)?;
+            let (_, _, s) = super::sweep::sweep(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
+            value(serde_json::to_value(s))
+        }
+        RunKind::Regress { golden } => {
+            let name = case.overrides.first().map(|(_, v)| v.clone()).unwrap_or_default();
+            let (digest, _) = crate::regress::fingerprint(sc).map_err(|e| e.to_string())?;
+            let want = crate::regress::golden_digest(&golden.join(format!("{name}.json")));
+            let verdict = match &want {
+                Some(w) if *w == digest => "pass",
+                Some(_) => "fail",
+                None => "no golden",
+            };
+            Ok(serde_json::json!({ "scenario": name, "digest": digest, "golden": want, "verdict": verdict }))
+        }
+    }
+}
+
+/// Seconds as `1 h 02 min`, `3 min 05 s` or `12.3 s`.
+fn duration(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{} h {:02} min", (s / 3600.0) as u64, ((s % 3600.0) / 60.0) as u64)
+    } else if s >= 60.0 {
+        format!("{} min {:02} s", (s / 60.0) as u64, (s % 60.0) as u64)
+    } else {
+        format!("{s:.1} s")
+    }
+}
+
+#[derive(Serialize)]
+struct PlanSummary<'a> {
+    campaign: &'a str,
+    id: &'a str,
+    run: &'static str,
+    cases: usize,
+    columns: &'a [String],
+    fields: &'a [String],
+    expected_cpu_s: f64,
+}
+
+fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
+    let (c, per_case) = load(file, force)?;
+    let cpu = per_case * c.cases.len() as f64;
+    eprintln!(
+        "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from a short run of case 1), {} on 2 cores",
+        c.name,
+        c.id,
+        c.cases.len(),
+        c.kind.word(),
+        duration(cpu),
+        duration(per_case),
+        duration(cpu / 2.0)
+    );
+    if cases {
+        for case in &c.cases {
+            let o: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            println!("{} {:>6} {}", case.id, case.index + 1, o.join(" "));
+        }
+    } else {
+        print_json(&PlanSummary {
+            campaign: &c.name,
+            id: &c.id,
+            run: c.kind.word(),
+            cases: c.cases.len(),
+            columns: &c.keys,
+            fields: &c.fields,
+            expected_cpu_s: cpu,
+        });
+    }
+    Ok(())
+}
+
+/// A progress line on a terminal (none in pipes, logs and Slurm).
+fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    move |done, of| {
+        if tty {
+            eprint!("\r  {label}: {done} of {of} cases");
+            if done == of {
+                eprintln!();
+            }
+        }
+    }
+}
+
+fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), RunError> {
+    let (c, _) = load(file, force)?;
+    let store = Store::create(out, &c)?;
+    let runner: &Runner = &|c: &Campaign, case: &Case| {
+        let sc = c.scenario(case).map_err(|e| e.0)?;
+        run_one(&c.kind, &sc, case)
+    };
+    let _active = sim::Active::start();
+    let started = Instant::now();
+    let label = format!("shard {}/{}", shard.index, shard.count);
+    let w =
+        worker::run(&c, &store, shard, threads, runner, &sim::INTERRUPTED, &progress(&label)).map_err(RunError::Io)?;
+    eprintln!(
+        "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {:.1} s; records in {}",
+        c.name,
+        shard.index,
+        shard.count,
+        w.owned,
+        w.skipped,
+        w.ok,
+        w.failed,
+        started.elapsed().as_secs_f64(),
+        out.join("records").display()
+    );
+    sim::check_interrupt(0.0)
+}
+
+fn report(s: &MergeSummary) -> Result<(), RunError> {
+    print_json(s);
+    eprintln!(
+        "campaign {:?}: {} of {} cases done, {} failed, {} missing; {:.1} s CPU ({:.2} cases per core-second); table {}",
+        s.campaign,
+        s.done,
+        s.cases,
+        s.failed.len(),
+        s.missing.len(),
+        s.cpu_s,
+        s.cases_per_core_s,
+        s.table
+    );
+    if s.missing.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::Io(format!(
+            "{} cases have no record yet (first {}); run or submit the campaign again to run only them",
+            s.missing.len(),
+            s.missing[0]
+        )))
+    }
+}
+
+fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool) -> Result<(), RunError> {
+    let (c, _) = load(file, force)?;
+    let store = Store::create(out, &c)?;
+    let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
+    let job = slurm::submit(&c, &store, file, &exe, o).map_err(RunError::Io)?;
+    let Some(job) = job else {
+        eprintln!("campaign {:?}: every case has its record; merging", c.name);
+        return report(&merge::merge(out, None)?);
+    };
+    std::fs::write(out.join("logs").join("last-job"), format!("{job}\n"))
+        .map_err(|e| super::common::write_error(out, e))?;
+    if no_wait {
+        println!("{job}");
+        eprintln!(
+            "submitted job {job}: {} cases in {} array tasks; `mill-host campaign merge {}` when it ends",
+            c.cases.len(),
+            o.array_tasks,
+            out.display()
+        );
+        return Ok(());
+    }
+    eprintln!(
+        "submitted job {job}: {} cases in {} array tasks, at most {} at once",
+        c.cases.len(),
+        o.array_tasks,
+        o.max_parallel
+    );
+    let _active = sim::Active::start();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let total = c.cases.len();
+    let tick = |active: usize| {
+        if tty {
+            let done = c.cases.iter().filter(|case| store.done(&case.id)).count();
+            eprint!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
+        }
+    };
+    slurm::wait(&job, Duration::from_secs(2), &tick, &|| sim::INTERRUPTED.load(Relaxed)).map_err(RunError::Io)?;
+    if tty {
+        eprintln!();
+    }
+    if sim::INTERRUPTED.load(Relaxed) {
+        eprintln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
+        return sim::check_interrupt(0.0);
+    }
+    for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
+        eprintln!("  task {task}: {state}");
+    }
+    report(&merge::merge(out, None)?)
+}

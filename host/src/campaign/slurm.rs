@@ -152,16 +152,25 @@ pub fn active_tasks(job: &str) -> Result<usize, String> {
     }
 }
 
-/// How the tasks of a finished job ended (`sacct`): `(task, state)` of
-/// every task that did not complete.
+/// How the tasks of a finished job ended: `(task, state)` of every task
+/// that did not complete. From `sacct`; on a cluster without accounting,
+/// from `scontrol show job` (which knows a job for `MinJobAge` after it ends).
 pub fn unfinished_tasks(job: &str) -> Result<Vec<(String, String)>, String> {
-    let out = slurm("sacct", &["-n", "-P", "-X", "-j", job, "-o", "JobID,State"])?;
-    Ok(out
-        .lines()
-        .filter_map(|l| l.split_once('|'))
-        .filter(|(_, state)| !state.starts_with("COMPLETED"))
-        .map(|(id, state)| (id.to_string(), state.to_string()))
-        .collect())
+    let rows: Vec<(String, String)> = match slurm("sacct", &["-n", "-P", "-X", "-j", job, "-o", "JobID,State"]) {
+        Ok(out) => out.lines().filter_map(|l| l.split_once('|')).map(|(a, b)| (a.into(), b.into())).collect(),
+        Err(e) if e.contains("accounting storage is disabled") => {
+            let out = slurm("scontrol", &["show", "job", "-o", job])?;
+            out.lines()
+                .map(|l| {
+                    let get =
+                        |k: &str| l.split_whitespace().find_map(|w| w.strip_prefix(k)).unwrap_or_default().to_string();
+                    (format!("{job}_{}", get("ArrayTaskId=")), get("JobState="))
+                })
+                .collect()
+        }
+        Err(e) => return Err(e),
+    };
+    Ok(rows.into_iter().filter(|(_, state)| !state.starts_with("COMPLETED")).collect())
 }
 
 /// Waits until the job has no task left in the queue, calling `tick` with

@@ -1,0 +1,257 @@
+//! Campaigns end to end through `mill-host campaign`: the merged table is
+//! the same bytes whether the cases ran in one process, as shards given on
+//! the command line, as a Kubernetes Indexed Job's indices, after a killed
+//! worker was resumed, or as a job array on a real Slurm (started by
+//! `.ci/slurm-cluster up` in CI) with one task cancelled and the campaign
+//! submitted again.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use tests::{binary, signal};
+
+/// A campaign of `cases` simulate cases (a 4 × 4 × cases/16 grid).
+fn campaign_file(dir: &Path, name: &str, duration_s: f64, cases: usize) -> PathBuf {
+    let third: Vec<String> = (0..cases / 16).map(|i| format!("{:.1}", -5.0 + 2.5 * i as f64)).collect();
+    let text = format!(
+        "[campaign]\nname = \"{name}\"\nrun = \"simulate\"\nfields = [\"y_amplitude_m\", \"peak_force_n\", \"controller.margins.gain_margin_db\", \"digest\"]\n\n\
+         [set]\n\"sim.duration_s\" = {duration_s}\n\"controller.law\" = \"velocity\"\n\n\
+         [[cases]]\ngrid = {{ \"controller.velocity_gain_n_s_m\" = [5e6, 1e7, 2e7, 4e7], \"actuator.delay_samples\" = [1, 2, 3, 4], \"disturbance.sigma2_rad_s\" = [{}] }}\n",
+        third.join(", ")
+    );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn mill(args: &[&str]) -> Output {
+    Command::new(binary("mill-host")).args(args).output().unwrap()
+}
+
+fn mill_env(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut cmd = Command::new(binary("mill-host"));
+    cmd.args(args).env_remove("SLURM_ARRAY_TASK_ID").env_remove("SLURM_ARRAY_TASK_COUNT");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().unwrap()
+}
+
+fn ok(out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "exit {:?}: {err}", out.status.code());
+    err
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The table of an unsharded local run.
+fn local_table(file: &Path, dir: &Path) -> String {
+    ok(&mill(&["campaign", "run", s(file), "--out", s(dir), "--threads", "2"]));
+    ok(&mill(&["campaign", "merge", s(dir)]));
+    std::fs::read_to_string(dir.join("results.csv")).unwrap()
+}
+
+#[test]
+fn shards_and_indexed_jobs_merge_to_the_local_table_byte_for_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "shards", 0.05, 64);
+    let plan = ok(&mill(&["campaign", "plan", s(&file)]));
+    assert!(plan.contains("64 simulate cases"), "{plan}");
+    let local = local_table(&file, &tmp.path().join("local"));
+    assert_eq!(local.lines().count(), 65);
+    assert!(local.lines().skip(1).all(|l| l.ends_with(",ok")), "{local}");
+    // Eight shards from the command line, in any order.
+    let sharded = tmp.path().join("sharded");
+    for i in [5, 0, 7, 2, 1, 6, 3, 4] {
+        ok(&mill(&["campaign", "run", s(&file), "--out", s(&sharded), "--shard", &format!("{i}/8"), "--threads", "1"]));
+    }
+    ok(&mill(&["campaign", "merge", s(&sharded)]));
+    assert_eq!(std::fs::read_to_string(sharded.join("results.csv")).unwrap(), local);
+    // A Kubernetes Indexed Job: JOB_COMPLETION_INDEX and the completions.
+    let k8s = tmp.path().join("k8s");
+    for i in 0..3 {
+        let index = i.to_string();
+        ok(&mill_env(
+            &["campaign", "run", s(&file), "--out", s(&k8s)],
+            &[("JOB_COMPLETION_INDEX", &index), ("MILL_SHARD_COUNT", "3")],
+        ));
+    }
+    ok(&mill(&["campaign", "merge", s(&k8s)]));
+    assert_eq!(std::fs::read_to_string(k8s.join("results.csv")).unwrap(), local);
+    // A missing shard shows as missing, and the merge says so (exit 1).
+    let partial = tmp.path().join("partial");
+    ok(&mill(&["campaign", "run", s(&file), "--out", s(&partial), "--shard", "0/2"]));
+    let out = mill(&["campaign", "merge", s(&partial)]);
+    assert_eq!(out.status.code(), Some(1));
+    let table = std::fs::read_to_string(partial.join("results.csv")).unwrap();
+    let missing = table.lines().filter(|l| l.ends_with(",missing")).count();
+    assert!(missing > 10 && missing < 54, "{missing} missing");
+}
+
+#[test]
+fn a_killed_worker_resumes_where_it_stopped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "resume", 10.0, 32);
+    let local = local_table(&file, &tmp.path().join("local"));
+    let dir = tmp.path().join("killed");
+    let mut child = Command::new(binary("mill-host"))
+        .args(["campaign", "run", s(&file), "--out", s(&dir), "--threads", "1"])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let records = |d: &Path| {
+        let done = |e: &std::fs::DirEntry| !e.file_name().to_string_lossy().starts_with('.');
+        std::fs::read_dir(d.join("records")).map_or(0, |r| r.flatten().filter(done).count())
+    };
+    while records(&dir) < 5 && started.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    signal(child.id(), libc::SIGKILL);
+    let _ = child.wait();
+    let done = records(&dir);
+    assert!((5..32).contains(&done), "killed mid-way: {done} records");
+    let again = ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir), "--threads", "2"]));
+    assert!(again.contains(&format!("{done} done before")), "{again}");
+    ok(&mill(&["campaign", "merge", s(&dir)]));
+    assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
+}
+
+#[test]
+fn bad_campaigns_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = tmp.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let head = "[campaign]\nname = \"bad\"\nrun = \"simulate\"\nfields = [\"digest\"]\n";
+    let cases = [
+        (
+            "unknown-key.toml",
+            format!("{head}[[cases]]\ngrid = {{ \"mill.mas_kg\" = [1e5] }}\n"),
+            "did you mean `mill.mass_kg`",
+        ),
+        (
+            "out-of-range.toml",
+            format!("{head}[[cases]]\nlist = [{{ \"lubrication.contact_ratio\" = 1.5 }}]\n"),
+            "case 1",
+        ),
+        ("empty-grid.toml", format!("{head}[[cases]]\ngrid = {{ \"mill.mass_kg\" = [] }}\n"), "no values"),
+        ("no-cases.toml", head.to_string(), "no [[cases]]"),
+        ("unknown-field.toml", format!("{head}typo = 1\n[[cases]]\nlist = [{{}}]\n"), "unknown field `typo`"),
+        (
+            "huge.toml",
+            format!(
+                "{head}[[cases]]\ngrid = {{ \"mill.mass_kg\" = [{}], \"mill.k2_n_m\" = [{}] }}\n",
+                (0..1001).map(|i| format!("{}.0", 100_000 + i)).collect::<Vec<_>>().join(","),
+                (0..1001).map(|i| format!("{}.0", 1.8e11 as u64 + i)).collect::<Vec<_>>().join(",")
+            ),
+            "--force",
+        ),
+        (
+            "zip.toml",
+            format!("{head}[[cases]]\nzip = {{ \"mill.mass_kg\" = [1e5, 2e5], \"mill.k2_n_m\" = [1e11] }}\n"),
+            "differ in length",
+        ),
+        (
+            "bad-field.toml",
+            head.replace("[\"digest\"]", "[\"no_such_field\"]") + "[[cases]]\nlist = [{}]\n",
+            "no \"no_such_field\"",
+        ),
+    ];
+    for (name, text, says) in &cases {
+        let file = write(name, text);
+        let out = mill(&["campaign", "plan", s(&file)]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(says) && err.trim().lines().count() == 1, "{name}: {err}");
+        assert!(!tmp.path().join("out").exists());
+    }
+    // A shard out of range, a folder of another campaign, a folder of other files.
+    let good = campaign_file(tmp.path(), "good", 0.01, 16);
+    let other = campaign_file(tmp.path(), "other", 0.02, 16);
+    let dir = tmp.path().join("dir");
+    for (args, says) in [
+        (vec!["campaign", "run", s(&good), "--out", s(&dir), "--shard", "8/8"], "--shard \"8/8\""),
+        (vec!["campaign", "run", s(&good), "--out", s(&dir), "--threads", "100000"], "--threads 100000"),
+    ] {
+        let out = mill(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(says), "{args:?}");
+    }
+    ok(&mill(&["campaign", "run", s(&good), "--out", s(&dir)]));
+    let out = mill(&["campaign", "run", s(&other), "--out", s(&dir)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("holds the records of campaign \"good\""), "{err}");
+    let stranger = tmp.path().join("stranger");
+    std::fs::create_dir(&stranger).unwrap();
+    std::fs::write(stranger.join("notes.txt"), "mine").unwrap();
+    let out = mill(&["campaign", "run", s(&good), "--out", s(&stranger)]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("notes.txt"));
+}
+
+fn have_slurm() -> bool {
+    Command::new("sinfo").args(["-h", "-o", "%T"]).output().is_ok_and(|o| o.status.success() && !o.stdout.is_empty())
+}
+
+fn active(job: &str) -> usize {
+    let out = Command::new("squeue").args(["-h", "-j", job]).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).lines().count()
+}
+
+#[test]
+fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table() {
+    if !have_slurm() {
+        assert!(
+            std::env::var_os("MILL_REQUIRE_SLURM").is_none(),
+            "a running Slurm is required here (.ci/slurm-cluster up)"
+        );
+        eprintln!("skipped: no Slurm cluster answers sinfo (CI starts one with .ci/slurm-cluster up)");
+        return;
+    }
+    // The folder must be where the Slurm tasks can write (here: this machine).
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "slurm", 2.0, 64);
+    let local = local_table(&file, &tmp.path().join("local"));
+    let dir = tmp.path().join("slurm");
+    let submit = |wait: bool| {
+        let mut args = vec!["campaign", "submit", s(&file), "--out", s(&dir), "--slurm"];
+        args.extend(["--array-tasks", "8", "--max-parallel", "2"]);
+        if !wait {
+            args.push("--no-wait");
+        }
+        mill(&args)
+    };
+    let first = submit(false);
+    ok(&first);
+    let job = String::from_utf8_lossy(&first.stdout).trim().to_string();
+    assert!(job.chars().all(|c| c.is_ascii_digit()) && !job.is_empty(), "job id {job:?}");
+    assert!(dir.join("campaign.sbatch").is_file(), "the script is kept for the user");
+    // Cancel one task mid-way: task 6 (pending behind the %2 throttle, or running).
+    let records = |d: &Path| std::fs::read_dir(d.join("records")).map_or(0, |r| r.count());
+    let started = Instant::now();
+    while records(&dir) < 3 && started.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let cancelled = Command::new("scancel").arg(format!("{job}_6")).status().unwrap();
+    assert!(cancelled.success());
+    while active(&job) > 0 && started.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let partial = mill(&["campaign", "merge", s(&dir)]);
+    assert_eq!(partial.status.code(), Some(1), "task 6's cases are missing");
+    // Again: only what is missing runs, then the merge.
+    let again = submit(true);
+    let err = ok(&again);
+    assert!(err.contains("64 of 64 cases done"), "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
+    let script = std::fs::read_to_string(dir.join("campaign.sbatch")).unwrap();
+    assert!(script.contains("--shard \"${SLURM_ARRAY_TASK_ID}/8\""), "{script}");
+}

@@ -19,8 +19,12 @@ use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 pub type Check = fn(&[u8]);
 
 /// The fuzz targets, by name.
-pub const TARGETS: &[(&str, Check)] =
-    &[("frame_decode", frame_decode), ("scenario_parse", scenario_parse), ("board_receive", board_receive)];
+pub const TARGETS: &[(&str, Check)] = &[
+    ("frame_decode", frame_decode),
+    ("scenario_parse", scenario_parse),
+    ("board_receive", board_receive),
+    ("campaign_parse", campaign_parse),
+];
 
 fn round_trip<T: Serialize + DeserializeOwned + PartialEq + core::fmt::Debug>(data: &[u8]) {
     if let Ok(frame) = wire::decode::<T>(data) {
@@ -65,6 +69,25 @@ pub fn scenario_parse(data: &[u8]) {
 /// The board's receiver and controller on any bytes as the frames of its
 /// ticks (split at 0xFF, up to four frames of 24 bytes a tick): counted or
 /// used, never a panic, and every tick answered.
+/// The campaign file parser on any text: a plan or an error of one line,
+/// never a panic; a plan's cases have distinct ids and as many override
+/// values as there are columns in its stored plan.
+pub fn campaign_parse(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    // At most 1,000 cases: the size limits themselves are tested apart.
+    match host::campaign::Campaign::parse(text, "fuzz.toml", std::path::Path::new("."), 1000) {
+        Ok(c) => {
+            let plan = host::campaign::store::StoredPlan::of(&c);
+            let mut ids: Vec<&str> = c.cases.iter().map(|case| case.id.as_str()).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(ids.len(), c.cases.len(), "distinct ids");
+            assert!(plan.cases.iter().all(|case| case.values.len() == plan.keys.len()));
+        }
+        Err(e) => assert!(!e.0.contains('\n'), "one line: {e}"),
+    }
+}
+
 pub fn board_receive(data: &[u8]) {
     let Ok(mut board) = VirtualBoard::new(board_config(LawKind::Velocity)) else { return };
     for (tick, chunk) in data.split(|&b| b == 0xFF).enumerate() {

@@ -166,7 +166,7 @@ fn text(v: &toml::Value) -> String {
 }
 
 /// The override sets of one block.
-fn expand(origin: &str, b: usize, block: &Block, force: bool) -> Result<Vec<Vec<(String, String)>>, InputError> {
+fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Vec<Vec<(String, String)>>, InputError> {
     let what = |s: &str| bad(origin, format!("cases block {}: {s}", b + 1));
     let given = [block.grid.is_some(), block.zip.is_some(), block.list.is_some(), block.scenarios.is_some()];
     if given.iter().filter(|g| **g).count() != 1 {
@@ -183,7 +183,7 @@ fn expand(origin: &str, b: usize, block: &Block, force: bool) -> Result<Vec<Vec<
             })
             .collect()
     };
-    let limit = if force { CASES_FORCED_MAX } else { CASES_MAX };
+    let hint = if limit < CASES_FORCED_MAX { " (--force allows up to 10000000)" } else { "" };
     if let Some(grid) = &block.grid {
         let cols = columns(grid)?;
         if cols.is_empty() {
@@ -191,7 +191,6 @@ fn expand(origin: &str, b: usize, block: &Block, force: bool) -> Result<Vec<Vec<
         }
         let n = cols.iter().try_fold(1usize, |n, (_, v)| n.checked_mul(v.len())).unwrap_or(usize::MAX);
         if n > limit {
-            let hint = if force { "" } else { " (--force allows up to 10000000)" };
             return Err(what(&format!("a grid of {n} cases is more than {limit}{hint}")));
         }
         let mut out = Vec::with_capacity(n);
@@ -270,17 +269,18 @@ impl Campaign {
             let line = e.span().map_or(1, |r| text[..r.start.min(text.len())].matches('\n').count() + 1);
             bad(&origin, format!("line {line}: {}", e.message().replace('\n', " ")))
         })?;
-        Self::plan(&origin, path.parent().unwrap_or(Path::new(".")), file, force)
+        let limit = if force { CASES_FORCED_MAX } else { CASES_MAX };
+        Self::plan(&origin, path.parent().unwrap_or(Path::new(".")), file, limit)
     }
 
-    /// Plans a campaign given as text (tests, fuzzing); paths are relative
-    /// to `dir`.
-    pub fn parse(text: &str, origin: &str, dir: &Path, force: bool) -> Result<Self, InputError> {
+    /// Plans a campaign given as text of at most `limit` cases (tests,
+    /// fuzzing); paths are relative to `dir`.
+    pub fn parse(text: &str, origin: &str, dir: &Path, limit: usize) -> Result<Self, InputError> {
         let file: File = toml::from_str(text).map_err(|e| bad(origin, e.message().replace('\n', " ")))?;
-        Self::plan(origin, dir, file, force)
+        Self::plan(origin, dir, file, limit)
     }
 
-    fn plan(origin: &str, dir: &Path, file: File, force: bool) -> Result<Self, InputError> {
+    fn plan(origin: &str, dir: &Path, file: File, limit: usize) -> Result<Self, InputError> {
         let h = file.campaign;
         let relative = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { dir.join(p) };
         let axis_sigma = || -> Result<(Axis, String), InputError> {
@@ -321,7 +321,6 @@ impl Campaign {
         if file.cases.is_empty() {
             return Err(bad(origin, "no [[cases]]: give a grid, a zip, a list or scenarios".into()));
         }
-        let limit = if force { CASES_FORCED_MAX } else { CASES_MAX };
         let mut cases = Vec::new();
         let mut keys: Vec<String> = Vec::new();
         for (b, block) in file.cases.iter().enumerate() {
@@ -349,9 +348,9 @@ impl Campaign {
             if matches!(kind, RunKind::Regress { .. }) {
                 return Err(bad(origin, format!("cases block {}: run = \"regress\" takes scenarios = FOLDER", b + 1)));
             }
-            for overrides in expand(origin, b, block, force)? {
+            for overrides in expand(origin, b, block, limit)? {
                 if cases.len() >= limit {
-                    let hint = if force { "" } else { " (--force allows up to 10000000)" };
+                    let hint = if limit < CASES_FORCED_MAX { " (--force allows up to 10000000)" } else { "" };
                     return Err(bad(origin, format!("more than {limit} cases{hint}")));
                 }
                 let mut sc = base_scenario.clone();

@@ -38,7 +38,7 @@ impl Shard {
     }
 
     fn new(index: u64, count: u64) -> Option<Self> {
-        (count >= 1 && count <= SHARDS_MAX && index < count).then_some(Self { index, count })
+        ((1..=SHARDS_MAX).contains(&count) && index < count).then_some(Self { index, count })
     }
 
     /// The shard the environment names (Slurm, then Kubernetes), if any.

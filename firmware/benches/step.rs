@@ -10,6 +10,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use firmware::board::VirtualBoard;
 use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
+use shared::channel::decode_all;
 use shared::control::{Law, LawKind, Measurement};
 
 fn step(c: &mut Criterion) {
@@ -21,7 +22,7 @@ fn step(c: &mut Criterion) {
         g.bench_function(format!("board_tick_{name}"), |b| {
             b.iter(|| {
                 i = (i + 1) % f.len();
-                board.tick(i as u64, black_box(&f[i..=i]))
+                board.tick(i as u64, decode_all(black_box(&f[i..=i])))
             })
         });
         let mut law = Law::new(board_config(kind).law).unwrap();

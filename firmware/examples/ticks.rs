@@ -3,6 +3,7 @@
 
 use firmware::board::VirtualBoard;
 use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
+use shared::channel::decode_all;
 use shared::control::LawKind;
 
 fn main() {
@@ -17,7 +18,7 @@ fn main() {
     for k in 0..n {
         // The fixture's frame i belongs to tick i: the board's clock follows.
         let i = k as usize % PERIOD_SAMPLES;
-        let (out, _) = board.tick(i as u64, &frames[i..=i]);
+        let (out, _) = board.tick(i as u64, decode_all(&frames[i..=i]));
         acc = acc.wrapping_add(u64::from(out.dac[1]));
     }
     println!("{n} ticks, checksum {acc}");

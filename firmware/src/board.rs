@@ -7,10 +7,10 @@ use core::convert::Infallible;
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin};
 use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
 
-use shared::channel::{Frame, Receiver};
+use shared::channel::Receiver;
 use shared::control::ConfigError;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
-use shared::wire::{ActuatorFrame, SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT};
+use shared::wire::{ActuatorFrame, SensorFrame, WireError, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT};
 
 use crate::controller::{BoardConfig, Controller, TickReport};
 
@@ -150,20 +150,16 @@ impl VirtualBoard {
         Ok(Self { controller, rx: Receiver::default(), seq: 0 })
     }
 
-    /// Tick `tick`: what the sensor link delivered in, the actuator frame out.
-    pub fn tick(&mut self, tick: u64, arrived: &[Frame]) -> (ActuatorFrame, TickReport) {
-        let kept = self.rx.accept::<SensorFrame>(tick, arrived);
-        self.run(tick, kept)
-    }
-
-    /// [`VirtualBoard::tick`] with the frame already decoded (`None`: none
-    /// arrived), as a link inside one process hands it over.
-    pub fn tick_decoded(&mut self, tick: u64, arrived: Option<SensorFrame>) -> (ActuatorFrame, TickReport) {
-        let kept = self.rx.accept_decoded(tick, arrived.into_iter().map(Some));
-        self.run(tick, kept)
-    }
-
-    fn run(&mut self, tick: u64, kept: Option<SensorFrame>) -> (ActuatorFrame, TickReport) {
+    /// Tick `tick`: what the sensor link delivered in (each frame decoded
+    /// or refused by the codec: `shared::channel::decode_all` of the bytes a
+    /// transport carried, or the value a link in one process hands over),
+    /// the actuator frame out, and what the controller did.
+    pub fn tick(
+        &mut self,
+        tick: u64,
+        arrived: impl IntoIterator<Item = Result<SensorFrame, WireError>>,
+    ) -> (ActuatorFrame, TickReport) {
+        let kept = self.rx.accept(tick, arrived);
         if let Some(frame) = kept {
             self.controller.devices_mut(|adc, _, en, il| {
                 adc.load(&frame.adc);
@@ -178,11 +174,6 @@ impl VirtualBoard {
         let out = ActuatorFrame { seq: self.seq, tick, status: report.status, dac, exec_ns: 0, rx: self.rx.counters() };
         self.seq = self.seq.wrapping_add(1);
         (out, report)
-    }
-
-    /// The controller.
-    pub fn controller(&self) -> &Controller<FrameAdc, FrameDac, FlagPin, FlagPin> {
-        &self.controller
     }
 }
 

@@ -32,7 +32,7 @@ use core::fmt;
 use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use shared::channel::{Frame, BUNDLE_MAX};
+use shared::channel::{decode_all, Frame, BUNDLE_MAX};
 use shared::wire::WIRE_MAX;
 
 use core::sync::atomic::{compiler_fence, Ordering};
@@ -429,7 +429,7 @@ impl<C: FnMut() -> u32> Session<C> {
                 compiler_fence(Ordering::SeqCst);
                 let t0 = (self.clock)();
                 compiler_fence(Ordering::SeqCst);
-                let (frame, report) = board.tick(tick, frames.as_slice());
+                let (frame, report) = board.tick(tick, decode_all(frames.as_slice()));
                 compiler_fence(Ordering::SeqCst);
                 let t1 = (self.clock)();
                 compiler_fence(Ordering::SeqCst);
@@ -726,7 +726,7 @@ mod tests {
             // Every fifth tick brings nothing.
             let rec = tick_record(k, usize::from(k % 5 != 0));
             let HostRecord::Tick { frames, .. } = &rec else { unreachable!() };
-            let (want, report) = board.tick(k, frames.as_slice());
+            let (want, report) = board.tick(k, decode_all(frames.as_slice()));
             let Some(BoardRecord::Answer { tick, frame, instructions, handling, digest: d }) = reply(&mut s, &rec)
             else {
                 panic!("no answer")

@@ -21,7 +21,7 @@ use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
-use crate::wire::{self, WIRE_MAX};
+use crate::wire::{self, WireError, WIRE_MAX};
 
 /// Frames one tick can deliver; more are lost (counted as `overflowed`).
 pub const BUNDLE_MAX: usize = 4;
@@ -54,6 +54,12 @@ impl Frame {
 
 /// What arrives in one tick, in order of arrival.
 pub type Bundle = heapless::Vec<Frame, BUNDLE_MAX>;
+
+/// The frames of a tick decoded (CRC checked), in order, for
+/// [`Receiver::accept`]: where bytes become values, once.
+pub fn decode_all<F: DeserializeOwned>(frames: &[Frame]) -> impl Iterator<Item = Result<F, WireError>> + '_ {
+    frames.iter().map(|frame| wire::decode::<F>(frame.bytes()))
+}
 
 /// Fault probabilities of one direction, per frame (scenario keys
 /// `fault.sensor_*`, `fault.actuator_*`).
@@ -261,29 +267,26 @@ impl Receiver {
         self.counters
     }
 
-    /// Tick `tick`'s frame out of what arrived, if one is usable.
-    pub fn accept<F: Sequenced>(&mut self, tick: u64, arrived: &[Frame]) -> Option<F> {
-        self.accept_decoded(tick, arrived.iter().map(|frame| wire::decode::<F>(frame.bytes()).ok()))
-    }
-
-    /// [`Receiver::accept`] of frames already decoded (`None`: refused by
-    /// the codec), as a link inside one process delivers them.
-    pub fn accept_decoded<F: Sequenced>(
+    /// Tick `tick`'s frame out of what arrived (in order of arrival, each
+    /// decoded or refused by the codec: [`decode_all`] of the bytes a
+    /// transport delivered, or a value a link inside one process handed
+    /// over), if one is usable.
+    pub fn accept<F: Sequenced>(
         &mut self,
         tick: u64,
-        arrived: impl IntoIterator<Item = Option<F>>,
+        arrived: impl IntoIterator<Item = Result<F, WireError>>,
     ) -> Option<F> {
         let mut kept: Option<F> = None;
         for decoded in arrived {
             match decoded {
-                None => self.counters.corrupt += 1,
-                Some(f) if Some(f.seq()) == self.last_seq => self.counters.duplicate += 1,
-                Some(f) if f.tick() < tick => self.counters.late += 1,
-                Some(f) if f.tick() == tick && kept.is_none() => {
+                Err(_) => self.counters.corrupt += 1,
+                Ok(f) if Some(f.seq()) == self.last_seq => self.counters.duplicate += 1,
+                Ok(f) if f.tick() < tick => self.counters.late += 1,
+                Ok(f) if f.tick() == tick && kept.is_none() => {
                     self.last_seq = Some(f.seq());
                     kept = Some(f);
                 }
-                Some(_) => self.counters.corrupt += 1,
+                Ok(_) => self.counters.corrupt += 1,
             }
         }
         if kept.is_none() {
@@ -313,7 +316,7 @@ mod tests {
         for k in 0..ticks {
             let sent = frame(k);
             let got = ch.pass(k, Some(sent.bytes()));
-            if let Some(f) = rx.accept::<ActuatorFrame>(k, &got) {
+            if let Some(f) = rx.accept::<ActuatorFrame>(k, decode_all(&got)) {
                 assert_eq!(f.tick, k);
                 kept += 1;
             }

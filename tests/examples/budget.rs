@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use firmware::board::VirtualBoard;
 use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
-use shared::channel::Frame;
+use shared::channel::{decode_all, Frame};
 use shared::control::LawKind;
 use shared::plant::{Fidelity, Plant, PlantSpec};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
@@ -17,7 +17,7 @@ use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 /// The board's tick: the link frame's check and decode, then the controller.
 #[inline(never)]
 fn part_controller(board: &mut VirtualBoard, tick: u64, arrived: &[Frame]) -> ActuatorFrame {
-    board.tick(tick, arrived).0
+    board.tick(tick, decode_all(arrived)).0
 }
 
 #[inline(never)]

@@ -10,7 +10,7 @@ use firmware::board::VirtualBoard;
 use firmware::fixture::board_config;
 use host::scenario::Scenario;
 use serde::{de::DeserializeOwned, Serialize};
-use shared::channel::{Frame, BUNDLE_MAX};
+use shared::channel::{decode_all, Frame, BUNDLE_MAX};
 use shared::control::LawKind;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
@@ -92,7 +92,7 @@ pub fn board_receive(data: &[u8]) {
     let Ok(mut board) = VirtualBoard::new(board_config(LawKind::Velocity)) else { return };
     for (tick, chunk) in data.split(|&b| b == 0xFF).enumerate() {
         let frames: Vec<Frame> = chunk.chunks(24).take(BUNDLE_MAX).map(Frame::new).collect();
-        let (out, _) = board.tick(tick as u64, &frames);
+        let (out, _) = board.tick(tick as u64, decode_all(&frames));
         assert_eq!(out.tick, tick as u64);
     }
 }

@@ -28,7 +28,7 @@ use host::link::{percentile_us, LinkOptions, Pacing};
 use host::sim::{inproc_loop, process_loop, simulate_process};
 use ipc::iceoryx::{self, Role};
 use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
-use shared::channel::Frame;
+use shared::channel::{decode_all, Frame};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 use tests::{binary, scenario, serial, Prefix};
 
@@ -250,7 +250,7 @@ fn no_allocation_in_a_tick_on_either_side() {
         host.send(k, EnvelopeKind::Data, &[Frame::new(&buf[..n])]).unwrap();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
         assert!(fw.recv_until(&mut at_fw, deadline).unwrap());
-        let (out, _) = board.tick(at_fw.tick, &at_fw.frames);
+        let (out, _) = board.tick(at_fw.tick, decode_all(&at_fw.frames));
         let m = wire::encode(&out, &mut buf).unwrap();
         fw.send(out.tick, EnvelopeKind::Data, &[Frame::new(&buf[..m])]).unwrap();
         assert!(host.recv_until(&mut at_host, deadline).unwrap());

@@ -4,7 +4,7 @@
 //! the scenario injects frame faults.
 
 use firmware::board::VirtualBoard;
-use shared::channel::{Bundle, Frame};
+use shared::channel::{decode_all, Bundle, Frame};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 use super::{Framed, Link, LinkError, Transport};
@@ -43,7 +43,7 @@ impl Link for Direct {
 
     fn receive(&mut self, tick: u64) -> Result<(), LinkError> {
         let frame = self.sent.take().filter(|f| f.tick == tick);
-        self.answer = Some(self.board.tick_decoded(tick, frame).0);
+        self.answer = Some(self.board.tick(tick, frame.map(Ok)).0);
         Ok(())
     }
 
@@ -67,7 +67,7 @@ pub struct Loopback {
 impl Transport for Loopback {
     fn send(&mut self, tick: u64, frames: &[Frame]) -> Result<(), LinkError> {
         self.arrived = frames.iter().copied().collect();
-        let (out, _) = self.board.tick(tick, &self.arrived);
+        let (out, _) = self.board.tick(tick, decode_all(&self.arrived));
         let mut buf = [0u8; WIRE_MAX];
         let n = wire::encode_frame(&out, &mut buf);
         self.answer = Some((tick, Frame::new(&buf[..n])));

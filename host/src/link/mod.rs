@@ -24,7 +24,7 @@ pub mod process;
 use std::time::Duration;
 
 use ipc::telemetry::Telemetry;
-use shared::channel::{Bundle, ChannelFaults, FaultChannel, Frame, Injected, Receiver, RxCounters};
+use shared::channel::{decode_all, Bundle, ChannelFaults, FaultChannel, Frame, Injected, Receiver, RxCounters};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 pub use process::{EndpointKind, FirmwareProcess, LinkOptions, Pacing};
@@ -202,7 +202,7 @@ impl<T: Transport> Link for Framed<T> {
     fn answer(&mut self, tick: u64) -> Option<ActuatorFrame> {
         let got = self.received.take().filter(|(t, _)| *t == tick).and_then(|(_, f)| f);
         let back = self.actuator.pass(tick, got.as_ref().map(Frame::bytes));
-        let kept = self.rx.accept::<ActuatorFrame>(tick, &back);
+        let kept = self.rx.accept::<ActuatorFrame>(tick, decode_all(&back));
         if let Some(f) = &kept {
             self.transport.kept(f);
         }

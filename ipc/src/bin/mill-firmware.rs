@@ -29,7 +29,7 @@ use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
-use shared::channel::Frame;
+use shared::channel::{decode_all, Frame};
 use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
 struct Args {
@@ -209,7 +209,7 @@ fn serve(args: &Args) -> Result<u8, String> {
         // Every tick is answered, whatever arrived: the board's receiver
         // counts what was missing or refused, and the counts travel back in
         // the actuator frame.
-        let (mut out, _) = board.tick(got.tick, &got.frames);
+        let (mut out, _) = board.tick(got.tick, decode_all(&got.frames));
         if !args.tick_delay.is_zero() {
             // Fault injection (`fault.firmware_delay_us`): a board too slow for its rate.
             std::thread::sleep(args.tick_delay);

@@ -33,7 +33,7 @@ use firmware::stream::{
     self, digest, BoardRecord, Deframer, Framed, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
 };
 use firmware::BoardConfig;
-use shared::channel::Frame;
+use shared::channel::{decode_all, Frame};
 use shared::control::LawKind;
 use shared::wire::{self, WIRE_MAX};
 
@@ -413,7 +413,7 @@ fn run(args: &Args) -> Result<RunStats> {
         let BoardRecord::Answer { tick, frame, instructions, handling, digest: d } = answer else {
             return Err(format!("tick {k}: {answer:?}"));
         };
-        let (want, report) = native.tick(k, frames);
+        let (want, report) = native.tick(k, decode_all(frames));
         let mut buf = [0u8; WIRE_MAX];
         let wn = wire::encode(&want, &mut buf).map_err(|e| e.to_string())?;
         if tick != k || frame.0.bytes() != &buf[..wn] || d != digest(&report) {
@@ -549,7 +549,7 @@ fn faults(args: &Args) -> Result<()> {
         let frames = vec![link_frame(&sensor_frame(k, 1e-4))];
         b.send(&HostRecord::Tick { tick: k, frames: Frames::from_slice(&frames) })?;
         let BoardRecord::Answer { frame, .. } = b.recv(timeout)? else { return Err(format!("tick {k}: no answer")) };
-        let (want, _) = native.tick(k, &frames);
+        let (want, _) = native.tick(k, decode_all(&frames));
         if wire::decode::<wire::ActuatorFrame>(frame.0.bytes()) != Ok(want) {
             return Err(format!("tick {k} after garbage differs"));
         }
@@ -682,7 +682,7 @@ fn serial_pty(args: &Args) -> Result<()> {
         let Some(BoardRecord::Answer { frame, .. }) = recv(&mut tty, Duration::from_secs(5))? else {
             return Err(format!("serial tick {k}: no answer"));
         };
-        let (want, _) = native.tick(k, &frames);
+        let (want, _) = native.tick(k, decode_all(&frames));
         if wire::decode::<wire::ActuatorFrame>(frame.0.bytes()) != Ok(want) {
             return Err(format!("serial tick {k} differs"));
         }

@@ -10,7 +10,7 @@ use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
 use shared::channel::Receiver;
 use shared::control::ConfigError;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
-use shared::wire::{ActuatorFrame, SensorFrame, WireError, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT};
+use shared::wire::{ActuatorFrame, SensorFrame, SensorStatus, WireError};
 
 use crate::controller::{BoardConfig, Controller, TickReport};
 
@@ -163,9 +163,9 @@ impl VirtualBoard {
         if let Some(frame) = kept {
             self.controller.devices_mut(|adc, _, en, il| {
                 adc.load(&frame.adc);
-                en.0 = frame.status & SENSOR_ENABLE != 0;
+                en.0 = frame.status.intersects(SensorStatus::ENABLE);
                 // The amplifier's fault contact is in the interlock chain.
-                il.0 = frame.status & (SENSOR_EXT_FAULT | SENSOR_ACT_FAULT) != 0;
+                il.0 = frame.status.intersects(SensorStatus::EXT_FAULT | SensorStatus::ACT_FAULT);
             });
         }
         let report = self.controller.step();

@@ -14,9 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use shared::control::{ConfigError, Law, LawConfig, LawOutput, Measurement};
 use shared::devices::{code_to_si, ADC_CHANNELS, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY};
-use shared::wire::{
-    ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT, ACT_LIMITED,
-};
+use shared::wire::BoardStatus;
 
 use crate::drivers::{AdcReadError, Ads131m04, Dac8560};
 
@@ -42,8 +40,8 @@ pub struct BoardConfig {
 pub struct TickReport {
     /// The law's output.
     pub law: LawOutput,
-    /// `ACT_*` status bits for the actuator frame.
-    pub status: u16,
+    /// What the board reports in the actuator frame.
+    pub status: BoardStatus,
     /// The measurement the law was given (held on a bad sample).
     pub measurement: Measurement,
 }
@@ -89,24 +87,24 @@ where
 
     /// One control tick.
     pub fn step(&mut self) -> TickReport {
-        let mut status = 0u16;
+        let mut status = BoardStatus::empty();
         let fs = self.config.adc_full_scale;
         let sample = match self.adc.read() {
             Ok(frame) => {
                 let used = [CH_PROBE_Y, CH_ACCEL_Y];
                 if frame.status & STATUS_DRDY != STATUS_DRDY {
-                    status |= ACT_ADC_STALE;
+                    status |= BoardStatus::ADC_STALE;
                 }
                 if used.iter().any(|&c| frame.codes[c] >= CODE_MAX || frame.codes[c] <= CODE_MIN) {
-                    status |= ACT_ADC_RANGE;
+                    status |= BoardStatus::ADC_RANGE;
                 }
-                if status & ACT_ADC_STALE == 0 {
+                if !status.intersects(BoardStatus::ADC_STALE) {
                     let codes = used.map(|c| frame.codes[c]);
                     self.same_run = if codes == self.last_codes { self.same_run.saturating_add(1) } else { 0 };
                     self.last_codes = codes;
                     let limit = self.config.stuck_samples;
                     if limit > 0 && self.same_run >= limit {
-                        status |= ACT_ADC_STUCK;
+                        status |= BoardStatus::ADC_STUCK;
                     }
                 }
                 Some(Measurement {
@@ -115,11 +113,13 @@ where
                 })
             }
             Err(AdcReadError::Crc) | Err(AdcReadError::Bus(_)) => {
-                status |= ACT_ADC_CRC;
+                status |= BoardStatus::ADC_CRC;
                 None
             }
         };
-        let bad = status & (ACT_ADC_CRC | ACT_ADC_STALE | ACT_ADC_RANGE | ACT_ADC_STUCK) != 0;
+        let bad = status.intersects(
+            BoardStatus::ADC_CRC | BoardStatus::ADC_STALE | BoardStatus::ADC_RANGE | BoardStatus::ADC_STUCK,
+        );
         let measurement = match sample {
             Some(m) if !bad => {
                 self.bad_run = 0;
@@ -138,7 +138,7 @@ where
         let enabled = self.enable.is_high().unwrap_or(false);
         let interlock = self.interlock.is_high().unwrap_or(true);
         if interlock {
-            status |= ACT_EXT_FAULT;
+            status |= BoardStatus::EXT_FAULT;
             self.latched = true;
         }
         if !enabled && !interlock && !bad {
@@ -149,13 +149,13 @@ where
             self.latched = true;
         }
         if self.latched {
-            status |= ACT_FAULT;
+            status |= BoardStatus::FAULT;
         }
         if out.limited {
-            status |= ACT_LIMITED;
+            status |= BoardStatus::LIMITED;
         }
         if out.ramp > 0.0 {
-            status |= ACT_ACTIVE;
+            status |= BoardStatus::ACTIVE;
         }
         TickReport { law: out, status, measurement }
     }

@@ -5,7 +5,7 @@
 use shared::channel::Frame;
 use shared::control::{LawConfig, LawKind};
 use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
-use shared::wire::{self, SensorFrame, SENSOR_ENABLE, WIRE_MAX};
+use shared::wire::{self, SensorFrame, SensorStatus, WIRE_MAX};
 
 use crate::BoardConfig;
 
@@ -45,5 +45,5 @@ pub fn sensor_frame(k: u64, amplitude_m: f64) -> SensorFrame {
     let y = (amplitude_m * s / 2.5e-3 * 8_388_608.0) as i32;
     let a = (-1.27e6 * amplitude_m * s / 1000.0 * 8_388_608.0).clamp(-8e6, 8e6) as i32;
     let adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
-    SensorFrame { seq: k as u32, tick: k, status: SENSOR_ENABLE, adc }
+    SensorFrame { seq: k as u32, tick: k, status: SensorStatus::ENABLE, adc }
 }

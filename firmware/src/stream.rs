@@ -288,7 +288,7 @@ pub fn digest(report: &TickReport) -> u32 {
         l.ramp.to_bits(),
         report.measurement.y_m.to_bits(),
         report.measurement.ydd_m_s2.to_bits(),
-        u32::from(l.limited) | u32::from(report.status) << 16,
+        u32::from(l.limited) | u32::from(report.status.bits()) << 16,
     ];
     let mut h = 0x811C_9DC5u32;
     for w in words {

@@ -10,7 +10,7 @@ use firmware::drivers::ADC_READ_COMMAND;
 use firmware::{BoardConfig, Controller};
 use shared::control::{LawConfig, LawKind};
 use shared::devices::{dac_encode, AdcFrame, CODE_MAX, STATUS_DRDY, STATUS_WLENGTH_24};
-use shared::wire::{ACT_ACTIVE, ACT_ADC_CRC, ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT};
+use shared::wire::BoardStatus;
 
 const FS: [f32; 4] = [2.5e-3, 1000.0, 1e-3, 500.0];
 
@@ -85,8 +85,8 @@ fn one_tick_is_one_adc_transfer_two_pin_reads_and_one_dac_write() {
     let r1 = c.step();
     assert_eq!(r0.law.force_n, 0.0);
     assert!((r1.law.force_n - 1e5).abs() < 10.0, "{}", r1.law.force_n);
-    assert_eq!(r1.status & ACT_FAULT, 0);
-    assert_ne!(r1.status & ACT_ACTIVE, 0);
+    assert!(!r1.status.intersects(BoardStatus::FAULT));
+    assert!(r1.status.intersects(BoardStatus::ACTIVE));
     finish(c);
 }
 
@@ -103,7 +103,7 @@ fn crc_error_latches_the_fault_and_commands_zero() {
         Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::DelayedDisplacement, 0)).unwrap();
     c.step();
     let r = c.step();
-    assert_eq!(r.status & (ACT_ADC_CRC | ACT_FAULT), ACT_ADC_CRC | ACT_FAULT);
+    assert_eq!(r.status & (BoardStatus::ADC_CRC | BoardStatus::FAULT), BoardStatus::ADC_CRC | BoardStatus::FAULT);
     assert_eq!(r.law.force_n, 0.0);
     assert!(c.fault_latched());
     finish(c);
@@ -112,10 +112,10 @@ fn crc_error_latches_the_fault_and_commands_zero() {
 #[test]
 fn stale_and_out_of_range_samples_are_faults() {
     for (bytes, flag) in [
-        (adc_bytes(1e-4, STATUS_WLENGTH_24), ACT_ADC_STALE),
+        (adc_bytes(1e-4, STATUS_WLENGTH_24), BoardStatus::ADC_STALE),
         (
             AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [CODE_MAX, 0, 0, 0] }.encode().to_vec(),
-            ACT_ADC_RANGE,
+            BoardStatus::ADC_RANGE,
         ),
     ] {
         let adc_ex = adc_tx(bytes);
@@ -125,7 +125,7 @@ fn stale_and_out_of_range_samples_are_faults() {
             Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::DelayedDisplacement, 0))
                 .unwrap();
         let r = c.step();
-        assert_eq!(r.status & (flag | ACT_FAULT), flag | ACT_FAULT, "{flag:#x}");
+        assert_eq!(r.status & (flag | BoardStatus::FAULT), flag | BoardStatus::FAULT, "{flag:#x}");
         finish(c);
     }
 }
@@ -148,7 +148,7 @@ fn tolerated_bad_samples_hold_the_last_good_measurement() {
     for tick in 1..4 {
         let r = c.step();
         assert_eq!(r.measurement, first, "held");
-        assert_eq!(r.status & ACT_FAULT != 0, tick == 3, "latched only past the tolerance (tick {tick})");
+        assert_eq!(r.status.intersects(BoardStatus::FAULT), tick == 3, "latched only past the tolerance (tick {tick})");
     }
     finish(c);
 }
@@ -170,8 +170,8 @@ fn a_frozen_sensor_is_stuck_after_stuck_samples_repeats() {
     let mut c = Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, cfg).unwrap();
     for tick in 0..5 {
         let r = c.step();
-        assert_eq!(r.status & ACT_ADC_STUCK != 0, tick >= 3, "stuck flag at tick {tick}");
-        assert_eq!(r.status & ACT_FAULT != 0, tick >= 3, "latched at tick {tick}");
+        assert_eq!(r.status.intersects(BoardStatus::ADC_STUCK), tick >= 3, "stuck flag at tick {tick}");
+        assert_eq!(r.status.intersects(BoardStatus::FAULT), tick >= 3, "latched at tick {tick}");
     }
     finish(c);
 }
@@ -192,7 +192,7 @@ fn a_dead_bus_is_a_fault_not_a_panic() {
     let (en, il) = pins(&[(true, false)]);
     let mut c = Controller::new(DeadBus, DeadBus, en, il, config(LawKind::Velocity, 0)).unwrap();
     let r = c.step();
-    assert_ne!(r.status & ACT_ADC_CRC, 0);
+    assert!(r.status.intersects(BoardStatus::ADC_CRC));
     assert!(c.fault_latched());
     let (_, _, mut en, mut il) = c.release();
     en.done();
@@ -222,12 +222,12 @@ fn interlock_and_unreadable_pins_go_safe_and_disarming_clears_the_latch() {
     ]);
     let mut c = Controller::new(Spi::new(&adc_ex), Spi::new(&dac_ex), en, il, config(LawKind::Off, 0)).unwrap();
     let r = c.step();
-    assert_eq!(r.status & (ACT_EXT_FAULT | ACT_FAULT), ACT_EXT_FAULT | ACT_FAULT);
+    assert_eq!(r.status & (BoardStatus::EXT_FAULT | BoardStatus::FAULT), BoardStatus::EXT_FAULT | BoardStatus::FAULT);
     let r = c.step();
-    assert_ne!(r.status & ACT_FAULT, 0, "an unreadable interlock is an interlock");
+    assert!(r.status.intersects(BoardStatus::FAULT), "an unreadable interlock is an interlock");
     let r = c.step();
-    assert_eq!(r.status & ACT_FAULT, 0, "disarmed: the latch clears");
+    assert!(!r.status.intersects(BoardStatus::FAULT), "disarmed: the latch clears");
     let r = c.step();
-    assert_eq!(r.status & ACT_FAULT, 0, "re-armed cleanly");
+    assert!(!r.status.intersects(BoardStatus::FAULT), "re-armed cleanly");
     finish(c);
 }

@@ -104,11 +104,11 @@ proptest! {
                                dac in proptest::array::uniform3(any::<u8>()), exec_ns in any::<u32>(),
                                rx in proptest::array::uniform4(any::<u32>())) {
         let mut buf = [0u8; WIRE_MAX];
-        let s = SensorFrame { seq, tick, status, adc };
+        let s = SensorFrame { seq, tick, status: shared::wire::SensorStatus::from_bits_retain(status), adc };
         let n = wire::encode(&s, &mut buf).unwrap();
         prop_assert_eq!(wire::decode::<SensorFrame>(&buf[..n]), Ok(s));
         let rx = RxCounters { missing: rx[0], corrupt: rx[1], duplicate: rx[2], late: rx[3] };
-        let a = ActuatorFrame { seq, tick, status, dac, exec_ns, rx };
+        let a = ActuatorFrame { seq, tick, status: shared::wire::BoardStatus::from_bits_retain(status), dac, exec_ns, rx };
         let n = wire::encode(&a, &mut buf).unwrap();
         prop_assert_eq!(wire::decode::<ActuatorFrame>(&buf[..n]), Ok(a));
     }

@@ -67,7 +67,7 @@ fn codec(c: &mut Criterion) {
     let frame = SensorFrame {
         seq: 12345,
         tick: 67890,
-        status: 1,
+        status: shared::wire::SensorStatus::ENABLE,
         adc: AdcFrame { status: 0x010F, codes: [123456, -234567, 345, -456] }.encode(),
     };
     let mut buf = [0u8; WIRE_MAX];

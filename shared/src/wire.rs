@@ -26,32 +26,70 @@ pub const WIRE_MAX: usize = 64;
 
 const CRC32: Crc<u32, crc::Table<16>> = Crc::<u32, crc::Table<16>>::new(&CRC_32_ISO_HDLC);
 
-/// Sensor frame status: the supervisory enable of the damper (the mill's PLC).
-pub const SENSOR_ENABLE: u16 = 1 << 0;
-/// Sensor frame status: an external interlock asks for the safe state.
-pub const SENSOR_EXT_FAULT: u16 = 1 << 1;
-/// Sensor frame status: the actuator's amplifier reports a failure (its
-/// fault contact is in the board's interlock chain).
-pub const SENSOR_ACT_FAULT: u16 = 1 << 2;
+bitflags::bitflags! {
+    /// The lines the board reads with each sensor frame. On the wire: the
+    /// bits as a `u16` (postcard is not human-readable).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct SensorStatus: u16 {
+        /// The supervisory enable of the damper (the mill's PLC).
+        const ENABLE = 1 << 0;
+        /// An external interlock asks for the safe state.
+        const EXT_FAULT = 1 << 1;
+        /// The actuator's amplifier reports a failure (its fault contact is
+        /// in the board's interlock chain).
+        const ACT_FAULT = 1 << 2;
+    }
+}
 
-/// Actuator frame status: a fault is latched (safe state).
-pub const ACT_FAULT: u16 = 1 << 0;
-/// Actuator frame status: the last ADC frame failed its CRC.
-pub const ACT_ADC_CRC: u16 = 1 << 1;
-/// Actuator frame status: the last ADC frame was stale (DRDY clear).
-pub const ACT_ADC_STALE: u16 = 1 << 2;
-/// Actuator frame status: a channel was at full scale (clipped).
-pub const ACT_ADC_RANGE: u16 = 1 << 3;
-/// Actuator frame status: the command was clipped by a limit.
-pub const ACT_LIMITED: u16 = 1 << 4;
-/// Actuator frame status: the law is ramped in (ramp > 0).
-pub const ACT_ACTIVE: u16 = 1 << 5;
-/// Actuator frame status: the external interlock (or the amplifier's fault
-/// contact) was seen.
-pub const ACT_EXT_FAULT: u16 = 1 << 6;
-/// Actuator frame status: the sensor samples have not changed for
-/// `stuck_samples` ticks (a frozen sensor chain).
-pub const ACT_ADC_STUCK: u16 = 1 << 7;
+bitflags::bitflags! {
+    /// What the board reports with each actuator frame (bits 0–7; the
+    /// host's own trace bits are `host::sim::amplifier::HostStatus`).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct BoardStatus: u16 {
+        /// A fault is latched (safe state).
+        const FAULT = 1 << 0;
+        /// The last ADC frame failed its CRC.
+        const ADC_CRC = 1 << 1;
+        /// The last ADC frame was stale (DRDY clear).
+        const ADC_STALE = 1 << 2;
+        /// A channel was at full scale (clipped).
+        const ADC_RANGE = 1 << 3;
+        /// The command was clipped by a limit.
+        const LIMITED = 1 << 4;
+        /// The law is ramped in (ramp > 0).
+        const ACTIVE = 1 << 5;
+        /// The external interlock (or the amplifier's fault contact) was seen.
+        const EXT_FAULT = 1 << 6;
+        /// The sensor samples have not changed for `stuck_samples` ticks (a
+        /// frozen sensor chain).
+        const ADC_STUCK = 1 << 7;
+    }
+}
+
+// Serialised as the bare bits, so that the frames' bytes are those of a u16.
+impl Serialize for SensorStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.bits().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for SensorStatus {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        u16::deserialize(d).map(Self::from_bits_retain)
+    }
+}
+
+impl Serialize for BoardStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.bits().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for BoardStatus {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        u16::deserialize(d).map(Self::from_bits_retain)
+    }
+}
 
 /// Plant → board, once per tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -60,8 +98,8 @@ pub struct SensorFrame {
     pub seq: u32,
     /// Plant tick the samples belong to.
     pub tick: u64,
-    /// `SENSOR_*` bits.
-    pub status: u16,
+    /// The board's input lines.
+    pub status: SensorStatus,
     /// The ADC's SPI bytes for this tick (one byte string on the wire: a
     /// length and the bytes, copied whole rather than element by element).
     #[serde(with = "serde_bytes")]
@@ -75,8 +113,8 @@ pub struct ActuatorFrame {
     pub seq: u32,
     /// Plant tick of the sensor frame this answers.
     pub tick: u64,
-    /// `ACT_*` bits.
-    pub status: u16,
+    /// What the board reports.
+    pub status: BoardStatus,
     /// The DAC write of this tick.
     pub dac: [u8; DAC_FRAME_LEN],
     /// The board's execution time for this tick, ns (0 when not measured).
@@ -231,7 +269,7 @@ mod tests {
     use super::*;
 
     fn sensor() -> SensorFrame {
-        SensorFrame { seq: 7, tick: 1 << 40, status: SENSOR_ENABLE, adc: [0xA5; ADC_FRAME_LEN] }
+        SensorFrame { seq: 7, tick: 1 << 40, status: SensorStatus::ENABLE, adc: [0xA5; ADC_FRAME_LEN] }
     }
 
     #[test]
@@ -242,7 +280,7 @@ mod tests {
         let a = ActuatorFrame {
             seq: u32::MAX,
             tick: u64::MAX,
-            status: ACT_FAULT | ACT_LIMITED,
+            status: BoardStatus::FAULT | BoardStatus::LIMITED,
             dac: [0, 0x80, 0],
             exec_ns: 1234,
             rx: RxCounters { missing: 1, corrupt: 2, duplicate: 3, late: u32::MAX },
@@ -254,17 +292,24 @@ mod tests {
     #[test]
     fn the_largest_frames_encode_to_their_max_size() {
         let mut buf = [0u8; WIRE_MAX];
-        let s = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: u16::MAX, adc: [0xFF; ADC_FRAME_LEN] };
+        let s = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: SensorStatus::from_bits_retain(u16::MAX), adc: [0xFF; ADC_FRAME_LEN] };
         assert_eq!(encode_frame(&s, &mut buf), SensorFrame::POSTCARD_MAX_SIZE + CRC_LEN);
         let m = u32::MAX;
         let rx = RxCounters { missing: m, corrupt: m, duplicate: m, late: m };
-        let a = ActuatorFrame { seq: m, tick: u64::MAX, status: u16::MAX, dac: [0xFF; DAC_FRAME_LEN], exec_ns: m, rx };
+        let a = ActuatorFrame {
+            seq: m,
+            tick: u64::MAX,
+            status: BoardStatus::all(),
+            dac: [0xFF; DAC_FRAME_LEN],
+            exec_ns: m,
+            rx,
+        };
         assert_eq!(encode_frame(&a, &mut buf), ActuatorFrame::POSTCARD_MAX_SIZE + CRC_LEN);
     }
 
     #[test]
     fn the_largest_sensor_frame_fits() {
-        let f = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: u16::MAX, adc: [0xFF; ADC_FRAME_LEN] };
+        let f = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: SensorStatus::from_bits_retain(u16::MAX), adc: [0xFF; ADC_FRAME_LEN] };
         let mut buf = [0u8; WIRE_MAX];
         let n = encode(&f, &mut buf).unwrap();
         assert_eq!(decode::<SensorFrame>(&buf[..n]), Ok(f));

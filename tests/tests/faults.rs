@@ -5,7 +5,7 @@
 use host::link::{LinkOptions, Pacing};
 use host::sim::{simulate_inproc, simulate_process, FaultStats, RunSummary};
 use shared::channel::{Injected, RxCounters};
-use shared::wire::{ACT_ADC_RANGE, ACT_ADC_STALE, ACT_ADC_STUCK, ACT_EXT_FAULT, ACT_FAULT};
+use shared::wire::BoardStatus;
 use tests::{scenario, serial, Prefix};
 
 /// One second of the velocity law at the default resonance, with `sets`.
@@ -52,14 +52,14 @@ fn lost_sensor_frames_are_missing_ticks_on_the_board_that_hold_the_last_sample()
     // with this seed, so the fault never latches.
     assert_eq!(f.bad_samples.stale, u64::from(f.sensor_injected.dropped));
     assert_eq!(s.fault_ticks, 0);
-    assert!(s.status_seen & ACT_ADC_STALE != 0);
+    assert!(s.status_seen & BoardStatus::ADC_STALE.bits() != 0);
 }
 
 #[test]
 fn a_burst_of_lost_sensor_frames_puts_the_board_in_its_safe_state() {
     let s = run(&["fault.sensor_drop=0.6"]);
     assert!(s.fault_ticks > 0, "more than bad_sample_tolerance (3) in a row latch the fault");
-    assert!(s.status_seen & ACT_FAULT != 0);
+    assert!(s.status_seen & BoardStatus::FAULT.bits() != 0);
     // Latched, the law ramps to zero and stays there: the run ends undamped.
     assert!(s.y.amplitude() > 2.0 * clean().y.amplitude());
 }
@@ -132,7 +132,7 @@ fn a_dropped_out_probe_is_out_of_range_and_the_board_goes_safe() {
     let f = s.faults;
     assert_eq!(f.dropout_ticks, 5000);
     assert_eq!(f.bad_samples.out_of_range, 5000);
-    assert!(s.status_seen & ACT_ADC_RANGE != 0);
+    assert!(s.status_seen & BoardStatus::ADC_RANGE.bits() != 0);
     assert_eq!(s.fault_ticks, 5000 - 3, "latched after bad_sample_tolerance = 3 held samples");
 }
 
@@ -142,7 +142,7 @@ fn a_frozen_sensor_chain_is_found_stuck_after_50_samples() {
     let f = s.faults;
     assert_eq!(f.stuck_ticks, 2000);
     assert_eq!(f.bad_samples.stuck, 2000 - 49, "flagged from the 50th unchanged sample");
-    assert!(s.status_seen & ACT_ADC_STUCK != 0);
+    assert!(s.status_seen & BoardStatus::ADC_STUCK.bits() != 0);
     assert!(s.fault_ticks > 0);
     // Without sensor noise the check is off by design (a probe at rest
     // repeats its code); the frozen chain then goes unseen.
@@ -163,7 +163,7 @@ fn a_failed_amplifier_opens_the_interlock_chain_and_the_board_goes_safe() {
     let s = run(&["fault.actuator_fail_at_s=0.5"]);
     assert_eq!(s.faults.failed_ticks, 5000);
     assert_eq!(s.fault_ticks, 5000, "the board latches in the tick the contact opens");
-    assert!(s.status_seen & ACT_EXT_FAULT != 0);
+    assert!(s.status_seen & BoardStatus::EXT_FAULT.bits() != 0);
 }
 
 #[test]

@@ -245,7 +245,7 @@ fn no_allocation_in_a_tick_on_either_side() {
     let (mut at_fw, mut at_host) = (Delivery::default(), Delivery::default());
     let mut tick = |k: u64| {
         let mut buf = [0u8; WIRE_MAX];
-        let frame = SensorFrame { seq: k as u32, tick: k, status: shared::wire::SENSOR_ENABLE, adc };
+        let frame = SensorFrame { seq: k as u32, tick: k, status: shared::wire::SensorStatus::ENABLE, adc };
         let n = wire::encode(&frame, &mut buf).unwrap();
         host.send(k, EnvelopeKind::Data, &[Frame::new(&buf[..n])]).unwrap();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);

@@ -5,18 +5,25 @@
 //! amplifier).
 
 use shared::devices::{dac_decode, ActuatorModel};
-use shared::wire::ActuatorFrame;
+use shared::wire::{ActuatorFrame, BoardStatus};
 
 use crate::design::Design;
 use crate::scenario::{InputError, Scenario};
 
-/// Trace status bit set by the host: no usable actuator frame this tick (a
-/// realtime overrun, or a frame lost, late or corrupt on the link); the
-/// amplifier held the previous command. The board's `ACT_*` bits are below.
-pub const STATUS_HELD: u16 = 1 << 15;
-/// Trace status bit set by the host: held longer than `actuator.hold_ticks`,
-/// the amplifier's watchdog forced zero force.
-pub const STATUS_ZEROED: u16 = 1 << 14;
+bitflags::bitflags! {
+    /// What the host's amplifier did in a tick, beside the board's own
+    /// [`BoardStatus`] (bits 0–7) in the trace's `status` column.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct HostStatus: u16 {
+        /// No usable actuator frame this tick (a realtime overrun, or a frame
+        /// lost, late or corrupt on the link): the amplifier held the
+        /// previous command.
+        const HELD = 1 << 15;
+        /// Held longer than `actuator.hold_ticks`: the amplifier's watchdog
+        /// forced zero force.
+        const ZEROED = 1 << 14;
+    }
+}
 
 /// Ticks the amplifier's policies and the actuator faults acted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -36,7 +43,7 @@ pub struct AmplifierTicks {
 #[derive(Clone, Copy, Debug, Default)]
 struct Held {
     command_n: f64,
-    status: u16,
+    status: BoardStatus,
     ticks: u32,
 }
 
@@ -96,14 +103,14 @@ impl Amplifier {
     }
 
     /// Takes this tick's answer: the command it carries, or the held one
-    /// (then zero); queues it as the actuator's demand. Returns the command
-    /// and the trace status (the board's bits, and the host's when held).
-    pub fn command(&mut self, answer: Option<&ActuatorFrame>, failed: bool) -> (f64, u16) {
-        let (command, status) = match answer {
+    /// (then zero); queues it as the actuator's demand. Returns the command,
+    /// the board's status that came with it, and what the amplifier did.
+    pub fn command(&mut self, answer: Option<&ActuatorFrame>, failed: bool) -> (f64, BoardStatus, HostStatus) {
+        let (command, board, host) = match answer {
             Some(f) => {
                 let command = dac_decode(&f.dac, self.dac_full_scale_n).unwrap_or(0.0);
                 self.held = Held { command_n: command, status: f.status, ticks: 0 };
-                (command, f.status)
+                (command, f.status, HostStatus::empty())
             }
             // No fresh command: the amplifier holds its last one, then its
             // watchdog forces zero force.
@@ -113,13 +120,13 @@ impl Amplifier {
                 self.counts.held += 1;
                 if h.ticks > self.hold_ticks {
                     self.counts.zeroed += 1;
-                    (0.0, h.status | STATUS_HELD | STATUS_ZEROED)
+                    (0.0, h.status, HostStatus::HELD | HostStatus::ZEROED)
                 } else {
-                    (h.command_n, h.status | STATUS_HELD)
+                    (h.command_n, h.status, HostStatus::HELD)
                 }
             }
         };
         self.model.push(if failed { 0.0 } else { command });
-        (command, status)
+        (command, board, host)
     }
 }

@@ -17,9 +17,9 @@
 use shared::channel::RxCounters;
 use shared::devices::{code_to_si, AdcFrame, CH_ACCEL_Y, CH_PROBE_Y};
 use shared::plant::{Model, Plant, PlantError, State};
-use shared::wire::{self, ActuatorFrame, SensorFrame};
+use shared::wire::{ActuatorFrame, BoardStatus, SensorFrame};
 
-use super::amplifier::Amplifier;
+use super::amplifier::{Amplifier, HostStatus};
 use super::sensor_chain::SensorChain;
 use super::{setup_error, FaultStats, RunError};
 use crate::design::Design;
@@ -49,8 +49,10 @@ pub struct TraceRow {
     pub y_meas_m: f64,
     /// The accelerometer's reading as the board reads it.
     pub ydd_meas_m_s2: f64,
-    /// The board's `ACT_*` bits, with the host's `STATUS_HELD`/`STATUS_ZEROED`.
-    pub status: u16,
+    /// What the board reported (with the command it sent, or held).
+    pub board: BoardStatus,
+    /// What the host's amplifier did.
+    pub host: HostStatus,
 }
 
 impl TraceRow {
@@ -71,8 +73,13 @@ impl TraceRow {
             self.u_cmd_n,
             self.y_meas_m,
             self.ydd_meas_m_s2,
-            f64::from(self.status),
+            f64::from(self.status_bits()),
         ]
+    }
+
+    /// The `status` column: the board's bits and the host's in one word.
+    pub fn status_bits(&self) -> u16 {
+        self.board.bits() | self.host.bits()
     }
 }
 
@@ -159,7 +166,7 @@ impl ClosedLoop {
             self.count_board(f);
         }
         // 3. The command through the amplifier.
-        let (command, status) = self.amplifier.command(answer.as_ref(), now.failed);
+        let (command, board, host) = self.amplifier.command(answer.as_ref(), now.failed);
         // 4. Without a delay, the period needs this command.
         if !overlap {
             applied = self.integrate(now.failed).map_err(plant_error)?;
@@ -176,7 +183,8 @@ impl ClosedLoop {
             u_cmd_n: command,
             y_meas_m: f64::from(code_to_si(now.adc.codes[CH_PROBE_Y], fs[CH_PROBE_Y] as f32)),
             ydd_meas_m_s2: f64::from(code_to_si(now.adc.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y] as f32)),
-            status,
+            board,
+            host,
         })
     }
 
@@ -219,10 +227,10 @@ impl ClosedLoop {
     fn count_board(&mut self, f: &ActuatorFrame) {
         self.board.rx = f.rx;
         let b = &mut self.board.bad_samples;
-        b.stale += u64::from(f.status & wire::ACT_ADC_STALE != 0);
-        b.out_of_range += u64::from(f.status & wire::ACT_ADC_RANGE != 0);
-        b.stuck += u64::from(f.status & wire::ACT_ADC_STUCK != 0);
-        b.crc += u64::from(f.status & wire::ACT_ADC_CRC != 0);
+        b.stale += u64::from(f.status.intersects(BoardStatus::ADC_STALE));
+        b.out_of_range += u64::from(f.status.intersects(BoardStatus::ADC_RANGE));
+        b.stuck += u64::from(f.status.intersects(BoardStatus::ADC_STUCK));
+        b.crc += u64::from(f.status.intersects(BoardStatus::ADC_CRC));
     }
 
     /// Injected faults and what each side counted, so far.

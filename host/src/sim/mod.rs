@@ -18,7 +18,7 @@ use crate::design::{design, Design};
 use crate::link::{inproc, Cause, FirmwareProcess, Framed, LinkError, LinkOptions};
 use crate::scenario::{InputError, Scenario};
 
-pub use amplifier::{STATUS_HELD, STATUS_ZEROED};
+pub use amplifier::HostStatus;
 pub use closed_loop::{ClosedLoop, TraceRow};
 pub use run::{run_loop, run_loop_with, BadSamples, FaultStats, RunSummary, Window};
 pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint};

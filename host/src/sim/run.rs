@@ -10,7 +10,7 @@ use std::time::Instant;
 use ipc::telemetry::Telemetry;
 use shared::channel::{Injected, RxCounters};
 use shared::plant::State;
-use shared::wire;
+use shared::wire::BoardStatus;
 use shared::Axis;
 
 use super::closed_loop::{ClosedLoop, TraceRow};
@@ -143,13 +143,13 @@ pub struct FaultStats {
 /// Ticks whose actuator frame carried each of the board's bad-sample flags.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct BadSamples {
-    /// No new conversion (`ACT_ADC_STALE`): a sensor frame missing or refused.
+    /// No new conversion (`BoardStatus::ADC_STALE`): a sensor frame missing or refused.
     pub stale: u64,
-    /// A used channel at full scale (`ACT_ADC_RANGE`).
+    /// A used channel at full scale (`BoardStatus::ADC_RANGE`).
     pub out_of_range: u64,
-    /// Unchanged for `stuck_samples` conversions (`ACT_ADC_STUCK`).
+    /// Unchanged for `stuck_samples` conversions (`BoardStatus::ADC_STUCK`).
     pub stuck: u64,
-    /// The ADC frame's own CRC failed (`ACT_ADC_CRC`).
+    /// The ADC frame's own CRC failed (`BoardStatus::ADC_CRC`).
     pub crc: u64,
 }
 
@@ -205,9 +205,9 @@ impl RunStats {
     pub fn observe(&mut self, k: u64, r: &TraceRow, after: &State) {
         self.peak_force_n = self.peak_force_n.max(r.u_y_n.abs());
         self.peak_command_n = self.peak_command_n.max(r.u_cmd_n.abs());
-        self.limited_ticks += u64::from(r.status & wire::ACT_LIMITED != 0);
-        self.fault_ticks += u64::from(r.status & wire::ACT_FAULT != 0);
-        self.status_seen |= r.status;
+        self.limited_ticks += u64::from(r.board.contains(BoardStatus::LIMITED));
+        self.fault_ticks += u64::from(r.board.contains(BoardStatus::FAULT));
+        self.status_seen |= r.status_bits();
         self.peak_y_m = self.peak_y_m.max(after.y_m.abs());
         if k < self.steady_from {
             return;
@@ -241,7 +241,7 @@ fn telemetry(k: u64, r: &TraceRow) -> Telemetry {
         ydot_m_s: r.ydot_m_s,
         u_y_n: r.u_y_n,
         u_cmd_n: r.u_cmd_n,
-        status: u32::from(r.status),
+        status: u32::from(r.status_bits()),
         _reserved: 0,
     }
 }

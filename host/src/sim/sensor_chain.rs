@@ -6,7 +6,7 @@
 
 use shared::devices::{AdcFrame, SensorModel, CH_PROBE_Y, CODE_MAX};
 use shared::plant::State;
-use shared::wire::{SensorFrame, SENSOR_ACT_FAULT, SENSOR_ENABLE, SENSOR_EXT_FAULT};
+use shared::wire::{SensorFrame, SensorStatus};
 
 use crate::scenario::{FaultWindow, Scenario};
 
@@ -86,15 +86,15 @@ impl SensorChain {
             adc.codes[CH_PROBE_Y] = CODE_MAX;
             self.counts.dropout += 1;
         }
-        let mut status = 0;
+        let mut status = SensorStatus::empty();
         if tick >= self.enable.0 && tick < self.enable.1 {
-            status |= SENSOR_ENABLE;
+            status |= SensorStatus::ENABLE;
         }
         if tick >= self.interlock {
-            status |= SENSOR_EXT_FAULT;
+            status |= SensorStatus::EXT_FAULT;
         }
         if failed {
-            status |= SENSOR_ACT_FAULT;
+            status |= SensorStatus::ACT_FAULT;
         }
         let frame = SensorFrame { seq: self.seq, tick, status, adc: adc.encode() };
         self.seq = self.seq.wrapping_add(1);

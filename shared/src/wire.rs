@@ -292,14 +292,19 @@ mod tests {
     #[test]
     fn the_largest_frames_encode_to_their_max_size() {
         let mut buf = [0u8; WIRE_MAX];
-        let s = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: SensorStatus::from_bits_retain(u16::MAX), adc: [0xFF; ADC_FRAME_LEN] };
+        let s = SensorFrame {
+            seq: u32::MAX,
+            tick: u64::MAX,
+            status: SensorStatus::from_bits_retain(u16::MAX),
+            adc: [0xFF; ADC_FRAME_LEN],
+        };
         assert_eq!(encode_frame(&s, &mut buf), SensorFrame::POSTCARD_MAX_SIZE + CRC_LEN);
         let m = u32::MAX;
         let rx = RxCounters { missing: m, corrupt: m, duplicate: m, late: m };
         let a = ActuatorFrame {
             seq: m,
             tick: u64::MAX,
-            status: BoardStatus::all(),
+            status: BoardStatus::from_bits_retain(u16::MAX),
             dac: [0xFF; DAC_FRAME_LEN],
             exec_ns: m,
             rx,
@@ -309,7 +314,12 @@ mod tests {
 
     #[test]
     fn the_largest_sensor_frame_fits() {
-        let f = SensorFrame { seq: u32::MAX, tick: u64::MAX, status: SensorStatus::from_bits_retain(u16::MAX), adc: [0xFF; ADC_FRAME_LEN] };
+        let f = SensorFrame {
+            seq: u32::MAX,
+            tick: u64::MAX,
+            status: SensorStatus::from_bits_retain(u16::MAX),
+            adc: [0xFF; ADC_FRAME_LEN],
+        };
         let mut buf = [0u8; WIRE_MAX];
         let n = encode(&f, &mut buf).unwrap();
         assert_eq!(decode::<SensorFrame>(&buf[..n]), Ok(f));

@@ -179,6 +179,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "sensor.accel_range_m_s2", help: "vertical accelerometer full scale, ± (default 1000)", kind: pos(1e5, |s, x| s.sensor.full_scale[1] = x) },
     Key { name: "sensor.adc_bits", help: "effective ADC resolution", kind: int(8, 24, |s, i| s.sensor.bits = i as u8) },
     Key { name: "link.timeout_s", help: "lockstep: longest wait for an answer (watchdog), and start-up", kind: real(0.01, 3600.0, |s, x| s.link.timeout_s = x) },
+    Key { name: "link.serial_answer_timeout_s", help: "--link serial: an answer not in within this is a missing frame that tick", kind: real(0.001, 60.0, |s, x| s.link.serial_answer_timeout_s = x) },
     Key { name: "link.response_budget", help: "realtime: share of the period an answer may take", kind: pos(1.0, |s, x| s.link.response_budget = x) },
     Key { name: "link.grace_s", help: "realtime: start-up period whose overruns are counted apart", kind: nonneg(60.0, |s, x| s.link.grace_s = x) },
     Key { name: "link.max_overruns", help: "realtime: overruns after the grace period that abort the run", kind: int(0, i64::MAX, |s, i| s.link.max_overruns = i as u64) },

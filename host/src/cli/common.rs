@@ -8,6 +8,7 @@ use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::ValueEnum;
 use serde::Serialize;
 
+use crate::link::board::{check_pacing, BoardKind};
 use crate::link::{EndpointKind, LinkOptions, Pacing};
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
@@ -54,6 +55,21 @@ pub enum LinkKind {
     Ipc,
     /// The firmware as its own process, over a Unix domain socket.
     Uds,
+    /// The board image `mill-board` under qemu-system-arm (Cortex-M4F), over its stdin and stdout.
+    Qemu,
+    /// A board on a serial line (--device, --baud), e.g. a real STM32F4 running mill-board.
+    Serial,
+}
+
+/// Where a run's board is, as the subcommands pass it to [`one_run`].
+#[derive(Clone, Debug)]
+pub enum RunLink {
+    /// In this process.
+    Inproc,
+    /// `mill-firmware` over iceoryx2 or a socket.
+    Process(LinkOptions),
+    /// A board speaking `firmware::stream`: QEMU or a serial line.
+    Board(LinkOptions, BoardKind),
 }
 
 /// A clap parser of the wait modes (`ipc`'s table of words).
@@ -83,18 +99,27 @@ pub struct LinkArgs {
     /// Run id: the services are mill/<RUN_ID>/… (default: generated).
     #[arg(long, value_name = "RUN_ID")]
     pub run_id: Option<String>,
+    /// The serial line of --link serial (/dev/ttyACM0, /dev/ttyUSB0, a pty).
+    #[arg(long, value_name = "PATH")]
+    pub device: Option<PathBuf>,
+    /// Speed of --link serial's line (ignored by USB CDC ports and ptys).
+    #[arg(long, value_name = "N", default_value_t = crate::link::board::DEFAULT_BAUD)]
+    pub baud: u32,
 }
 
 impl LinkArgs {
-    /// The link's options from the scenario's timing rules; `None` in-process.
-    pub fn options(&self, sc: &Scenario) -> Result<Option<LinkOptions>, InputError> {
+    /// Where the run's board is, with the scenario's timing rules.
+    pub fn options(&self, sc: &Scenario) -> Result<RunLink, InputError> {
+        if self.device.is_some() && self.link != LinkKind::Serial {
+            return Err(InputError("--device is for --link serial".into()));
+        }
         if self.link == LinkKind::Inproc {
             if self.pacing == Pacing::Realtime {
                 return Err(InputError(
                     "--pacing realtime needs --link ipc or uds: in-process runs are lockstep".into(),
                 ));
             }
-            return Ok(None);
+            return Ok(RunLink::Inproc);
         }
         let mut o = sc.link.clone();
         o.endpoint = if self.link == LinkKind::Uds { EndpointKind::Uds } else { EndpointKind::Iceoryx2 };
@@ -103,16 +128,36 @@ impl LinkArgs {
         o.pin = !self.no_pin;
         o.prefix = self.ipc_prefix.clone();
         o.run_id = self.run_id.clone();
-        o.check_names().map_err(|e| InputError(e.message))?;
-        Ok(Some(o))
+        let board = match self.link {
+            LinkKind::Qemu => Some(BoardKind::Qemu),
+            LinkKind::Serial => {
+                let device = self
+                    .device
+                    .clone()
+                    .ok_or_else(|| InputError("--link serial needs --device PATH (e.g. /dev/ttyACM0)".into()))?;
+                Some(BoardKind::Serial { device, baud: self.baud })
+            }
+            _ => None,
+        };
+        match board {
+            Some(kind) => {
+                check_pacing(&o).map_err(|e| InputError(e.message))?;
+                Ok(RunLink::Board(o, kind))
+            }
+            None => {
+                o.check_names().map_err(|e| InputError(e.message))?;
+                Ok(RunLink::Process(o))
+            }
+        }
     }
 }
 
-/// One run over the chosen link (`None`: in-process).
-pub fn one_run(sc: &Scenario, opts: Option<LinkOptions>, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
-    match opts {
-        None => sim::simulate_inproc(sc, out),
-        Some(o) => sim::simulate_process(sc, o, out),
+/// One run over the chosen link.
+pub fn one_run(sc: &Scenario, link: &RunLink, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
+    match link {
+        RunLink::Inproc => sim::simulate_inproc(sc, out),
+        RunLink::Process(o) => sim::simulate_process(sc, o.clone(), out),
+        RunLink::Board(o, kind) => sim::simulate_board(sc, o, kind, out),
     }
 }
 

@@ -10,9 +10,9 @@ use serde::Serialize;
 use shared::control::LawKind;
 use shared::{Axis, Words};
 
-use super::common::{json_text, one_run, with_progress, write_error, Common, LinkArgs, LinkKind};
+use super::common::{json_text, one_run, with_progress, write_error, Common, LinkArgs, LinkKind, RunLink};
 use super::{coefficients, simulate};
-use crate::link::{percentile_us, sorted, LinkOptions};
+use crate::link::{percentile_us, sorted};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
 use crate::scenario::Scenario;
@@ -23,9 +23,18 @@ pub struct Args {
     /// Output folder: traces, summary, plots and index.html (default: runs/run-YYYYMMDD-HHMMSS).
     #[arg(long, visible_alias = "report", value_name = "DIR")]
     out_dir: Option<PathBuf>,
-    /// Run the firmware in this process instead of over iceoryx2.
-    #[arg(long)]
+    /// Run the firmware in this process instead of over iceoryx2 (the same as --link inproc).
+    #[arg(long, conflicts_with = "link")]
     inproc: bool,
+    /// Where the firmware runs: its own process over iceoryx2 (default) or a socket, in this process, the board image under QEMU, or a board on a serial line.
+    #[arg(long, value_enum)]
+    link: Option<LinkKind>,
+    /// The serial line of --link serial (/dev/ttyACM0, /dev/ttyUSB0, a pty).
+    #[arg(long, value_name = "PATH")]
+    device: Option<PathBuf>,
+    /// Speed of --link serial's line.
+    #[arg(long, value_name = "N", default_value_t = crate::link::board::DEFAULT_BAUD)]
+    baud: u32,
     /// Wait mode of the iceoryx2 link.
     #[arg(long, value_parser = super::common::wait_modes(), default_value = "poll")]
     wait: ipc::WaitMode,
@@ -42,12 +51,14 @@ pub struct Args {
 pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
     let link = LinkArgs {
-        link: if a.inproc { LinkKind::Inproc } else { LinkKind::Ipc },
+        link: if a.inproc { LinkKind::Inproc } else { a.link.unwrap_or(LinkKind::Ipc) },
         pacing: crate::link::Pacing::Lockstep,
         wait: a.wait,
         no_pin: a.no_pin,
         ipc_prefix: a.ipc_prefix,
         run_id: None,
+        device: a.device,
+        baud: a.baud,
     };
     let opts = link.options(&sc)?;
     let title = format!("{}, vertical primary resonance", a.common.scenario_name());
@@ -74,7 +85,7 @@ fn default_run_dir() -> PathBuf {
 }
 
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
-fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: Option<LinkOptions>) -> Result<(), RunError> {
+fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> Result<(), RunError> {
     let dir = out_dir.unwrap_or_else(default_run_dir);
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
@@ -88,8 +99,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: Option<LinkOp
     std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
-        let s_off = one_run(&off, link.clone(), Some(&dir.join("trace-off.csv")))?;
-        let s_on = one_run(&on, link.clone(), Some(&dir.join("trace-on.csv")))?;
+        let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;
+        let s_on = one_run(&on, &link, Some(&dir.join("trace-on.csv")))?;
         Ok::<_, RunError>((s_off, s_on))
     })?;
     // The loops alone: not the firmware's build on first use, nor its start.
@@ -166,9 +177,15 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: Option<LinkOp
         c.alpha2_1_s / (2.0 * c.omega2_rad_s),
         analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
     );
-    let transport = match &s_on.link {
-        Some(l) => format!("mill-firmware process (pid {}) over iceoryx2, lockstep", l.firmware_pid),
-        None => "firmware in-process over the frame codec".to_string(),
+    let transport = match (&s_on.link, s_on.link_name) {
+        (Some(l), "qemu") => format!("board image under qemu-system-arm (pid {}), lockstep", l.firmware_pid),
+        (Some(_), "serial") => "board on a serial line, lockstep".to_string(),
+        (Some(l), name) => format!(
+            "mill-firmware process (pid {}) over {}, lockstep",
+            l.firmware_pid,
+            if name == "uds" { "a Unix socket" } else { "iceoryx2" }
+        ),
+        (None, _) => "firmware in-process over the frame codec".to_string(),
     };
     println!(
         "  controller         {} law ({}), {} actuator, {transport}",
@@ -244,6 +261,20 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: Option<LinkOp
                 percentile_us(&fx, 99.0),
                 1e6 * wall / ticks
             );
+            if !l.board_instructions.is_empty() {
+                let (ins, rec) = (sorted(&l.board_instructions), sorted(&l.board_handling));
+                let q = |s: &[u32], p: f64| 1000.0 * percentile_us(s, p);
+                println!(
+                    "  board              controller tick p50 {:.0}, p99 {:.0}, max {:.0} instructions ({:.1} % of the {:.0}-cycle tick at 168 MHz); whole record p50 {:.0}, max {:.0}",
+                    q(&ins, 50.0),
+                    q(&ins, 99.0),
+                    q(&ins, 100.0),
+                    100.0 * q(&ins, 100.0) / (crate::link::board::BOARD_CLOCK_HZ / sc.plant.control_rate_hz),
+                    crate::link::board::BOARD_CLOCK_HZ / sc.plant.control_rate_hz,
+                    q(&rec, 50.0),
+                    q(&rec, 100.0)
+                );
+            }
         }
         None => println!(
             "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",

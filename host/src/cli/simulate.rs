@@ -41,7 +41,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
         std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
     }
     check_out(out.as_deref())?;
-    let summary = with_progress("simulate", sc.periods(sc.duration_s), || one_run(&sc, opts, out.as_deref()))?;
+    let summary = with_progress("simulate", sc.periods(sc.duration_s), || one_run(&sc, &opts, out.as_deref()))?;
     let doc = Summary::new(&sc, &summary, out.as_deref());
     if let (Some(dir), Some(trace)) = (&a.report, &out) {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
@@ -62,6 +62,9 @@ pub struct Summary {
     overruns: Option<u64>,
     p99_us: Option<f64>,
     timing: Option<Timing>,
+    /// A board image's instruction counts per tick (`--link qemu`, and a
+    /// board on a serial line that counts); `null` otherwise.
+    board_instructions: Option<BoardInstructions>,
     model: &'static str,
     samples: u64,
     duration_s: f64,
@@ -161,6 +164,45 @@ struct Timing {
     firmware_pid: u32,
 }
 
+/// A board image's instructions per controller tick (`Answer.instructions`)
+/// and per whole record (`Answer.handling`), against the board's tick.
+#[derive(Serialize)]
+struct BoardInstructions {
+    p50: u32,
+    p99: u32,
+    max: u32,
+    /// `max` over the cycles of one control period at 168 MHz (16,800 at
+    /// 10 kHz), at one instruction per cycle.
+    share_of_tick: f64,
+    tick_cycles: f64,
+    record_p50: u32,
+    record_p99: u32,
+    record_max: u32,
+    count: usize,
+}
+
+impl BoardInstructions {
+    fn new(sc: &Scenario, link: &LinkStats) -> Option<Self> {
+        if link.board_instructions.is_empty() {
+            return None;
+        }
+        let (ins, rec) = (sorted(&link.board_instructions), sorted(&link.board_handling));
+        let q = |s: &[u32], p: f64| (1000.0 * percentile_us(s, p)).round() as u32;
+        let tick_cycles = crate::link::board::BOARD_CLOCK_HZ / sc.plant.control_rate_hz;
+        Some(Self {
+            p50: q(&ins, 50.0),
+            p99: q(&ins, 99.0),
+            max: q(&ins, 100.0),
+            share_of_tick: f64::from(q(&ins, 100.0)) / tick_cycles,
+            tick_cycles,
+            record_p50: q(&rec, 50.0),
+            record_p99: q(&rec, 99.0),
+            record_max: q(&rec, 100.0),
+            count: ins.len(),
+        })
+    }
+}
+
 /// Percentiles of a set of durations.
 #[derive(Serialize)]
 struct Distribution {
@@ -243,6 +285,7 @@ impl Summary {
             overruns: s.link.as_ref().map(|l| l.overruns),
             p99_us: s.link.as_ref().map(|l| percentile_us(&l.sorted_latency(), 99.0)),
             timing: s.link.as_ref().map(|l| Timing::new(sc, l)),
+            board_instructions: s.link.as_ref().and_then(|l| BoardInstructions::new(sc, l)),
             model: sc.plant.fidelity.as_str(),
             samples: s.samples,
             duration_s: s.duration_s,

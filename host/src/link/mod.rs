@@ -5,7 +5,9 @@
 //!   the plant's receiver kept it (or none this tick). One trait for every
 //!   place the board runs.
 //! - [`Transport`]: what carries bytes to a board elsewhere (its own process
-//!   over iceoryx2 or a Unix socket: [`process`]). One type per transport.
+//!   over iceoryx2 or a Unix socket: [`process`]; the board image under
+//!   QEMU: [`qemu`]; a board on a serial line: [`serial`]; the last two
+//!   speak `firmware::stream` through [`board`]). One type per transport.
 //!
 //! [`Framed`] joins the two: it is the one place where frames are encoded,
 //! pass the seeded fault channels of `shared::channel` (so that faults act
@@ -18,8 +20,11 @@
 //! Adding a transport is one type implementing [`Transport`]; the steps and
 //! the test it must pass are in `docs/link.md`.
 
+pub mod board;
 pub mod inproc;
 pub mod process;
+pub mod qemu;
+pub mod serial;
 
 use std::time::Duration;
 
@@ -253,8 +258,16 @@ pub struct LinkStats {
     pub grace_overruns: u64,
     /// Ticks exchanged.
     pub ticks: u64,
-    /// Firmware process id.
+    /// Firmware process id (QEMU's over `--link qemu`; 0 for a board on a
+    /// serial line).
     pub firmware_pid: u32,
+    /// A board image's instructions per controller tick, per answered tick
+    /// (`firmware::stream` `Answer.instructions`; empty when the board
+    /// does not count them).
+    pub board_instructions: Vec<u32>,
+    /// A board image's instructions per whole record, per answered tick
+    /// (`Answer.handling`: decoding, the tick, encoding the frame).
+    pub board_handling: Vec<u32>,
 }
 
 impl LinkStats {

@@ -90,6 +90,9 @@ pub struct LinkOptions {
     pub run_id: Option<String>,
     /// Lockstep answer timeout, and the start-up timeout.
     pub timeout_s: f64,
+    /// A board on a serial line: an answer not in within this is missing
+    /// that tick (the run goes on; `link::board`).
+    pub serial_answer_timeout_s: f64,
     /// Realtime: share of the period an answer may take.
     pub response_budget: f64,
     /// Realtime: start-up grace period.
@@ -152,6 +155,7 @@ impl Default for LinkOptions {
             prefix: iceoryx::DEFAULT_PREFIX.to_string(),
             run_id: None,
             timeout_s: 5.0,
+            serial_answer_timeout_s: 0.1,
             response_budget: 0.5,
             grace_s: 0.1,
             max_overruns: 1000,

@@ -15,7 +15,8 @@ use std::path::{Path, PathBuf};
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
 
 use crate::design::{design, Design};
-use crate::link::{inproc, Cause, FirmwareProcess, Framed, LinkError, LinkOptions};
+use crate::link::board::BoardKind;
+use crate::link::{inproc, qemu, serial, Cause, FirmwareProcess, Framed, Link, LinkError, LinkOptions};
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::{STATUS_HELD, STATUS_ZEROED};
@@ -170,4 +171,29 @@ pub fn process_loop(sc: &Scenario, opts: LinkOptions) -> Result<ClosedLoop, RunE
 /// One run with the firmware in its own process; trace to `out` if given.
 pub fn simulate_process(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Result<RunSummary, RunError> {
     run_loop(sc, process_loop(sc, opts)?, out)
+}
+
+/// Builds the loop of a scenario with the board elsewhere, speaking
+/// `firmware::stream`: the image under QEMU, or a board on a serial line.
+pub fn board_loop(sc: &Scenario, opts: &LinkOptions, kind: &BoardKind) -> Result<ClosedLoop, RunError> {
+    let (model, d) = designed(sc)?;
+    let ticks = sc.periods(sc.duration_s);
+    let (sensor, actuator) = (sc.fault.sensor, sc.fault.actuator);
+    let link: Box<dyn Link> = match kind {
+        BoardKind::Qemu => Box::new(Framed::new(qemu::start(&d.board, ticks, opts)?, sensor, actuator)),
+        BoardKind::Serial { device, baud } => {
+            Box::new(Framed::new(serial::start(device, *baud, &d.board, ticks, opts)?, sensor, actuator))
+        }
+    };
+    Ok(ClosedLoop::new(sc, &model, d, link)?)
+}
+
+/// One run with the board elsewhere ([`board_loop`]); trace to `out` if given.
+pub fn simulate_board(
+    sc: &Scenario,
+    opts: &LinkOptions,
+    kind: &BoardKind,
+    out: Option<&Path>,
+) -> Result<RunSummary, RunError> {
+    run_loop(sc, board_loop(sc, opts, kind)?, out)
 }

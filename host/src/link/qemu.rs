@@ -1,0 +1,384 @@
+//! The board image under QEMU, a [`Transport`](super::Transport):
+//! `mill-board` (`firmware/image`) on `qemu-system-arm -M netduinoplus2`,
+//! its records on the image's `:tt` (QEMU's stdin and stdout), through
+//! [`BoardLink`].
+//!
+//! - The image is found in `MILL_BOARD_IMAGE`, else built on first use
+//!   (`cargo build --release` in `firmware/image`, again when a source of
+//!   the board is newer than it). QEMU is `MILL_QEMU`, else
+//!   `qemu-system-arm` on the path. Either missing, or the image's target,
+//!   is exit 2 with the install hint.
+//! - The child is watched: a QEMU that exits is noticed at the next read
+//!   (its pipe closes), one that does not answer within `link.timeout_s` is
+//!   hung; both are `LinkError::peer` naming `qemu-system-arm (pid N)` with
+//!   what the image said last on its console (QEMU's stderr).
+//! - It is always reaped: `Stop` at the end (the image exits 0), a kill on
+//!   any failure or drop. QEMU runs in its own process group (a Ctrl-C at
+//!   the terminal reaches only the host, which stops it cleanly) and dies
+//!   with the host (`PR_SET_PDEATHSIG`), so no QEMU outlives a run.
+//! - Semihosting `SYS_READ` blocks inside QEMU with its big lock held: a
+//!   SIGTERM is not acted on while the image waits for a record, so the
+//!   host ends QEMU with `Stop`, by closing its stdin (exit 3), or SIGKILL.
+
+use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+use firmware::BoardConfig;
+
+use super::board::{BoardLink, Port};
+use super::{LinkError, LinkOptions};
+
+/// The QEMU transport: [`BoardLink`] over [`Qemu`].
+pub type QemuBoard = BoardLink<Qemu>;
+
+/// The emulator.
+pub const QEMU: &str = "qemu-system-arm";
+
+/// The board's target.
+pub const TARGET: &str = "thumbv7em-none-eabihf";
+
+/// How to install QEMU.
+pub const QEMU_HINT: &str = "apt-get install qemu-system-arm (QEMU 7.2 or newer)";
+
+/// How to install the board's target.
+pub const TARGET_HINT: &str = "rustup target add thumbv7em-none-eabihf";
+
+/// Console bytes kept for messages.
+const CONSOLE_KEEP: usize = 2048;
+
+/// Starts the image under QEMU and greets it.
+pub fn start(config: &BoardConfig, ticks: u64, opts: &LinkOptions) -> Result<QemuBoard, LinkError> {
+    super::board::check_pacing(opts)?;
+    let image = board_image()?;
+    let qemu = Qemu::spawn(&image)?;
+    BoardLink::start(qemu, "qemu", config, ticks, opts)
+}
+
+/// `firmware/image` of this source tree.
+fn image_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware/image")
+}
+
+/// The QEMU binary (`MILL_QEMU` or `qemu-system-arm`).
+fn qemu_binary() -> String {
+    std::env::var("MILL_QEMU").unwrap_or_else(|_| QEMU.into())
+}
+
+/// Whether QEMU and the image can be had here (for tests and `bench`):
+/// `Err` says what is missing and how to install it.
+pub fn available() -> Result<(), String> {
+    match Command::new(qemu_binary()).arg("--version").stdout(Stdio::null()).stderr(Stdio::null()).status() {
+        Ok(s) if s.success() => {}
+        _ => return Err(format!("{} is not installed: {QEMU_HINT}", qemu_binary())),
+    }
+    if std::env::var_os("MILL_BOARD_IMAGE").is_none() && !target_installed() {
+        let built = image_dir().join("target").join(TARGET).join("release/mill-board");
+        if !built.is_file() {
+            return Err(format!("the {TARGET} target is not installed: {TARGET_HINT}"));
+        }
+    }
+    Ok(())
+}
+
+/// Whether the Rust toolchain that builds `firmware/image` has its target.
+fn target_installed() -> bool {
+    let Ok(out) = Command::new("rustc").current_dir(image_dir()).args(["--print", "sysroot"]).output() else {
+        return false;
+    };
+    let sysroot = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    Path::new(&sysroot).join("lib/rustlib").join(TARGET).is_dir()
+}
+
+/// Newest modification time of the files under `dir` (recursively).
+fn newest(dir: &Path) -> Option<SystemTime> {
+    let mut best = None;
+    for e in std::fs::read_dir(dir).ok()?.flatten() {
+        let p = e.path();
+        let t = if p.is_dir() { newest(&p) } else { e.metadata().and_then(|m| m.modified()).ok() };
+        best = best.max(t);
+    }
+    best
+}
+
+/// Whether a source of the board is newer than the image at `image`.
+fn stale(image: &Path) -> bool {
+    let Ok(built) = std::fs::metadata(image).and_then(|m| m.modified()) else { return true };
+    let root = image_dir();
+    let sources = [
+        root.join("src"),
+        root.join("../src"),
+        root.join("../../shared/src"),
+        root.join("Cargo.toml"),
+        root.join("memory.x"),
+        root.join("../Cargo.toml"),
+        root.join("../../shared/Cargo.toml"),
+    ];
+    sources.iter().any(|s| {
+        let t = if s.is_dir() { newest(s) } else { std::fs::metadata(s).and_then(|m| m.modified()).ok() };
+        t.is_some_and(|t| t > built)
+    })
+}
+
+/// The board image: `MILL_BOARD_IMAGE`, or `firmware/image`'s release
+/// build, built with cargo when missing or older than its sources.
+pub fn board_image() -> Result<PathBuf, LinkError> {
+    if let Some(p) = std::env::var_os("MILL_BOARD_IMAGE") {
+        let p = PathBuf::from(p);
+        check_elf(&p).map_err(|why| LinkError::input(format!("MILL_BOARD_IMAGE={}: {why}", p.display())))?;
+        return Ok(p);
+    }
+    let dir = image_dir();
+    let image = dir.join("target").join(TARGET).join("release/mill-board");
+    let missing = !image.is_file();
+    if !missing && !stale(&image) {
+        return Ok(image);
+    }
+    if !dir.join("Cargo.toml").is_file() {
+        return match missing {
+            true => Err(LinkError::input(format!(
+                "no board image: {} is not there and no source tree to build it; set MILL_BOARD_IMAGE",
+                image.display()
+            ))),
+            false => Ok(image),
+        };
+    }
+    if !target_installed() {
+        return match missing {
+            true => Err(LinkError::input(format!("building the board image needs the {TARGET} target: {TARGET_HINT}"))),
+            // A stale image is still an image; rebuilding needs the target.
+            false => Ok(image),
+        };
+    }
+    eprintln!(
+        "mill-host: building the board image mill-board ({}) …",
+        if missing { "first use" } else { "sources changed" }
+    );
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(cargo)
+        .current_dir(&dir)
+        .args(["build", "-q", "--release"])
+        // The image's own .cargo/config.toml sets its target and link
+        // script: settings meant for the host's build must not replace them.
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_TARGET_DIR")
+        .env_remove("CARGO_BUILD_TARGET")
+        .status()
+        .map_err(|e| LinkError::local(format!("cannot start cargo to build the board image: {e}")))?;
+    if !status.success() || !image.is_file() {
+        return Err(LinkError::local(format!(
+            "building the board image in {} failed (see the cargo output above)",
+            dir.display()
+        )));
+    }
+    Ok(image)
+}
+
+/// Whether `path` is a 32-bit little-endian ARM ELF executable.
+fn check_elf(path: &Path) -> Result<(), String> {
+    let mut head = [0u8; 20];
+    let mut f = std::fs::File::open(path).map_err(|e| crate::scenario::io_reason(&e))?;
+    f.read_exact(&mut head).map_err(|_| "not a board image (too short for an ELF file)".to_string())?;
+    if &head[..4] != b"\x7fELF" {
+        return Err("not a board image (not an ELF file)".into());
+    }
+    // EI_CLASS 1 (32-bit), EI_DATA 1 (little endian), e_machine 40 (ARM).
+    if head[4] != 1 || head[5] != 1 || u16::from_le_bytes([head[18], head[19]]) != 40 {
+        return Err("not a board image (an ELF file, but not for 32-bit ARM)".into());
+    }
+    Ok(())
+}
+
+/// `qemu-system-arm` running the image, its `:tt` on our pipes.
+pub struct Qemu {
+    child: Option<Child>,
+    stdin: Option<ChildStdin>,
+    stdout: ChildStdout,
+    pid: u32,
+    console: Arc<Mutex<Vec<u8>>>,
+}
+
+impl Qemu {
+    /// Starts QEMU on `image` (`-append "tt quiet"`, and the words of
+    /// `MILL_BOARD_APPEND`, for tests: `panic`).
+    pub fn spawn(image: &Path) -> Result<Self, LinkError> {
+        let qemu = qemu_binary();
+        let mut append = String::from("tt quiet");
+        if let Ok(extra) = std::env::var("MILL_BOARD_APPEND") {
+            append.push(' ');
+            append.push_str(&extra);
+        }
+        let mut cmd = Command::new(&qemu);
+        cmd.args(["-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "none"])
+            .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
+            .arg(image)
+            .args(["-append", &append])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            // Ctrl-C at the terminal is the host's to handle (it stops QEMU).
+            .process_group(0);
+        // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                // QEMU dies with the host, whatever kills the host.
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn().map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => LinkError::input(format!("{qemu} not found: {QEMU_HINT}")),
+            _ => LinkError::local(format!("cannot start {qemu}: {e}")),
+        })?;
+        let pid = child.id();
+        let (Some(stdin), Some(stdout), Some(mut stderr)) =
+            (child.stdin.take(), child.stdout.take(), child.stderr.take())
+        else {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(LinkError::local("QEMU's pipes".into()));
+        };
+        // SAFETY: fcntl on an open descriptor of ours.
+        unsafe {
+            let fd = stdout.as_raw_fd();
+            let fl = libc::fcntl(fd, libc::F_GETFL);
+            libc::fcntl(fd, libc::F_SETFL, fl | libc::O_NONBLOCK);
+        }
+        // The image's console and QEMU's messages: the last of them kept
+        // for the error of a run that fails.
+        let console = Arc::new(Mutex::new(Vec::new()));
+        let keep = Arc::clone(&console);
+        std::thread::spawn(move || {
+            let mut b = [0u8; 512];
+            while let Ok(n) = stderr.read(&mut b) {
+                if n == 0 {
+                    break;
+                }
+                let mut c = keep.lock().unwrap_or_else(|e| e.into_inner());
+                c.extend_from_slice(&b[..n]);
+                let cut = c.len().saturating_sub(CONSOLE_KEEP);
+                c.drain(..cut);
+            }
+        });
+        Ok(Self { child: Some(child), stdin: Some(stdin), stdout, pid, console })
+    }
+
+    /// What QEMU and the image said last, one line (empty: nothing).
+    fn said(&self) -> String {
+        // The reader thread may still be taking the last bytes.
+        std::thread::sleep(Duration::from_millis(20));
+        let c = self.console.lock().unwrap_or_else(|e| e.into_inner());
+        let text = String::from_utf8_lossy(&c);
+        let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        let tail = lines[lines.len().saturating_sub(3)..].join(" / ");
+        if tail.is_empty() {
+            String::new()
+        } else {
+            format!("; it said: {tail}")
+        }
+    }
+
+    /// The error of a QEMU that ended, once it has (within `wait`).
+    fn ended(&mut self, wait: Duration) -> Option<LinkError> {
+        let child = self.child.as_mut()?;
+        let until = Instant::now() + wait;
+        let status = loop {
+            match child.try_wait() {
+                Ok(Some(st)) => break st,
+                _ if Instant::now() >= until => return None,
+                _ => std::thread::sleep(Duration::from_millis(2)),
+            }
+        };
+        self.child = None;
+        let why = match status.code() {
+            Some(101) => " (the image panicked)",
+            Some(102) => " (HardFault)",
+            Some(103) => " (an unexpected exception)",
+            Some(3) => " (the image saw its input closed)",
+            _ => "",
+        };
+        Some(LinkError::peer(format!("{QEMU} (pid {}) exited: {status}{why}{}", self.pid, self.said())))
+    }
+}
+
+impl Port for Qemu {
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
+        let Some(stdin) = self.stdin.as_mut() else { return Err(LinkError::local("QEMU's stdin is closed".into())) };
+        if let Err(e) = stdin.write_all(bytes) {
+            return Err(self
+                .ended(Duration::from_millis(200))
+                .unwrap_or_else(|| LinkError::peer(format!("{QEMU} (pid {}): writing to it failed: {e}", self.pid))));
+        }
+        Ok(())
+    }
+
+    fn read(&mut self, buf: &mut [u8], deadline: Instant) -> Result<usize, LinkError> {
+        loop {
+            match self.stdout.read(buf) {
+                Ok(0) => {
+                    // Its stdout closed: QEMU is ending.
+                    return Err(self.ended(Duration::from_secs(2)).unwrap_or_else(|| {
+                        LinkError::peer(format!("{QEMU} (pid {}) closed its output{}", self.pid, self.said()))
+                    }));
+                }
+                Ok(n) => return Ok(n),
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    return Err(LinkError::peer(format!("{QEMU} (pid {}): reading from it failed: {e}", self.pid)))
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                // A killed QEMU closes its pipe; a hung one is the caller's call.
+                return Ok(0);
+            }
+            // Block until bytes come, 10 ms at most: the child's exit is
+            // seen by its closed pipe, a hang by the deadline.
+            let ms = (deadline - now).as_millis().clamp(1, 10) as i32;
+            let mut p = libc::pollfd { fd: self.stdout.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+            // SAFETY: one valid pollfd.
+            unsafe { libc::poll(&mut p, 1, ms) };
+        }
+    }
+
+    fn who(&self) -> String {
+        format!("{QEMU} (pid {})", self.pid)
+    }
+
+    fn pid(&self) -> u32 {
+        self.pid
+    }
+
+    fn lossy(&self) -> bool {
+        false
+    }
+
+    fn close(&mut self, grace: Duration) {
+        // Its stdin closed, the image ends at its next read (exit 3), if
+        // `Stop` did not end it already (exit 0).
+        self.stdin = None;
+        if let Some(mut child) = self.child.take() {
+            let until = Instant::now() + grace;
+            while Instant::now() < until {
+                if let Ok(Some(_)) = child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+impl Drop for Qemu {
+    fn drop(&mut self) {
+        self.close(Duration::ZERO);
+    }
+}

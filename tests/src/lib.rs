@@ -72,6 +72,33 @@ pub fn pids_with(needles: &[&str]) -> Vec<u32> {
     out
 }
 
+/// Pids of the live children of `parent` whose command line contains `needle`.
+pub fn children_of(parent: u32, needle: &str) -> Vec<u32> {
+    pids_with(&[needle])
+        .into_iter()
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            // Fields after the command's closing parenthesis: state, ppid, …
+            stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(1)).and_then(|p| p.parse().ok())
+                == Some(parent)
+        })
+        .collect()
+}
+
+/// Whether QEMU and the board image can run here. When they cannot, the
+/// test is skipped with a message, unless `MILL_REQUIRE_QEMU` is set (CI):
+/// then it fails.
+pub fn qemu_or_skip() -> bool {
+    match host::link::qemu::available() {
+        Ok(()) => true,
+        Err(why) => {
+            assert!(std::env::var_os("MILL_REQUIRE_QEMU").is_none(), "QEMU is required here: {why}");
+            eprintln!("skipped: {why} (CI sets MILL_REQUIRE_QEMU)");
+            false
+        }
+    }
+}
+
 /// Whether a process exists and is not a zombie.
 pub fn alive(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {

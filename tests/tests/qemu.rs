@@ -1,0 +1,321 @@
+//! The board image `mill-board` in the loop: under QEMU on its `:tt`
+//! (`--link qemu`), and on its emulated USART1 through a pty
+//! (`--link serial`). Bit for bit against the in-process loop, the board's
+//! instruction budgets on Thumb-2, and the faults: a killed, hung or
+//! interrupted QEMU, a wrong image, a refused handshake.
+//!
+//! Skipped with a message when `qemu-system-arm` or the thumb target is
+//! missing, unless `MILL_REQUIRE_QEMU` is set (then they fail). The tests
+//! take one lock: QEMU and the host each want a core.
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use host::link::board::BoardKind;
+use host::link::{Cause, LinkOptions};
+use host::scenario::Scenario;
+use host::sim::{simulate_board, simulate_inproc};
+use tests::{alive, binary, children_of, qemu_or_skip, scenario, serial, signal};
+
+fn qemu_opts(sc: &Scenario) -> LinkOptions {
+    LinkOptions { telemetry_every: 0, ..sc.link.clone() }
+}
+
+fn over_qemu(sc: &Scenario) -> host::sim::RunSummary {
+    simulate_board(sc, &qemu_opts(sc), &BoardKind::Qemu, None).expect("run over qemu")
+}
+
+#[test]
+fn the_board_image_under_qemu_keeps_the_transport_contract() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    tests::assert_transport_contract("qemu", 0.05, over_qemu);
+}
+
+#[test]
+fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    for law in ["velocity", "delayed-displacement"] {
+        let law_set = format!("controller.law={law}");
+        let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.2", &law_set]);
+        let runs: Vec<_> = (0..2).map(|_| over_qemu(&sc).link.expect("board statistics")).collect();
+        let (a, b) = (&runs[0], &runs[1]);
+        assert_eq!(a.board_instructions.len(), 2000, "{law}");
+        assert_eq!(a.board_instructions, b.board_instructions, "{law}: two runs, tick for tick");
+        assert_eq!(a.board_handling, b.board_handling, "{law}: whole records, tick for tick");
+        let mut ins = a.board_instructions.clone();
+        ins.sort_unstable();
+        let mut rec = a.board_handling.clone();
+        rec.sort_unstable();
+        let q = |s: &[u32], p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+        eprintln!(
+            "{law}: controller tick p50 {} p99 {} max {} instructions; whole record p50 {} p99 {} max {}",
+            q(&ins, 0.5),
+            q(&ins, 0.99),
+            ins[ins.len() - 1],
+            q(&rec, 0.5),
+            q(&rec, 0.99),
+            rec[rec.len() - 1]
+        );
+        // The budget of tests/tests/timing.rs: a quarter of the 16,800-cycle tick.
+        assert!(ins[ins.len() - 1] <= 4200, "{law}: controller tick max {} > 4,200", ins[ins.len() - 1]);
+        assert!(ins[0] > 100, "{law}: counted");
+    }
+}
+
+/// `mill-host simulate --link qemu` of 60 s as a child, once its QEMU runs:
+/// the host, QEMU's pid, the trace's folder.
+#[allow(clippy::zombie_processes)]
+fn start_host(extra: &[&str]) -> (Child, u32, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=60", "--out"])
+        .arg(dir.path().join("trace.csv"))
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    loop {
+        if let Some(&pid) = children_of(child.id(), "qemu-system-arm").first() {
+            std::thread::sleep(Duration::from_millis(300)); // mid-run
+            return (child, pid, dir);
+        }
+        if started.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("QEMU never started");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn a_killed_qemu_is_noticed_named_and_the_trace_kept() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    let (host, qemu, dir) = start_host(&[]);
+    let killed = Instant::now();
+    signal(qemu, libc::SIGKILL);
+    let out = host.wait_with_output().unwrap();
+    let noticed = killed.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("noticed after {noticed:?}: {err}");
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains(&format!("qemu-system-arm (pid {qemu}) exited: signal: 9")), "{err}");
+    assert!(noticed < Duration::from_secs(3), "{noticed:?}");
+    assert!(dir.path().join("trace.incomplete.csv").exists() && !dir.path().join("trace.csv").exists());
+    assert!(!alive(qemu), "no QEMU left");
+}
+
+#[test]
+fn a_hung_qemu_is_named_killed_and_reaped() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    let (host, qemu, dir) = start_host(&["--set", "link.timeout_s=1"]);
+    // A stopped QEMU answers nothing: hung, as far as the host can tell.
+    signal(qemu, libc::SIGSTOP);
+    let out = host.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains(&format!("qemu-system-arm (pid {qemu}) did not answer tick")), "{err}");
+    assert!(err.contains("within 1 s (hung or silent)"), "{err}");
+    assert!(dir.path().join("trace.incomplete.csv").exists());
+    assert!(!alive(qemu), "the hung QEMU killed and reaped");
+}
+
+#[test]
+fn ctrl_c_stops_a_qemu_run_cleanly() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    let (host, qemu, dir) = start_host(&[]);
+    let pid = host.id();
+    signal(pid, libc::SIGINT);
+    let out = host.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted at t = "), "{err}");
+    assert!(dir.path().join("trace.incomplete.csv").exists());
+    assert!(!alive(qemu), "QEMU stopped and reaped");
+}
+
+#[test]
+fn a_wrong_image_or_a_failing_one_is_reported_as_such() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    let simulate = |env: (&str, &str)| {
+        let out = Command::new(binary("mill-host"))
+            .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+            .env(env.0, env.1)
+            .output()
+            .unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).to_string())
+    };
+    // Not an image at all: the user's to fix, before QEMU starts.
+    let (code, err) = simulate(("MILL_BOARD_IMAGE", "/etc/hostname"));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("MILL_BOARD_IMAGE=/etc/hostname: not a board image"), "{err}");
+    // The image fails at start (its `panic` word): the board's failure, named.
+    let (code, err) = simulate(("MILL_BOARD_APPEND", "panic"));
+    assert_eq!(code, Some(3), "{err}");
+    assert!(err.contains("qemu-system-arm (pid ") && err.contains("exit status: 101 (the image panicked)"), "{err}");
+    assert!(err.contains("panicked at"), "what the image said: {err}");
+}
+
+#[test]
+fn a_missing_qemu_is_exit_2_with_the_install_hint() {
+    // Needs no QEMU: the point is its absence.
+    let out = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_QEMU", "/nonexistent/qemu-system-arm")
+        .env("MILL_BOARD_IMAGE", binary("mill-host"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    // The image is checked first: mill-host itself is not an ARM image.
+    assert!(err.contains("not for 32-bit ARM"), "{err}");
+    let out = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_QEMU", "/nonexistent/qemu-system-arm")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    if err.contains("thumbv7em-none-eabihf") {
+        // No image and no target to build it: that hint instead.
+        assert!(err.contains("rustup target add thumbv7em-none-eabihf"), "{err}");
+    } else {
+        assert!(err.contains("apt-get install qemu-system-arm"), "{err}");
+    }
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    // Realtime pacing is refused on the board's virtual clock.
+    let out = Command::new(binary("mill-host")).args(["simulate", "--link", "qemu", "--pacing", "realtime"]).output();
+    let out = out.unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("virtual time"), "{err}");
+}
+
+#[test]
+fn a_refused_handshake_names_the_key_and_is_the_users_to_fix() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    // The host's design never sends a configuration the law refuses; a
+    // configuration made by hand can be, and the board says which key.
+    let mut config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
+    config.law.observer_gains = [3.0, 0.1];
+    let e = match host::link::qemu::start(&config, 10, &LinkOptions::default()) {
+        Ok(_) => panic!("the board accepted an unstable observer"),
+        Err(e) => e,
+    };
+    assert_eq!(e.cause, Cause::Input, "{}", e.message);
+    assert!(
+        e.message.contains(
+            "refused the configuration: controller.observer_hz: gives observer gains outside the stable range"
+        ),
+        "{}",
+        e.message
+    );
+    assert!(e.message.starts_with("qemu-system-arm (pid "), "{}", e.message);
+}
+
+/// QEMU running the image on USART1 (`-serial pty`, image word `serial`),
+/// killed on drop.
+struct SerialQemu {
+    child: Child,
+    pty: PathBuf,
+}
+
+impl SerialQemu {
+    fn start() -> Self {
+        let image = host::link::qemu::board_image().expect("board image");
+        let mut child = Command::new("qemu-system-arm")
+            .args(["-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "pty"])
+            .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
+            .arg(image)
+            .args(["-append", "serial quiet"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        // "char device redirected to /dev/pts/N (label serial0)"
+        let mut said = Vec::new();
+        let mut out = child.stdout.take().unwrap();
+        let pty = loop {
+            let mut b = [0u8; 256];
+            let n = out.read(&mut b).unwrap();
+            assert!(n > 0, "QEMU said: {}", String::from_utf8_lossy(&said));
+            said.extend_from_slice(&b[..n]);
+            let s = String::from_utf8_lossy(&said);
+            if let Some(i) = s.find("/dev/pts/") {
+                if let Some(end) = s[i..].find(char::is_whitespace) {
+                    break PathBuf::from(&s[i..i + end]);
+                }
+            }
+        };
+        Self { child, pty }
+    }
+
+    /// QEMU's exit code, within `timeout`.
+    fn exit_code(&mut self, timeout: Duration) -> Option<i32> {
+        let until = Instant::now() + timeout;
+        while Instant::now() < until {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                return st.code();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        None
+    }
+}
+
+impl Drop for SerialQemu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn the_serial_transport_over_the_emulated_usart_equals_in_process() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    // The USART through a pty takes ~1 ms a tick: 200 ticks.
+    let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.02", "controller.law=velocity"]);
+    let mut board = SerialQemu::start();
+    let kind = BoardKind::Serial { device: board.pty.clone(), baud: 115_200 };
+    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("run over the pty");
+    let inproc = simulate_inproc(&sc, None).unwrap();
+    assert_eq!(run.digest, inproc.digest);
+    assert_eq!(run.faults, inproc.faults);
+    assert_eq!(run.link_name, "serial");
+    let stats = run.link.unwrap();
+    assert_eq!(stats.board_instructions.len(), 200, "every tick answered and counted");
+    eprintln!(
+        "serial over QEMU's USART1 pty: {:.0} µs per tick ({} ticks)",
+        1e6 * run.loop_s / run.samples as f64,
+        run.samples
+    );
+    assert_eq!(board.exit_code(Duration::from_secs(5)), Some(0), "Stop ends the image");
+}

@@ -15,7 +15,8 @@ use ipc::WaitMode;
 use serde::Serialize;
 use shared::plant::Fidelity;
 
-use crate::link::{EndpointKind, FirmwareProcess, LinkOptions, Pacing, Transport};
+use crate::link::board::BoardKind;
+use crate::link::{qemu, EndpointKind, FirmwareProcess, LinkOptions, Pacing, Transport};
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
@@ -69,6 +70,8 @@ pub struct Bench {
     pub figures: Vec<Figure>,
     /// The goals, from the medians.
     pub goals: Vec<Goal>,
+    /// What was skipped and why; where the time of a QEMU tick goes.
+    pub notes: Vec<String>,
 }
 
 impl Bench {
@@ -127,6 +130,50 @@ fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str,
     Ok(ns)
 }
 
+/// ns per round trip of `ticks` ticks to the board image under QEMU, no
+/// plant (the fixture's frame): the pipes both ways and the emulated record;
+/// the board's instructions per record are pushed to `handling`.
+fn qemu_floor_ns(sc: &Scenario, ticks: u64, handling: &std::cell::RefCell<Vec<u32>>) -> Result<f64, RunError> {
+    let model = sim::build_model(&sc.plant)?;
+    let d = crate::design::design(sc, &model)?;
+    let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
+    let mut link = qemu::start(&d.board, WARM_UP + ticks, &opts)?;
+    let mut tick = |k| {
+        link.send(k, &[link_frame(&sensor_frame(k, 1e-4))])?;
+        link.receive(k)
+    };
+    for k in 0..WARM_UP {
+        tick(k)?;
+    }
+    let t = Instant::now();
+    for k in WARM_UP..WARM_UP + ticks {
+        tick(k)?;
+    }
+    let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    if let Some(stats) = link.finish()? {
+        let mut h = stats.board_handling;
+        h.sort_unstable();
+        handling.borrow_mut().push(h.get(h.len() / 2).copied().unwrap_or(0));
+    }
+    Ok(ns)
+}
+
+/// ns per control period of the closed loop over the board image under QEMU.
+fn qemu_cycle_ns(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
+    let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
+    let mut lp = sim::board_loop(sc, &opts, &BoardKind::Qemu)?;
+    for _ in 0..WARM_UP {
+        lp.step()?;
+    }
+    let t = Instant::now();
+    for _ in 0..ticks {
+        lp.step()?;
+    }
+    let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    lp.link_mut().finish()?;
+    Ok(ns)
+}
+
 /// Simulated seconds per wall-clock second, in-process.
 fn realtime_factor(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
     let mut lp = sim::inproc_loop(sc)?;
@@ -159,6 +206,8 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         ..sc.clone()
     };
     let (fast, slow, inproc_ticks) = (20_000, 2_000, 100_000);
+    // The board's instructions per record, per QEMU floor run.
+    let handling = std::cell::RefCell::new(Vec::new());
     // The run covers warm-up and measurement: the loop sends each sensor
     // frame ahead only inside the run.
     let sc = Scenario { duration_s: (WARM_UP + inproc_ticks) as f64 / sc.plant.control_rate_hz, ..sc };
@@ -216,6 +265,29 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             Box::new(|| realtime_factor(&full, slow)),
         ),
     ];
+    let mut plan = plan;
+    let mut notes = Vec::new();
+    let qemu_ok = match qemu::available().and_then(|()| qemu::board_image().map(drop).map_err(|e| e.message)) {
+        Ok(()) => true,
+        Err(why) => {
+            notes.push(format!("qemu_lockstep_cycle_ns and qemu_floor_round_trip_ns skipped: {why}"));
+            false
+        }
+    };
+    if qemu_ok {
+        plan.push((
+            "qemu_floor_round_trip_ns",
+            "the board image under QEMU, lockstep, no plant: pipes both ways and the emulated record",
+            fast,
+            Box::new(|| qemu_floor_ns(&sc, fast, &handling)),
+        ));
+        plan.push((
+            "qemu_lockstep_cycle_ns",
+            "closed loop over the board image under QEMU (--link qemu), lockstep",
+            fast,
+            Box::new(|| qemu_cycle_ns(&sc, fast)),
+        ));
+    }
     // Round robin: every figure's runs spread over the whole bench, so that
     // a stretch of a noisy VM (or a vCPU placement) weighs on all alike.
     let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
@@ -231,6 +303,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             .into(),
         figures,
         goals: Vec::new(),
+        notes,
     };
     let m = |n| b.median(n);
     let lockstep_over_floor = m("lockstep_cycle_ns") / m("ipc_floor_round_trip_ns");
@@ -238,6 +311,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     let event_over_uds = m("event_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
     let hybrid_over_uds = m("hybrid_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
     let (inproc, full_factor) = (m("inproc_realtime_factor"), m("full_model_realtime_factor"));
+    let qemu_figures = qemu_ok.then(|| (m("qemu_lockstep_cycle_ns"), m("qemu_floor_round_trip_ns")));
     b.goals = vec![
         Goal {
             goal: "lockstep cycle / iceoryx2 floor <= 1.25",
@@ -254,6 +328,24 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         Goal { goal: "in-process reduced plant >= 200x real time", value: inproc, met: inproc >= 200.0 },
         Goal { goal: "in-process full plant >= 5x real time", value: full_factor, met: full_factor >= 5.0 },
     ];
+    if let Some((cycle, floor)) = qemu_figures {
+        let mut h = handling.borrow().clone();
+        h.sort_unstable();
+        let record = h.get(h.len() / 2).copied().unwrap_or(0);
+        b.goals.push(Goal {
+            goal: "qemu lockstep cycle <= 50 µs (>= 2x real time at 10 kHz)",
+            value: cycle / 1000.0,
+            met: cycle <= 50_000.0,
+        });
+        b.notes.push(format!(
+            "a QEMU tick: {:.1} µs, of which {:.1} µs the bare round trip (the pipes both ways, QEMU's semihosting \
+             read and write, and {record} emulated instructions per record at TCG speed) and {:.1} µs the host \
+             (plant, sensor model, codec, trace)",
+            cycle / 1000.0,
+            floor / 1000.0,
+            (cycle - floor) / 1000.0
+        ));
+    }
     Ok(b)
 }
 
@@ -270,6 +362,9 @@ impl Bench {
         }
         for g in &self.goals {
             out.push_str(&format!("  {:<4} {:<58} {:.2}\n", if g.met { "met" } else { "MISS" }, g.goal, g.value));
+        }
+        for n in &self.notes {
+            out.push_str(&format!("  note: {n}\n"));
         }
         out
     }

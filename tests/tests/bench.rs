@@ -33,6 +33,20 @@ fn bench_measures_every_transport_and_reports_the_goals() {
     for name in ["inproc_realtime_factor", "full_model_realtime_factor"] {
         assert!(figure(name) > 0.1, "{name}");
     }
-    assert_eq!(doc["goals"].as_array().unwrap().len(), 6);
+    // The board image under QEMU where it can run; a note saying why not elsewhere.
+    let has = |name: &str| doc["figures"].as_array().unwrap().iter().any(|f| f["name"] == name);
+    let notes = doc["notes"].as_array().unwrap();
+    if has("qemu_lockstep_cycle_ns") {
+        for name in ["qemu_floor_round_trip_ns", "qemu_lockstep_cycle_ns"] {
+            let ns = figure(name);
+            assert!((1_000.0..10_000_000.0).contains(&ns), "{name} = {ns} ns");
+        }
+        assert_eq!(doc["goals"].as_array().unwrap().len(), 7);
+        assert!(notes.iter().any(|n| n.as_str().unwrap().contains("emulated instructions per record")));
+    } else {
+        assert!(std::env::var_os("MILL_REQUIRE_QEMU").is_none(), "the QEMU figures are required here");
+        assert_eq!(doc["goals"].as_array().unwrap().len(), 6);
+        assert!(notes.iter().any(|n| n.as_str().unwrap().contains("skipped")), "{notes:?}");
+    }
     assert!(doc["machine"].as_str().unwrap().contains("CPUs online"));
 }

@@ -12,6 +12,8 @@
 //! step (ADC frame read and CRC, checks, law, output stage, DAC write) gets a
 //! quarter of it, **4,200**, leaving the rest to the SPI transfers, interrupts
 //! and the scheduler; encoding and decoding a frame get **1,000** each.
+//! The same 4,200 is asserted on Thumb-2, for the board image under QEMU
+//! (`thumb2_budgets_hold_and_the_counts_are_deterministic` in `qemu.rs`).
 //!
 //! The plant runs on the host. In a real-time tick the host has what the
 //! response budget leaves it, 50 µs; counting conservatively 3 instructions

@@ -319,3 +319,115 @@ fn the_serial_transport_over_the_emulated_usart_equals_in_process() {
     );
     assert_eq!(board.exit_code(Duration::from_secs(5)), Some(0), "Stop ends the image");
 }
+
+/// A pty pair of this process: the host opens the slave's path; the master
+/// is relayed to the board's line, damaging bytes on the way.
+struct Pty {
+    master: std::fs::File,
+    /// Held open so that the master never sees a hang-up between opens.
+    _slave: std::fs::File,
+    path: PathBuf,
+}
+
+fn raw(fd: i32) {
+    // SAFETY: termios calls on an open descriptor, on a struct they fill.
+    unsafe {
+        let mut t: libc::termios = std::mem::zeroed();
+        libc::tcgetattr(fd, &mut t);
+        libc::cfmakeraw(&mut t);
+        libc::tcsetattr(fd, libc::TCSANOW, &t);
+    }
+}
+
+fn openpty() -> Pty {
+    use std::os::fd::FromRawFd;
+    let (mut m, mut s) = (0, 0);
+    // SAFETY: openpty fills two descriptors; no name, termios or size given.
+    let r = unsafe { libc::openpty(&mut m, &mut s, std::ptr::null_mut(), std::ptr::null(), std::ptr::null()) };
+    assert_eq!(r, 0, "openpty");
+    // Raw at once: no echo of the relayed bytes back to the board.
+    raw(s);
+    // SAFETY: ttyname of an open tty returns a static NUL-terminated string.
+    let path = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(s)) }.to_string_lossy().to_string();
+    // SAFETY: both descriptors are ours alone from here on.
+    let (master, slave) = unsafe { (std::fs::File::from_raw_fd(m), std::fs::File::from_raw_fd(s)) };
+    Pty { master, _slave: slave, path: PathBuf::from(path) }
+}
+
+#[test]
+fn a_lossy_serial_line_counts_corrupt_and_missing_frames_and_the_run_goes_on() {
+    use std::io::Write;
+    use std::os::fd::AsRawFd;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    let board = SerialQemu::start();
+    let mut line = std::fs::OpenOptions::new().read(true).write(true).open(&board.pty).unwrap();
+    raw(line.as_raw_fd());
+    let pty = openpty();
+    let mut host_end = pty.master.try_clone().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let done = Arc::clone(&stop);
+    // The line: bytes both ways, a flipped byte now and then, a lost one
+    // (after the handshake's first few hundred bytes: records carry no
+    // checksum of their own, only the frames inside them do).
+    let relay = std::thread::spawn(move || {
+        let (mut to_board, mut to_host) = (0u64, 0u64);
+        let mut b = [0u8; 512];
+        while !done.load(Ordering::Relaxed) {
+            let mut p = [
+                libc::pollfd { fd: host_end.as_raw_fd(), events: libc::POLLIN, revents: 0 },
+                libc::pollfd { fd: line.as_raw_fd(), events: libc::POLLIN, revents: 0 },
+            ];
+            // SAFETY: two valid pollfds.
+            unsafe { libc::poll(p.as_mut_ptr(), 2, 10) };
+            if p[0].revents & libc::POLLIN != 0 {
+                let Ok(n) = host_end.read(&mut b) else { break };
+                let mut out = Vec::with_capacity(n);
+                for &x in &b[..n] {
+                    to_board += 1;
+                    match to_board {
+                        i if i > 1000 && i % 1499 == 0 => out.push(x ^ 0x5A),
+                        _ => out.push(x),
+                    }
+                }
+                let _ = line.write_all(&out);
+            }
+            if p[1].revents & libc::POLLIN != 0 {
+                let Ok(n) = line.read(&mut b) else { break };
+                let mut out = Vec::with_capacity(n);
+                for &x in &b[..n] {
+                    to_host += 1;
+                    match to_host {
+                        i if i > 500 && i % 701 == 0 => out.push(x ^ 0x5A),
+                        i if i > 500 && i % 1999 == 0 => {}
+                        _ => out.push(x),
+                    }
+                }
+                let _ = host_end.write_all(&out);
+            }
+        }
+    });
+    let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.05", "controller.law=velocity"]);
+    let kind = BoardKind::Serial { device: pty.path.clone(), baud: 115_200 };
+    let started = Instant::now();
+    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("the run goes on over a lossy line");
+    stop.store(true, Ordering::Relaxed);
+    relay.join().unwrap();
+    let f = run.faults;
+    eprintln!(
+        "lossy line, {} ticks in {:.1} s: host found {:?}, board found {:?}",
+        run.samples,
+        started.elapsed().as_secs_f64(),
+        f.host_rx,
+        f.board_rx
+    );
+    assert_eq!(run.samples, 500);
+    assert!(f.host_rx.corrupt > 0, "damaged answers counted corrupt: {:?}", f.host_rx);
+    assert!(f.host_rx.missing > 0, "lost answers counted missing: {:?}", f.host_rx);
+    assert!(f.board_rx.missing + f.board_rx.corrupt > 0, "damaged ticks seen by the board: {:?}", f.board_rx);
+    assert_ne!(run.digest, simulate_inproc(&sc, None).unwrap().digest, "the damage shows in the trace");
+}

@@ -88,7 +88,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
     check_out(Some(&out))?;
     let (csv, summary) = curve(&sc, a.axis, &sigmas, &out)?;
     AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
-    print_json(&summary);
+    print_json(&summary)?;
     let rows = summary.rows;
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(&sc, &model, a.axis)?;

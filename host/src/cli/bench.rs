@@ -19,9 +19,9 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
     let b = crate::bench::run(&sc, &a.ipc_prefix)?;
     if a.json {
-        print_json(&b);
+        print_json(&b)?;
     } else {
-        print!("{}", b.table());
+        super::common::out(format_args!("{}", b.table()))?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `mill-host campaign plan|run|merge|submit`: many cases of one run over a
 //! grid of scenario keys, sharded over machines ([`crate::campaign`]).
 
+use super::common::outln;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -250,7 +251,7 @@ fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
     if cases {
         for case in &c.cases {
             let o: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            println!("{} {:>6} {}", case.id, case.index + 1, o.join(" "));
+            outln!("{} {:>6} {}", case.id, case.index + 1, o.join(" "))?;
         }
     } else {
         print_json(&PlanSummary {
@@ -261,7 +262,7 @@ fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
             columns: &c.keys,
             fields: &c.fields,
             expected_cpu_s: cpu,
-        });
+        })?;
     }
     Ok(())
 }
@@ -307,7 +308,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
 }
 
 fn report(s: &MergeSummary) -> Result<(), RunError> {
-    print_json(s);
+    print_json(s)?;
     eprintln!(
         "campaign {:?}: {} of {} cases done, {} failed, {} missing; {:.1} s CPU ({:.2} cases per core-second); table {}",
         s.campaign,
@@ -342,7 +343,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     std::fs::write(out.join("logs").join("last-job"), format!("{job}\n"))
         .map_err(|e| super::common::write_error(out, e))?;
     if no_wait {
-        println!("{job}");
+        outln!("{job}")?;
         eprintln!(
             "submitted job {job}: {} cases in {} array tasks; `mill-host campaign merge {}` when it ends",
             c.cases.len(),

@@ -1,6 +1,7 @@
 //! `mill-host coefficients`: the equilibrium, the Taylor coefficients of
 //! Eq. 27 and the modal constants of Eq. 31.
 
+use super::common::outln;
 use serde::Serialize;
 
 use shared::coefficients::{A_NAMES, B_NAMES};
@@ -23,9 +24,9 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
     let model = sim::build_model(&sc.plant)?;
     if a.json {
-        print_json(&Summary::new(&sc, &model));
+        print_json(&Summary::new(&sc, &model))?;
     } else {
-        print_table(&model, &sc);
+        print_table(&model, &sc)?;
     }
     Ok(())
 }
@@ -117,18 +118,18 @@ fn overridden(sc: &Scenario) -> Vec<String> {
         .collect()
 }
 
-fn print_table(model: &Model, sc: &Scenario) {
+fn print_table(model: &Model, sc: &Scenario) -> Result<(), RunError> {
     let st = model.gap.steady();
     let c = &model.modal;
     let over = overridden(sc);
-    println!("Equilibrium (Eq. 29)");
-    println!("  rolling force Q_y      {:>12.4e} N", st.forces.y_n);
-    println!("  horizontal force Q_x   {:>12.4e} N", st.forces.x_n);
-    println!("  y_c0, x_c0             {:>12.4e} m, {:.4e} m", st.y_c0_m, st.x_c0_m);
-    println!("  neutral point ξn       {:>12.4e} m", st.neutral_m);
-    println!("  entry, exit speed      {:>12.4} m/s, {:.4} m/s", st.entry_speed_m_s, st.exit_speed_m_s);
-    println!("  film z_c*, φ           {:>12.4e} m, {:.4e} 1/s", st.film_m, model.film().phi_1_s);
-    println!("Coefficients (Eq. 27; F = -Q)");
+    outln!("Equilibrium (Eq. 29)")?;
+    outln!("  rolling force Q_y      {:>12.4e} N", st.forces.y_n)?;
+    outln!("  horizontal force Q_x   {:>12.4e} N", st.forces.x_n)?;
+    outln!("  y_c0, x_c0             {:>12.4e} m, {:.4e} m", st.y_c0_m, st.x_c0_m)?;
+    outln!("  neutral point ξn       {:>12.4e} m", st.neutral_m)?;
+    outln!("  entry, exit speed      {:>12.4} m/s, {:.4} m/s", st.entry_speed_m_s, st.exit_speed_m_s)?;
+    outln!("  film z_c*, φ           {:>12.4e} m, {:.4e} 1/s", st.film_m, model.film().phi_1_s)?;
+    outln!("Coefficients (Eq. 27; F = -Q)")?;
     for (i, name) in A_NAMES.iter().chain(B_NAMES.iter()).enumerate() {
         let (used, derived) = if i < 7 {
             (model.coefficients.a[i], model.derived.a[i])
@@ -140,10 +141,11 @@ fn print_table(model: &Model, sc: &Scenario) {
         } else {
             String::new()
         };
-        println!("  {name}  {used:>12.4e}{mark}");
+        outln!("  {name}  {used:>12.4e}{mark}")?;
     }
-    println!("Modal (Eq. 31, per unit mass)");
-    println!("  ω1, ω2  {:.2} rad/s, {:.2} rad/s", c.omega1_rad_s, c.omega2_rad_s);
-    println!("  α1, α2  {:.4} 1/s, {:.4} 1/s", c.alpha1_1_s, c.alpha2_1_s);
-    println!("  ξ1, η2  {:.4e}, {:.4e} 1/(m²s²)", c.xi1, c.eta2);
+    outln!("Modal (Eq. 31, per unit mass)")?;
+    outln!("  ω1, ω2  {:.2} rad/s, {:.2} rad/s", c.omega1_rad_s, c.omega2_rad_s)?;
+    outln!("  α1, α2  {:.4} 1/s, {:.4} 1/s", c.alpha1_1_s, c.alpha2_1_s)?;
+    outln!("  ξ1, η2  {:.4e}, {:.4e} 1/(m²s²)", c.xi1, c.eta2)?;
+    Ok(())
 }

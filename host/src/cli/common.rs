@@ -169,10 +169,31 @@ pub fn json_text<T: Serialize>(v: &T) -> String {
 }
 
 /// A summary as pretty JSON on stdout, for programs.
-pub fn print_json<T: Serialize>(v: &T) {
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{}", json_text(v));
+pub fn print_json<T: Serialize>(v: &T) -> Result<(), RunError> {
+    out(format_args!("{}\n", json_text(v)))
 }
+
+/// Writes to standard output. A reader that went away (`| head -1`) ends
+/// the command quietly ([`RunError::OutputClosed`]); a full disk or another
+/// failure is a one-line error: never a panic.
+pub fn out(text: std::fmt::Arguments) -> Result<(), RunError> {
+    let mut o = std::io::stdout().lock();
+    o.write_fmt(text).and_then(|()| o.flush()).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            RunError::OutputClosed
+        } else {
+            RunError::Io(format!("cannot write to standard output: {}", crate::scenario::io_reason(&e)))
+        }
+    })
+}
+
+/// `println!` through [`out`]: `?` on the result.
+macro_rules! outln {
+    ($($t:tt)*) => {
+        $crate::cli::common::out(format_args!("{}\n", format_args!($($t)*)))
+    };
+}
+pub(crate) use outln;
 
 /// A compact table on stderr, when a person is watching (stdout keeps the
 /// JSON for programs).

@@ -32,6 +32,8 @@ pub const EXIT_RUN_FAILED: i32 = 1;
 pub const EXIT_BAD_INPUT: i32 = 2;
 /// Exit code of a failed peer (the firmware died, hung or fell silent).
 pub const EXIT_PEER_FAILED: i32 = 3;
+/// Exit code when standard output's reader went away (128 + SIGPIPE).
+pub const EXIT_OUTPUT_CLOSED: i32 = 141;
 /// Exit code of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
 pub const EXIT_INTERRUPTED: i32 = 130;
 
@@ -125,10 +127,14 @@ pub fn main() -> i32 {
     });
     let result = dispatch(cli.command);
     if let Err(e) = &result {
-        eprintln!("error: {e}");
+        if !matches!(e, RunError::OutputClosed) {
+            eprintln!("error: {e}");
+        }
     }
     match result {
         Ok(()) => 0,
+        // As a process killed by SIGPIPE (128 + 13) would end.
+        Err(RunError::OutputClosed) => EXIT_OUTPUT_CLOSED,
         Err(RunError::Interrupted { .. }) => EXIT_INTERRUPTED,
         Err(RunError::Input(_)) => EXIT_BAD_INPUT,
         Err(RunError::Peer { .. }) => EXIT_PEER_FAILED,
@@ -147,9 +153,6 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
         Command::Study(a) => study::main(a),
         Command::Bench(a) => bench::main(a),
         Command::Campaign(a) => campaign::main(a),
-        Command::Keys => {
-            keys::main();
-            Ok(())
-        }
+        Command::Keys => keys::main(),
     }
 }

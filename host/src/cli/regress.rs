@@ -1,5 +1,6 @@
 //! `mill-host regress`: every scenario against its golden digest ([`crate::regress`]).
 
+use super::common::outln;
 use std::path::PathBuf;
 
 use super::common::write_error;
@@ -51,14 +52,14 @@ pub fn main(a: Args) -> Result<(), RunError> {
                 ("FAIL", format!("  {why}"))
             }
         };
-        println!("{:<24} {:<8} {:>6.2} s  {}{detail}", o.name, word, o.seconds, &o.digest.get(..23).unwrap_or(""));
+        outln!("{:<24} {:<8} {:>6.2} s  {}{detail}", o.name, word, o.seconds, &o.digest.get(..23).unwrap_or(""))?;
     }
-    println!(
+    outln!(
         "{} scenarios, {} failed, {:.2} s on {n} worker(s)",
         outcomes.len(),
         failed.len(),
         started.elapsed().as_secs_f64()
-    );
+    )?;
     if failed.is_empty() {
         Ok(())
     } else {

@@ -3,6 +3,7 @@
 //! table on stdout and a folder with the traces, `summary.json`, the plots and
 //! `index.html`.
 
+use super::common::outln;
 use std::path::PathBuf;
 
 use serde::Serialize;
@@ -162,21 +163,21 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         files: vec!["summary.json".into(), "afc.csv".into()],
     };
     report.write(&dir).map_err(|e| write_error(&dir, e))?;
-    println!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n);
-    println!(
+    outln!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n)?;
+    outln!(
         "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",
         sc.plant.fidelity.as_str(),
         sc.plant.control_rate_hz,
         sc.plant.substeps,
         sc.duration_s
-    );
-    println!(
+    )?;
+    outln!(
         "  mode               ω2 = {:.2} rad/s ({:.2} Hz), ζ2 = {:.4}; Eq. 43 amplitude {}",
         c.omega2_rad_s,
         c.omega2_rad_s / std::f64::consts::TAU,
         c.alpha2_1_s / (2.0 * c.omega2_rad_s),
         analytic.iter().map(|a| format!("{a:.4e} m")).collect::<Vec<_>>().join(" / ")
-    );
+    )?;
     let transport = match (&s_on.link, s_on.link_name) {
         (Some(l), "qemu") => format!("board image under qemu-system-arm (pid {}), lockstep", l.firmware_pid),
         (Some(_), "serial") => "board on a serial line, lockstep".to_string(),
@@ -187,7 +188,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         ),
         (None, _) => "firmware in-process over the frame codec".to_string(),
     };
-    println!(
+    outln!(
         "  controller         {} law ({}), {} actuator, {transport}",
         law.kind.as_str(),
         match law.kind {
@@ -200,35 +201,35 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
             LawKind::Off => String::new(),
         },
         on.actuator.kind.as_str()
-    );
-    println!("                     control off        control on");
-    println!(
+    )?;
+    outln!("                     control off        control on")?;
+    outln!(
         "  steady amplitude   {:<18} {:<18} {:+.1} dB",
         format!("{:.4e} m", s_off.y.amplitude()),
         format!("{:.4e} m", s_on.y.amplitude()),
         suppression_db
-    );
-    println!(
+    )?;
+    outln!(
         "  peak force         {:<18} {:<18} limit {:.2e} N",
         format!("{:.3e} N", s_off.peak_force_n),
         format!("{:.3e} N", s_on.peak_force_n),
         s_on.design.actuator.force_limit_n
-    );
-    println!(
+    )?;
+    outln!(
         "  Poincaré spread    {:<18} {:<18} (0: single-period)",
         format!("{:.2e} m", s_off.y.strobe_spread()),
         format!("{:.2e} m", s_on.y.strobe_spread())
-    );
-    println!(
+    )?;
+    outln!(
         "  margins            gain {:.1} dB at {:.0} Hz, phase {:.0}° at {:.0} Hz",
         g.gain_margin_db(),
         g.gain_margin_hz,
         g.phase_margin_deg,
         g.crossover_hz
-    );
+    )?;
     if s_on.faults != sim::FaultStats::default() {
         let f = &s_on.faults;
-        println!(
+        outln!(
             "  faults             sensor link: board found {} missing, {} corrupt, {} duplicate, {} late; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",
             f.board_rx.missing,
             f.board_rx.corrupt,
@@ -240,31 +241,31 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
             f.host_rx.late,
             f.held_ticks,
             f.zeroed_ticks
-        );
+        )?;
     }
     match &s_on.link {
         Some(l) => {
             let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));
-            println!(
+            outln!(
                 "  round trip         p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.1} µs over {} ticks",
                 percentile_us(&lat, 50.0),
                 percentile_us(&lat, 99.0),
                 percentile_us(&lat, 99.9),
                 percentile_us(&lat, 100.0),
                 l.ticks
-            );
-            println!(
+            )?;
+            outln!(
                 "  execution          host p50 {:.2} µs (p99 {:.2}), firmware p50 {:.2} µs (p99 {:.2}); {:.2} µs per tick in all",
                 percentile_us(&hx, 50.0),
                 percentile_us(&hx, 99.0),
                 percentile_us(&fx, 50.0),
                 percentile_us(&fx, 99.0),
                 1e6 * wall / ticks
-            );
+            )?;
             if !l.board_instructions.is_empty() {
                 let (ins, rec) = (sorted(&l.board_instructions), sorted(&l.board_handling));
                 let q = |s: &[u32], p: f64| 1000.0 * percentile_us(s, p);
-                println!(
+                outln!(
                     "  board              controller tick p50 {:.0}, p99 {:.0}, max {:.0} instructions ({:.1} % of the {:.0}-cycle tick at 168 MHz); whole record p50 {:.0}, max {:.0}",
                     q(&ins, 50.0),
                     q(&ins, 99.0),
@@ -273,17 +274,17 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
                     crate::link::board::BOARD_CLOCK_HZ / sc.plant.control_rate_hz,
                     q(&rec, 50.0),
                     q(&rec, 100.0)
-                );
+                )?;
             }
         }
-        None => println!(
+        None => outln!(
             "  cycle              {:.2} µs per control tick in-process (plant + sensors + codec + firmware)",
             1e6 * wall / ticks
-        ),
+        )?,
     }
-    println!(
+    outln!(
         "  outputs            {}/{{index.html, trace-off.csv, trace-on.csv, afc.csv, summary.json, *.svg}}",
         dir.display()
-    );
+    )?;
     Ok(())
 }

@@ -47,7 +47,10 @@ pub fn main(a: Args) -> Result<(), RunError> {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
         write_report(&sc, &summary, trace, dir)?;
     }
-    print_json(&doc);
+    print_json(&doc)?;
+    if !summary.faults.board_reported {
+        eprintln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
+    }
     print_table(&summary);
     Ok(())
 }
@@ -79,7 +82,8 @@ pub struct Summary {
     peak_force_n: f64,
     peak_command_n: f64,
     limited_ticks: u64,
-    fault_ticks: u64,
+    /// `None`: no actuator frame arrived to say.
+    fault_ticks: Option<u64>,
     status_seen: u16,
     faults: Faults,
 }
@@ -137,7 +141,8 @@ struct Faults {
 #[derive(Serialize)]
 struct SensorLink {
     injected: Injected,
-    detected_by_board: RxCounters,
+    /// `None`: the board's counts never arrived (not reported is not zero).
+    detected_by_board: Option<RxCounters>,
 }
 
 #[derive(Serialize)]
@@ -249,7 +254,10 @@ impl Timing {
 impl Faults {
     fn new(f: &sim::FaultStats) -> Self {
         Self {
-            sensor_link: SensorLink { injected: f.sensor_injected, detected_by_board: f.board_rx },
+            sensor_link: SensorLink {
+                injected: f.sensor_injected,
+                detected_by_board: f.board_reported.then_some(f.board_rx),
+            },
             actuator_link: ActuatorLink { injected: f.actuator_injected, detected_by_host: f.host_rx },
             held_ticks: f.held_ticks,
             zeroed_ticks: f.zeroed_ticks,
@@ -319,7 +327,7 @@ impl Summary {
             peak_force_n: s.peak_force_n,
             peak_command_n: s.peak_command_n,
             limited_ticks: s.limited_ticks,
-            fault_ticks: s.fault_ticks,
+            fault_ticks: s.faults.board_reported.then_some(s.fault_ticks),
             status_seen: s.status_seen,
             faults: Faults::new(&s.faults),
         }

@@ -1,5 +1,6 @@
 //! `mill-host study`: the paper's parameter studies ([`crate::study`]).
 
+use super::common::outln;
 use std::path::PathBuf;
 
 use super::common::{with_progress, Common};
@@ -35,12 +36,12 @@ pub fn main(a: Args) -> Result<(), RunError> {
         let total = st.values.len() as u64 * 2 * points as u64 * per_point;
         let r = with_progress(st.name, total, || study::run(st, &sc, points))?;
         let [csv, svg] = r.write(&a.out)?;
-        print!("{}", r.report());
-        println!("  wrote {} and {}", csv.display(), svg.display());
+        super::common::out(format_args!("{}", r.report()))?;
+        outln!("  wrote {} and {}", csv.display(), svg.display())?;
         unsupported += r.verdicts.iter().filter(|v| !v.supported).count();
     }
     if unsupported > 0 {
-        println!("{unsupported} of the paper's claims not supported by this model (docs/model.md §3.4 says why)");
+        outln!("{unsupported} of the paper's claims not supported by this model (docs/model.md §3.4 says why)")?;
     }
     Ok(())
 }

@@ -92,7 +92,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
     let (csv, points, summary) = with_progress("sweep", total, || sweep(&sc, a.axis, &sigmas, &out))?;
     AtomicFile::write_all(&out, &csv).map_err(|e| write_error(&out, e))?;
-    print_json(&summary);
+    print_json(&summary)?;
     let show = |d| {
         sim::largest_step(&points, d).map_or("none".into(), |(s0, s1, a0, a1)| {
             format!("{a0:.3e} m → {a1:.3e} m between σ = {s0:.2} and {s1:.2} rad/s")

@@ -101,6 +101,8 @@ struct Sample {
 struct BoardCounts {
     /// The board's receiver's counts, as its last kept answer reported them.
     rx: RxCounters,
+    /// An answer was kept (the counts are the board's, not the default).
+    reported: bool,
     bad_samples: super::BadSamples,
 }
 
@@ -226,6 +228,7 @@ impl ClosedLoop {
 
     fn count_board(&mut self, f: &ActuatorFrame) {
         self.board.rx = f.rx;
+        self.board.reported = true;
         let b = &mut self.board.bad_samples;
         b.stale += u64::from(f.status.intersects(BoardStatus::ADC_STALE));
         b.out_of_range += u64::from(f.status.intersects(BoardStatus::ADC_RANGE));
@@ -242,6 +245,7 @@ impl ClosedLoop {
             sensor_injected: link.sensor_injected,
             actuator_injected: link.actuator_injected,
             board_rx: self.board.rx,
+            board_reported: self.board.reported,
             host_rx: link.host_rx,
             held_ticks: amp.held,
             zeroed_ticks: amp.zeroed,

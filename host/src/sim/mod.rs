@@ -49,6 +49,9 @@ pub enum RunError {
         /// Where the rows written so far were kept.
         partial: Option<PathBuf>,
     },
+    /// Standard output was closed by its reader (`| head -1`): the command
+    /// ends quietly.
+    OutputClosed,
     /// The peer (firmware) failed: died, hung, fell silent.
     Peer {
         /// What happened, naming the firmware.
@@ -83,6 +86,7 @@ impl fmt::Display for RunError {
             Self::Mismatch(e) => write!(f, "{e}"),
             Self::Interrupted { t_s, partial } => write!(f, "interrupted at t = {t_s:.4} s{}", kept(partial)),
             Self::Peer { message, partial } => write!(f, "{message}{}", kept(partial)),
+            Self::OutputClosed => write!(f, "standard output closed"),
         }
     }
 }

@@ -122,6 +122,9 @@ pub struct FaultStats {
     /// What the board's receiver counted of the sensor link (as its last
     /// accepted actuator frame reported it).
     pub board_rx: RxCounters,
+    /// Whether any actuator frame arrived to report the board's counts: if
+    /// none did, `board_rx` and the run's `fault_ticks` are unknown, not zero.
+    pub board_reported: bool,
     /// What the plant's receiver counted of the actuator link.
     pub host_rx: RxCounters,
     /// Ticks the amplifier held the last command (no fresh frame).

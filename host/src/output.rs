@@ -1,28 +1,208 @@
-//! Output files: written under a temporary name and renamed when complete,
-//! so that a failed run never leaves a file that looks complete.
+//! Output files, and the rules for the path they go to.
+//!
+//! - **A new path or a regular file**: written under `.NAME.tmp-PID` beside
+//!   the file and renamed over it when complete, so that a failed run never
+//!   leaves a file that looks complete and never damages the old one. The
+//!   new file keeps an existing file's permissions.
+//! - **A character device (`/dev/null`, a tty) or a FIFO**: written in
+//!   place, opened for writing, no temporary, no rename; a rename would
+//!   replace the device or the pipe with a plain file (as root, `--out
+//!   /dev/null` turned the device into a file). A failed run there just
+//!   fails: nothing is kept "incomplete", the bytes are already gone.
+//! - **A symlink**: followed (every link of a chain). A link to a regular
+//!   file has its *target* replaced atomically and stays a link; a dangling
+//!   link is written through to the path it names when that path's folder
+//!   exists; a link to a device or FIFO writes there in place. The
+//!   `.incomplete` copy of a failed trace goes beside the file written.
+//! - **Refused** ([`check_output`], also checked when a file is created,
+//!   before any row): a directory, a missing folder, a folder or an
+//!   existing file this process may not write, a block device (a disk),
+//!   a socket (it cannot be opened as a file), a symlink loop.
+//! - **Leftovers**: a temporary is removed on every failure (and on drop).
+//!   A killed process cannot remove its own; creating an output removes the
+//!   `.NAME.tmp-PID` beside it whose process no longer exists
+//!   (`/proc/PID`). (A reused pid keeps a leftover until that process ends
+//!   too: harmless.)
 
-use std::fs::File;
+use std::fs::{File, Metadata, OpenOptions};
 use std::io::{self, BufWriter, Write};
+use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-/// A file that appears under its name only on [`AtomicFile::commit`].
+/// What may be given as an output, for the messages.
+const ALLOWED: &str =
+    "an output must be a new or regular file (or a symlink to one), a character device such as /dev/null, or a FIFO";
+
+/// Where the bytes of an output go.
+#[derive(Debug, PartialEq, Eq)]
+enum Plan {
+    /// A regular file (`exists`) or a new one at this path: temporary and rename.
+    Replace { file: PathBuf, exists: bool },
+    /// A character device or a FIFO: opened and written as it is.
+    InPlace(PathBuf),
+}
+
+/// `path` with every symlink of a chain followed (not its folders': the
+/// temporary goes beside the last name, a rename within one folder).
+fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
+    let mut p = path.to_path_buf();
+    // Linux's own limit on a chain (ELOOP).
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = std::fs::read_link(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+                p = match p.parent() {
+                    Some(dir) if to.is_relative() => dir.join(to),
+                    _ => to,
+                };
+            }
+            Ok(m) => return Ok((p, Some(m))),
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok((p, None)),
+            Err(e) => return Err(format!("{}: {}", p.display(), reason(&e))),
+        }
+    }
+    Err(format!("{}: too many levels of symbolic links; {ALLOWED}", path.display()))
+}
+
+fn reason(e: &io::Error) -> String {
+    crate::scenario::io_reason(e)
+}
+
+/// Whether this process may write `path` (effective ids: as root, only a
+/// read-only file system refuses).
+fn writable(path: &Path, what: &str) -> Result<(), String> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes())
+        .map_err(|_| format!("{}: a path with a NUL byte", path.display()))?;
+    // SAFETY: a valid NUL-terminated path; faccessat reads it and nothing else.
+    let rc = unsafe { libc::faccessat(libc::AT_FDCWD, c.as_ptr(), libc::W_OK, libc::AT_EACCESS) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("{}: {what} not writable ({}); {ALLOWED}", path.display(), reason(&io::Error::last_os_error())))
+    }
+}
+
+/// The plan for `path`, or one line on what is wrong and what is allowed.
+fn plan(path: &Path) -> Result<Plan, String> {
+    if path.file_name().is_none() {
+        return Err(format!("{}: names no file; {ALLOWED}", path.display()));
+    }
+    let (file, meta) = follow_links(path)?;
+    let shown =
+        if file == path { path.display().to_string() } else { format!("{} (→ {})", path.display(), file.display()) };
+    let Some(meta) = meta else {
+        let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(format!("{shown}: folder {} does not exist; {ALLOWED}", dir.display()));
+        }
+        writable(dir, "its folder is")?;
+        return Ok(Plan::Replace { file, exists: false });
+    };
+    let t = meta.file_type();
+    if t.is_dir() {
+        return Err(format!("{shown}: is a directory; {ALLOWED}"));
+    }
+    if t.is_block_device() {
+        return Err(format!("{shown}: is a block device (a disk), not overwritten; {ALLOWED}"));
+    }
+    if t.is_socket() {
+        return Err(format!("{shown}: is a socket, which cannot be opened as a file; {ALLOWED}"));
+    }
+    writable(&file, "the file is")?;
+    if t.is_file() {
+        let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        writable(dir, "its folder is")?;
+        return Ok(Plan::Replace { file, exists: true });
+    }
+    // Character devices and FIFOs.
+    Ok(Plan::InPlace(file))
+}
+
+/// Checks an output path before any work: `Err` is one line saying what is
+/// wrong and what is allowed (the command line exits with status 2).
+pub fn check_output(path: &Path) -> Result<(), String> {
+    plan(path).map(|_| ())
+}
+
+/// The pid of a temporary `.NAME.tmp-PID` of `name`.
+fn leftover_pid(entry: &str, name: &str) -> Option<u32> {
+    let pid = entry.strip_prefix('.')?.strip_prefix(name)?.strip_prefix(".tmp-")?;
+    if pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+/// Removes the temporaries of `file` left by processes that are gone.
+/// Returns what was removed.
+pub fn remove_leftovers(file: &Path) -> Vec<PathBuf> {
+    let (Some(dir), Some(name)) = (file.parent(), file.file_name()) else { return Vec::new() };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let name = name.to_string_lossy();
+    let mut removed = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let entry = e.file_name();
+        let Some(pid) = leftover_pid(&entry.to_string_lossy(), &name) else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let p = e.path();
+            if std::fs::remove_file(&p).is_ok() {
+                removed.push(p);
+            }
+        }
+    }
+    removed
+}
+
+/// A file that appears under its name only on [`AtomicFile::commit`] (a
+/// device or FIFO is written in place: see the module documentation).
 pub struct AtomicFile {
+    /// The file written (symlinks followed).
     path: PathBuf,
-    tmp: PathBuf,
+    /// The temporary, `None` in place.
+    tmp: Option<PathBuf>,
     out: Option<BufWriter<File>>,
+    /// Renamed into place: nothing left to clean.
+    committed: bool,
 }
 
 impl AtomicFile {
-    /// Opens `.NAME.tmp-PID` beside `path`.
+    /// Opens `.NAME.tmp-PID` beside `path` (or `path` itself when it is a
+    /// device or FIFO); refuses what [`check_output`] refuses.
     pub fn create(path: &Path) -> io::Result<Self> {
-        let name = path
-            .file_name()
-            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "output path has no file name"))?;
-        let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
-        let file = File::create(&tmp)?;
-        Ok(Self { path: path.to_owned(), tmp, out: Some(BufWriter::new(file)) })
+        let plan = plan(path).map_err(io::Error::other)?;
+        let (file, exists) = match plan {
+            Plan::InPlace(file) => {
+                // No truncation: a device or a pipe has nothing to truncate.
+                let f = OpenOptions::new().write(true).open(&file)?;
+                return Ok(Self { path: file, tmp: None, out: Some(BufWriter::new(f)), committed: false });
+            }
+            Plan::Replace { file, exists } => (file, exists),
+        };
+        remove_leftovers(&file);
+        let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let tmp = file.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+        let f = File::create(&tmp)?;
+        let me = Self { path: file, tmp: Some(tmp), out: Some(BufWriter::new(f)), committed: false };
+        if exists {
+            // The replacement keeps the old file's mode (a 0600 stays 0600).
+            if let Ok(m) = std::fs::metadata(&me.path) {
+                let _ = std::fs::set_permissions(me.tmp.as_ref().expect("temporary"), m.permissions());
+            }
+        }
+        Ok(me)
+    }
+
+    /// The file written (symlinks followed).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Written in place (a device or FIFO): no rename, nothing kept on failure.
+    pub fn in_place(&self) -> bool {
+        self.tmp.is_none()
     }
 
     /// The writer.
@@ -30,19 +210,26 @@ impl AtomicFile {
         self.out.as_mut().expect("an AtomicFile is written only before commit")
     }
 
-    /// Flushes and renames to the final name.
+    /// Flushes and renames to the final name; returns the file written.
     pub fn commit(self) -> io::Result<PathBuf> {
         let path = self.path.clone();
         self.commit_as(&path)
     }
 
-    /// Flushes and renames to `target` instead (an incomplete trace).
+    /// Flushes and renames to `target` instead (an incomplete trace); in
+    /// place, flushes only and returns the file written. On any error the
+    /// temporary is removed.
     pub fn commit_as(mut self, target: &Path) -> io::Result<PathBuf> {
-        if let Some(out) = self.out.take() {
-            let file = out.into_inner().map_err(|e| e.into_error())?;
-            file.sync_all()?;
-        }
-        std::fs::rename(&self.tmp, target)?;
+        let Some(out) = self.out.take() else { return Ok(self.path.clone()) };
+        let file = out.into_inner().map_err(|e| e.into_error())?;
+        let Some(tmp) = self.tmp.clone() else {
+            // fsync is not defined on a pipe or a device.
+            return Ok(self.path.clone());
+        };
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&tmp, target)?;
+        self.committed = true;
         Ok(target.to_owned())
     }
 
@@ -56,8 +243,8 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.out.take().is_some() {
-            let _ = std::fs::remove_file(&self.tmp);
+        if let (false, Some(tmp)) = (self.committed, &self.tmp) {
+            let _ = std::fs::remove_file(tmp);
         }
     }
 }
@@ -225,19 +412,30 @@ impl TraceWriter {
         self.rows
     }
 
-    /// Commits the file under its name; returns the digest.
+    /// Commits the file under its name, removes a failed run's
+    /// `NAME.incomplete.csv` beside it (this trace supersedes it); returns
+    /// the digest.
     pub fn finish(self) -> io::Result<String> {
         if let Some(f) = self.file {
-            f.commit()?;
+            let in_place = f.in_place();
+            let written = f.commit()?;
+            if !in_place {
+                match std::fs::remove_file(incomplete_path(&written)) {
+                    Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
+                    _ => {}
+                }
+            }
         }
         Ok(self.digest.finish())
     }
 
-    /// Keeps what was written under the `.incomplete` name; returns that path.
+    /// Keeps what was written under the `.incomplete` name; returns that
+    /// path. Written in place (a device, a FIFO), nothing can be kept: `None`.
     pub fn abandon(self) -> io::Result<Option<PathBuf>> {
         match self.file {
+            Some(f) if f.in_place() => Ok(None),
             Some(f) => {
-                let target = incomplete_path(&f.path);
+                let target = incomplete_path(f.path());
                 f.commit_as(&target).map(Some)
             }
             None => Ok(None),
@@ -274,6 +472,156 @@ mod tests {
     fn incomplete_name() {
         assert_eq!(incomplete_path(Path::new("/x/trace.csv")), PathBuf::from("/x/trace.incomplete.csv"));
         assert_eq!(incomplete_path(Path::new("t")), PathBuf::from("t.incomplete"));
+    }
+
+    /// The names in a folder.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> =
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn dev_null_is_written_in_place_and_stays_a_device() {
+        use std::os::unix::fs::FileTypeExt;
+        let null = Path::new("/dev/null");
+        // Checked first: a regression must fail here, not replace the device.
+        assert_eq!(plan(null), Ok(Plan::InPlace(null.to_path_buf())));
+        AtomicFile::write_all(null, "x\n").unwrap();
+        let mut t = TraceWriter::create(Some(null), &["a"]).unwrap();
+        t.row(&[1.0]).unwrap();
+        t.finish().unwrap();
+        let mut t = TraceWriter::create(Some(null), &["a"]).unwrap();
+        t.row(&[1.0]).unwrap();
+        assert_eq!(t.abandon().unwrap(), None, "nothing is kept of a run to a device");
+        assert!(std::fs::symlink_metadata(null).unwrap().file_type().is_char_device());
+        assert!(check_output(null).is_ok());
+    }
+
+    #[test]
+    fn a_fifo_gets_the_bytes_and_stays_a_fifo() {
+        use std::os::unix::ffi::OsStrExt;
+        use std::os::unix::fs::FileTypeExt;
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("pipe.csv");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        assert_eq!(plan(&fifo), Ok(Plan::InPlace(fifo.clone())));
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+        };
+        let mut t = TraceWriter::create(Some(&fifo), &["a", "b"]).unwrap();
+        t.row(&[1.0, 2.5]).unwrap();
+        t.finish().unwrap();
+        assert_eq!(reader.join().unwrap(), "a,b\n1.0,2.5\n");
+        assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+        assert_eq!(names(dir.path()), ["pipe.csv"], "no temporary");
+    }
+
+    #[test]
+    fn a_symlink_stays_a_link_and_its_target_is_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let real = dir.path().join("real.csv");
+        std::fs::write(&real, "old").unwrap();
+        let link = dir.path().join("link.csv");
+        std::os::unix::fs::symlink("real.csv", &link).unwrap();
+        AtomicFile::write_all(&link, "new").unwrap();
+        assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+        assert_eq!(std::fs::read_to_string(&real).unwrap(), "new");
+        // A dangling link is written through to the path it names…
+        let dangling = dir.path().join("dangling.csv");
+        std::os::unix::fs::symlink(dir.path().join("made.csv"), &dangling).unwrap();
+        AtomicFile::write_all(&dangling, "made").unwrap();
+        assert!(std::fs::symlink_metadata(&dangling).unwrap().file_type().is_symlink());
+        assert_eq!(std::fs::read_to_string(dir.path().join("made.csv")).unwrap(), "made");
+        // …when that path's folder exists.
+        let nowhere = dir.path().join("nowhere.csv");
+        std::os::unix::fs::symlink(dir.path().join("no/such/dir/x.csv"), &nowhere).unwrap();
+        assert!(check_output(&nowhere).unwrap_err().contains("does not exist"));
+        // A loop is refused.
+        let a = dir.path().join("loop.csv");
+        std::os::unix::fs::symlink("loop.csv", &a).unwrap();
+        assert!(check_output(&a).unwrap_err().contains("symbolic links"));
+        assert_eq!(names(dir.path()), ["dangling.csv", "link.csv", "loop.csv", "made.csv", "nowhere.csv", "real.csv"]);
+    }
+
+    #[test]
+    fn a_directory_and_a_missing_folder_are_refused_before_any_work() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = check_output(dir.path()).unwrap_err();
+        assert!(e.contains("is a directory") && e.contains("/dev/null"), "{e}");
+        let e = check_output(&dir.path().join("no/t.csv")).unwrap_err();
+        assert!(e.contains("does not exist"), "{e}");
+        assert!(check_output(&dir.path().join("t.csv")).is_ok());
+        // Creating refuses them too, before a row: no full-size temporary.
+        assert!(TraceWriter::create(Some(dir.path()), &["a"]).is_err());
+        assert!(AtomicFile::create(&dir.path().join("no/t.csv")).is_err());
+        assert!(names(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn an_unwritable_file_or_folder_is_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } == 0 {
+            eprintln!("skipped: root may write anything (only a read-only file system refuses)");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("ro.csv");
+        std::fs::write(&f, "x").unwrap();
+        std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o444)).unwrap();
+        assert!(check_output(&f).unwrap_err().contains("not writable"));
+        let sub = dir.path().join("ro");
+        std::fs::create_dir(&sub).unwrap();
+        std::fs::set_permissions(&sub, std::fs::Permissions::from_mode(0o555)).unwrap();
+        assert!(check_output(&sub.join("t.csv")).unwrap_err().contains("folder is not writable"));
+    }
+
+    #[test]
+    fn a_dead_processs_temporary_is_removed_and_a_live_ones_is_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        assert!(!Path::new(&format!("/proc/{dead}")).exists());
+        // pid 1 is always alive.
+        for pid in [dead, 1] {
+            std::fs::write(dir.path().join(format!(".a.csv.tmp-{pid}")), "left").unwrap();
+        }
+        std::fs::write(dir.path().join(".b.csv.tmp-999999999"), "another file's").unwrap();
+        AtomicFile::write_all(&dir.path().join("a.csv"), "new").unwrap();
+        assert_eq!(names(dir.path()), [".a.csv.tmp-1", ".b.csv.tmp-999999999", "a.csv"]);
+    }
+
+    #[test]
+    fn a_failed_commit_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut f = AtomicFile::create(&dir.path().join("a.csv")).unwrap();
+        f.out().write_all(b"rows").unwrap();
+        assert!(f.commit_as(&dir.path().join("gone/a.csv")).is_err());
+        assert!(names(dir.path()).is_empty());
+    }
+
+    #[test]
+    fn a_complete_trace_removes_a_stale_incomplete_one_and_keeps_the_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.csv");
+        let mut t = TraceWriter::create(Some(&p), &["a"]).unwrap();
+        t.row(&[1.0]).unwrap();
+        assert_eq!(t.abandon().unwrap(), Some(dir.path().join("t.incomplete.csv")));
+        std::fs::write(&p, "old").unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        let mut t = TraceWriter::create(Some(&p), &["a"]).unwrap();
+        t.row(&[2.0]).unwrap();
+        t.finish().unwrap();
+        assert_eq!(names(dir.path()), ["t.csv"]);
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a\n2.0\n");
+        assert_eq!(std::fs::metadata(&p).unwrap().permissions().mode() & 0o777, 0o600);
     }
 
     #[test]

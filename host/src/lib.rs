@@ -13,6 +13,7 @@ pub mod output;
 pub mod plot;
 pub mod regress;
 pub mod report;
+pub mod run_dir;
 pub mod scenario;
 pub mod sim;
 pub mod study;

@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use serde_json::{json, Value};
@@ -105,7 +106,7 @@ fn from_json(v: &Value) -> Option<(String, Fingerprint)> {
 }
 
 fn judge(path: &Path, golden_dir: &Path, bless: bool) -> Outcome {
-    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = stem(path);
     let started = Instant::now();
     let outcome = |verdict, digest: String| Outcome {
         name: name.clone(),
@@ -153,28 +154,115 @@ fn judge(path: &Path, golden_dir: &Path, bless: bool) -> Outcome {
     outcome(Verdict::Fail(format!("digest {digest} ≠ golden {want}: {at}")), digest)
 }
 
-/// Runs every case on `threads` workers; results in the order of `cases`.
+/// Most workers `regress` accepts. Each case is one single-threaded run,
+/// so workers beyond the cores only queue; 256 is above the cores of any
+/// machine this runs on, and its stacks (2 MiB of address space each) are
+/// bounded. The command line refuses more (exit status 2).
+pub const MAX_THREADS: usize = 256;
+
+/// Runs every case on `threads` workers (at most one a case); results in
+/// the order of `cases`. A case whose run panicked is a failure, never lost.
 pub fn regress(cases: &[PathBuf], golden: &Path, bless: bool, threads: usize) -> Vec<Outcome> {
+    run_cases(cases, threads, |path| judge(path, golden, bless))
+}
+
+/// The panic's message, when it has one.
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into())
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+fn lost(path: &Path, why: &str) -> Outcome {
+    Outcome { name: stem(path), verdict: Verdict::Fail(format!("lost: {why}")), digest: String::new(), seconds: 0.0 }
+}
+
+/// [`regress`] with the per-case work as a parameter: `min(threads,
+/// cases)` workers take cases in turn; each outcome is kept the moment it
+/// exists, so a panic loses no other case; a case that panicked, and any
+/// case left without an outcome, is a `Fail` starting with "lost:".
+pub fn run_cases<F>(cases: &[PathBuf], threads: usize, work: F) -> Vec<Outcome>
+where
+    F: Fn(&Path) -> Outcome + Sync,
+{
     let next = AtomicUsize::new(0);
-    let mut results: Vec<Option<Outcome>> = vec![None; cases.len()];
-    let chunks: Vec<Vec<(usize, Outcome)>> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads.max(1))
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(path) = cases.get(i) else { break };
-                        mine.push((i, judge(path, golden, bless)));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        workers.into_iter().map(|w| w.join().unwrap_or_default()).collect()
+    let results: Mutex<Vec<Option<Outcome>>> = Mutex::new(vec![None; cases.len()]);
+    let workers = threads.clamp(1, cases.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(path) = cases.get(i) else { break };
+                // The worker goes on after a panic: one case is lost, not its queue.
+                let o = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(path)))
+                    .unwrap_or_else(|p| lost(path, &format!("worker panicked: {}", panic_message(&*p))));
+                results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(o);
+            });
+        }
     });
-    for (i, o) in chunks.into_iter().flatten() {
-        results[i] = Some(o);
+    let results = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    results
+        .into_iter()
+        .zip(cases)
+        .map(|(o, path)| o.unwrap_or_else(|| lost(path, "worker panicked before recording an outcome")))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    fn paths(n: usize) -> Vec<PathBuf> {
+        (0..n).map(|i| PathBuf::from(format!("case{i}.toml"))).collect()
     }
-    results.into_iter().flatten().collect()
+
+    fn pass(path: &Path) -> Outcome {
+        Outcome { name: stem(path), verdict: Verdict::Pass, digest: "d".into(), seconds: 0.0 }
+    }
+
+    #[test]
+    fn workers_are_at_most_the_cases() {
+        let seen = Mutex::new(HashSet::new());
+        let out = run_cases(&paths(3), 64, |p| {
+            seen.lock().unwrap().insert(std::thread::current().id());
+            // Long enough that every worker would have taken one.
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            pass(p)
+        });
+        assert_eq!(out.len(), 3);
+        assert!(seen.lock().unwrap().len() <= 3);
+        assert!(out.iter().all(|o| o.verdict == Verdict::Pass));
+        assert!(run_cases(&[], MAX_THREADS, pass).is_empty());
+    }
+
+    #[test]
+    fn a_panicking_case_is_a_failure_and_the_others_still_run() {
+        for threads in [1, 2, 8] {
+            let out = run_cases(&paths(6), threads, |p| {
+                if p == Path::new("case2.toml") || p == Path::new("case5.toml") {
+                    panic!("boom in {}", p.display());
+                }
+                pass(p)
+            });
+            let names: Vec<&str> = out.iter().map(|o| o.name.as_str()).collect();
+            assert_eq!(names, ["case0", "case1", "case2", "case3", "case4", "case5"], "in the order of the cases");
+            for (i, o) in out.iter().enumerate() {
+                match (i, &o.verdict) {
+                    (2 | 5, Verdict::Fail(why)) => {
+                        assert!(why.starts_with("lost: worker panicked") && why.contains("boom"), "{why}")
+                    }
+                    (2 | 5, v) => panic!("case {i}: {v:?}"),
+                    (_, v) => assert_eq!(*v, Verdict::Pass, "case {i} ({threads} threads)"),
+                }
+            }
+            let failed = out.iter().filter(|o| matches!(o.verdict, Verdict::Fail(_))).count();
+            assert_eq!(failed, 2, "never \"0 failed\" after a panic");
+        }
+    }
 }

@@ -25,25 +25,41 @@ pub struct Trace {
 
 impl Trace {
     /// Reads a trace CSV written by a run (columns of [`TraceRow::COLUMNS`]).
+    /// Every row must have the header's fields, each a number: a ragged or
+    /// damaged row is an error naming its line, never a short column.
     pub fn read(path: &Path, label: &str) -> io::Result<Self> {
         let text = std::fs::read_to_string(path)?;
+        Self::parse(&text, label).map_err(|e| io::Error::other(format!("{}: {e}", path.display())))
+    }
+
+    /// [`Trace::read`] of the text of a trace.
+    pub fn parse(text: &str, label: &str) -> Result<Self, String> {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
         if header != TraceRow::COLUMNS {
-            return Err(io::Error::other(format!("{}: not a trace (header {header:?})", path.display())));
+            return Err(format!("not a trace (header {header:?})"));
         }
-        let mut columns = vec![Vec::new(); TraceRow::COLUMNS.len()];
-        for line in lines {
-            for (col, field) in columns.iter_mut().zip(line.split(',')) {
-                col.push(field.parse().unwrap_or(f64::NAN));
+        let width = TraceRow::COLUMNS.len();
+        let mut columns = vec![Vec::new(); width];
+        for (n, line) in lines.enumerate() {
+            // Line 1 is the header.
+            let line_no = n + 2;
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != width {
+                return Err(format!("line {line_no}: {} fields, the header has {width}", fields.len()));
+            }
+            for ((col, field), name) in columns.iter_mut().zip(fields).zip(TraceRow::COLUMNS) {
+                let v =
+                    field.trim().parse().map_err(|_| format!("line {line_no}: {name} = {field:?} is not a number"))?;
+                col.push(v);
             }
         }
         Ok(Self { label: label.into(), columns })
     }
 
+    /// A column by name; empty for a name the trace does not have.
     fn col(&self, name: &str) -> &[f64] {
-        let i = TraceRow::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
-        &self.columns[i]
+        TraceRow::COLUMNS.iter().position(|c| *c == name).and_then(|i| self.columns.get(i)).map_or(&[], Vec::as_slice)
     }
 
     /// (t, scale·column), thinned to [`MAX_POINTS`].
@@ -56,21 +72,30 @@ impl Trace {
     /// (y, ẏ) over the last quarter: the steady orbit.
     fn phase(&self) -> Vec<(f64, f64)> {
         let (y, v) = (self.col("y_m"), self.col("ydot_m_s"));
-        let from = y.len() - y.len() / 4;
-        y[from..].iter().zip(&v[from..]).map(|(&y, &v)| (1e3 * y, 1e3 * v)).collect()
+        let n = y.len().min(v.len());
+        let from = n - n / 4;
+        y[from..n].iter().zip(&v[from..n]).map(|(&y, &v)| (1e3 * y, 1e3 * v)).collect()
     }
 
     /// (y, ẏ) at every drive period of the last half (the sample nearest to
     /// n·T): one point for a single-period motion.
     fn poincare(&self, drive_rad_s: f64) -> Vec<(f64, f64)> {
         let (t, y, v) = (self.col("t_s"), self.col("y_m"), self.col("ydot_m_s"));
+        let len = t.len().min(y.len()).min(v.len());
+        let t = &t[..len];
         let (Some(&t0), Some(&t1)) = (t.first(), t.last()) else { return Vec::new() };
-        let dt = if t.len() > 1 { (t1 - t0) / (t.len() - 1) as f64 } else { return Vec::new() };
+        let dt = if len > 1 { (t1 - t0) / (len - 1) as f64 } else { return Vec::new() };
         let period = std::f64::consts::TAU / drive_rad_s;
+        // A period that is not a positive number (no drive, a negative
+        // frequency) or a time that does not advance has no section.
+        if !(period.is_finite() && period > 0.0 && dt.is_finite() && dt > 0.0) {
+            return Vec::new();
+        }
         let mut out = Vec::new();
         let mut n = ((t0 + 0.5 * (t1 - t0)) / period).ceil();
-        while n * period <= t1 {
-            let i = (((n * period - t0) / dt).round() as usize).min(t.len() - 1);
+        // At most one point a sample: a period shorter than a sample strobes nothing new.
+        while n * period <= t1 && out.len() < len {
+            let i = (((n * period - t0) / dt).round().max(0.0) as usize).min(len - 1);
             out.push((1e3 * y[i], 1e3 * v[i]));
             n += 1.0;
         }
@@ -119,6 +144,7 @@ fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], col: &str, sca
 
 /// Histogram of `values` (µs) in `bins` bins: (bin centre, count).
 fn histogram(values_us: &[f64], bins: usize) -> Vec<(f64, f64)> {
+    let bins = bins.max(1);
     let (lo, hi) = values_us.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
     if !(hi > lo) {
         return values_us.first().map(|&v| vec![(v, values_us.len() as f64)]).unwrap_or_default();
@@ -239,5 +265,68 @@ impl Report<'_> {
         AtomicFile::write_all(&index, &html)?;
         written.push(index);
         Ok(written)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> String {
+        TraceRow::COLUMNS.join(",")
+    }
+
+    fn row(t: f64) -> String {
+        TraceRow::COLUMNS
+            .iter()
+            .map(|c| match *c {
+                "t_s" => format!("{t:?}"),
+                "y_m" => format!("{:?}", 1e-4 * (100.0 * t).sin()),
+                _ => "0.0".into(),
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
+    #[test]
+    fn a_ragged_row_is_an_error_naming_its_line() {
+        let mut text = format!("{}\n{}\n{}\n", header(), row(0.0), row(1e-4));
+        // Line 4 short by one field, then a full line.
+        let short = row(2e-4);
+        text.push_str(&short[..short.rfind(',').unwrap()]);
+        text.push('\n');
+        text.push_str(&row(3e-4));
+        let e = Trace::parse(&text, "x").err().unwrap();
+        assert!(e.starts_with("line 4:") && e.contains("fields"), "{e}");
+        // One field too many.
+        let text = format!("{}\n{},0.0\n", header(), row(0.0));
+        assert!(Trace::parse(&text, "x").err().unwrap().starts_with("line 2:"));
+        // A field that is not a number.
+        let text = format!("{}\n{}\n", header(), row(0.0).replacen("0.0", "x", 1));
+        assert!(Trace::parse(&text, "x").err().unwrap().contains("is not a number"));
+    }
+
+    #[test]
+    fn the_report_of_short_or_odd_traces_never_panics() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows: Vec<String> = (0..50).map(|i| row(f64::from(i) * 1e-4)).collect();
+        for text in [header(), format!("{}\n{}", header(), rows[0]), format!("{}\n{}", header(), rows.join("\n"))] {
+            let tr = Trace::parse(&text, "run").unwrap();
+            for drive in [0.0, -100.0, 1e9, f64::NAN, 100.0] {
+                assert!(tr.poincare(drive).len() <= 50);
+            }
+            let report = Report {
+                title: "t".into(),
+                summary: vec![],
+                runs: vec![(tr, dir.path().join("trace.csv"))],
+                drive_rad_s: -3.0,
+                afc: None,
+                latency: None,
+                files: vec![],
+            };
+            report.write(dir.path()).unwrap();
+        }
+        assert!(histogram(&[1.0, 2.0], 0).len() == 1);
+        assert!(histogram(&[], 10).is_empty());
     }
 }

@@ -67,11 +67,35 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// `target/<profile>/examples/budget`, built first: `cargo test --test
+/// timing` builds this test, not the examples it runs. Cargo is asked every
+/// time (a no-op when the example is up to date), so a stale binary is never
+/// measured either.
+fn budget_binary() -> std::path::PathBuf {
+    static BUILT: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| env!("CARGO").to_string());
+            let workspace = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+            let mut cmd = Command::new(cargo);
+            cmd.current_dir(&workspace).args(["build", "-q", "-p", "tests", "--example", "budget"]);
+            if !cfg!(debug_assertions) {
+                cmd.arg("--release");
+            }
+            let status = cmd.status().expect("cargo starts to build the budget example");
+            assert!(status.success(), "building examples/budget failed (see cargo's output above)");
+            let exe = binary("examples/budget");
+            assert!(exe.is_file(), "{} missing after cargo built it", exe.display());
+            exe
+        })
+        .clone()
+}
+
 /// Instructions collected inside `budget::part_*` for `n` calls.
 fn collected(part: &str, case: &str, n: u64) -> u64 {
     let out = Command::new("valgrind")
         .args(["--tool=callgrind", "--callgrind-out-file=/dev/null", "--toggle-collect=budget::part_*"])
-        .arg(binary("examples/budget"))
+        .arg(budget_binary())
         .args([part, case, &n.to_string()])
         .output()
         .expect("valgrind runs");

@@ -30,18 +30,8 @@ pub fn is_run_file(name: &str) -> bool {
 
 /// `YYYYMMDD-HHMMSS` of a time in seconds since 1970 (UTC).
 pub fn stamp(unix_s: u64) -> String {
-    let (days, rem) = (unix_s / 86_400, unix_s % 86_400);
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem / 60 % 60, rem % 60)
+    chrono::DateTime::from_timestamp(unix_s as i64, 0)
+        .map_or_else(|| "19700101-000000".into(), |t| t.format("%Y%m%d-%H%M%S").to_string())
 }
 
 fn failed(dir: &Path, e: &io::Error) -> String {

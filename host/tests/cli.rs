@@ -1,5 +1,6 @@
 //! The command-line contracts of the README, end to end through the binary.
 
+use std::os::unix::fs::FileTypeExt;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -23,6 +24,18 @@ fn bad_input(args: &[&str], needle: &str) {
     assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
     assert!(err.contains(needle), "{args:?}: {err}");
     assert!(!err.contains("panicked"));
+}
+
+/// Removes what iceoryx2 leaves under a test's prefix (one small
+/// node-counter file per prefix, by design).
+fn remove_prefix(prefix: &str) {
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 }
 
 fn csv(path: &Path) -> Vec<Vec<String>> {
@@ -169,6 +182,7 @@ fn run_writes_its_folder() {
     let prefix = format!("milltest_cli_{}_", std::process::id());
     let out =
         mill(&["run", "--out-dir", run.to_str().unwrap(), "--set", "sim.duration_s=0.5", "--ipc-prefix", &prefix]);
+    remove_prefix(&prefix);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for f in ["trace-off.csv", "trace-on.csv", "afc.csv", "summary.json"] {
         assert!(run.join(f).is_file(), "{f}");
@@ -243,4 +257,144 @@ fn a_failed_run_keeps_its_rows_as_incomplete_and_exits_1() {
     let rows = csv(&partial);
     assert!(rows.len() > 100);
     assert!(rows.iter().flatten().all(|v| !v.contains("NaN") && !v.contains("inf")));
+}
+
+#[test]
+fn outputs_are_checked_before_the_run_and_devices_stay_devices() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    bad_input(&["simulate", "--out", d], "is a directory");
+    bad_input(&["simulate", "--out", &format!("{d}/no/such/trace.csv")], "does not exist");
+    bad_input(&["afc", "--axis", "vertical", "--sigma=0:1:3", "--out", d], "is a directory");
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing left behind");
+    let out = mill(&["simulate", "--out", "/dev/null", "--set", "sim.duration_s=0.01"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let kind = std::fs::metadata("/dev/null").unwrap();
+    assert!(std::os::unix::fs::FileTypeExt::is_char_device(&kind.file_type()), "/dev/null is still a device");
+    // A FIFO gets the trace in place.
+    let fifo = dir.path().join("trace.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    let out = mill(&["simulate", "--out", fifo.to_str().unwrap(), "--set", "sim.duration_s=0.01"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = reader.join().unwrap();
+    assert!(text.starts_with("t_s,x_m") && text.lines().count() == 101, "{} lines", text.lines().count());
+    assert!(FileTypeExt::is_fifo(&std::fs::symlink_metadata(&fifo).unwrap().file_type()));
+}
+
+#[test]
+fn a_closed_or_full_standard_output_ends_quietly_with_a_non_zero_exit() {
+    // The reader goes away before the first byte: EPIPE, not a panic.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["keys"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(141), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "quiet: {}", String::from_utf8_lossy(&out.stderr));
+    // A full disk: one line, exit 1.
+    let full = std::fs::File::create("/dev/full").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host")).args(["coefficients"]).stdout(full).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no space left on device") && err.trim().lines().count() == 1 && !err.contains("panicked"),
+        "{err}"
+    );
+}
+
+#[test]
+fn two_runs_in_the_same_second_get_two_folders_and_a_folder_holds_one_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_mill-host"))
+            .current_dir(dir.path())
+            .args(["run", "--inproc", "--set", "sim.duration_s=0.02"])
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (run(&[]), run(&[]));
+    for mut c in [a, b] {
+        assert!(c.wait().unwrap().success());
+    }
+    let folders: Vec<_> = std::fs::read_dir(dir.path().join("runs")).unwrap().flatten().collect();
+    assert_eq!(folders.len(), 2, "one folder per run");
+    // A folder that held an earlier (failed) run holds only the new run's files.
+    let reused = dir.path().join("reused");
+    std::fs::create_dir(&reused).unwrap();
+    std::fs::write(reused.join("trace-on.incomplete.csv"), "t_s\n").unwrap();
+    std::fs::write(reused.join("stale.svg"), "<svg/>").unwrap();
+    std::fs::write(reused.join("notes.txt"), "mine").unwrap();
+    assert!(run(&["--out-dir", reused.to_str().unwrap()]).wait().unwrap().success());
+    assert!(!reused.join("trace-on.incomplete.csv").exists() && !reused.join("stale.svg").exists());
+    assert!(reused.join("notes.txt").exists(), "a user's own file is left alone");
+    assert!(reused.join("trace-on.csv").exists() && reused.join("index.html").exists());
+}
+
+#[test]
+fn counts_that_never_arrived_are_not_reported_as_zero() {
+    let out = mill(&[
+        "simulate",
+        "--set",
+        "sim.duration_s=0.05",
+        "--set",
+        "controller.law=velocity",
+        "--set",
+        "fault.sensor_drop=1",
+        "--set",
+        "fault.actuator_drop=1",
+    ]);
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["fault_ticks"].is_null(), "{}", v["fault_ticks"]);
+    assert!(v["faults"]["sensor_link"]["detected_by_board"].is_null());
+    assert_eq!(v["faults"]["actuator_link"]["detected_by_host"]["missing"], 500, "the host's own count is known");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not reported"));
+}
+
+/// Sends SIGINT to a child once it has run `after`, and returns its exit code
+/// and how long it took to end after the signal.
+fn interrupted(mut cmd: Command, after: std::time::Duration) -> (Option<i32>, std::time::Duration) {
+    let child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    std::thread::sleep(after);
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let t = std::time::Instant::now();
+    let out = child.wait_with_output().unwrap();
+    (out.status.code(), t.elapsed())
+}
+
+extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn ctrl_c_gives_130_promptly_in_bench_and_while_reading_a_scenario_that_never_ends() {
+    let prefix = format!("milltest_clibench_{}_", std::process::id());
+    let mut bench = Command::new(env!("CARGO_BIN_EXE_mill-host"));
+    bench.args(["bench", "--ipc-prefix", &prefix]);
+    let (code, took) = interrupted(bench, std::time::Duration::from_millis(1500));
+    remove_prefix(&prefix);
+    assert_eq!(code, Some(130));
+    assert!(took < std::time::Duration::from_secs(5), "{took:?}");
+    // A FIFO nobody writes to: the read blocks; Ctrl-C still ends it.
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("scenario.toml");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let mut c = Command::new(env!("CARGO_BIN_EXE_mill-host"));
+    c.args(["simulate", "--scenario", fifo.to_str().unwrap()]);
+    let (code, took) = interrupted(c, std::time::Duration::from_millis(300));
+    assert_eq!(code, Some(130));
+    assert!(took < std::time::Duration::from_secs(2), "{took:?}");
+    // A source that never ends is refused at its size bound.
+    bad_input(&["simulate", "--scenario", "/dev/zero"], "more than 1024 KiB");
 }

@@ -236,13 +236,12 @@ pub fn write_error(path: &Path, e: std::io::Error) -> RunError {
     RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
 }
 
-/// Fails early, before any work, when an output's folder does not exist.
+/// Fails early, before any work, when an output cannot be written where it
+/// is asked for (`output::check_output`: a folder, a missing folder, no
+/// permission, …).
 pub fn check_out(out: Option<&Path>) -> Result<(), InputError> {
     if let Some(p) = out {
-        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        if !dir.is_dir() {
-            return Err(InputError(format!("--out {}: folder {} does not exist", p.display(), dir.display())));
-        }
+        crate::output::check_output(p).map_err(|e| InputError(format!("--out {e}")))?;
     }
     Ok(())
 }

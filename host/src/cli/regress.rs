@@ -26,8 +26,14 @@ pub struct Args {
 
 pub fn main(a: Args) -> Result<(), RunError> {
     let cases = regress::cases(&a.scenarios)?;
-    if a.threads == Some(0) {
-        return Err(InputError("--threads 0: need at least one worker".into()).into());
+    if let Some(t) = a.threads {
+        if t == 0 || t > regress::MAX_THREADS {
+            return Err(InputError(format!(
+                "--threads {t}: need 1 to {} workers (at most one runs per case)",
+                regress::MAX_THREADS
+            ))
+            .into());
+        }
     }
     let golden = &a.golden;
     if a.bless {

@@ -16,6 +16,7 @@ use super::{coefficients, simulate};
 use crate::link::{percentile_us, sorted};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
+use crate::scenario::InputError;
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
@@ -80,14 +81,9 @@ struct Summary {
     wall_time_per_tick_us: f64,
 }
 
-/// `runs/run-YYYYMMDD-HHMMSS` in UTC.
-fn default_run_dir() -> PathBuf {
-    PathBuf::from(chrono::Utc::now().format("runs/run-%Y%m%d-%H%M%S").to_string())
-}
-
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
 fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> Result<(), RunError> {
-    let dir = out_dir.unwrap_or_else(default_run_dir);
+    let dir = crate::run_dir::create_run_dir(out_dir.as_deref()).map_err(InputError)?;
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
@@ -97,7 +93,6 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     if on.controller.law == LawKind::Off {
         on.controller.law = LawKind::Velocity;
     }
-    std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;
@@ -162,7 +157,10 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         latency: s_on.link.as_ref(),
         files: vec!["summary.json".into(), "afc.csv".into()],
     };
-    report.write(&dir).map_err(|e| write_error(&dir, e))?;
+    let mut written: Vec<PathBuf> =
+        ["trace-off.csv", "trace-on.csv", "afc.csv", "summary.json"].iter().map(|f| dir.join(f)).collect();
+    written.extend(report.write(&dir).map_err(|e| write_error(&dir, e))?);
+    crate::run_dir::finish_run_dir(&dir, &written).map_err(RunError::Io)?;
     outln!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n)?;
     outln!(
         "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",

@@ -13,7 +13,7 @@ use super::common::{check_out, json_text, one_run, print_json, with_progress, wr
 use crate::link::{percentile_us, sorted, LinkStats};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
-use crate::scenario::Scenario;
+use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, BadSamples, RunError};
 
 #[derive(clap::Args, Debug)]
@@ -37,15 +37,24 @@ pub fn main(a: Args) -> Result<(), RunError> {
         (None, Some(dir)) => Some(dir.join("trace.csv")),
         _ => a.out,
     };
-    if let Some(dir) = &a.report {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
     check_out(out.as_deref())?;
+    let report = match &a.report {
+        Some(dir) => {
+            // The report reads the trace back: a device or a FIFO has nothing to read.
+            if out.as_deref().is_some_and(|p| p.exists() && !p.is_file()) {
+                return Err(InputError("--report reads the trace back: --out must be a regular file".into()).into());
+            }
+            Some(crate::run_dir::create_run_dir(Some(dir)).map_err(InputError)?)
+        }
+        None => None,
+    };
     let summary = with_progress("simulate", sc.periods(sc.duration_s), || one_run(&sc, &opts, out.as_deref()))?;
     let doc = Summary::new(&sc, &summary, out.as_deref());
-    if let (Some(dir), Some(trace)) = (&a.report, &out) {
+    if let (Some(dir), Some(trace)) = (&report, &out) {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
-        write_report(&sc, &summary, trace, dir)?;
+        let mut written = vec![trace.clone(), dir.join("summary.json")];
+        written.extend(write_report(&sc, &summary, trace, dir)?);
+        crate::run_dir::finish_run_dir(dir, &written).map_err(RunError::Io)?;
     }
     print_json(&doc)?;
     if !summary.faults.board_reported {
@@ -369,7 +378,8 @@ fn print_table(s: &sim::RunSummary) {
 }
 
 /// The report of the run: its plots and `index.html` in `dir`.
-fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<(), RunError> {
+/// Writes the report's plots and page; the files it wrote.
+fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let model = sim::build_model(&sc.plant)?;
     let d = &sc.plant.disturbance;
     let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
@@ -400,6 +410,5 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
         latency: s.link.as_ref(),
         files: vec!["summary.json".into()],
     };
-    report.write(dir).map_err(|e| write_error(dir, e))?;
-    Ok(())
+    report.write(dir).map_err(|e| write_error(dir, e))
 }

@@ -398,3 +398,55 @@ fn ctrl_c_gives_130_promptly_in_bench_and_while_reading_a_scenario_that_never_en
     // A source that never ends is refused at its size bound.
     bad_input(&["simulate", "--scenario", "/dev/zero"], "more than 1024 KiB");
 }
+
+#[test]
+fn meaningless_combinations_are_refused_naming_the_key_that_fixes_them() {
+    bad_input(
+        &[
+            "afc",
+            "--axis",
+            "horizontal",
+            "--sigma=0:1:3",
+            "--out",
+            "/tmp/never.csv",
+            "--set",
+            "mill.k1_n_m=1",
+            "--set",
+            "disturbance.p1_n=5e5",
+        ],
+        "mill.k1_n_m = 1.000e0: the horizontal mode",
+    );
+    bad_input(
+        &[
+            "simulate",
+            "--set",
+            "controller.law=velocity",
+            "--set",
+            "controller.enable_at_s=5",
+            "--set",
+            "sim.duration_s=1",
+        ],
+        "would never act",
+    );
+    bad_input(
+        &[
+            "simulate",
+            "--set",
+            "controller.law=velocity",
+            "--set",
+            "controller.enable_at_s=0.5",
+            "--set",
+            "controller.disable_at_s=0.2",
+        ],
+        "controller.disable_at_s = 0.2 is not after controller.enable_at_s = 0.5",
+    );
+    bad_input(
+        &["run", "--inproc", "--set", "controller.enable_at_s=5", "--set", "sim.duration_s=1"],
+        "would never act",
+    );
+    bad_input(
+        &["simulate", "--set", "sim.control_rate_hz=200", "--set", "sim.plant_substeps=1"],
+        "use sim.plant_substeps >= 3",
+    );
+    assert!(!Path::new("/tmp/never.csv").exists());
+}

@@ -119,7 +119,22 @@ pub enum SetupError {
         /// The first overridden key.
         key: &'static str,
     },
+    /// The sub-step is too long for the integrator: RK4 on an undamped mode
+    /// is stable for ω·h ≤ 2√2; past [`OMEGA_H_MAX`] the mechanics blow up.
+    StepTooLong {
+        /// The sub-steps asked for.
+        substeps: u32,
+        /// ω·h of the fastest mode with them.
+        omega_h: f64,
+        /// The fewest sub-steps that keep ω·h ≤ [`OMEGA_H_MAX`].
+        needed: u32,
+    },
 }
+
+/// The largest ω·h of the fastest mode the plant accepts: RK4's stability
+/// limit on the imaginary axis is 2√2 ≈ 2.83; the margin leaves room for the
+/// cubic stiffening at large amplitude.
+pub const OMEGA_H_MAX: f64 = 2.5;
 
 impl core::fmt::Display for SetupError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -133,6 +148,10 @@ impl core::fmt::Display for SetupError {
                 e.key,
                 &e.key[6..],
                 e.stiffness_n_m
+            ),
+            Self::StepTooLong { substeps, omega_h, needed } => write!(
+                f,
+                "sim.plant_substeps = {substeps}: the sub-step is too long for the integrator (ω·h = {omega_h:.3} of the fastest mode, stable only up to {OMEGA_H_MAX}); use sim.plant_substeps >= {needed} at this sim.control_rate_hz"
             ),
             Self::OverrideWithFull { key } => write!(
                 f,
@@ -370,6 +389,11 @@ impl Plant {
         }
         let period = 1.0 / spec.control_rate_hz;
         let h = period / spec.substeps as f64;
+        let omega = libm::fmax(model.modal.omega1_rad_s, model.modal.omega2_rad_s);
+        if omega * h > OMEGA_H_MAX {
+            let needed = libm::ceil(omega * period / OMEGA_H_MAX) as u32;
+            return Err(SetupError::StepTooLong { substeps: spec.substeps, omega_h: omega * h, needed });
+        }
         let st = model.gap.steady();
         let m = model.mill.mass_kg;
         let d = &spec.disturbance;

@@ -93,6 +93,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     if on.controller.law == LawKind::Off {
         on.controller.law = LawKind::Velocity;
     }
+    // Both runs' inputs are checked before the first starts.
+    sim::check_controller_timing(&on)?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;

@@ -13,6 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
+use shared::Words;
 
 use crate::design::{design, Design};
 use crate::link::board::BoardKind;
@@ -178,8 +179,34 @@ pub fn tick_at(sc: &Scenario, s: f64) -> u64 {
     (s * sc.plant.control_rate_hz).round() as u64
 }
 
+/// Refuses controller timings under which the law would never act: enabled
+/// at or after the run's end, or disabled before (or when) it is enabled.
+pub fn check_controller_timing(sc: &Scenario) -> Result<(), InputError> {
+    let c = &sc.controller;
+    if c.law == shared::control::LawKind::Off {
+        return Ok(());
+    }
+    if tick_at(sc, c.enable_at_s) >= sc.periods(sc.duration_s) {
+        return Err(InputError(format!(
+            "controller.enable_at_s = {} is at or after the run's end (sim.duration_s = {}): the {} law would never act; enable it earlier or run longer",
+            c.enable_at_s,
+            sc.duration_s,
+            c.law.as_str()
+        )));
+    }
+    if let Some(off) = c.disable_at_s.filter(|off| tick_at(sc, *off) <= tick_at(sc, c.enable_at_s)) {
+        return Err(InputError(format!(
+            "controller.disable_at_s = {off} is not after controller.enable_at_s = {}: the {} law would never act",
+            c.enable_at_s,
+            c.law.as_str()
+        )));
+    }
+    Ok(())
+}
+
 /// The model and the controller design of a scenario.
 fn designed(sc: &Scenario) -> Result<(Model, Design), InputError> {
+    check_controller_timing(sc)?;
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
     Ok((model, d))

@@ -41,8 +41,28 @@ pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryReso
             "{key} = 0: the {name} response is identically zero; set e.g. --set {key}=5e5"
         )));
     }
+    // Eq. 43 is a multiple-scales result for weak damping (α = O(ε) against
+    // ω): a mode damped past ZETA_MAX has no resonance for it to describe
+    // (the curve would be empty, its "jump" meaningless).
+    let zeta = r.alpha_1_s / (2.0 * r.omega_rad_s);
+    if !(zeta.abs() < ZETA_MAX) {
+        let (k_key, k, tangent) = match axis {
+            Axis::Vertical => ("mill.k2_n_m", sc.plant.mill.k2_n_m, model.coefficients.b[1]),
+            Axis::Horizontal => ("mill.k1_n_m", sc.plant.mill.k1_n_m, model.coefficients.a[0]),
+        };
+        let omega_min = r.alpha_1_s.abs() / (2.0 * ZETA_MAX);
+        let k_min = m * omega_min * omega_min - tangent;
+        return Err(InputError(format!(
+            "{k_key} = {k:.3e}: the {} mode (ω = {:.3e} rad/s, damping ratio {zeta:.3}) is no resonance Eq. 43 describes (it needs a damping ratio below {ZETA_MAX}); use {k_key} >= {k_min:.3e}",
+            axis.as_str(),
+            r.omega_rad_s
+        )));
+    }
     Ok(r)
 }
+
+/// The largest damping ratio for which Eq. 43 is used.
+pub const ZETA_MAX: f64 = 0.2;
 
 /// Sweep direction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

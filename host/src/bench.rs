@@ -97,7 +97,7 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     let model = sim::build_model(&sc.plant)?;
     let d = crate::design::design(sc, &model)?;
     let opts = LinkOptions { echo: true, ..link_opts(sc, EndpointKind::Iceoryx2, WaitMode::Poll, prefix) };
-    let mut link = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, ticks, opts)?;
+    let mut link = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, opts)?;
     let frame = link_frame(&sensor_frame(0, 1e-4));
     let mut echo = |k| {
         link.send(k, &[frame])?;

@@ -143,16 +143,18 @@ fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], col: &str, sca
 }
 
 /// Histogram of `values` (µs) in `bins` bins: (bin centre, count).
-fn histogram(values_us: &[f64], bins: usize) -> Vec<(f64, f64)> {
+/// `bins` equal bins over the range of `(value, count)` pairs.
+fn histogram(counted_us: &[(f64, f64)], bins: usize) -> Vec<(f64, f64)> {
     let bins = bins.max(1);
-    let (lo, hi) = values_us.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    let (lo, hi) = counted_us.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &(v, _)| (l.min(v), h.max(v)));
     if !(hi > lo) {
-        return values_us.first().map(|&v| vec![(v, values_us.len() as f64)]).unwrap_or_default();
+        let total = counted_us.iter().map(|(_, n)| n).sum();
+        return counted_us.first().map(|&(v, _)| vec![(v, total)]).unwrap_or_default();
     }
     let w = (hi - lo) / bins as f64;
     let mut counts = vec![0.0; bins];
-    for &v in values_us {
-        counts[(((v - lo) / w) as usize).min(bins - 1)] += 1.0;
+    for &(v, n) in counted_us {
+        counts[(((v - lo) / w) as usize).min(bins - 1)] += n;
     }
     counts.into_iter().enumerate().map(|(i, n)| (lo + (i as f64 + 0.5) * w, n)).collect()
 }
@@ -218,15 +220,16 @@ impl Report<'_> {
             out.push(("afc.svg", "The analytic curve and the simulated amplitudes at the operating point", c));
         }
         if let Some(l) = self.latency {
-            let us: Vec<f64> = l.latency_ns.iter().map(|&n| f64::from(n) / 1e3).filter(|&v| v < 100.0).collect();
+            let us: Vec<(f64, f64)> = l
+                .latency_ns
+                .buckets()
+                .map(|(ns, n)| (f64::from(ns) / 1e3, f64::from(n)))
+                .filter(|&(v, _)| v < 100.0)
+                .collect();
+            let under: f64 = us.iter().map(|(_, n)| n).sum();
             let mut c =
                 Chart::new("Response latency, sensor frame sent to actuator frame received", "latency (µs)", "ticks");
-            c.add(
-                &format!("{} ticks under 100 µs of {}", us.len(), l.latency_ns.len()),
-                Style::Bars,
-                0,
-                histogram(&us, 60),
-            );
+            c.add(&format!("{under} ticks under 100 µs of {}", l.latency_ns.len()), Style::Bars, 0, histogram(&us, 60));
             out.push(("latency.svg", "Latency histogram of the inter-process link", c));
         }
         out
@@ -326,7 +329,7 @@ mod tests {
             };
             report.write(dir.path()).unwrap();
         }
-        assert!(histogram(&[1.0, 2.0], 0).len() == 1);
+        assert!(histogram(&[(1.0, 1.0), (2.0, 1.0)], 0).len() == 1);
         assert!(histogram(&[], 10).is_empty());
     }
 }

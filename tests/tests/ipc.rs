@@ -80,17 +80,17 @@ fn the_socket_transport_gives_the_same_run_with_every_wait() {
     }
 }
 
-/// Lockstep round trips of 2,000 ticks with `wait`, sorted, ns.
-fn lockstep_round_trips(prefix: &Prefix, wait: WaitMode) -> Vec<u32> {
+/// Lockstep round trips of 2,000 ticks with `wait`.
+fn lockstep_round_trips(prefix: &Prefix, wait: WaitMode) -> host::link::Samples {
     let sc = scenario(&["sim.duration_s=0.2", "controller.law=velocity"]);
-    simulate_process(&sc, opts(prefix, Pacing::Lockstep, wait), None).unwrap().link.unwrap().sorted_latency()
+    simulate_process(&sc, opts(prefix, Pacing::Lockstep, wait), None).unwrap().link.unwrap().latency_ns
 }
 
 #[test]
 fn the_hybrid_wait_answers_at_polling_speed_where_the_event_wait_does_not() {
     let _g = serial();
     let prefix = Prefix::unique();
-    let p50 = |wait| host::link::percentile_us(&lockstep_round_trips(&prefix, wait), 50.0);
+    let p50 = |wait| lockstep_round_trips(&prefix, wait).percentile_us(50.0);
     let (poll, hybrid, event) = (p50(WaitMode::Poll), p50(WaitMode::Hybrid), p50(WaitMode::Event));
     eprintln!("lockstep round trip p50: poll {poll:.2} µs, hybrid {hybrid:.2} µs, event {event:.2} µs");
     // Not a wall-clock budget: an order between two ways of waiting in the
@@ -112,9 +112,7 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
     ]);
     let run = simulate_process(&sc, opts_for(&sc, &prefix, Pacing::Realtime, WaitMode::Poll), None).unwrap();
     let s = run.link.unwrap();
-    let mut lat = s.latency_ns.clone();
-    lat.sort_unstable();
-    let p = |q| host::link::percentile_us(&lat, q);
+    let p = |q| s.latency_ns.percentile_us(q);
     eprintln!(
         "realtime 10 kHz, 20,000 ticks: overruns {} (+{} in the grace period), latency p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.0} µs",
         s.overruns,
@@ -127,7 +125,11 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
     assert_eq!(s.ticks, 20_000);
     // Every tick was answered in time or counted as an overrun; the latency
     // sample also holds the late answers, timed when they arrived.
-    assert_eq!(lat.len() as u64 - s.late_answers + s.overruns + s.grace_overruns, 20_000, "every tick accounted for");
+    assert_eq!(
+        s.latency_ns.len() as u64 - s.late_answers + s.overruns + s.grace_overruns,
+        20_000,
+        "every tick accounted for"
+    );
     // Short runs until one has no overrun (this VM steals its vCPUs for
     // milliseconds at a time): that one must equal lockstep bit for bit.
     let short = scenario(&["sim.duration_s=0.02", "controller.law=velocity", "link.response_budget=0.9"]);

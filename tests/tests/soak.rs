@@ -9,10 +9,10 @@
 //!   side's fault channel injected (exact on the host side; on the board
 //!   side exact in lockstep, bounded in real time, where an envelope the
 //!   firmware never read because it overran is counted by nobody);
-//! - memory flat: the host's RSS at the end is its RSS after 10 s of
-//!   running plus what the link's per-tick timing vectors (`LinkStats`,
-//!   16 bytes a tick, reserved up front, resident as they fill) account for,
-//!   within 1 MiB; the firmware's RSS within 1 MiB of its own after 10 s;
+//! - memory flat: the host's RSS at the end within 1 MiB of its RSS after
+//!   10 s of running (the link's timing distributions are fixed-size
+//!   histograms, `host::link::Samples`), and never more than 1 MiB above it
+//!   meanwhile; the firmware's RSS within 1 MiB of its own after 10 s;
 //! - no shared-memory file of the test's prefix left behind (but iceoryx2's
 //!   one node counter of the prefix, see [`shm_files`]);
 //! - the run's digest: equal to the in-process run when the real-time run
@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use host::link::{LinkOptions, LinkStats, Pacing};
+use host::link::{LinkOptions, Pacing};
 use host::sim::{simulate_inproc, simulate_process, FaultStats, PROGRESS};
 use tests::{pids_with, scenario, serial, Prefix};
 
@@ -87,13 +87,8 @@ struct Samples {
     /// Firmware RSS at the end of the warm-up and at its last sample.
     fw_warm: Option<i64>,
     fw_last: Option<i64>,
-    /// Largest host RSS above the vectors' line, bytes.
+    /// Largest host RSS above its value after the warm-up, bytes.
     host_excess_max: i64,
-}
-
-/// Bytes the link's timing vectors hold (each sample a `u32`).
-fn vector_bytes(l: &LinkStats) -> i64 {
-    4 * (l.latency_ns.len() + l.host_exec_ns.len() + l.start_lag_ns.len() + l.firmware_exec_ns.len()) as i64
 }
 
 /// The host side: every frame the actuator channel let through reached the
@@ -146,8 +141,8 @@ fn ten_minutes_realtime_with_frame_faults_lose_nothing_and_leak_nothing() {
                     s.host_warm = Some((k, host));
                     s.fw_warm = fw;
                 }
-                if let Some((k0, r0)) = s.host_warm {
-                    s.host_excess_max = s.host_excess_max.max(host - r0 - 16 * (k - k0) as i64);
+                if let Some((_, r0)) = s.host_warm {
+                    s.host_excess_max = s.host_excess_max.max(host - r0);
                     if fw.is_some() {
                         s.fw_last = fw;
                     }
@@ -198,24 +193,23 @@ fn ten_minutes_realtime_with_frame_faults_lose_nothing_and_leak_nothing() {
     assert!(b.missing <= i.dropped + i.corrupted, "{f:?}");
     assert!(u64::from(b.missing) + unanswered + 4 >= u64::from(i.dropped + i.corrupted), "{f:?}");
 
-    // Memory flat: past the warm-up only the timing vectors may grow.
+    // Memory flat: past the warm-up nothing grows.
     let (k0, r0) = m.host_warm.expect("a sample after the warm-up");
-    let vectors = vector_bytes(l);
-    let grown_by_vectors = vectors - vectors * k0 as i64 / ticks as i64;
     let growth = rss_end - r0;
     eprintln!(
-        "soak: host RSS {:.1} MiB after {k0} ticks, {:.1} MiB at the end; vectors {:.1} MiB of which {:.1} MiB since; \
-         growth beyond them {:.0} KiB (largest while running {:.0} KiB); firmware RSS {:?} → {:?} KiB",
+        "soak: host RSS {:.1} MiB after {k0} ticks, {:.1} MiB at the end (growth {:.0} KiB, largest while running {:.0} KiB); firmware RSS {:?} → {:?} KiB",
         r0 as f64 / MIB as f64,
         rss_end as f64 / MIB as f64,
-        vectors as f64 / MIB as f64,
-        grown_by_vectors as f64 / MIB as f64,
-        (growth - grown_by_vectors) as f64 / 1024.0,
+        growth as f64 / 1024.0,
         m.host_excess_max as f64 / 1024.0,
         m.fw_warm.map(|r| r / 1024),
         m.fw_last.map(|r| r / 1024),
     );
-    assert!((growth - grown_by_vectors).abs() <= MIB, "host RSS grew {growth} B, the vectors {grown_by_vectors} B");
+    assert!(
+        growth.abs() <= MIB && m.host_excess_max <= MIB,
+        "host RSS grew {growth} B (at most {} B meanwhile)",
+        m.host_excess_max
+    );
     let (fw0, fw1) = (m.fw_warm.expect("firmware sampled"), m.fw_last.expect("firmware sampled"));
     assert!((fw1 - fw0).abs() <= MIB, "firmware RSS {fw0} → {fw1} B");
 

@@ -26,7 +26,7 @@ use std::cell::Cell;
 use std::process::Command;
 
 use firmware::board::VirtualBoard;
-use host::link::{percentile_us, LinkOptions, Pacing};
+use host::link::{LinkOptions, Pacing};
 use host::sim::{inproc_loop, process_loop, simulate_process};
 use ipc::iceoryx::{self, Role};
 use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
@@ -184,13 +184,13 @@ fn realtime(extra: &[&str], prefix: &Prefix) -> Realtime {
     let sc = scenario(&sets);
     let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
     let s = simulate_process(&sc, o, None).unwrap().link.unwrap();
-    let lat = s.sorted_latency();
+
     let counted = (s.ticks - (0.1 * 10_000.0) as u64) as f64;
     let r = Realtime {
         overrun_fraction: s.overruns as f64 / counted,
         late_start_fraction: s.late_starts as f64 / counted,
-        p50_us: percentile_us(&lat, 50.0),
-        p99_us: percentile_us(&lat, 99.0),
+        p50_us: s.latency_us(50.0),
+        p99_us: s.latency_us(99.0),
     };
     eprintln!(
         "{}: overruns {:.2} %, latency p50 {:.2} µs, p99 {:.1} µs (host late starts {:.2} %)",

@@ -245,21 +245,21 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     }
     match &s_on.link {
         Some(l) => {
-            let (lat, hx, fx) = (sorted(&l.latency_ns), sorted(&l.host_exec_ns), sorted(&l.firmware_exec_ns));
+            let (lat, hx, fx) = (&l.latency_ns, &l.host_exec_ns, &l.firmware_exec_ns);
             outln!(
                 "  round trip         p50 {:.2} µs, p99 {:.2} µs, p99.9 {:.2} µs, max {:.1} µs over {} ticks",
-                percentile_us(&lat, 50.0),
-                percentile_us(&lat, 99.0),
-                percentile_us(&lat, 99.9),
-                percentile_us(&lat, 100.0),
+                lat.percentile_us(50.0),
+                lat.percentile_us(99.0),
+                lat.percentile_us(99.9),
+                lat.percentile_us(100.0),
                 l.ticks
             )?;
             outln!(
                 "  execution          host p50 {:.2} µs (p99 {:.2}), firmware p50 {:.2} µs (p99 {:.2}); {:.2} µs per tick in all",
-                percentile_us(&hx, 50.0),
-                percentile_us(&hx, 99.0),
-                percentile_us(&fx, 50.0),
-                percentile_us(&fx, 99.0),
+                hx.percentile_us(50.0),
+                hx.percentile_us(99.0),
+                fx.percentile_us(50.0),
+                fx.percentile_us(99.0),
                 1e6 * wall / ticks
             )?;
             if !l.board_instructions.is_empty() {

@@ -10,7 +10,7 @@ use shared::control::LawKind;
 use shared::{Axis, Words};
 
 use super::common::{check_out, json_text, one_run, print_json, with_progress, write_error, Common, LinkArgs};
-use crate::link::{percentile_us, sorted, LinkStats};
+use crate::link::{percentile_us, sorted, LinkStats, Samples};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
 use crate::scenario::{InputError, Scenario};
@@ -228,13 +228,12 @@ struct Distribution {
 }
 
 impl Distribution {
-    fn new(ns: &[u32]) -> Self {
-        let s = sorted(ns);
+    fn new(s: &Samples) -> Self {
         Self {
-            p50_us: percentile_us(&s, 50.0),
-            p99_us: percentile_us(&s, 99.0),
-            p99_9_us: percentile_us(&s, 99.9),
-            max_us: percentile_us(&s, 100.0),
+            p50_us: s.percentile_us(50.0),
+            p99_us: s.percentile_us(99.0),
+            p99_9_us: s.percentile_us(99.9),
+            max_us: s.percentile_us(100.0),
             count: s.len(),
         }
     }
@@ -252,7 +251,7 @@ impl Timing {
             grace_s: sc.link.grace_s,
             response_budget_us: 1e6 * sc.link.response_budget / sc.plant.control_rate_hz,
             latency_us: Distribution::new(&link.latency_ns),
-            p99_us: percentile_us(&link.sorted_latency(), 99.0),
+            p99_us: link.latency_us(99.0),
             host_exec_us: Distribution::new(&link.host_exec_ns),
             firmware_exec_us: Distribution::new(&link.firmware_exec_ns),
             firmware_pid: link.firmware_pid,
@@ -300,7 +299,7 @@ impl Summary {
             complete: true,
             link: s.link_name,
             overruns: s.link.as_ref().map(|l| l.overruns),
-            p99_us: s.link.as_ref().map(|l| percentile_us(&l.sorted_latency(), 99.0)),
+            p99_us: s.link.as_ref().map(|l| l.latency_us(99.0)),
             timing: s.link.as_ref().map(|l| Timing::new(sc, l)),
             board_instructions: s.link.as_ref().and_then(|l| BoardInstructions::new(sc, l)),
             model: sc.plant.fidelity.as_str(),
@@ -356,14 +355,13 @@ fn print_table(s: &sim::RunSummary) {
         s.peak_force_n, s.limited_ticks, s.fault_ticks
     );
     if let Some(l) = &s.link {
-        let lat = l.sorted_latency();
         eprintln!(
             "  link               {}: {} ticks, overruns {}, round trip p50 {:.2} µs, p99 {:.2} µs",
             s.link_name,
             l.ticks,
             l.overruns,
-            percentile_us(&lat, 50.0),
-            percentile_us(&lat, 99.0)
+            l.latency_us(50.0),
+            l.latency_us(99.0)
         );
     }
     if *f != sim::FaultStats::default() {

@@ -132,9 +132,6 @@ impl<P: Port> BoardLink<P> {
         let n = ticks as usize;
         let mut link = Self {
             stats: LinkStats {
-                latency_ns: Vec::with_capacity(n),
-                host_exec_ns: Vec::with_capacity(n),
-                firmware_exec_ns: Vec::with_capacity(n),
                 board_instructions: Vec::with_capacity(n),
                 board_handling: Vec::with_capacity(n),
                 firmware_pid: port.pid(),

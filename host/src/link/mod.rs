@@ -24,6 +24,7 @@ pub mod board;
 pub mod inproc;
 pub mod process;
 pub mod qemu;
+pub mod samples;
 pub mod serial;
 
 use std::time::Duration;
@@ -33,6 +34,7 @@ use shared::channel::{decode_all, Bundle, ChannelFaults, FaultChannel, Frame, In
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 pub use process::{EndpointKind, FirmwareProcess, LinkOptions, Pacing};
+pub use samples::Samples;
 
 /// A link failure: one line naming what failed, and whose failure it is.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -240,18 +242,18 @@ impl<T: Transport> Link for Framed<T> {
 pub struct LinkStats {
     /// Send → answer, per answered tick, in time or late (a late answer is
     /// measured when it arrives and is discarded), ns.
-    pub latency_ns: Vec<u32>,
+    pub latency_ns: Samples,
     /// Answers that came after their deadline (realtime).
     pub late_answers: u64,
     /// Host work between an answer and the next tick's send (plant, sensor
     /// model, codec, trace), ns.
-    pub host_exec_ns: Vec<u32>,
+    pub host_exec_ns: Samples,
     /// Realtime: how late the host sent each tick after its scheduled start, ns.
-    pub start_lag_ns: Vec<u32>,
+    pub start_lag_ns: Samples,
     /// Realtime: ticks after the grace period sent more than one period late.
     pub late_starts: u64,
     /// Firmware tick time as it reports it, ns.
-    pub firmware_exec_ns: Vec<u32>,
+    pub firmware_exec_ns: Samples,
     /// Overruns after the grace period.
     pub overruns: u64,
     /// Overruns during the grace period.
@@ -271,9 +273,9 @@ pub struct LinkStats {
 }
 
 impl LinkStats {
-    /// Response latencies, sorted (for percentiles).
-    pub fn sorted_latency(&self) -> Vec<u32> {
-        sorted(&self.latency_ns)
+    /// Response latency percentile, µs.
+    pub fn latency_us(&self, p: f64) -> f64 {
+        self.latency_ns.percentile_us(p)
     }
 }
 

@@ -250,12 +250,7 @@ pub struct FirmwareProcess {
 impl FirmwareProcess {
     /// Cleans stale resources, opens the services, starts the firmware and
     /// waits for its "ready" frame.
-    pub fn start(
-        board: &BoardConfig,
-        control_rate_hz: f64,
-        ticks: u64,
-        mut opts: LinkOptions,
-    ) -> Result<Self, LinkError> {
+    pub fn start(board: &BoardConfig, control_rate_hz: f64, mut opts: LinkOptions) -> Result<Self, LinkError> {
         iceoryx::quiet();
         opts.check_names()?;
         let run_id = opts.run_id.get_or_insert_with(default_run_id).clone();
@@ -325,18 +320,10 @@ impl FirmwareProcess {
         }
         let endpoint = endpoint.ok_or_else(|| LinkError::local("no endpoint".into()))?;
         let period = Duration::from_secs_f64(1.0 / control_rate_hz);
-        let n = ticks as usize;
         let mut link = Self {
             endpoint,
             telemetry,
-            stats: LinkStats {
-                latency_ns: Vec::with_capacity(n),
-                host_exec_ns: Vec::with_capacity(n),
-                start_lag_ns: Vec::with_capacity(n),
-                firmware_exec_ns: Vec::with_capacity(n),
-                firmware_pid: child.id(),
-                ..LinkStats::default()
-            },
+            stats: LinkStats { firmware_pid: child.id(), ..LinkStats::default() },
             child: Some(child),
             grace_ticks: (opts.grace_s * control_rate_hz).round() as u64,
             opts,

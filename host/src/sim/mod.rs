@@ -226,7 +226,7 @@ pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, 
 /// Builds the loop of a scenario with the firmware in its own process.
 pub fn process_loop(sc: &Scenario, opts: LinkOptions) -> Result<ClosedLoop, RunError> {
     let (model, d) = designed(sc)?;
-    let process = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, sc.periods(sc.duration_s), opts)?;
+    let process = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, opts)?;
     let link = Framed::new(process, sc.fault.sensor, sc.fault.actuator);
     Ok(ClosedLoop::new(sc, &model, d, Box::new(link))?)
 }

@@ -603,7 +603,8 @@ pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
     Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
 }
 
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+/// The dotted `KEY`, value pairs of a (possibly nested) TOML table.
+pub fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
     match v {
         toml::Value::Table(t) => {
             for (k, v) in t {

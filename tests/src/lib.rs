@@ -115,6 +115,23 @@ pub fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// Every frame fault in both directions, seeded (1 % each): the velocity
+/// law, `fault.seed=42`.
+pub const ALL_FRAME_FAULTS: &[&str] = &[
+    "controller.law=velocity",
+    "fault.seed=42",
+    "fault.sensor_drop=0.01",
+    "fault.sensor_delay=0.01",
+    "fault.sensor_duplicate=0.01",
+    "fault.sensor_reorder=0.01",
+    "fault.sensor_corrupt=0.01",
+    "fault.actuator_drop=0.01",
+    "fault.actuator_delay=0.01",
+    "fault.actuator_duplicate=0.01",
+    "fault.actuator_reorder=0.01",
+    "fault.actuator_corrupt=0.01",
+];
+
 /// The contract every transport keeps (`docs/link.md`, "Adding a
 /// transport"): in lockstep over `run`, each law, the seeded sensor noise
 /// and a scenario with every frame fault in both directions give the
@@ -127,20 +144,7 @@ pub fn assert_transport_contract(name: &str, duration_s: f64, run: impl Fn(&Scen
         &["controller.law=velocity"],
         &["controller.law=delayed-displacement"],
         &["controller.law=velocity", "sensor.probe_noise_m=2e-7", "sensor.accel_noise_m_s2=0.05", "sensor.seed=7"],
-        &[
-            "controller.law=velocity",
-            "fault.seed=42",
-            "fault.sensor_drop=0.02",
-            "fault.sensor_delay=0.01",
-            "fault.sensor_duplicate=0.01",
-            "fault.sensor_reorder=0.01",
-            "fault.sensor_corrupt=0.01",
-            "fault.actuator_drop=0.01",
-            "fault.actuator_delay=0.01",
-            "fault.actuator_duplicate=0.01",
-            "fault.actuator_reorder=0.01",
-            "fault.actuator_corrupt=0.01",
-        ],
+        ALL_FRAME_FAULTS,
     ];
     for sets in cases {
         let mut all = vec!["force.b7=1.87e16", duration.as_str()];

@@ -169,27 +169,13 @@ fn a_failed_amplifier_opens_the_interlock_chain_and_the_board_goes_safe() {
 #[test]
 fn faults_are_seeded_and_the_same_over_iceoryx2_as_in_process() {
     let _g = serial();
-    let sets = [
-        "controller.law=velocity",
-        "sim.duration_s=0.3",
-        "fault.seed=42",
-        "fault.sensor_drop=0.01",
-        "fault.sensor_delay=0.01",
-        "fault.sensor_duplicate=0.01",
-        "fault.sensor_reorder=0.01",
-        "fault.sensor_corrupt=0.01",
-        "fault.actuator_drop=0.01",
-        "fault.actuator_delay=0.01",
-        "fault.actuator_duplicate=0.01",
-        "fault.actuator_reorder=0.01",
-        "fault.actuator_corrupt=0.01",
-    ];
+    let sets = [tests::ALL_FRAME_FAULTS, &["sim.duration_s=0.3"]].concat();
     let sc = scenario(&sets);
     let a = simulate_inproc(&sc, None).unwrap();
     assert_ne!(a.faults.sensor_injected, Injected::default());
     assert_eq!(a.digest, simulate_inproc(&sc, None).unwrap().digest, "same seed, same run");
     let mut other = sets.to_vec();
-    other[2] = "fault.seed=43";
+    other[1] = "fault.seed=43";
     assert_ne!(a.digest, simulate_inproc(&scenario(&other), None).unwrap().digest, "another seed, other faults");
     // Over iceoryx2 in lockstep: no frame is waited for in vain (every tick
     // is answered), and the run is the in-process one bit for bit.

@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
-use crate::scenario::{InputError, Scenario};
+use crate::scenario::{flatten, InputError, Scenario};
 use shared::Axis;
 
 /// Cases a campaign may have without `--force`.
@@ -145,19 +145,6 @@ struct Block {
 
 fn bad(origin: &str, what: String) -> InputError {
     InputError(format!("{origin}: {what}"))
-}
-
-/// Dotted `KEY=VALUE` pairs of a (possibly nested) table.
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
-    match v {
-        toml::Value::Table(t) => {
-            for (k, v) in t {
-                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                flatten(&key, v, out);
-            }
-        }
-        _ => out.push((prefix.to_owned(), v.clone())),
-    }
 }
 
 /// A value as `--set` takes it.

@@ -115,9 +115,9 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     Ok(ns)
 }
 
-/// ns per control period of the closed loop over a transport and wait.
-fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
-    let mut lp = sim::process_loop(sc, link_opts(sc, endpoint, wait, prefix))?;
+/// ns per control period of a closed loop over `ticks` after the warm-up;
+/// the loop's link is finished after.
+fn loop_ns(mut lp: sim::ClosedLoop, ticks: u64) -> Result<f64, RunError> {
     for _ in 0..WARM_UP {
         lp.step()?;
     }
@@ -128,6 +128,11 @@ fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str,
     let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
     lp.link_mut().finish()?;
     Ok(ns)
+}
+
+/// ns per control period of the closed loop over a transport and wait.
+fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
+    loop_ns(sim::process_loop(sc, link_opts(sc, endpoint, wait, prefix))?, ticks)
 }
 
 /// ns per round trip of `ticks` ticks to the board image under QEMU, no
@@ -161,30 +166,12 @@ fn qemu_floor_ns(sc: &Scenario, ticks: u64, handling: &std::cell::RefCell<Vec<u3
 /// ns per control period of the closed loop over the board image under QEMU.
 fn qemu_cycle_ns(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
     let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
-    let mut lp = sim::board_loop(sc, &opts, &BoardKind::Qemu)?;
-    for _ in 0..WARM_UP {
-        lp.step()?;
-    }
-    let t = Instant::now();
-    for _ in 0..ticks {
-        lp.step()?;
-    }
-    let ns = t.elapsed().as_nanos() as f64 / ticks as f64;
-    lp.link_mut().finish()?;
-    Ok(ns)
+    loop_ns(sim::board_loop(sc, &opts, &BoardKind::Qemu)?, ticks)
 }
 
 /// Simulated seconds per wall-clock second, in-process.
 fn realtime_factor(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
-    let mut lp = sim::inproc_loop(sc)?;
-    for _ in 0..WARM_UP {
-        lp.step()?;
-    }
-    let t = Instant::now();
-    for _ in 0..ticks {
-        lp.step()?;
-    }
-    Ok(ticks as f64 / sc.plant.control_rate_hz / t.elapsed().as_secs_f64())
+    Ok(1e9 / (sc.plant.control_rate_hz * loop_ns(sim::inproc_loop(sc)?, ticks)?))
 }
 
 fn machine() -> String {

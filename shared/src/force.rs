@@ -16,8 +16,15 @@
 //! h p'  = σ h' − 2 τ_f                                        (Eqs. 17, 22)
 //! p(0)  = σ,  p(L) = σ − s                                    (Eq. 7)
 //! Q_x   = ∫ (−p tan φ + τ_f) dξ,   Q_y = ∫ (p + τ_f tan φ) dξ  (Eq. 23)
-//! tan φ = ξ/√(R² − ξ²)                                        (Eq. 23, typo 3)
+//! tan φ = ξ/R = h'/2                                          (Eq. 23, typo 3)
 //! ```
+//!
+//! The slope is the parabola's (the paper's own simplification after Eq. 23),
+//! the same gap whose h' the slab equation uses: the strip's horizontal balance
+//! d(h(p − σ))/dξ = 2p tan φ − 2τ_f is then the slab equation itself, so
+//! with a continuous pressure Q_x = w·s·y_e/2 exactly (0 without tension).
+//! The circle's slope on this parabolic gap left a spurious Q_x of −2.4 kN
+//! and spurious a2, a5, a7 (docs/paper-notes.md §3 item 3).
 //!
 //! τ_f is the shear on the strip in the rolling direction, so its sign is the
 //! sign of the slip and the friction hill comes out of the physics (docs/paper-notes.md
@@ -390,10 +397,8 @@ impl<const N: usize> RollGap<N> {
         if b <= a {
             return z;
         }
-        let r2 = self.radius * self.radius;
         let inv_r = 1.0 / self.radius;
         let hn = k.gap(xn, inv_r);
-        let r_pivot = libm::sqrt(r2 - xn * xn);
         let dry = slip * self.lambda * 0.5 * self.sigma;
         let v2 = k.roll_surface * k.roll_surface;
         let half = 0.5 * (b - a);
@@ -404,10 +409,8 @@ impl<const N: usize> RollGap<N> {
             let u = k.speed(s, h, xn, hn);
             let tau = dry + fluid * (v2 - u * u); // Eqs. 18–20
             let dp = (self.sigma * 2.0 * s * inv_r - 2.0 * tau) / h; // Eq. 22
-            let r = libm::sqrt(r2 - s * s);
-            let tan = s / r; // Eq. 23
-                             // ∫_s^ξn tan φ dξ = r(s) − r(ξn), written without cancellation.
-            let g = (xn * xn - s * s) / (r + r_pivot);
+            let tan = s * inv_r; // Eq. 23, tan φ = ξ/R
+            let g = 0.5 * (xn * xn - s * s) * inv_r; // ∫_s^ξn tan φ dξ
             let w = weight * half;
             z.p += w * dp * (xn - s);
             z.p_tan += w * dp * g;
@@ -440,11 +443,8 @@ impl<const N: usize> RollGap<N> {
         let fluid = self.fluid(&k, xn, hn);
         let exit = self.zone(&k, 0.0, xn, -1.0, xn, fluid);
         let entry = self.zone(&k, xn, k.length, 1.0, xn, fluid);
-        let r = self.radius;
-        let r_n = libm::sqrt(r * r - xn * xn);
-        let r_l = libm::sqrt(r * r - k.length * k.length);
-        let g_exit = xn * xn / (r + r_n); // ∫_0^{ξn} tan φ
-        let g_entry = (k.length * k.length - xn * xn) / (r_n + r_l); // ∫_{ξn}^L tan φ
+        let g_exit = 0.5 * xn * xn * inv_r; // ∫_0^{ξn} tan φ
+        let g_entry = 0.5 * (k.length * k.length - xn * xn) * inv_r; // ∫_{ξn}^L tan φ
         let exit_p = self.sigma; // no front tension
         let entry_p = self.sigma - self.back_tension; // Eq. 7
         let int_p = exit_p * xn + exit.p + entry_p * (k.length - xn) + entry.p;
@@ -561,14 +561,38 @@ mod tests {
             }
             acc * h / 3.0
         };
-        let tan = |x: f64| x / libm::sqrt(r * r - x * x);
+        let tan = |x: f64| x / r; // Eq. 23, the parabola's slope
         let fy =
             simpson(&|x| p_exit(x) - 0.5 * s * tan(x), 0.0, xn) + simpson(&|x| p_entry(x) + 0.5 * s * tan(x), xn, l);
         let want = mill.strip_width_m * fy;
         assert!((st.forces.y_n / want - 1.0).abs() < 1e-9, "{} vs {}", st.forces.y_n, want);
+        // With the parabola's slope the horizontal force is the strip's
+        // horizontal balance, zero without tension: the closed form's integral
+        // vanishes to Simpson's error, the model's to its quadrature's.
         let fx =
             simpson(&|x| -p_exit(x) * tan(x) - 0.5 * s, 0.0, xn) + simpson(&|x| -p_entry(x) * tan(x) + 0.5 * s, xn, l);
-        assert!((st.forces.x_n / (mill.strip_width_m * fx) - 1.0).abs() < 1e-8);
+        assert!((mill.strip_width_m * fx).abs() < 1e-9 * want, "{fx}");
+        assert!(st.forces.x_n.abs() < 1e-9 * want, "{}", st.forces.x_n);
+    }
+
+    /// d(h(p − σ))/dξ = 2p tan φ − 2τ_f is the slab equation (tan φ = h'/2), so
+    /// Q_x = w (s y_e − h_n Δp)/2 exactly, Δp the pressure jump at ξn: with
+    /// pressure continuity, w s y_e/2 in every state (0 without tension).
+    #[test]
+    fn horizontal_force_is_the_strips_horizontal_balance() {
+        for tension in [0.0, 20e6] {
+            let mill = Mill { back_tension_pa: tension, ..Mill::default() };
+            let gap = RollGap::<8>::new(&mill, &Lubrication::default()).unwrap();
+            let want = 0.5 * mill.strip_width_m * tension * mill.entry_thickness_m;
+            for (y, yd, xd) in [(0.0, 0.0, 0.0), (2e-4, 0.1, 0.01), (-5e-4, -0.2, -0.02)] {
+                let mut st = gap.steady_state();
+                st.y_m = y;
+                st.ydot_m_s = yd;
+                st.xdot_m_s = xd;
+                let f = gap.forces(&st).unwrap();
+                assert!((f.x_n - want).abs() < 1e-9 * f.y_n, "s = {tension}: {} vs {want}", f.x_n);
+            }
+        }
     }
 
     #[test]

@@ -76,12 +76,17 @@ fn integrator_converges_at_fourth_order_against_a_fine_step_reference() {
         ));
     }
     let order = |a: f64, b: f64| (a / b).log2();
-    for w in errors.windows(2) {
+    for (i, w) in errors.windows(2).enumerate() {
         let (y, x, z) = (order(w[0].0, w[1].0), order(w[0].1, w[1].1), order(w[0].2, w[1].2));
         eprintln!("observed orders: y {y:.2}, x {x:.2}, film {z:.2}");
         assert!(y > 3.6, "vertical order {y}");
-        // x is driven by the film (ς1 δz) and inherits its order at coarse steps.
-        assert!(x > 2.8, "horizontal order {x}");
+        // x is a linear oscillator of its own (a_i = 0 with the parabola's
+        // slope): its end-point error is 6e-13 m at the coarsest step, near a
+        // sign change of the free and forced parts (measured 2.57, 3.60, 3.84),
+        // so its order is judged on the finer pairs.
+        if i > 0 {
+            assert!(x > 3.4, "horizontal order {x}");
+        }
         assert!(z > 2.9, "film order {z}");
     }
 }

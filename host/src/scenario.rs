@@ -8,6 +8,7 @@ use std::path::Path;
 
 use shared::control::{Estimator, LawKind};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
+use shared::force::NeutralPoint;
 use shared::plant::{Fidelity, PlantSpec};
 use shared::{Axis, Words};
 
@@ -136,6 +137,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "force.b5", help: "override ∂F_y/∂z (N/m)", kind: coeff(|s, x| s.plant.overrides.b[4] = Some(x)) },
     Key { name: "force.b6", help: "override x³ coefficient of F_y (N/m³)", kind: coeff(|s, x| s.plant.overrides.b[5] = Some(x)) },
     Key { name: "force.b7", help: "override y³ coefficient of F_y (N/m³)", kind: coeff(|s, x| s.plant.overrides.b[6] = Some(x)) },
+    Key { name: "force.neutral_point", help: "neutral point of a moving gap: continuity (pressure continuous, entry speed floats) or paper (Eq. 15 literally, entry speed frozen)", kind: Kind::Choice { words: NeutralPoint::WORDS, set: |s, w| s.plant.lubrication.neutral_point = word(w) } },
     Key { name: "disturbance.p1_n", help: "horizontal disturbance amplitude P1", kind: nonneg(1e9, |s, x| s.plant.disturbance.p1_n = x) },
     Key { name: "disturbance.p2_n", help: "vertical disturbance amplitude P2", kind: nonneg(1e9, |s, x| s.plant.disturbance.p2_n = x) },
     Key { name: "disturbance.sigma1_rad_s", help: "horizontal detuning σ1 = Ω1 − ω1", kind: real(-1e4, 1e4, |s, x| s.plant.disturbance.sigma1_rad_s = x) },

@@ -11,7 +11,7 @@
 //! δz the film's deviation from its steady value (item 5). As in the paper,
 //! the quadratic terms are dropped; the `full` plant keeps everything.
 
-use crate::force::{ForceError, RollGap};
+use crate::force::{ForceError, NeutralPoint, RollGap};
 use crate::params::Mill;
 
 /// Names of the coefficients in scenario-key order.
@@ -87,7 +87,20 @@ impl Coefficients {
         let q0 = (st.forces.x_n, st.forces.y_n);
         // Characteristic scale of each variable: x, y, ẋ, ẏ, z.
         let draft = 2.0 * gap.lift_off_m();
-        let scale = [draft, draft, gap.roll_speed_m_s(), gap.roll_speed_m_s(), st.film_m];
+        let mut scale = [draft, draft, gap.roll_speed_m_s(), gap.roll_speed_m_s(), st.film_m];
+        if gap.closure() == NeutralPoint::Paper {
+            // The literal ξn = √(ξn0² − 2R y_c) (at rest) reaches the exit at
+            // y_c = ξn0²/2R (0.33 mm) and, through the flow −2Lẏ, at
+            // ẏ = v_R ξn0²/(2RL) (0.017 m/s): branch points. The Taylor series
+            // converges only inside, so the stencils must be small against them
+            // (docs/paper-notes.md §5).
+            let branch_y = st.neutral_m * st.neutral_m / (2.0 * gap.radius_m());
+            let branch_v = gap.roll_speed_m_s() * branch_y / libm::sqrt(gap.radius_m() * draft);
+            scale[0] = libm::fmin(scale[0], branch_y);
+            scale[1] = libm::fmin(scale[1], branch_y);
+            scale[2] = libm::fmin(scale[2], branch_v);
+            scale[3] = libm::fmin(scale[3], branch_v);
+        }
         // F = −Q: the paper's force term on the left of Eq. 30.
         let probe = |var: usize, d: f64| -> Result<(f64, f64), ForceError> {
             let mut s = base;
@@ -254,6 +267,7 @@ impl ModalConstants {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::force::GapState;
     use crate::params::Lubrication;
 
     #[test]
@@ -296,5 +310,48 @@ mod tests {
         let g2 = 0.5 * (fy(y2) - fy(-y2));
         let b7 = (g2 / y2 - g1 / y1) / (y2 * y2 - y1 * y1);
         assert!((b7 / c.b[6] - 1.0).abs() < 0.05, "{b7} vs {}", c.b[6]);
+    }
+
+    /// The literal closure (Eq. 15, u_e frozen) at λ = 0.5, v_R = 2.5 m/s
+    /// against the independent audit (docs/paper-notes.md §5): b4 ≈ −1.2e6
+    /// N·s/m (pressure +7.3e4, friction −1.25e6, sum −1.177e6). Its friction
+    /// part has a closed form: ∂ξn/∂ẏ = (R/v_R)(1 − L/ξn) from Eq. 15, and the
+    /// dry shear's moment ∫τ tan φ moves by −λσ ξn/R per unit ξn, so
+    /// b4_friction ≈ wλσ(ξn − L)/v_R = −1.24e6.
+    #[test]
+    fn literal_closure_b4_matches_the_audit() {
+        let lub = Lubrication { neutral_point: NeutralPoint::Paper, ..Lubrication::default() };
+        let mill = Mill::default();
+        let gap = RollGap::<8>::new(&mill, &lub).unwrap();
+        let c = Coefficients::derive(&gap).unwrap();
+        assert!((c.b[3] / -1.177e6 - 1.0).abs() < 0.01, "b4 = {}", c.b[3]);
+        // A plain central difference well inside the branch point (0.017 m/s).
+        let s0 = gap.steady_state();
+        let fy = |v: f64| -gap.forces(&GapState { ydot_m_s: v, ..s0 }).unwrap().y_n;
+        let plain = (fy(1e-5) - fy(-1e-5)) / 2e-5;
+        assert!((plain / c.b[3] - 1.0).abs() < 1e-4, "{plain} vs {}", c.b[3]);
+        let st = gap.steady();
+        let l = libm::sqrt(mill.roll_radius_m * mill.draft_m());
+        let friction = mill.strip_width_m * 0.5 * mill.yield_stress_pa * (st.neutral_m - l) / mill.roll_speed_m_s;
+        assert!((friction / -1.25e6 - 1.0).abs() < 0.02, "{friction}");
+        // The pressure part, what is left, is small and positive as in the audit.
+        let rest = c.b[3] - friction;
+        assert!(rest > 0.0 && rest < 1e5, "{rest}");
+        // c2 + b4 < 0: the literal closure makes the idle stand self-excited.
+        assert!(mill.c2_n_s_m + c.b[3] < 0.0);
+    }
+
+    /// The continuity closure keeps its steady state and its coefficients
+    /// whether or not the literal one exists: the default is untouched.
+    #[test]
+    fn both_closures_share_the_steady_state() {
+        let mill = Mill::default();
+        let a = RollGap::<8>::new(&mill, &Lubrication::default()).unwrap();
+        let lub = Lubrication { neutral_point: NeutralPoint::Paper, ..Lubrication::default() };
+        let b = RollGap::<8>::new(&mill, &lub).unwrap();
+        let (sa, sb) = (a.steady(), b.steady());
+        assert_eq!(sa.entry_speed_m_s, sb.entry_speed_m_s);
+        assert!((sa.neutral_m - sb.neutral_m).abs() < 1e-12);
+        assert!((sa.forces.y_n / sb.forces.y_n - 1.0).abs() < 1e-12);
     }
 }

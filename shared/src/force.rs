@@ -47,6 +47,19 @@ use crate::film::Film;
 use crate::params::{Lubrication, Mill, ParamError};
 use crate::quadrature::GaussLegendre;
 
+/// How the neutral point is located in a moving gap (`docs/model.md` §3.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NeutralPoint {
+    /// Pressure continuity at ξn at every instant; the entry speed floats.
+    #[default]
+    Continuity,
+    /// Eq. 15 read literally: u(ξn) = v' from Eq. 13 with the entry speed
+    /// frozen at its steady value; the pressure may jump at ξn.
+    Paper,
+}
+
+crate::words!(NeutralPoint { Continuity => "continuity", Paper => "paper" });
+
 /// Default Gauss points per zone: the error against a 64-point rule is below
 /// 1e-12 relative at the defaults (test `quadrature_order_is_converged`).
 pub const FORCE_QUADRATURE_POINTS: usize = 8;
@@ -198,6 +211,8 @@ pub struct RollGap<const N: usize = FORCE_QUADRATURE_POINTS> {
     lambda: f64,
     mu0: f64,
     roll_speed: f64,
+    /// The closure in use for moving states (the steady state is the same).
+    closure: NeutralPoint,
     film: Film,
     rule: GaussLegendre<N>,
     steady: Steady,
@@ -226,6 +241,9 @@ struct Kinematics {
     xdot: f64,
     ydot: f64,
     film: f64,
+    /// The literal closure's mass flow u_e·y_e − 2Lẏ + y_e ẋ of Eq. 13 with
+    /// u_e frozen; `None` with pressure continuity (the flow is anchored at ξn).
+    frozen_flow: Option<f64>,
 }
 
 impl Kinematics {
@@ -238,7 +256,11 @@ impl Kinematics {
     /// by u(ξn) = v', u h = v' h_n + 2(ξ − ξn) ẏ + (h_n − h) ẋ.
     #[inline]
     fn speed(&self, s: f64, h: f64, xn: f64, hn: f64) -> f64 {
-        (self.roll_surface * hn + 2.0 * (s - xn) * self.ydot + (hn - h) * self.xdot) / h
+        match self.frozen_flow {
+            None => (self.roll_surface * hn + 2.0 * (s - xn) * self.ydot + (hn - h) * self.xdot) / h,
+            // Eq. 13 as printed: u h = u_e y_e − 2(L − ξ)ẏ + (y_e − h)ẋ.
+            Some(flow) => (flow + 2.0 * s * self.ydot - h * self.xdot) / h,
+        }
     }
 }
 
@@ -262,6 +284,7 @@ impl<const N: usize> RollGap<N> {
             lambda: lub.contact_ratio,
             mu0: lub.viscosity_pa_s,
             roll_speed: mill.roll_speed_m_s,
+            closure: NeutralPoint::Continuity,
             film: Film::new(mill, lub),
             rule: GaussLegendre::new(),
             steady: Steady {
@@ -276,7 +299,23 @@ impl<const N: usize> RollGap<N> {
             },
         };
         gap.solve_steady(mill)?;
+        if lub.neutral_point == NeutralPoint::Paper {
+            // Both closures share the steady state (at rest u(ξn) = v_R is the
+            // continuity root); the literal one then freezes u_e. The steady
+            // forces are taken again under it, so that the full model's
+            // equilibrium stays put to the last bit.
+            gap.closure = NeutralPoint::Paper;
+            let forces = gap.forces(&gap.steady_state())?;
+            gap.steady.forces = forces;
+            gap.steady.x_c0_m = forces.x_n / mill.k1_n_m;
+            gap.steady.y_c0_m = forces.y_n / mill.k2_n_m;
+        }
         Ok(gap)
+    }
+
+    /// The neutral-point closure of moving states.
+    pub fn closure(&self) -> NeutralPoint {
+        self.closure
     }
 
     /// The steady state of Eq. 29.
@@ -297,6 +336,11 @@ impl<const N: usize> RollGap<N> {
     /// Roll speed v_R.
     pub fn roll_speed_m_s(&self) -> f64 {
         self.roll_speed
+    }
+
+    /// Roll radius R.
+    pub fn radius_m(&self) -> f64 {
+        self.radius
     }
 
     /// Largest opening before the roll lifts off, (y_e − y_d)/2.
@@ -323,13 +367,21 @@ impl<const N: usize> RollGap<N> {
         if roll_surface <= 0.0 {
             return Err(ForceError::RollSpeedReversed { xdot_m_s: s.xdot_m_s });
         }
+        let length = libm::sqrt(self.radius * draft); // Eq. 12
+        let frozen_flow = match self.closure {
+            NeutralPoint::Continuity => None,
+            NeutralPoint::Paper => {
+                Some(self.steady.entry_speed_m_s * self.entry - 2.0 * length * s.ydot_m_s + self.entry * s.xdot_m_s)
+            }
+        };
         Ok(Kinematics {
             exit_gap,
-            length: libm::sqrt(self.radius * draft), // Eq. 12
+            length,
             roll_surface,
             xdot: s.xdot_m_s,
             ydot: s.ydot_m_s,
             film: s.film_m,
+            frozen_flow,
         })
     }
 
@@ -339,6 +391,21 @@ impl<const N: usize> RollGap<N> {
     fn fluid(&self, k: &Kinematics, xn: f64, hn: f64) -> f64 {
         let entry_speed = k.speed(k.length, self.entry, xn, hn);
         (1.0 - self.lambda) * self.mu0 / (k.film * (entry_speed + k.roll_surface))
+    }
+
+    /// The literal neutral point (Eqs. 14–15): u(ξn) = v' with Eq. 13's flow
+    /// frozen, (v' + ẋ)(h_d + 2y_c + ξ²/R) − 2ẏξ − flow = 0, the larger root.
+    /// Without a root in (0, L) the strip slips one way over the whole zone:
+    /// ξn is clamped to the end, as the continuity closure clamps it.
+    fn kinematic_neutral_point(&self, k: &Kinematics, flow: f64) -> Result<f64, ForceError> {
+        let a = k.roll_surface + k.xdot;
+        let disc = k.ydot * k.ydot - a / self.radius * (a * k.exit_gap - flow);
+        // No real root: v' > u all along, the entry zone covers the bite.
+        let xn = if disc > 0.0 { self.radius * (k.ydot + libm::sqrt(disc)) / a } else { 0.0 };
+        if !xn.is_finite() {
+            return Err(ForceError::NonFinite);
+        }
+        Ok(xn.clamp(0.0, k.length))
     }
 
     /// The neutral point from pressure continuity p_exit(ξn) = p_entry(ξn).
@@ -428,7 +495,11 @@ impl<const N: usize> RollGap<N> {
     /// Forces, the kinematics and the entry speed at `state`.
     fn evaluate(&self, state: &GapState) -> Result<(GapForces, Kinematics, f64), ForceError> {
         let k = self.kinematics(state)?;
-        let (xn, mismatch) = self.neutral_point(&k)?;
+        let (xn, mismatch) = match k.frozen_flow {
+            None => self.neutral_point(&k)?,
+            // The jump follows from the horizontal balance below.
+            Some(flow) => (self.kinematic_neutral_point(&k, flow)?, 0.0),
+        };
         let inv_r = 1.0 / self.radius;
         let hn = k.gap(xn, inv_r);
         let entry_speed = k.speed(k.length, self.entry, xn, hn);
@@ -449,11 +520,17 @@ impl<const N: usize> RollGap<N> {
         let entry_p = self.sigma - self.back_tension; // Eq. 7
         let int_p = exit_p * xn + exit.p + entry_p * (k.length - xn) + entry.p;
         let int_p_tan = exit_p * g_exit + exit.p_tan + entry_p * g_entry + entry.p_tan;
+        let x_n = self.width * (-int_p_tan + exit.tau + entry.tau);
+        let pressure_jump_pa = match k.frozen_flow {
+            None => mismatch,
+            // Q_x = w(s·y_e − h_n·Δp)/2: the strip's horizontal balance (Eq. 23).
+            Some(_) => (self.back_tension * self.entry - 2.0 * x_n / self.width) / hn,
+        };
         let forces = GapForces {
-            x_n: self.width * (-int_p_tan + exit.tau + entry.tau),
+            x_n,
             y_n: self.width * (int_p + exit.tau_tan + entry.tau_tan),
             neutral_m: xn,
-            pressure_jump_pa: mismatch,
+            pressure_jump_pa,
         };
         if !(forces.x_n.is_finite() && forces.y_n.is_finite()) {
             return Err(ForceError::NonFinite);

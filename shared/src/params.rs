@@ -4,6 +4,8 @@
 //! Table 1 does not give (roll speed, back tension, strip width, contact ratio)
 //! are the assumptions listed in `docs/model.md`.
 
+use crate::force::NeutralPoint;
+
 /// Structure and process parameters of one stand (Table 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Mill {
@@ -61,11 +63,18 @@ pub struct Lubrication {
     pub pressure_viscosity_1_pa: f64,
     /// Contact ratio λ: the share of the interface in asperity (dry) contact (Eq. 18).
     pub contact_ratio: f64,
+    /// Where the interface's slip reverses in a moving gap (Eqs. 14–15).
+    pub neutral_point: NeutralPoint,
 }
 
 impl Default for Lubrication {
     fn default() -> Self {
-        Self { viscosity_pa_s: 0.42, pressure_viscosity_1_pa: 2e-8, contact_ratio: 0.5 }
+        Self {
+            viscosity_pa_s: 0.42,
+            pressure_viscosity_1_pa: 2e-8,
+            contact_ratio: 0.5,
+            neutral_point: NeutralPoint::Continuity,
+        }
     }
 }
 

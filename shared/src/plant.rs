@@ -136,7 +136,7 @@ impl core::fmt::Display for SetupError {
             ),
             Self::OverrideWithFull { key } => write!(
                 f,
-                "{key} overrides a Taylor coefficient, which only the reduced model uses; with sim.model = \"full\" the force comes from the slab equations"
+                "{key} overrides a Taylor coefficient, which only the reduced model uses; with sim.model = \"full\" the force comes from the slab equations (for a self-excited stand, c2 + b4 < 0, set force.neutral_point = \"paper\" instead)"
             ),
         }
     }

@@ -76,6 +76,7 @@ mod tests {
     use crate::axis::Axis;
     use crate::control::{Estimator, LawKind};
     use crate::devices::ActuatorKind;
+    use crate::force::NeutralPoint;
     use crate::plant::Fidelity;
 
     fn round_trip<E: Words + core::fmt::Debug>() {
@@ -94,6 +95,7 @@ mod tests {
         round_trip::<Estimator>();
         round_trip::<ActuatorKind>();
         round_trip::<Fidelity>();
+        round_trip::<NeutralPoint>();
     }
 
     #[test]

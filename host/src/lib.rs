@@ -16,4 +16,5 @@ pub mod regress;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+pub mod stability;
 pub mod study;

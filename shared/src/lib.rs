@@ -23,6 +23,7 @@ pub mod params;
 pub mod plant;
 pub mod quadrature;
 pub mod resonance;
+pub mod stability;
 pub mod wire;
 pub mod words;
 

@@ -5,12 +5,16 @@ use std::path::PathBuf;
 use super::common::{with_progress, Common};
 use crate::scenario::InputError;
 use crate::sim::RunError;
+use crate::stability;
 use crate::study::{self, Study, STUDIES};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Study name, or `all`.
+    /// Study name (a paper figure, or `stability`: the linear stability of the coupled plant), or `all` (the paper's figures).
     name: String,
+    /// For `stability`: a grid KEY=MIN:MAX:N over mill.roll_speed_m_s (required) and lubrication.contact_ratio (repeatable).
+    #[arg(long, value_name = "KEY=MIN:MAX:N")]
+    over: Vec<String>,
     /// Output folder: NAME.csv (series,sigma_rad_s,amplitude_m,stable,source) and NAME.svg.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -23,6 +27,18 @@ pub struct Args {
 
 pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
+    if a.name == "stability" {
+        let (speeds, lambdas) = stability::grid(&sc, &a.over)?;
+        let r = stability::run(&sc, &speeds, &lambdas)?;
+        let paths = r.write(&a.out)?;
+        print!("{}", r.report());
+        let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+        println!("  wrote {}", names.join(", "));
+        return Ok(());
+    }
+    if !a.over.is_empty() {
+        return Err(InputError(format!("--over is for `study stability`, not `study {}`", a.name)).into());
+    }
     let points = a.points;
     if !(2..=1000).contains(&points) {
         return Err(InputError(format!("--points {points}: must be in [2, 1000]")).into());

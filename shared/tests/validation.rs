@@ -253,3 +253,43 @@ fn contact_ratio_effect() {
     let peak = |m: &Model| vertical(m, 7.7e5).peak().unwrap().amplitude_m;
     assert!(peak(&lo) < peak(&mid) && peak(&mid) < peak(&hi));
 }
+
+/// Past the critical speed of the literal closure (unstable below 3.40 m/s;
+/// at 3.0 m/s ζ = −3.6e-4), the full slab model, unforced, from a 10 nm
+/// displacement (ẏ ≈ 1e-5 m/s, far inside the closure's 0.017 m/s branch
+/// point), grows at the linear analysis' rate: the least-squares slope of
+/// ln √(y² + (ẏ/ω)²) over 1–4 s (after the horizontal transient) against the
+/// eigenvalue of `shared::stability`, within 1 % (measured 0.4008 against
+/// 0.4007 1/s).
+#[test]
+fn full_model_grows_at_the_linear_rate_past_the_critical_speed() {
+    use shared::force::NeutralPoint;
+    let mut s = PlantSpec::default();
+    s.fidelity = Fidelity::Full;
+    s.lubrication.neutral_point = NeutralPoint::Paper;
+    s.mill.roll_speed_m_s = 3.0;
+    s.initial_m = [0.0, 1e-8];
+    s.substeps = 10;
+    let mut p = Plant::new(&s).unwrap();
+    let modes = shared::stability::modes(p.model()).unwrap();
+    let vertical = modes.as_slice()[1];
+    assert!(vertical.growth_1_s > 0.0 && (vertical.frequency_hz - 179.6).abs() < 1.0, "{modes:?}");
+    let w = 2.0 * std::f64::consts::PI * vertical.frequency_hz;
+    let (mut n, mut st, mut sl, mut stt, mut stl) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let rate = s.control_rate_hz;
+    for k in 1..=(4.0 * rate) as u64 {
+        p.step([0.0, 0.0]).unwrap();
+        let t = k as f64 / rate;
+        if t >= 1.0 {
+            let st_ = p.state();
+            let l = (st_.y_m.hypot(st_.ydot_m_s / w)).ln();
+            n += 1.0;
+            st += t;
+            sl += l;
+            stt += t * t;
+            stl += t * l;
+        }
+    }
+    let slope = (n * stl - st * sl) / (n * stt - st * st);
+    assert!((slope / vertical.growth_1_s - 1.0).abs() < 0.01, "time domain {slope} vs linear {}", vertical.growth_1_s);
+}

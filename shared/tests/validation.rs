@@ -264,12 +264,9 @@ fn contact_ratio_effect() {
 #[test]
 fn full_model_grows_at_the_linear_rate_past_the_critical_speed() {
     use shared::force::NeutralPoint;
-    let mut s = PlantSpec::default();
-    s.fidelity = Fidelity::Full;
+    let mut s = PlantSpec { fidelity: Fidelity::Full, substeps: 10, initial_m: [0.0, 1e-8], ..PlantSpec::default() };
     s.lubrication.neutral_point = NeutralPoint::Paper;
     s.mill.roll_speed_m_s = 3.0;
-    s.initial_m = [0.0, 1e-8];
-    s.substeps = 10;
     let mut p = Plant::new(&s).unwrap();
     let modes = shared::stability::modes(p.model()).unwrap();
     let vertical = modes.as_slice()[1];

@@ -92,11 +92,26 @@ pub const STUDIES: &[Study] = &[
                   (Claim::NoJump, "Figs. 14–16, conclusion 2: no jump in the horizontal direction")] },
 ];
 
+/// What this model says about a study beyond the claims' verdicts: the
+/// mechanism behind them, where the study's own setting decides it.
+pub fn finding(study: &Study) -> Option<&'static str> {
+    match study.name {
+        "contact-ratio" => Some(
+            "this study holds b7 at 1.87e16 for every λ, so the three-root interval widens with λ because \
+             α2 = (c2 + b4)/m1 falls (the fluid shear is the only source of b4: 2.30e5, 1.43e5, 5.5e4 N·s/m at \
+             λ = 0.3, 0.5, 0.8), not because b7 grows; for the same reason the peak F/(α2 ω2) RISES with λ \
+             (0.625, 0.677, 0.738 mm), which contradicts both Fig. 8's text (the amplitude decreases as λ \
+             increases) and conclusion 3 (more hydrodynamic lubrication, stronger jump); docs/model.md §3.4",
+        ),
+        _ => None,
+    }
+}
+
 /// The study named `name`.
 pub fn find(name: &str) -> Result<&'static Study, InputError> {
     STUDIES.iter().find(|s| s.name == name).ok_or_else(|| {
         let names: Vec<&str> = STUDIES.iter().map(|s| s.name).collect();
-        InputError(format!("study {name:?}: must be one of {}", names.join(", ")))
+        InputError(format!("study {name:?}: must be one of {}, stability (or all)", names.join(", ")))
     })
 }
 
@@ -325,6 +340,9 @@ impl StudyResult {
             let word = if v.supported { "supported" } else { "NOT supported" };
             let sweeps = if v.sweeps_agree { "the sweeps agree" } else { "the sweeps do not agree" };
             let _ = writeln!(out, "  {word}: {} ({}; {sweeps})", v.source, v.detail);
+        }
+        if let Some(f) = finding(st) {
+            let _ = writeln!(out, "  finding: {f}");
         }
         out
     }

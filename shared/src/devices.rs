@@ -189,7 +189,12 @@ impl Default for SensorConfig {
 }
 
 /// Samples the plant into ADC frames.
+///
+/// With the feature `snapshot` it is serde data, noise generator included (an
+/// FMU's serialized state); off by default, since the generator's serde
+/// needs `std`.
 #[derive(Clone, Debug)]
+#[cfg_attr(feature = "snapshot", derive(Serialize, Deserialize))]
 pub struct SensorModel {
     config: SensorConfig,
     rng: Xoshiro256PlusPlus,

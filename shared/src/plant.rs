@@ -25,6 +25,7 @@ use crate::coefficients::{CoefficientError, Coefficients, ModalConstants, NotOsc
 use crate::film::Film;
 use crate::force::{ForceError, GapState, RollGap};
 use crate::params::{Lubrication, Mill, ParamError};
+use serde::{Deserialize, Serialize};
 
 /// Which force model the plant integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -198,7 +199,7 @@ impl Model {
 }
 
 /// The plant state: roll displacement from the equilibrium, velocity, film.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct State {
     /// x_c.
     pub x_m: f64,
@@ -447,6 +448,22 @@ impl Plant {
         self.start = None;
     }
 
+    /// What changes as the plant runs: with the spec it was built from, all a
+    /// saved run needs (an FMU's state get/set, `host::fmu`).
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot { state: self.state, tick: self.tick, drive: self.drive }
+    }
+
+    /// Puts the plant back where [`Self::snapshot`] found it. The snapshot
+    /// must come from a plant of the same spec; the cached start rate is
+    /// dropped, and recomputing it from the same state gives the same bits.
+    pub fn restore(&mut self, snapshot: &Snapshot) {
+        self.state = snapshot.state;
+        self.tick = snapshot.tick;
+        self.drive = snapshot.drive;
+        self.start = None;
+    }
+
     /// Accelerations (ẍ, ÿ) now, with actuator forces `u_n`: what a chock
     /// accelerometer reads.
     pub fn acceleration(&mut self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
@@ -642,6 +659,17 @@ impl Plant {
     }
 }
 
+/// The dynamic part of a [`Plant`] ([`Plant::snapshot`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// The state.
+    pub state: State,
+    /// Control periods completed.
+    pub tick: u64,
+    /// The disturbance phasors (moved by a detuning change).
+    drive: [Drive; 2],
+}
+
 /// The model's accelerations (ẍ, ÿ) at a state, without drive and actuator.
 trait Accel: Fn(&Plant, f64, &State) -> Result<(f64, f64), PlantError> {}
 impl<F: Fn(&Plant, f64, &State) -> Result<(f64, f64), PlantError>> Accel for F {}
@@ -649,7 +677,7 @@ impl<F: Fn(&Plant, f64, &State) -> Result<(f64, f64), PlantError>> Accel for F {
 /// The harmonic disturbance of one axis, F·cos(Ωt + φ) (Eq. 32), with its
 /// phasor kept at the current period's start: one sincos per period and
 /// active axis, shared by the accelerometer and the step.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 struct Drive {
     /// F: force amplitude over the mass.
     accel_m_s2: f64,

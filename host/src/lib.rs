@@ -9,6 +9,7 @@ pub mod bench;
 pub mod campaign;
 pub mod cli;
 pub mod design;
+pub mod fmu;
 pub mod link;
 pub mod output;
 pub mod plot;

@@ -517,7 +517,9 @@ impl Scenario {
         self.apply(key, &value).map_err(|e| InputError(format!("--set {}", e.0)))
     }
 
-    fn apply(&mut self, key: &str, value: &toml::Value) -> Result<(), InputError> {
+    /// Applies one key's value through the key table (range and setter):
+    /// what a file, a `--set` and an FMU's parameter all pass.
+    pub fn apply(&mut self, key: &str, value: &toml::Value) -> Result<(), InputError> {
         let Some(spec) = KEYS.iter().find(|k| k.name == key) else {
             return Err(InputError(format!("unknown key `{}`{}", clip(key), suggestion(key))));
         };

@@ -17,6 +17,7 @@ mod bench;
 mod campaign;
 mod coefficients;
 mod common;
+mod fmu;
 mod keys;
 mod regress;
 mod run;
@@ -86,6 +87,11 @@ enum Command {
     /// Many cases of one run over grids of scenario keys: plan, run (sharded, resumable), merge, submit to Slurm.
     #[command(subcommand)]
     Campaign(campaign::Args),
+    /// The plant as an FMI 2.0 co-simulation FMU (Linux x86_64) for FMPy, OpenModelica, Simulink: inputs the actuator forces, outputs the state and the sensors, parameters the scenario keys.
+    #[command(
+        after_help = "Examples:\n  mill-host fmu --out mill-stand.fmu\n  mill-host fmu --out b7.fmu --set force.b7=1.87e16 --set sim.model=full\n\nThe scenario (--scenario, --set) is baked in; its plant keys are the FMU's parameters (start values from it). See docs/fmu.md."
+    )]
+    Fmu(fmu::Args),
     /// Lists every scenario key with its range.
     #[command(after_help = "Examples:\n  mill-host keys\n  mill-host keys | grep fault.")]
     Keys,
@@ -147,6 +153,7 @@ fn dispatch(cmd: Command) -> Result<(), RunError> {
         Command::Study(a) => study::main(a),
         Command::Bench(a) => bench::main(a),
         Command::Campaign(a) => campaign::main(a),
+        Command::Fmu(a) => fmu::main(a),
         Command::Keys => {
             keys::main();
             Ok(())

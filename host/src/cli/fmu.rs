@@ -1,0 +1,149 @@
+//! `mill-host fmu`: the plant as an FMI 2.0 co-simulation FMU for Linux
+//! x86_64 (`docs/fmu.md`). The shared library `mill_stand.so` (crate
+//! `mill-fmu`, `host/fmu/`) is built on first use, as `mill-firmware` is;
+//! the archive holds it, the model description from the key table
+//! (`host::fmu`), and the scenario baked in as resources. Written under a
+//! temporary name and renamed when complete.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde::Serialize;
+
+use super::common::{print_json, Common};
+use crate::fmu::{self, Role, MODEL_IDENTIFIER};
+use crate::output::AtomicFile;
+use crate::sim::RunError;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The FMU to write.
+    #[arg(long, value_name = "FILE", default_value = "mill-stand.fmu")]
+    out: PathBuf,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    fmu: String,
+    fmi_version: &'static str,
+    kind: &'static str,
+    model_identifier: &'static str,
+    guid: String,
+    step_s: f64,
+    inputs: Vec<&'static str>,
+    outputs: Vec<&'static str>,
+    parameters: usize,
+    bytes: u64,
+}
+
+pub fn main(a: Args) -> Result<(), RunError> {
+    let sc = a.common.load()?;
+    // The description needs a buildable plant only at instantiation, but a
+    // scenario that cannot be built is better refused now.
+    crate::sim::build_plant(&sc.plant)?;
+    let scenario_text = match &a.common.scenario {
+        Some(p) => crate::scenario::read_bounded(p)?,
+        None => String::new(),
+    };
+    let sets: String = a.common.sets.iter().map(|s| format!("{s}\n")).collect();
+    let library = library().map_err(RunError::Io)?;
+    let so = stripped(&library).map_err(|e| RunError::Io(format!("cannot read {}: {e}", library.display())))?;
+    let mut identity = Vec::new();
+    for part in [env!("CARGO_PKG_VERSION").as_bytes(), scenario_text.as_bytes(), sets.as_bytes(), &so] {
+        identity.extend((part.len() as u64).to_le_bytes());
+        identity.extend(part);
+    }
+    let guid = fmu::guid(&identity);
+    let xml = fmu::model_description(&sc, &guid)?;
+    let io = |e: std::io::Error| RunError::Io(format!("cannot write {}: {}", a.out.display(), e));
+    let mut file = AtomicFile::create(&a.out).map_err(io)?;
+    {
+        let mut zip = zip::ZipWriter::new(file.out());
+        let deflate = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        let zerr = |e: zip::result::ZipError| RunError::Io(format!("cannot write {}: {e}", a.out.display()));
+        let entries: [(String, &[u8]); 5] = [
+            ("modelDescription.xml".into(), xml.as_bytes()),
+            (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), &so),
+            ("resources/scenario.toml".into(), scenario_text.as_bytes()),
+            ("resources/sets.txt".into(), sets.as_bytes()),
+            ("resources/guid.txt".into(), guid.as_bytes()),
+        ];
+        for (name, bytes) in entries {
+            zip.start_file(name, deflate).map_err(zerr)?;
+            zip.write_all(bytes).map_err(io)?;
+        }
+        zip.finish().map_err(zerr)?;
+    }
+    let path = file.commit().map_err(io)?;
+    let vars = fmu::variables();
+    let names = |f: fn(&Role) -> bool| vars.iter().filter(|v| f(&v.role)).map(|v| v.name).collect::<Vec<_>>();
+    print_json(&Summary {
+        fmu: path.display().to_string(),
+        fmi_version: "2.0",
+        kind: "co-simulation",
+        model_identifier: MODEL_IDENTIFIER,
+        guid,
+        step_s: 1.0 / sc.plant.control_rate_hz,
+        inputs: names(|r| matches!(r, Role::Input(_))),
+        outputs: names(|r| matches!(r, Role::Output(_))),
+        parameters: names(|r| matches!(r, Role::Parameter(_))).len(),
+        bytes: std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0),
+    });
+    Ok(())
+}
+
+/// The library's bytes without debug information (the release profile keeps
+/// it for flame graphs; an FMU does not need 30 MB of it), when `strip` is
+/// there; otherwise as built.
+fn stripped(library: &Path) -> std::io::Result<Vec<u8>> {
+    let tmp = std::env::temp_dir().join(format!("mill-stand-{}.so", std::process::id()));
+    let ok = Command::new("strip")
+        .arg("--strip-debug")
+        .arg("-o")
+        .arg(&tmp)
+        .arg(library)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    let bytes = if ok { std::fs::read(&tmp) } else { std::fs::read(library) };
+    let _ = std::fs::remove_file(&tmp);
+    bytes
+}
+
+/// `libmill_stand.so` beside mill-host, built with cargo on first use
+/// (`MILL_FMU_LIBRARY` names another).
+pub fn library() -> Result<PathBuf, String> {
+    if let Ok(p) = std::env::var("MILL_FMU_LIBRARY") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().map_err(|e| format!("cannot locate mill-host: {e}"))?;
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    let file = format!("lib{MODEL_IDENTIFIER}.so");
+    // Integration tests run from target/<profile>/deps.
+    let candidates = [dir.join(&file), dir.join("..").join(&file)];
+    if let Some(p) = candidates.iter().find(|p| p.is_file()) {
+        return Ok(p.clone());
+    }
+    let release = !exe.to_string_lossy().contains("/debug/");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    eprintln!("mill-host: building {file} (first use) …");
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(&workspace).args(["build", "-q", "-p", "mill-fmu", "--lib"]);
+    if release {
+        cmd.arg("--release");
+    }
+    let status = cmd
+        .status()
+        .map_err(|e| format!("{file} not found beside {} and cargo failed to start: {e}", exe.display()))?;
+    if !status.success() {
+        return Err(format!("building {file} failed (see the cargo output above)"));
+    }
+    candidates
+        .into_iter()
+        .find(|p| p.is_file())
+        .ok_or_else(|| format!("{file} built but not found beside {}; set MILL_FMU_LIBRARY", exe.display()))
+}

@@ -1,0 +1,508 @@
+//! The co-simulation slave in safe Rust: the FMI 2.0 phases, parameters
+//! applied through the key table, one [`Plant`] and one [`SensorModel`],
+//! the state saved and restored. Every refusal is a [`Failure`] with the
+//! reason; nothing here panics on bad use.
+//!
+//! A communication step of n control periods runs n [`Plant::step`]s with
+//! the inputs held; then the sensors sample the plant, as the host's sensor
+//! chain does at each tick: the probes see the state, the accelerometers
+//! the acceleration with the last period's force (`sim::closed_loop`). With
+//! the step equal to the control period the noise stream is the host's.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use shared::devices::{code_to_si, AdcFrame, SensorModel, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y};
+use shared::force::GapState;
+use shared::plant::{Fidelity, Plant, Snapshot};
+
+use super::{read, variable, Output, Role, Type, Value, Variable};
+use crate::scenario::{Key, Scenario};
+use crate::sim::setup_error;
+
+/// Where the slave is in FMI 2.0's state machine (co-simulation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    /// After fmi2Instantiate or fmi2Reset: parameters may be set.
+    Instantiated,
+    /// Between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
+    Initialization,
+    /// Stepping (slaveInitialized, stepComplete).
+    StepComplete,
+    /// After fmi2Terminate.
+    Terminated,
+    /// A step failed (the plant left its domain): values may be read.
+    Error,
+}
+
+/// Why a call was refused: fmi2Error with this message, or fmi2Fatal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Failure {
+    /// fmi2Fatal rather than fmi2Error.
+    pub fatal: bool,
+    /// One line for the logger.
+    pub message: String,
+}
+
+impl Failure {
+    fn error(message: impl Into<String>) -> Self {
+        Self { fatal: false, message: message.into() }
+    }
+}
+
+type Result<T> = std::result::Result<T, Failure>;
+
+/// The running plant and its sensors.
+#[derive(Clone, Debug)]
+struct Run {
+    plant: Plant,
+    fidelity: Fidelity,
+    sensor: SensorModel,
+    /// Force of the last period (actuator plus disturbance input).
+    applied: [f64; 2],
+    /// The last conversion, and the accelerations it saw.
+    adc: AdcFrame,
+    accel: [f64; 2],
+}
+
+/// What a saved state holds (fmi2GetFMUstate, serialized as postcard).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Saved {
+    /// The FMU it belongs to.
+    guid: String,
+    phase: Phase,
+    /// Every parameter's value, by value reference.
+    params: Vec<(u32, Value)>,
+    inputs: [f64; 4],
+    start_time: f64,
+    run: Option<SavedRun>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct SavedRun {
+    plant: Snapshot,
+    sensor: SensorModel,
+    applied: [f64; 2],
+    adc_status: u16,
+    adc_codes: [i32; 4],
+    accel: [f64; 2],
+}
+
+/// Version tag of the serialized state.
+const SAVED_MAGIC: &[u8; 8] = b"MILLFMU1";
+
+/// One instance of the FMU.
+#[derive(Clone, Debug)]
+pub struct Stand {
+    guid: String,
+    /// The scenario baked into the FMU (resources), before any parameter.
+    base: Scenario,
+    /// The base with the parameters set so far.
+    scenario: Scenario,
+    phase: Phase,
+    inputs: [f64; 4],
+    start_time: f64,
+    run: Option<Run>,
+}
+
+/// What relative error of the time and the step size is still "on the grid".
+const GRID_TOLERANCE: f64 = 1e-6;
+
+impl Stand {
+    /// An instance of the scenario `base`, in [`Phase::Instantiated`].
+    pub fn new(base: Scenario, guid: &str) -> Self {
+        Self {
+            guid: guid.to_owned(),
+            scenario: base.clone(),
+            base,
+            phase: Phase::Instantiated,
+            inputs: [0.0; 4],
+            start_time: 0.0,
+            run: None,
+        }
+    }
+
+    /// The instance of an unpacked FMU: the scenario baked in
+    /// `resources/scenario.toml` and `resources/sets.txt`, checked against
+    /// the GUID the importer read from the model description.
+    pub fn from_resources(dir: &Path, guid: &str) -> Result<Self> {
+        let read = |name: &str| {
+            std::fs::read_to_string(dir.join(name))
+                .map_err(|e| Failure::error(format!("cannot read resources/{name}: {e}")))
+        };
+        let baked = read("guid.txt")?;
+        if baked.trim() != guid {
+            return Err(Failure::error(format!(
+                "GUID {guid} is not this FMU's ({}): the model description and the binary do not belong together",
+                baked.trim()
+            )));
+        }
+        let mut sc = Scenario::default();
+        sc.apply_toml(&read("scenario.toml")?, "resources/scenario.toml").map_err(|e| Failure::error(e.0))?;
+        for line in read("sets.txt")?.lines().filter(|l| !l.trim().is_empty()) {
+            sc.apply_set(line).map_err(|e| Failure::error(e.0))?;
+        }
+        Ok(Self::new(sc, guid))
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The scenario in force (the base and the parameters).
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The control period: the base communication step.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.scenario.plant.control_rate_hz
+    }
+
+    /// Time of the current communication point.
+    pub fn time_s(&self) -> f64 {
+        self.start_time + self.run.as_ref().map_or(0.0, |r| r.plant.time_s())
+    }
+
+    fn expect(&self, what: &str, allowed: &[Phase]) -> Result<()> {
+        if allowed.contains(&self.phase) {
+            Ok(())
+        } else {
+            Err(Failure::error(format!("{what} is not allowed in phase {:?} (allowed: {allowed:?})", self.phase)))
+        }
+    }
+
+    /// fmi2SetupExperiment: the start time (the plant's t = 0). A tolerance
+    /// has no use: the step is fixed.
+    pub fn setup_experiment(&mut self, start_time: f64) -> Result<()> {
+        self.expect("fmi2SetupExperiment", &[Phase::Instantiated])?;
+        if !start_time.is_finite() {
+            return Err(Failure::error(format!("startTime = {start_time}: must be finite")));
+        }
+        self.start_time = start_time;
+        Ok(())
+    }
+
+    /// fmi2EnterInitializationMode.
+    pub fn enter_initialization(&mut self) -> Result<()> {
+        self.expect("fmi2EnterInitializationMode", &[Phase::Instantiated])?;
+        self.phase = Phase::Initialization;
+        Ok(())
+    }
+
+    /// fmi2ExitInitializationMode: builds the plant from the parameters
+    /// (physical consistency is checked here, naming the key).
+    pub fn exit_initialization(&mut self) -> Result<()> {
+        self.expect("fmi2ExitInitializationMode", &[Phase::Initialization])?;
+        self.ensure_run()?;
+        self.phase = Phase::StepComplete;
+        Ok(())
+    }
+
+    /// fmi2Terminate.
+    pub fn terminate(&mut self) -> Result<()> {
+        self.expect("fmi2Terminate", &[Phase::StepComplete, Phase::Error])?;
+        self.phase = Phase::Terminated;
+        Ok(())
+    }
+
+    /// fmi2Reset: back to the baked scenario, as instantiated.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.base.clone(), &self.guid);
+    }
+
+    fn ensure_run(&mut self) -> Result<&mut Run> {
+        if self.run.is_none() {
+            let plant = Plant::new(&self.scenario.plant).map_err(|e| Failure::error(setup_error(e).0))?;
+            let mut run = Run {
+                plant,
+                fidelity: self.scenario.plant.fidelity,
+                sensor: SensorModel::new(self.scenario.sensor),
+                applied: [0.0; 2],
+                adc: AdcFrame::default(),
+                accel: [0.0; 2],
+            };
+            run.sample().map_err(Failure::error)?;
+            self.run = Some(run);
+        }
+        // Just built or already there.
+        self.run.as_mut().ok_or_else(|| Failure { fatal: true, message: "no plant".into() })
+    }
+
+    fn var(vr: u32) -> Result<&'static Variable> {
+        variable(vr).ok_or_else(|| Failure::error(format!("no variable has value reference {vr}")))
+    }
+
+    /// fmi2SetReal.
+    pub fn set_real(&mut self, vr: u32, value: f64) -> Result<()> {
+        let v = Self::var(vr)?;
+        match (v.role, v.ty) {
+            (Role::Input(i), _) => {
+                self.expect("setting an input", &[Phase::Instantiated, Phase::Initialization, Phase::StepComplete])?;
+                if !value.is_finite() {
+                    return Err(Failure::error(format!("{} = {value}: an input must be finite", v.name)));
+                }
+                self.inputs[i as usize] = value;
+                Ok(())
+            }
+            (Role::Parameter(key), Type::Real) => self.set_parameter(v, key, Value::Real(value)),
+            (Role::Output(_), _) => Err(Failure::error(format!("{} is an output: it cannot be set", v.name))),
+            _ => Err(Failure::error(format!("{} is not a Real", v.name))),
+        }
+    }
+
+    /// fmi2SetInteger (integers and enumerations).
+    pub fn set_integer(&mut self, vr: u32, value: i32) -> Result<()> {
+        let v = Self::var(vr)?;
+        match (v.role, v.ty) {
+            (Role::Parameter(key), Type::Integer) => self.set_parameter(v, key, Value::Integer(i64::from(value))),
+            (Role::Parameter(key), Type::Enumeration(words)) => {
+                if !(1..=words.len() as i32).contains(&value) {
+                    return Err(Failure::error(format!(
+                        "{} = {value}: must be an item of 1..={} ({})",
+                        v.name,
+                        words.len(),
+                        words.join(", ")
+                    )));
+                }
+                self.set_parameter(v, key, Value::Word(value as u32 - 1))
+            }
+            _ => Err(Failure::error(format!("{} is not an Integer", v.name))),
+        }
+    }
+
+    fn set_parameter(&mut self, v: &Variable, key: &Key, value: Value) -> Result<()> {
+        self.expect(&format!("setting the parameter {}", v.name), &[Phase::Instantiated, Phase::Initialization])?;
+        // Through the key table: its range and its setter, as `--set` does.
+        let mut sc = self.scenario.clone();
+        sc.apply(key.name, &value.to_toml(key)).map_err(|e| Failure::error(e.0))?;
+        if sc != self.scenario {
+            self.scenario = sc;
+            self.run = None;
+        }
+        Ok(())
+    }
+
+    /// fmi2GetReal.
+    pub fn get_real(&mut self, vr: u32) -> Result<f64> {
+        let v = Self::var(vr)?;
+        match v.role {
+            Role::Input(i) => Ok(self.inputs[i as usize]),
+            Role::Parameter(key) => match read(&self.scenario, key.name) {
+                Some(Value::Real(x)) => Ok(x),
+                _ => Err(Failure::error(format!("{} is not a Real", v.name))),
+            },
+            Role::Output(o) => {
+                self.expect(
+                    "reading an output",
+                    &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
+                )?;
+                let run = self.ensure_run()?;
+                run.output(o).map_err(Failure::error)
+            }
+        }
+    }
+
+    /// fmi2GetInteger (integers and enumerations).
+    pub fn get_integer(&self, vr: u32) -> Result<i32> {
+        let v = Self::var(vr)?;
+        let Role::Parameter(key) = v.role else {
+            return Err(Failure::error(format!("{} is not an Integer", v.name)));
+        };
+        match read(&self.scenario, key.name) {
+            // In range: the FMU refuses to be built with a larger one.
+            Some(Value::Integer(i)) => i32::try_from(i).map_err(|_| Failure::error(format!("{}: {i}", v.name))),
+            Some(Value::Word(w)) => Ok(w as i32 + 1),
+            _ => Err(Failure::error(format!("{} is not an Integer", v.name))),
+        }
+    }
+
+    /// fmi2DoStep: from `t` (the current communication point) over `h`, a
+    /// whole number of control periods.
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<()> {
+        self.expect("fmi2DoStep", &[Phase::StepComplete])?;
+        let period = self.period_s();
+        let n = h / period;
+        let ticks = n.round();
+        if !(h > 0.0 && ticks >= 1.0 && (n - ticks).abs() <= GRID_TOLERANCE && ticks < 1e12) {
+            return Err(Failure::error(format!(
+                "communication step {h:e} s is not a positive multiple of the control period {period:e} s (sim.control_rate_hz = {})",
+                self.scenario.plant.control_rate_hz
+            )));
+        }
+        let now = self.time_s();
+        if !(t.is_finite() && (t - now).abs() <= GRID_TOLERANCE * period) {
+            return Err(Failure::error(format!(
+                "currentCommunicationPoint = {t:?} s, but the slave is at {now:?} s (steps must follow each other; restore a saved state to go back)"
+            )));
+        }
+        if let Some((i, x)) = self.inputs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(Failure::error(format!("input {i} = {x}: must be finite")));
+        }
+        // Held over the step; a zero disturbance adds nothing, not even a
+        // signed zero, so zero inputs give the control-off run's bits.
+        let add = |u: f64, d: f64| if d == 0.0 { u } else { u + d };
+        let u = [add(self.inputs[0], self.inputs[2]), add(self.inputs[1], self.inputs[3])];
+        let run = self.ensure_run()?;
+        let mut result = Ok(());
+        for _ in 0..ticks as u64 {
+            if let Err(e) = run.plant.step(u) {
+                result = Err(e.to_string());
+                break;
+            }
+            run.applied = u;
+        }
+        if let Err(message) = result.and_then(|_| run.sample()) {
+            self.phase = Phase::Error;
+            return Err(Failure::error(message));
+        }
+        Ok(())
+    }
+
+    /// fmi2GetFMUstate.
+    pub fn save(&self) -> Saved {
+        let params = super::variables()
+            .iter()
+            .filter_map(|v| match v.role {
+                Role::Parameter(k) => read(&self.scenario, k.name).map(|x| (v.vr, x)),
+                _ => None,
+            })
+            .collect();
+        Saved {
+            guid: self.guid.clone(),
+            phase: self.phase,
+            params,
+            inputs: self.inputs,
+            start_time: self.start_time,
+            run: self.run.as_ref().map(|r| SavedRun {
+                plant: r.plant.snapshot(),
+                sensor: r.sensor.clone(),
+                applied: r.applied,
+                adc_status: r.adc.status,
+                adc_codes: r.adc.codes,
+                accel: r.accel,
+            }),
+        }
+    }
+
+    /// fmi2SetFMUstate: the plant is rebuilt only if the parameters differ.
+    pub fn restore(&mut self, saved: &Saved) -> Result<()> {
+        if saved.guid != self.guid {
+            return Err(Failure::error(format!("the state belongs to the FMU {}, not {}", saved.guid, self.guid)));
+        }
+        let mut sc = self.base.clone();
+        for (vr, value) in &saved.params {
+            let v = Self::var(*vr)?;
+            let Role::Parameter(key) = v.role else {
+                return Err(Failure::error(format!("the state sets {}, not a parameter", v.name)));
+            };
+            sc.apply(key.name, &value.to_toml(key)).map_err(|e| Failure::error(e.0))?;
+        }
+        if sc != self.scenario {
+            self.scenario = sc;
+            self.run = None;
+        }
+        match &saved.run {
+            Some(r) => {
+                let run = self.ensure_run()?;
+                run.plant.restore(&r.plant);
+                run.sensor = r.sensor.clone();
+                run.applied = r.applied;
+                run.adc = AdcFrame { status: r.adc_status, codes: r.adc_codes };
+                run.accel = r.accel;
+            }
+            None => self.run = None,
+        }
+        self.phase = saved.phase;
+        self.inputs = saved.inputs;
+        self.start_time = saved.start_time;
+        Ok(())
+    }
+}
+
+impl Saved {
+    /// The bytes of fmi2SerializeFMUstate.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = SAVED_MAGIC.to_vec();
+        // A Vec output cannot fail; the empty state would be refused on reading.
+        out.extend(postcard::to_allocvec(self).unwrap_or_default());
+        out
+    }
+
+    /// fmi2DeSerializeFMUstate.
+    pub fn from_bytes(bytes: &[u8]) -> std::result::Result<Self, Failure> {
+        let body = bytes
+            .strip_prefix(SAVED_MAGIC.as_slice())
+            .ok_or_else(|| Failure::error("not a serialized state of this FMU (bad header)"))?;
+        postcard::from_bytes(body).map_err(|e| Failure::error(format!("serialized state unreadable: {e}")))
+    }
+}
+
+impl Run {
+    /// The sensors at the current tick, as the host's sensor chain samples.
+    fn sample(&mut self) -> std::result::Result<(), String> {
+        let accel = self.plant.acceleration(self.applied).map_err(|e| e.to_string())?;
+        let s = *self.plant.state();
+        self.adc = self.sensor.sample([s.y_m, accel[1], s.x_m, accel[0]]);
+        self.accel = accel;
+        Ok(())
+    }
+
+    fn output(&self, o: Output) -> std::result::Result<f64, String> {
+        let s = self.plant.state();
+        let fs = self.sensor.config().full_scale;
+        // ADC codes back to SI as the board and the trace do (f32).
+        let si = |ch: usize| f64::from(code_to_si(self.adc.codes[ch], fs[ch] as f32));
+        let model = self.plant.model();
+        Ok(match o {
+            Output::X => s.x_m,
+            Output::Y => s.y_m,
+            Output::Z => s.film_m,
+            Output::Xdot => s.xdot_m_s,
+            Output::Ydot => s.ydot_m_s,
+            Output::Zdot => {
+                let (gap, film) = (&model.gap, model.film());
+                film.source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s) - film.phi_1_s * s.film_m
+            }
+            Output::Xddot => self.accel[0],
+            Output::Yddot => self.accel[1],
+            Output::XMeas => si(CH_PROBE_X),
+            Output::YMeas => si(CH_PROBE_Y),
+            Output::XddMeas => si(CH_ACCEL_X),
+            Output::YddMeas => si(CH_ACCEL_Y),
+            Output::RollingForce | Output::HorizontalForce => {
+                let q = self.forces()?;
+                if o == Output::RollingForce {
+                    q[1]
+                } else {
+                    q[0]
+                }
+            }
+        })
+    }
+
+    /// (Q_x, Q_y): the slab forces at the state (full fidelity), or their
+    /// Taylor expansion of Eq. 27 about the steady state (reduced), the
+    /// force each model integrates.
+    fn forces(&self) -> std::result::Result<[f64; 2], String> {
+        let s = self.plant.state();
+        let model = self.plant.model();
+        let st = model.gap.steady();
+        match self.fidelity {
+            Fidelity::Full => {
+                let g =
+                    GapState { x_m: s.x_m, y_m: s.y_m, xdot_m_s: s.xdot_m_s, ydot_m_s: s.ydot_m_s, film_m: s.film_m };
+                model.gap.forces(&g).map(|q| [q.x_n, q.y_n]).map_err(|e| e.to_string())
+            }
+            Fidelity::Reduced => {
+                let (x, y, dz) = (s.x_m, s.y_m, s.film_m - st.film_m);
+                let terms = [x, y, s.xdot_m_s, s.ydot_m_s, dz, x * x * x, y * y * y];
+                let c = &model.coefficients;
+                let dot = |k: &[f64; 7]| k.iter().zip(terms).map(|(k, t)| k * t).sum::<f64>();
+                // m ÿ + c2 ẏ + k2 y = Q_y − Q_y0 ≈ −Σ b_i·term_i (Eq. 31).
+                Ok([st.forces.x_n - dot(&c.a), st.forces.y_n - dot(&c.b)])
+            }
+        }
+    }
+}

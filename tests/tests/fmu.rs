@@ -135,4 +135,15 @@ fn fmpy_validates_the_fmu_and_its_traces_equal_the_cli() {
     assert!(out.status.success(), "fmu_check.py failed:\n{stdout}");
     let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     assert_eq!(last["failures"], serde_json::json!([]));
+
+    // The user's example runs on the FMU the script built.
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/fmu_velocity_law.py");
+    let out = Command::new("python3")
+        .arg(example)
+        .arg(work.path().join("mill-stand.fmu"))
+        .args(["--duration", "0.4"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("velocity law"), "{text}{}", String::from_utf8_lossy(&out.stderr));
 }

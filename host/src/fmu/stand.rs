@@ -506,3 +506,99 @@ impl Run {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fmu::by_name;
+    use crate::sim::inproc_loop;
+
+    fn vr(name: &str) -> u32 {
+        by_name(name).unwrap().vr
+    }
+
+    fn started(sc: &Scenario) -> Stand {
+        let mut s = Stand::new(sc.clone(), "g");
+        s.setup_experiment(0.0).unwrap();
+        s.enter_initialization().unwrap();
+        s.exit_initialization().unwrap();
+        s
+    }
+
+    const SIGNALS: [&str; 7] = ["x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "y_meas_m", "ydd_meas_m_s2"];
+
+    fn outputs(s: &mut Stand) -> [u64; 7] {
+        SIGNALS.map(|n| s.get_real(vr(n)).unwrap().to_bits())
+    }
+
+    /// The host's closed loop, tick by tick, against the slave fed the
+    /// loop's own applied force: zero for the law off, the velocity law's
+    /// otherwise. The state and the measured channels, bit for bit.
+    #[test]
+    fn the_slave_repeats_the_closed_loop_bit_for_bit() {
+        for law in ["off", "velocity"] {
+            let sc = Scenario::load(None, &[format!("controller.law={law}"), "sim.duration_s=0.05".into()]).unwrap();
+            let mut lp = inproc_loop(&sc).unwrap();
+            let mut s = started(&sc);
+            for k in 0..500 {
+                let row = lp.step().unwrap();
+                let want = [row.x_m, row.y_m, row.z_m, row.xdot_m_s, row.ydot_m_s, row.y_meas_m, row.ydd_meas_m_s2];
+                assert_eq!(outputs(&mut s), want.map(f64::to_bits), "{law}, tick {k}");
+                s.set_real(vr("u_y_n"), row.u_y_n).unwrap();
+                s.do_step(k as f64 * 1e-4, 1e-4).unwrap();
+            }
+            let u = s.get_real(vr("u_y_n")).unwrap();
+            assert_eq!(u == 0.0, law == "off", "{law}: u_y {u}");
+        }
+    }
+
+    #[test]
+    fn bad_use_is_refused_and_leaves_the_slave_as_it_was() {
+        let sc = Scenario::default();
+        let mut s = Stand::new(sc.clone(), "g");
+        assert!(s.do_step(0.0, 1e-4).unwrap_err().message.contains("not allowed in phase Instantiated"));
+        assert!(s.get_real(vr("y_m")).is_err());
+        assert!(s.set_real(vr("mill.mass_kg"), -1.0).unwrap_err().message.contains("mill.mass_kg = -1"));
+        assert!(s.set_integer(vr("sim.model"), 3).is_err());
+        assert!(s.set_real(vr("sim.model"), 1.0).is_err());
+        assert!(s.set_real(999, 1.0).is_err() && s.get_integer(0).is_err());
+        s.enter_initialization().unwrap();
+        s.exit_initialization().unwrap();
+        assert!(s.set_real(vr("mill.mass_kg"), 1e5).is_err(), "fixed after the initialization");
+        assert!(s.set_real(vr("u_y_n"), f64::NAN).is_err());
+        assert!(s.set_real(vr("y_m"), 0.0).is_err());
+        for (t, h) in [(0.0, 1.5e-4), (0.0, 0.0), (0.0, -1e-4), (0.0, f64::NAN), (1e-4, 1e-4), (f64::NAN, 1e-4)] {
+            assert!(s.do_step(t, h).is_err(), "t {t}, h {h}");
+        }
+        assert_eq!(s.phase(), Phase::StepComplete);
+        s.do_step(0.0, 3e-4).unwrap();
+        assert!((s.time_s() - 3e-4).abs() < 1e-18, "three periods: {}", s.time_s());
+    }
+
+    #[test]
+    fn a_saved_state_rolls_back_bit_for_bit_through_its_bytes() {
+        let sc = Scenario::load(None, &["sensor.probe_noise_m=1e-6".into()]).unwrap();
+        let mut s = started(&sc);
+        let mut run = |s: &mut Stand, from: u64| {
+            (from..from + 40)
+                .map(|k| {
+                    s.set_real(vr("u_y_n"), 1e4 * (k as f64).sin()).unwrap();
+                    s.do_step(k as f64 * 1e-4, 1e-4).unwrap();
+                    outputs(s)
+                })
+                .collect::<Vec<_>>()
+        };
+        run(&mut s, 0);
+        let saved = Saved::from_bytes(&s.save().to_bytes()).unwrap();
+        let first = run(&mut s, 40);
+        s.restore(&saved).unwrap();
+        assert_eq!(run(&mut s, 40), first);
+        // Into a fresh instance with other parameters: rebuilt, the same run.
+        let mut other = Stand::new(sc.clone(), "g");
+        other.set_real(vr("mill.mass_kg"), 2e5).unwrap();
+        other.restore(&saved).unwrap();
+        assert_eq!(run(&mut other, 40), first);
+        assert!(Saved::from_bytes(b"junk").is_err());
+        assert!(Stand::new(sc, "h").restore(&saved).is_err(), "another FMU's state");
+    }
+}

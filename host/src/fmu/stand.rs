@@ -579,7 +579,7 @@ mod tests {
     fn a_saved_state_rolls_back_bit_for_bit_through_its_bytes() {
         let sc = Scenario::load(None, &["sensor.probe_noise_m=1e-6".into()]).unwrap();
         let mut s = started(&sc);
-        let mut run = |s: &mut Stand, from: u64| {
+        let run = |s: &mut Stand, from: u64| {
             (from..from + 40)
                 .map(|k| {
                     s.set_real(vr("u_y_n"), 1e4 * (k as f64).sin()).unwrap();

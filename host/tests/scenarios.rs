@@ -23,7 +23,8 @@ fn every_scenario_file_runs() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             let mut sc = Scenario::load(Some(&path), &[]).unwrap();
-            sc.duration_s = sc.duration_s.min(0.3);
+            // Short, but long enough for the controller to act.
+            sc.duration_s = sc.duration_s.min(0.3f64.max(sc.controller.enable_at_s + 0.1));
             simulate_inproc(&sc, None).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             n += 1;
         }

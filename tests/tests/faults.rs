@@ -3,7 +3,7 @@
 //! and handled by its policy; nothing is used that failed a check.
 
 use host::link::{LinkOptions, Pacing};
-use host::sim::{simulate_inproc, simulate_process, FaultStats, RunSummary};
+use host::sim::{simulate_inproc, simulate_process, RunSummary};
 use shared::channel::{Injected, RxCounters};
 use shared::wire::BoardStatus;
 use tests::{scenario, serial, Prefix};
@@ -26,7 +26,8 @@ fn only(rx: RxCounters, expected: RxCounters) {
 
 #[test]
 fn a_clean_run_injects_and_counts_nothing() {
-    assert_eq!(clean().faults, FaultStats::default());
+    let f = clean().faults;
+    assert!(!f.any() && f.board_reported, "{f:?}");
 }
 
 #[test]
@@ -37,7 +38,7 @@ fn frames_passed_as_values_in_process_give_the_run_of_frames_passed_as_bytes() {
         let sets = [format!("actuator.delay_samples={delay}")];
         let values = run(&[&sets[0]]);
         let bytes = run(&[&sets[0], "fault.sensor_delay=1e-300", "fault.actuator_delay=1e-300"]);
-        assert_eq!(bytes.faults, FaultStats::default(), "nothing struck");
+        assert!(!bytes.faults.any(), "nothing struck: {:?}", bytes.faults);
         assert_eq!(values.digest, bytes.digest, "delay {delay}");
     }
 }

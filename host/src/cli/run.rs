@@ -227,7 +227,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         g.phase_margin_deg,
         g.crossover_hz
     )?;
-    if s_on.faults != sim::FaultStats::default() {
+    if s_on.faults.any() {
         let f = &s_on.faults;
         outln!(
             "  faults             sensor link: board found {} missing, {} corrupt, {} duplicate, {} late; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",

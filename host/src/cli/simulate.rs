@@ -364,7 +364,7 @@ fn print_table(s: &sim::RunSummary) {
             l.latency_us(99.0)
         );
     }
-    if *f != sim::FaultStats::default() {
+    if f.any() {
         eprintln!(
             "  faults             board found {} of the sensor link, host {} of the actuator link; held {} ticks",
             f.board_rx.total(),

@@ -143,6 +143,14 @@ pub struct FaultStats {
     pub bad_samples: BadSamples,
 }
 
+impl FaultStats {
+    /// Whether anything was injected or found (whether the board reported
+    /// does not count).
+    pub fn any(&self) -> bool {
+        *self != Self { board_reported: self.board_reported, ..Self::default() }
+    }
+}
+
 /// Ticks whose actuator frame carried each of the board's bad-sample flags.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct BadSamples {

@@ -287,15 +287,16 @@ fn outputs_are_checked_before_the_run_and_devices_stay_devices() {
 
 #[test]
 fn a_closed_or_full_standard_output_ends_quietly_with_a_non_zero_exit() {
-    // The reader goes away before the first byte: EPIPE, not a panic.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+    // The reader is gone before the first byte (its end of the pipe closed
+    // before the command starts): EPIPE, not a panic.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
         .args(["keys"])
-        .stdout(std::process::Stdio::piped())
+        .stdout(writer)
         .stderr(std::process::Stdio::piped())
-        .spawn()
+        .output()
         .unwrap();
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(141), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(out.stderr.is_empty(), "quiet: {}", String::from_utf8_lossy(&out.stderr));
     // A full disk: one line, exit 1.

@@ -27,6 +27,8 @@ pub enum Style {
     Down,
     /// Vertical bars from zero (histograms).
     Bars,
+    /// A dashed line (limits: the slab model's kinematic validity).
+    Dashed,
 }
 
 /// One series of a chart.
@@ -53,6 +55,9 @@ pub struct Chart {
     pub y_label: String,
     /// The series.
     pub series: Vec<Series>,
+    /// The legend beside the plot (to its right) instead of in its upper
+    /// right corner: for charts whose data fill the corner (the studies).
+    pub legend_outside: bool,
 }
 
 const PALETTE: [RGBColor; 6] = [
@@ -64,6 +69,28 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(0x8c, 0x56, 0x4b),
 ];
 
+/// The legend's mark of a series of `style` in colour `c` at `(x, y)`.
+fn legend_mark<DB: DrawingBackend>(
+    style: Style,
+    c: RGBColor,
+    (x, y): (i32, i32),
+) -> DynElement<'static, DB, (i32, i32)> {
+    match style {
+        Style::Line => PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)).into_dyn(),
+        Style::Dashed => {
+            plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 4, c.stroke_width(2)).into_dyn()
+        }
+        Style::HollowDots => Circle::new((x + 10, y), 3, c.stroke_width(1)).into_dyn(),
+        Style::Up => TriangleMarker::new((x + 10, y), 5, c.filled()).into_dyn(),
+        Style::Down => Cross::new((x + 10, y), 5, c.stroke_width(2)).into_dyn(),
+        Style::Dots | Style::Bars => Circle::new((x + 10, y), 3, c.filled()).into_dyn(),
+    }
+}
+
+/// How far beyond the data (as a share of their largest |value|) a limit line
+/// may widen a chart's range.
+const LIMIT_REACH: f64 = 0.5;
+
 fn err(e: impl std::fmt::Display) -> io::Error {
     io::Error::other(e.to_string())
 }
@@ -71,7 +98,13 @@ fn err(e: impl std::fmt::Display) -> io::Error {
 impl Chart {
     /// A chart with no series yet.
     pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
-        Self { title: title.into(), x_label: x_label.into(), y_label: y_label.into(), series: Vec::new() }
+        Self {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series: Vec::new(),
+            legend_outside: false,
+        }
     }
 
     /// Adds a series (non-finite points are left out).
@@ -81,12 +114,25 @@ impl Chart {
         self
     }
 
-    /// The ranges of all points, widened a little (and made non-empty).
+    /// The ranges of all points, widened a little (and made non-empty). A
+    /// limit ([`Style::Dashed`]) widens them only where it lies within
+    /// [`LIMIT_REACH`] times the data's extent: a limit far above the data
+    /// would flatten them, and is named in the legend instead.
     fn ranges(&self) -> ((f64, f64), (f64, f64)) {
-        let pts = self.series.iter().flat_map(|s| s.points.iter());
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for &(x, y) in pts {
+        for &(x, y) in self.series.iter().filter(|s| s.style != Style::Dashed).flat_map(|s| s.points.iter()) {
             (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        if !(y0.is_finite() && y1.is_finite()) {
+            for &(x, y) in self.series.iter().flat_map(|s| s.points.iter()) {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            }
+        }
+        let (lo, hi) = (y0 - LIMIT_REACH * y0.abs(), y1 + LIMIT_REACH * y1.abs());
+        for &(_, y) in self.series.iter().filter(|s| s.style == Style::Dashed).flat_map(|s| s.points.iter()) {
+            if (lo..=hi).contains(&y) {
+                (y0, y1) = (y0.min(y), y1.max(y));
+            }
         }
         if self.series.iter().any(|s| s.style == Style::Bars) {
             y0 = y0.min(0.0);
@@ -108,8 +154,11 @@ impl Chart {
     pub fn svg(&self) -> io::Result<String> {
         let mut out = String::new();
         {
-            let root = SVGBackend::with_string(&mut out, (960, 560)).into_drawing_area();
-            root.fill(&WHITE).map_err(err)?;
+            const LEGEND_WIDTH: u32 = 620;
+            let width = if self.legend_outside { 960 + LEGEND_WIDTH } else { 960 };
+            let whole = SVGBackend::with_string(&mut out, (width, 560)).into_drawing_area();
+            whole.fill(&WHITE).map_err(err)?;
+            let (root, legend) = whole.split_horizontally(960);
             let ((x0, x1), (y0, y1)) = self.ranges();
             let mut chart = ChartBuilder::on(&root)
                 .caption(&self.title, ("sans-serif", 22))
@@ -129,11 +178,25 @@ impl Chart {
                 .map_err(err)?;
             let bar_width =
                 0.4 * (x1 - x0) / self.series.iter().map(|s| s.points.len()).max().unwrap_or(1).max(1) as f64;
-            for s in &self.series {
+            let labels: Vec<String> = self
+                .series
+                .iter()
+                .map(|s| {
+                    let outside = s.points.iter().any(|p| !(y0..=y1).contains(&p.1));
+                    if s.style == Style::Dashed && outside {
+                        format!("{} (partly or wholly outside the plotted range)", s.label)
+                    } else {
+                        s.label.clone()
+                    }
+                })
+                .collect();
+            for (s, label) in self.series.iter().zip(&labels) {
                 let c = PALETTE[s.color % PALETTE.len()];
-                let pts = s.points.iter().copied();
+                let in_range = |p: &(f64, f64)| s.style != Style::Dashed || (y0..=y1).contains(&p.1);
+                let pts = s.points.iter().copied().filter(in_range).collect::<Vec<_>>().into_iter();
                 let drawn = match s.style {
                     Style::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2))),
+                    Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 8, 6, c.stroke_width(2))),
                     Style::Dots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.filled()))),
                     Style::HollowDots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.stroke_width(1)))),
                     Style::Up => chart.draw_series(pts.map(|p| TriangleMarker::new(p, 5, c.filled()))),
@@ -144,25 +207,27 @@ impl Chart {
                 }
                 .map_err(err)?;
                 let style = s.style;
-                drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, SVGBackend, (i32, i32)> {
-                    match style {
-                        Style::Line => PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)).into_dyn(),
-                        Style::HollowDots => Circle::new((x + 10, y), 3, c.stroke_width(1)).into_dyn(),
-                        Style::Up => TriangleMarker::new((x + 10, y), 5, c.filled()).into_dyn(),
-                        Style::Down => Cross::new((x + 10, y), 5, c.stroke_width(2)).into_dyn(),
-                        Style::Dots | Style::Bars => Circle::new((x + 10, y), 3, c.filled()).into_dyn(),
-                    }
-                });
+                if !self.legend_outside {
+                    drawn.label(label.as_str()).legend(move |p| legend_mark(style, c, p));
+                }
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(180, 180, 180))
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(err)?;
-            root.present().map_err(err)?;
+            if self.legend_outside {
+                for (i, (s, label)) in self.series.iter().zip(&labels).enumerate() {
+                    let y = 40 + 20 * i as i32;
+                    legend.draw(&legend_mark(s.style, PALETTE[s.color % PALETTE.len()], (8, y))).map_err(err)?;
+                    legend.draw(&Text::new(label.as_str(), (36, y - 7), ("sans-serif", 14))).map_err(err)?;
+                }
+            } else {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(RGBColor(180, 180, 180))
+                    .label_font(("sans-serif", 14))
+                    .draw()
+                    .map_err(err)?;
+            }
+            whole.present().map_err(err)?;
         }
         Ok(out)
     }

@@ -11,7 +11,7 @@ use shared::resonance::PrimaryResonance;
 use crate::link::LinkStats;
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
-use crate::sim::TraceRow;
+use crate::sim::{TraceRow, Validity};
 
 /// Time plots keep at most this many points a series.
 const MAX_POINTS: usize = 4000;
@@ -69,6 +69,15 @@ impl Trace {
         t.iter().zip(v).step_by(step).map(|(&t, &v)| (t, scale * v)).collect()
     }
 
+    /// (t, scale·(column − its mean)), thinned to [`MAX_POINTS`]: a column
+    /// whose variation is far below its value (the film) reads on its own
+    /// scale, not as one tick label repeated.
+    fn deviation(&self, name: &str, scale: f64) -> Vec<(f64, f64)> {
+        let v = self.col(name);
+        let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        self.series(name, scale).into_iter().map(|(t, x)| (t, x - scale * mean)).collect()
+    }
+
     /// (y, ẏ) over the last quarter: the steady orbit.
     fn phase(&self) -> Vec<(f64, f64)> {
         let (y, v) = (self.col("y_m"), self.col("ydot_m_s"));
@@ -114,6 +123,9 @@ pub struct AfcPanel {
     pub sigma: f64,
     /// Each run's steady amplitude, m (in the order of the runs).
     pub measured: Vec<f64>,
+    /// The slab model's kinematic limit (drawn dashed on this chart and, at
+    /// the runs' detuning, as ± the amplitude on the vertical one).
+    pub validity: Validity,
 }
 
 /// What a report shows.
@@ -178,11 +190,15 @@ impl Report<'_> {
                 "Horizontal roll displacement x",
                 time_chart("Horizontal displacement", "x (µm)", runs, "x_m", 1e6),
             ),
-            (
-                "film.svg",
-                "Entry film thickness z (Eq. 10)",
-                time_chart("Lubricant film at the entry", "z (µm)", runs, "z_m", 1e6),
-            ),
+            ("film.svg", "Entry film thickness z (Eq. 10), as its deviation from the run's mean", {
+                let mut c = Chart::new("Lubricant film at the entry, about its mean", "time t (s)", "z − z̄ (nm)");
+                for (i, (tr, _)) in runs.iter().enumerate() {
+                    let v = tr.col("z_m");
+                    let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+                    c.add(&format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean), Style::Line, i, tr.deviation("z_m", 1e9));
+                }
+                c
+            }),
         ];
         let mut phase = Chart::new("Phase portrait, last quarter of the run", "y (mm)", "ẏ (mm/s)");
         let mut poincare = Chart::new("Poincaré section at the drive period, last half", "y (mm)", "ẏ (mm/s)");
@@ -200,7 +216,17 @@ impl Report<'_> {
         if !force.series.is_empty() {
             out.push(("force.svg", "Actuator force: what the board commanded and what the actuator applied", force));
         }
-        if let Some(AfcPanel { resonance: r, sigma_range: (lo, hi), sigma, measured }) = &self.afc {
+        if let Some(AfcPanel { sigma, validity, .. }) = &self.afc {
+            let (_, _, vertical) = &mut out[0];
+            let (t0, t1) = self.runs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (tr, _)| {
+                let t = tr.col("t_s");
+                (a.min(t.first().copied().unwrap_or(a)), b.max(t.last().copied().unwrap_or(b)))
+            });
+            let a = 1e3 * validity.amplitude_m(*sigma);
+            vertical.add(&validity.label(), Style::Dashed, 5, vec![(t0, a), (t1, a)]);
+            vertical.add("(its negative)", Style::Dashed, 5, vec![(t0, -a), (t1, -a)]);
+        }
+        if let Some(AfcPanel { resonance: r, sigma_range: (lo, hi), sigma, measured, validity }) = &self.afc {
             let mut c =
                 Chart::new("Amplitude–frequency curve, vertical (Eq. 43)", "detuning σ2 (rad/s)", "amplitude (mm)");
             let (mut stable, mut unstable) = (Vec::new(), Vec::new());
@@ -214,6 +240,7 @@ impl Report<'_> {
             if !unstable.is_empty() {
                 c.add("Eq. 43, unstable", Style::HollowDots, 0, unstable);
             }
+            c.add(&validity.label(), Style::Dashed, 5, validity.line(*lo, *hi, 1e3));
             for (i, ((tr, _), a)) in runs.iter().zip(measured).enumerate() {
                 c.add(&format!("{}: simulated", tr.label), Style::Up, i + 1, vec![(*sigma, 1e3 * a)]);
             }

@@ -17,7 +17,7 @@ use shared::{Axis, Words};
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
 use crate::scenario::{InputError, Scenario};
-use crate::sim::{self, Direction, RunError, SweepPoint};
+use crate::sim::{self, Direction, RunError, SweepPoint, Validity};
 
 /// What the paper says about a figure, in a form that can be checked.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -135,6 +135,8 @@ pub struct SeriesResult {
     pub sweep: Vec<SweepPoint>,
     /// Largest |up − down| over the sweep's detunings, as a share of the peak.
     pub hysteresis: f64,
+    /// The slab model's kinematic limit of this series.
+    pub validity: Validity,
 }
 
 impl SeriesResult {
@@ -265,20 +267,25 @@ fn one_series(study: &Study, value: f64, sc: &Scenario, sigmas: &[f64]) -> Resul
         jump: r.jump_points().map(|[a, b]| (a.sigma_rad_s, b.sigma_rad_s)),
         sweep,
         hysteresis,
+        validity: Validity::new(&model, &r, study.axis),
     })
 }
 
 impl StudyResult {
-    /// `series,sigma_rad_s,amplitude_m,stable,source`.
+    /// `series,sigma_rad_s,amplitude_m,stable,source,valid` (valid: below the
+    /// slab model's kinematic limit, docs/model.md §3.5).
     pub fn csv(&self) -> String {
-        let mut out = String::from("series,sigma_rad_s,amplitude_m,stable,source\n");
+        let mut out = String::from("series,sigma_rad_s,amplitude_m,stable,source,valid\n");
         for s in &self.series {
             for &(sigma, a, stable) in &s.analytic {
-                let _ = writeln!(out, "{:e},{sigma:?},{a:?},{stable},analytic", s.value);
+                let valid = s.validity.valid(sigma, a);
+                let _ = writeln!(out, "{:e},{sigma:?},{a:?},{stable},analytic,{valid}", s.value);
             }
             for p in &s.sweep {
                 let source = if p.direction == Direction::Up { "sweep-up" } else { "sweep-down" };
-                let _ = writeln!(out, "{:e},{:?},{:?},true,{source}", s.value, p.sigma_rad_s, p.amplitude_m);
+                let (sigma, a) = (p.sigma_rad_s, p.amplitude_m);
+                let valid = s.validity.valid(sigma, a);
+                let _ = writeln!(out, "{:e},{sigma:?},{a:?},true,{source},{valid}", s.value);
             }
         }
         out
@@ -310,6 +317,26 @@ impl StudyResult {
                 c.add(&format!("{}, {word}", s.label), style, i, pts.collect());
             }
         }
+        // The kinematic limit: one line when every series shares it (to 0.1 %),
+        // else one a series in its colour.
+        let (lo, hi) = st.sigma;
+        let first = self.series.first().map(|s| s.validity);
+        let shared = self
+            .series
+            .iter()
+            .all(|s| first.is_some_and(|f| (s.validity.amplitude_m(0.0) / f.amplitude_m(0.0) - 1.0).abs() < 1e-3));
+        match first {
+            Some(v) if shared => {
+                c.add(&v.label(), Style::Dashed, 5, v.line(lo, hi, 1e3));
+            }
+            _ => {
+                for (i, s) in self.series.iter().enumerate() {
+                    let v = s.validity;
+                    c.add(&format!("{}: {}", s.label, v.label()), Style::Dashed, i, v.line(lo, hi, 1e3));
+                }
+            }
+        }
+        c.legend_outside = true;
         c
     }
 

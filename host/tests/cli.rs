@@ -74,7 +74,24 @@ fn afc_writes_every_real_root_with_its_stability() {
         out.to_str().unwrap(),
     ]);
     let rows = csv(&out);
-    assert_eq!(rows[0], ["sigma_rad_s", "amplitude_m", "stable"]);
+    assert_eq!(rows[0], ["sigma_rad_s", "amplitude_m", "stable", "valid"]);
+    // valid: below the slab model's kinematic limit, 0.334 m/s / (ω2 + σ) ≈ 0.30 mm.
+    for r in &rows[1..] {
+        let a: f64 = r[1].parse().unwrap();
+        assert_eq!(
+            r[3],
+            if a < 2.9e-4 {
+                "true"
+            } else if a > 3.0e-4 {
+                "false"
+            } else {
+                r[3].as_str()
+            },
+            "{r:?}"
+        );
+    }
+    assert!(rows[1..].iter().any(|r| r[3] == "false") && rows[1..].iter().any(|r| r[3] == "true"));
+    assert!((v["kinematic_limit_m_s"].as_f64().unwrap() - 0.334).abs() < 0.002);
     let jumps = v["jump_points"].as_array().unwrap();
     let (lo, hi) = (jumps[0]["sigma_rad_s"].as_f64().unwrap(), jumps[1]["sigma_rad_s"].as_f64().unwrap());
     for sigma in [15.0, 18.0] {
@@ -123,6 +140,7 @@ fn sweep_shows_the_jump_and_hysteresis_of_eq43() {
         afc.to_str().unwrap(),
     ]);
     let roots = csv(&afc);
+    assert_eq!(csv(&out)[0], ["sigma_rad_s", "direction", "amplitude_m", "valid"]);
     for row in &csv(&out)[1..] {
         let sigma: f64 = row[0].parse().unwrap();
         let a: f64 = row[2].parse().unwrap();

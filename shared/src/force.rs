@@ -43,6 +43,7 @@
 //! ∫_0^{ξn} p dξ = p(0) ξn + ∫_0^{ξn} p'(s)(ξn − s) ds, and likewise for the
 //! entry zone and for the tan φ moments.
 
+use crate::axis::Axis;
 use crate::film::Film;
 use crate::params::{Lubrication, Mill, ParamError};
 use crate::quadrature::GaussLegendre;
@@ -599,11 +600,66 @@ impl<const N: usize> RollGap<N> {
     pub fn steady_state(&self) -> GapState {
         GapState { film_m: self.steady.film_m, ..GapState::default() }
     }
+
+    /// The kinematic validity limit of the slab model along `axis`: the
+    /// smallest roll velocity |ẏ_c| (or |ẋ_c|) at the equilibrium (zero
+    /// displacement, steady film, the other velocity zero) at which the
+    /// model refuses the state: for ẏ the strip speed of Eq. 13 stops being
+    /// positive, at the entry for a closing roll (ẏ < 0) or at the exit for
+    /// an opening one (ẏ > 0), whichever comes first (docs/model.md §3.5);
+    /// for ẋ the same speeds or the roll surface speed of Eq. 2. Found by
+    /// bisection on [`RollGap::forces`] (any refusal counts as beyond the
+    /// limit) to 1e-9 of the value; `f64::INFINITY` when neither side fails
+    /// below 1e3 m/s.
+    pub fn kinematic_limit_m_s(&self, axis: Axis) -> f64 {
+        let fails = |v: f64| {
+            let s = match axis {
+                Axis::Vertical => GapState { ydot_m_s: v, ..self.steady_state() },
+                Axis::Horizontal => GapState { xdot_m_s: v, ..self.steady_state() },
+            };
+            self.forces(&s).is_err()
+        };
+        let side = |sign: f64| {
+            let mut hi = 1e-3;
+            while !fails(sign * hi) {
+                hi *= 2.0;
+                if hi > 1e3 {
+                    return f64::INFINITY;
+                }
+            }
+            let mut lo = 0.0;
+            while hi - lo > 1e-9 * hi {
+                let mid = 0.5 * (lo + hi);
+                if fails(sign * mid) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            lo
+        };
+        side(-1.0).min(side(1.0))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kinematic_limit_is_the_entry_reversal_of_docs_model_3_5() {
+        // §3.5: the full model stops at `strip speed at the entry reversed:
+        // ydot_m_s = -0.329 m/s` (at resonance, 0.298 mm).
+        let gap = RollGap::<8>::new(&Mill::default(), &Lubrication::default()).unwrap();
+        let v = gap.kinematic_limit_m_s(Axis::Vertical);
+        let h = gap.kinematic_limit_m_s(Axis::Horizontal);
+        assert!(h.is_finite() && h > 0.0, "{h}");
+        assert!((0.30..0.36).contains(&v), "{v}");
+        let at = |ydot: f64| gap.forces(&GapState { ydot_m_s: ydot, ..gap.steady_state() });
+        assert!(at(-0.999 * v).is_ok());
+        assert!(matches!(at(-1.001 * v), Err(ForceError::StripSpeedReversed { at_entry: true, .. })));
+        assert!(at(1.001 * v).is_ok());
+    }
 
     fn dry_mill() -> (Mill, Lubrication) {
         let lub = Lubrication { contact_ratio: 1.0, ..Lubrication::default() };

@@ -31,7 +31,7 @@ fn the_b7_study_jumps_for_both_signs_and_not_for_1_87e14_with_hysteresis() {
     }
     assert!(r.verdicts.iter().all(|v| v.supported && v.sweeps_agree), "{:?}", r.verdicts);
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("series,sigma_rad_s,amplitude_m,stable,source\n"));
+    assert!(text.starts_with("series,sigma_rad_s,amplitude_m,stable,source,valid\n"));
     for source in [",analytic", ",sweep-up", ",sweep-down", ",false,analytic"] {
         assert!(text.contains(source), "{source} rows");
     }
@@ -43,6 +43,14 @@ fn the_b7_study_jumps_for_both_signs_and_not_for_1_87e14_with_hysteresis() {
         }
     }
     assert!(labels.contains("force.b7 = 1.87e16, Eq. 43 unstable"));
+    assert!(labels.contains("slab kinematics valid below"), "the kinematic limit is marked");
+    // Every row's validity is its amplitude against the series' limit.
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let s = r.series.iter().find(|s| format!("{:e}", s.value) == f[0]).unwrap();
+        let (sigma, a): (f64, f64) = (f[1].parse().unwrap(), f[2].parse().unwrap());
+        assert_eq!(f[5], s.validity.valid(sigma, a).to_string(), "{line}");
+    }
     assert!(labels.contains("amplitude (mm)") && labels.contains("detuning σ2 (rad/s)"), "axes with units");
 }
 
@@ -73,7 +81,9 @@ fn the_run_report_has_every_plot_with_its_series_and_an_index() {
     let expect: &[(&str, &[&str])] = &[
         ("vertical.svg", &["control off", "control on", "y (mm)", "time t (s)"]),
         ("horizontal.svg", &["control off", "control on", "x (µm)"]),
-        ("film.svg", &["control off", "z (µm)"]),
+        ("film.svg", &["control off", "z − z̄ (nm)"]),
+        ("vertical.svg", &["slab kinematics valid below"]),
+        ("afc.svg", &["slab kinematics valid below"]),
         ("phase.svg", &["control off", "control on", "ẏ (mm/s)"]),
         ("poincare.svg", &["control off", "control on"]),
         ("force.svg", &["control on: applied u_y", "control on: command", "force (kN)"]),

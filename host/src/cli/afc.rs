@@ -21,7 +21,9 @@ pub struct Args {
     /// Detuning range MIN:MAX:N in rad/s (write --sigma=-20:60:401 for a negative MIN).
     #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
     sigma: String,
-    /// CSV sigma_rad_s,amplitude_m,stable, one row per real root.
+    /// CSV sigma_rad_s,amplitude_m,stable,valid, one row per real root
+    /// (valid: the amplitude lies below the slab model's kinematic limit,
+    /// roll velocity / (ω + σ), docs/model.md §3.5).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
     #[command(flatten)]
@@ -52,6 +54,10 @@ pub struct Summary {
     forcing_m_s2: f64,
     peak: Option<Point>,
     jump_points: Option<Vec<Point>>,
+    /// The slab model's kinematic limit on the roll velocity, m/s.
+    kinematic_limit_m_s: f64,
+    /// The largest valid amplitude at σ = 0, m.
+    valid_below_m: f64,
 }
 
 /// The curve of a scenario over `sigmas` (CSV) and its summary; `out` is
@@ -59,11 +65,12 @@ pub struct Summary {
 pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(String, Summary), RunError> {
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, axis)?;
-    let mut csv = String::from("sigma_rad_s,amplitude_m,stable\n");
+    let v = sim::Validity::new(&model, &r, axis);
+    let mut csv = String::from("sigma_rad_s,amplitude_m,stable,valid\n");
     let mut rows = 0;
     for s in sigmas {
         for b in r.roots(*s) {
-            csv.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+            csv.push_str(&format!("{s:?},{:?},{},{}\n", b.amplitude_m, b.stable, v.valid(*s, b.amplitude_m)));
             rows += 1;
         }
     }
@@ -77,6 +84,8 @@ pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(S
         forcing_m_s2: r.forcing_m_s2,
         peak: r.peak().map(|p| Point { sigma_rad_s: p.sigma_rad_s, amplitude_m: p.amplitude_m }),
         jump_points: jump_points(&r),
+        kinematic_limit_m_s: v.velocity_m_s,
+        valid_below_m: v.amplitude_m(0.0),
     };
     Ok((csv, summary))
 }

@@ -104,11 +104,12 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     // The loops alone: not the firmware's build on first use, nor its start.
     let wall = s_off.loop_s + s_on.loop_s;
     let sigma = sc.plant.disturbance.sigma2_rad_s;
-    let mut afc = String::from("sigma_rad_s,amplitude_m,stable\n");
+    let validity = sim::Validity::new(&model, &r, shared::Axis::Vertical);
+    let mut afc = String::from("sigma_rad_s,amplitude_m,stable,valid\n");
     for i in 0..=400 {
         let s = -40.0 + 0.25 * i as f64;
         for b in r.roots(s) {
-            afc.push_str(&format!("{s:?},{:?},{}\n", b.amplitude_m, b.stable));
+            afc.push_str(&format!("{s:?},{:?},{},{}\n", b.amplitude_m, b.stable, validity.valid(s, b.amplitude_m)));
         }
     }
     AtomicFile::write_all(&dir.join("afc.csv"), &afc).map_err(|e| write_error(&dir, e))?;
@@ -155,6 +156,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
             sigma_range: (-40.0, 60.0),
             sigma,
             measured: vec![s_off.y.amplitude(), s_on.y.amplitude()],
+            validity,
         }),
         latency: s_on.link.as_ref(),
         files: vec!["summary.json".into(), "afc.csv".into()],

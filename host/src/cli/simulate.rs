@@ -387,6 +387,7 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
             sigma_range: (-40.0, 60.0),
             sigma: d.sigma2_rad_s,
             measured: vec![s.y.amplitude()],
+            validity: sim::Validity::new(&model, &resonance, Axis::Vertical),
         })
     } else {
         None

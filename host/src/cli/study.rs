@@ -16,7 +16,7 @@ pub struct Args {
     /// For `stability`: a grid KEY=MIN:MAX:N over mill.roll_speed_m_s (required) and lubrication.contact_ratio (repeatable).
     #[arg(long, value_name = "KEY=MIN:MAX:N")]
     over: Vec<String>,
-    /// Output folder: NAME.csv (series,sigma_rad_s,amplitude_m,stable,source) and NAME.svg.
+    /// Output folder: NAME.csv (series,sigma_rad_s,amplitude_m,stable,source,valid) and NAME.svg.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Sweep detunings per direction.

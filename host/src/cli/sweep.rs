@@ -20,7 +20,8 @@ pub struct Args {
     /// Detuning range MIN:MAX:N in rad/s.
     #[arg(long, value_name = "MIN:MAX:N", allow_hyphen_values = true)]
     sigma: String,
-    /// CSV sigma_rad_s,direction,amplitude_m.
+    /// CSV sigma_rad_s,direction,amplitude_m,valid (valid: the amplitude lies
+    /// below the slab model's kinematic limit, docs/model.md §3.5).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
     #[command(flatten)]
@@ -46,6 +47,10 @@ pub struct Summary {
     analytic_jump_points: Option<Vec<Point>>,
     settle_s: f64,
     measure_s: f64,
+    /// The slab model's kinematic limit on the roll velocity, m/s.
+    kinematic_limit_m_s: f64,
+    /// Sweep points at or beyond it.
+    invalid_points: usize,
 }
 
 /// The sweep of a scenario over `sigmas` (CSV), its points and its summary;
@@ -59,9 +64,11 @@ pub fn sweep(
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, axis)?;
     let points = sim::sweep(sc, axis, sigmas)?;
-    let mut csv = String::from("sigma_rad_s,direction,amplitude_m\n");
+    let v = sim::Validity::new(&model, &r, axis);
+    let mut csv = String::from("sigma_rad_s,direction,amplitude_m,valid\n");
     for p in &points {
-        csv.push_str(&format!("{:?},{},{:?}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
+        let valid = v.valid(p.sigma_rad_s, p.amplitude_m);
+        csv.push_str(&format!("{:?},{},{:?},{valid}\n", p.sigma_rad_s, p.direction.as_str(), p.amplitude_m));
     }
     let step = |d| {
         sim::largest_step(&points, d).map(|(s0, s1, a0, a1)| Step {
@@ -80,6 +87,8 @@ pub fn sweep(
         analytic_jump_points: jump_points(&r),
         settle_s: sc.settle_s,
         measure_s: sc.measure_s,
+        kinematic_limit_m_s: v.velocity_m_s,
+        invalid_points: points.iter().filter(|p| !v.valid(p.sigma_rad_s, p.amplitude_m)).count(),
     };
     Ok((csv, points, summary))
 }

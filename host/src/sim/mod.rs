@@ -23,7 +23,7 @@ use crate::scenario::{InputError, Scenario};
 pub use amplifier::HostStatus;
 pub use closed_loop::{ClosedLoop, TraceRow};
 pub use run::{run_loop, run_loop_with, BadSamples, FaultStats, RunSummary, Window};
-pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint};
+pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint, Validity};
 
 /// Why a run did not complete.
 #[derive(Debug)]

@@ -13,6 +13,52 @@ use crate::design::design;
 use crate::link::inproc;
 use crate::scenario::{InputError, Scenario};
 
+/// The slab model's kinematic validity limit on one axis, as an amplitude:
+/// a harmonic motion of amplitude a at the drive frequency ω + σ reaches the
+/// roll velocity ω·a, and past
+/// [`RollGap::kinematic_limit_m_s`](shared::force::RollGap::kinematic_limit_m_s)
+/// (0.334 m/s vertically at the defaults, the strip pushed back out of the
+/// entry, docs/model.md §3.5) the full model refuses the state. An amplitude
+/// is valid strictly below `velocity_m_s / (ω + σ)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Validity {
+    /// The roll velocity limit, m/s.
+    pub velocity_m_s: f64,
+    /// The mode's natural frequency ω, rad/s.
+    pub omega_rad_s: f64,
+}
+
+impl Validity {
+    /// The limit of `axis` of `model`, about the mode of `r`.
+    pub fn new(model: &Model, r: &PrimaryResonance, axis: Axis) -> Self {
+        Self { velocity_m_s: model.gap.kinematic_limit_m_s(axis), omega_rad_s: r.omega_rad_s }
+    }
+
+    /// The largest valid amplitude at detuning `sigma_rad_s`, m.
+    pub fn amplitude_m(&self, sigma_rad_s: f64) -> f64 {
+        self.velocity_m_s / (self.omega_rad_s + sigma_rad_s)
+    }
+
+    /// Whether `amplitude_m` at `sigma_rad_s` lies below the limit.
+    pub fn valid(&self, sigma_rad_s: f64, amplitude_m: f64) -> bool {
+        amplitude_m < self.amplitude_m(sigma_rad_s)
+    }
+
+    /// The legend of the limit's line on a plot.
+    pub fn label(&self) -> String {
+        format!(
+            "slab kinematics valid below ({:.3} mm at σ = 0: roll velocity {:.3} m/s)",
+            1e3 * self.amplitude_m(0.0),
+            self.velocity_m_s
+        )
+    }
+
+    /// The limit over `lo..=hi` as plot points (σ, scale·amplitude).
+    pub fn line(&self, lo: f64, hi: f64, scale: f64) -> Vec<(f64, f64)> {
+        (0..=50).map(|i| lo + (hi - lo) * f64::from(i) / 50.0).map(|s| (s, scale * self.amplitude_m(s))).collect()
+    }
+}
+
 /// Eq. 43 for one axis of the scenario.
 pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryResonance, InputError> {
     let c = &model.modal;

@@ -12,10 +12,11 @@ use embedded_hal::digital::InputPin;
 use embedded_hal::spi::SpiDevice;
 use serde::{Deserialize, Serialize};
 
-use shared::control::{ConfigError, Law, LawConfig, LawOutput, Measurement};
+use shared::control::{ConfigError, EnableMode, Law, LawConfig, LawOutput, Measurement};
 use shared::devices::{code_to_si, ADC_CHANNELS, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY};
 use shared::wire::BoardStatus;
 
+use crate::detector::{Detector, DetectorConfig};
 use crate::drivers::{AdcReadError, Ads131m04, Dac8560};
 
 /// The board's configuration, designed on the host.
@@ -33,6 +34,11 @@ pub struct BoardConfig {
     /// sensor chain "stuck" (0: no check). A live sensor's noise moves its
     /// code every sample; only a frozen chain repeats it.
     pub stuck_samples: u16,
+    /// The chatter detector (`crate::detector`).
+    pub detector: DetectorConfig,
+    /// When the law may ramp in: always (with the enable) or once the
+    /// detector has first fired.
+    pub enable: EnableMode,
 }
 
 /// What one tick did.
@@ -53,6 +59,7 @@ pub struct Controller<ADC, DAC, EN, IL> {
     enable: EN,
     interlock: IL,
     law: Law,
+    detector: Detector,
     config: BoardConfig,
     last_good: Measurement,
     bad_run: u16,
@@ -76,6 +83,7 @@ where
             enable,
             interlock,
             law: Law::new(config.law)?,
+            detector: Detector::new(config.detector),
             config,
             last_good: Measurement::default(),
             bad_run: 0,
@@ -144,7 +152,15 @@ where
         if !enabled && !interlock && !bad {
             self.latched = false;
         }
-        let out = self.law.step(&measurement, enabled, self.latched);
+        // The detector sees the measurement the law sees (held on a bad sample).
+        if self.detector.step(measurement.y_m) {
+            status |= BoardStatus::CHATTER;
+        }
+        let armed = match self.config.enable {
+            EnableMode::Always => true,
+            EnableMode::OnDetect => self.detector.fired(),
+        };
+        let out = self.law.step(&measurement, enabled && armed, self.latched);
         if self.dac.write_force(out.force_n).is_err() {
             self.latched = true;
         }
@@ -158,6 +174,11 @@ where
             status |= BoardStatus::ACTIVE;
         }
         TickReport { law: out, status, measurement }
+    }
+
+    /// The chatter detector.
+    pub fn detector(&self) -> &Detector {
+        &self.detector
     }
 
     /// Whether the fault is latched.

@@ -26,6 +26,8 @@ pub fn board_config(kind: LawKind) -> BoardConfig {
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: 0,
         stuck_samples: 0,
+        detector: crate::DetectorConfig::default(),
+        enable: shared::control::EnableMode::Always,
     }
 }
 

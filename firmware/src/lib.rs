@@ -12,8 +12,10 @@
 
 pub mod board;
 pub mod controller;
+pub mod detector;
 pub mod drivers;
 pub mod fixture;
 pub mod stream;
 
 pub use controller::{BoardConfig, Controller, TickReport};
+pub use detector::{Detector, DetectorConfig};

@@ -43,7 +43,7 @@ use crate::board::VirtualBoard;
 use crate::controller::{BoardConfig, TickReport};
 
 /// Version of this protocol; a `Hello` of another version is refused.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Bytes of the board's build id in [`BoardRecord::Ready`] (zero-padded ASCII).
 pub const BUILD_ID_LEN: usize = 16;

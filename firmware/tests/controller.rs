@@ -31,6 +31,8 @@ fn config(kind: LawKind, tolerance: u16) -> BoardConfig {
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: tolerance,
         stuck_samples: 0,
+        detector: firmware::DetectorConfig::default(),
+        enable: shared::control::EnableMode::Always,
     }
 }
 
@@ -230,4 +232,113 @@ fn interlock_and_unreadable_pins_go_safe_and_disarming_clears_the_latch() {
     let r = c.step();
     assert!(!r.status.intersects(BoardStatus::FAULT), "re-armed cleanly");
     finish(c);
+}
+
+/// An ADC answering a script of frames, one a transaction.
+struct ScriptedAdc(std::vec::IntoIter<Vec<u8>>);
+impl ErrorType for ScriptedAdc {
+    type Error = ErrorKind;
+}
+impl SpiDevice for ScriptedAdc {
+    fn transaction(&mut self, ops: &mut [Operation<'_, u8>]) -> Result<(), ErrorKind> {
+        let frame = self.0.next().ok_or(ErrorKind::Other)?;
+        for op in ops {
+            if let Operation::Transfer(read, _) = op {
+                read.copy_from_slice(&frame[..read.len()]);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A DAC that takes every write.
+struct Sink;
+impl ErrorType for Sink {
+    type Error = ErrorKind;
+}
+impl SpiDevice for Sink {
+    fn transaction(&mut self, _: &mut [Operation<'_, u8>]) -> Result<(), ErrorKind> {
+        Ok(())
+    }
+}
+
+/// A pin held at one level.
+struct Level(bool);
+impl embedded_hal::digital::ErrorType for Level {
+    type Error = core::convert::Infallible;
+}
+impl embedded_hal::digital::InputPin for Level {
+    fn is_high(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.0)
+    }
+    fn is_low(&mut self) -> Result<bool, Self::Error> {
+        Ok(!self.0)
+    }
+}
+
+#[test]
+fn the_detector_raises_chatter_with_hysteresis_and_arms_the_law_on_detect() {
+    use firmware::DetectorConfig;
+    use shared::control::EnableMode;
+    // 180 Hz at 10 kHz, band 40 Hz, on at 5 µm rms, off at 2.5 µm, hold 0.1 s, τ = 20 ms.
+    let (w, t, q) = (1131.0f64, 1e-4f64, 4.5f64);
+    let alpha = (w * t).sin() / (2.0 * q);
+    let detector = DetectorConfig {
+        enabled: true,
+        b0: (alpha / (1.0 + alpha)) as f32,
+        a1: (-2.0 * (w * t).cos() / (1.0 + alpha)) as f32,
+        a2: ((1.0 - alpha) / (1.0 + alpha)) as f32,
+        energy_weight: (1.0 - (-t / 0.02f64).exp()) as f32,
+        on_m2: 25e-12,
+        off_m2: 6.25e-12,
+        hold_ticks: 1000,
+    };
+    let mut cfg = config(LawKind::Velocity, 0);
+    cfg.law.ramp_s = 0.01;
+    cfg.detector = detector;
+    cfg.enable = EnableMode::OnDetect;
+    // 0.3 s at 1 µm (0.7 µm rms: below), 0.3 s at 20 µm (14 µm rms: above), 0.6 s of nothing.
+    let amplitude = |k: usize| {
+        if k < 3000 {
+            1e-6
+        } else if k < 6000 {
+            2e-5
+        } else {
+            0.0
+        }
+    };
+    let n = 12_000;
+    let frames: Vec<Vec<u8>> = (0..n).map(|k| good(amplitude(k) * (w * t * k as f64).sin())).collect();
+    let mut c = Controller::new(ScriptedAdc(frames.into_iter()), Sink, Level(true), Level(false), cfg).unwrap();
+    let reports: Vec<_> = (0..n).map(|_| c.step()).collect();
+    let chatter = |k: usize| reports[k].status.intersects(BoardStatus::CHATTER);
+    // Below the threshold: no alarm, and the law stays ramped off.
+    assert!((0..3000).all(|k| !chatter(k) && reports[k].law.ramp == 0.0 && reports[k].law.force_n == 0.0));
+    // Above: it fires within a few time constants of the step, then the law ramps in.
+    let on = (3000..n).find(|&k| chatter(k)).unwrap();
+    assert!(on - 3000 < 200, "fired {} ticks after the step", on - 3000);
+    assert!(reports[on].law.ramp == 0.0 || reports[on].law.ramp <= 0.01 + 1e-6);
+    assert!(reports[on + 100].law.ramp == 1.0, "ramped in over ramp_s");
+    assert!((on..6000).all(chatter), "stays on while the band energy is above");
+    // Silence: off once the energy falls below the release, never before the hold.
+    let off = (6000..n).find(|&k| !chatter(k)).unwrap();
+    assert!(off - on >= 1000);
+    assert!(off - 6000 < 1000, "released {} ticks after the silence", off - 6000);
+    assert!((off..n).all(|k| !chatter(k)));
+    // Once fired the law stays armed.
+    assert!(reports[n - 1].law.ramp == 1.0);
+    assert!(c.detector().fired() && !c.detector().on());
+}
+
+#[test]
+fn a_disabled_detector_never_raises_chatter() {
+    let frames: Vec<Vec<u8>> = (0..2000).map(|k| good(1e-4 * (0.1131 * k as f64).sin())).collect();
+    let mut c =
+        Controller::new(ScriptedAdc(frames.into_iter()), Sink, Level(true), Level(false), config(LawKind::Velocity, 0))
+            .unwrap();
+    for _ in 0..2000 {
+        let r = c.step();
+        assert!(!r.status.intersects(BoardStatus::CHATTER));
+        assert!(r.status.intersects(BoardStatus::ACTIVE), "enable = always: the law runs as before");
+    }
 }

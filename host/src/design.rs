@@ -1,8 +1,10 @@
 //! From a scenario and its model to the board's configuration: the gain and
 //! delay design of the damping laws (rules in `docs/control.md`).
 
-use firmware::BoardConfig;
-use shared::control::{design_delay_gain, design_observer, design_velocity_gain, LawConfig, LawKind};
+use firmware::{BoardConfig, DetectorConfig};
+use shared::control::{
+    design_delay_gain, design_observer, design_velocity_gain, Detection, EnableMode, LawConfig, LawKind,
+};
 use shared::devices::{ActuatorConfig, ActuatorKind};
 use shared::plant::Model;
 
@@ -140,6 +142,8 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         dac_full_scale_n: actuator.dac_full_scale_n as f32,
         bad_sample_tolerance: c.bad_sample_tolerance,
         stuck_samples: c.stuck_samples.unwrap_or_else(|| default_stuck_samples(&sc.sensor)),
+        detector: design_detector(sc, w, t)?,
+        enable: c.enable,
     };
     shared::control::Law::new(board.law).map_err(|e| {
         // The command limit defaults to the actuator's: name the key that set it.
@@ -155,6 +159,47 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         ));
     }
     Ok(Design { board, actuator, loop_lag_rad: lag, target_damping_ratio: used_target })
+}
+
+/// The chatter detector (`firmware::detector`): a band-pass around the
+/// vertical mode ω2 (RBJ, unit gain at ω2, Q = f2 / bandwidth), a one-pole
+/// average of its square with weight 1 − exp(−T/τ), and the squared
+/// thresholds (a sinusoid of amplitude A in the band has mean square A²/2, so
+/// the thresholds are rms). Off (`controller.detect = off`): all zero.
+pub fn design_detector(sc: &Scenario, omega2_rad_s: f64, t: f64) -> Result<DetectorConfig, InputError> {
+    let c = &sc.controller;
+    if c.detect == Detection::Off {
+        if c.enable == EnableMode::OnDetect {
+            return Err(InputError("controller.enable = on-detect: needs controller.detect = on".into()));
+        }
+        return Ok(DetectorConfig::default());
+    }
+    let on = c.detect_threshold_m;
+    let off = c.detect_release_m.unwrap_or(0.5 * on);
+    if !(off < on) {
+        return Err(InputError(format!(
+            "controller.detect_release_m = {off:e}: must be below controller.detect_threshold_m = {on:e}"
+        )));
+    }
+    let w0 = omega2_rad_s * t;
+    let q = omega2_rad_s / std::f64::consts::TAU / c.detect_bandwidth_hz;
+    if !(w0 > 0.0 && w0 < std::f64::consts::PI && q > 0.5) {
+        return Err(InputError(format!(
+            "controller.detect_bandwidth_hz = {}: the band around ω2 = {omega2_rad_s:.1} rad/s must be narrower than 2·f2, below the Nyquist frequency",
+            c.detect_bandwidth_hz
+        )));
+    }
+    let alpha = w0.sin() / (2.0 * q);
+    Ok(DetectorConfig {
+        enabled: true,
+        b0: (alpha / (1.0 + alpha)) as f32,
+        a1: (-2.0 * w0.cos() / (1.0 + alpha)) as f32,
+        a2: ((1.0 - alpha) / (1.0 + alpha)) as f32,
+        energy_weight: (1.0 - (-t / c.detect_time_constant_s).exp()) as f32,
+        on_m2: (on * on) as f32,
+        off_m2: (off * off) as f32,
+        hold_ticks: (c.detect_hold_s / t).round() as u32,
+    })
 }
 
 /// Stability margins of the vertical loop, from its frequency response.

@@ -6,7 +6,7 @@
 use std::fmt;
 use std::path::Path;
 
-use shared::control::{Estimator, LawKind};
+use shared::control::{Detection, EnableMode, Estimator, LawKind};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::force::NeutralPoint;
 use shared::plant::{Fidelity, PlantSpec};
@@ -169,6 +169,13 @@ pub const KEYS: &[Key] = &[
     Key { name: "controller.interlock_at_s", help: "an external interlock (fault) from this time", kind: nonneg(3600.0, |s, x| s.controller.interlock_at_s = Some(x)) },
     Key { name: "controller.bad_sample_tolerance", help: "consecutive bad samples held before the fault latches (default 3)", kind: int(0, 1000, |s, i| s.controller.bad_sample_tolerance = i as u16) },
     Key { name: "controller.stuck_samples", help: "unchanged samples that make a sensor stuck (default 50 with probe noise ≥ 1 LSB, else 0: off)", kind: int(0, 60_000, |s, i| s.controller.stuck_samples = Some(i as u16)) },
+    Key { name: "controller.detect", help: "the board's chatter detector: off (default) or on (raises the CHATTER status bit while on)", kind: Kind::Choice { words: Detection::WORDS, set: |s, w| s.controller.detect = word(w) } },
+    Key { name: "controller.enable", help: "the law ramps in always (with the enable) or on-detect (once the detector first fires; needs controller.detect = on)", kind: Kind::Choice { words: EnableMode::WORDS, set: |s, w| s.controller.enable = word(w) } },
+    Key { name: "controller.detect_threshold_m", help: "detector on threshold: rms displacement in the band around ω2 (default 5e-6)", kind: real(1e-9, 1e-2, |s, x| s.controller.detect_threshold_m = x) },
+    Key { name: "controller.detect_release_m", help: "detector off threshold, rms, below the on threshold (default half of it)", kind: real(1e-10, 1e-2, |s, x| s.controller.detect_release_m = Some(x)) },
+    Key { name: "controller.detect_hold_s", help: "least time the detector stays on (default 0.1)", kind: nonneg(100.0, |s, x| s.controller.detect_hold_s = x) },
+    Key { name: "controller.detect_time_constant_s", help: "time constant of the band energy's average (default 0.02)", kind: real(1e-4, 10.0, |s, x| s.controller.detect_time_constant_s = x) },
+    Key { name: "controller.detect_bandwidth_hz", help: "bandwidth of the detector's band-pass around ω2 (default 40)", kind: real(1.0, 1000.0, |s, x| s.controller.detect_bandwidth_hz = x) },
     Key { name: "actuator.kind", help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)", kind: Kind::Choice { words: ActuatorKind::WORDS, set: |s, w| s.actuator.kind = word(w) } },
     Key { name: "actuator.force_limit_n", help: "stall force (piezo 1.5e6, hydraulic 4.8e6)", kind: pos(1e8, |s, x| s.actuator.force_limit_n = Some(x)) },
     Key { name: "actuator.bandwidth_hz", help: "corner (piezo 1000) or natural frequency (hydraulic 250)", kind: pos(1e5, |s, x| s.actuator.bandwidth_hz = Some(x)) },
@@ -314,6 +321,20 @@ pub struct ControllerSpec {
     pub bad_sample_tolerance: u16,
     /// Unchanged samples that make a sensor stuck; `None`: the design's rule.
     pub stuck_samples: Option<u16>,
+    /// Whether the board's chatter detector runs.
+    pub detect: Detection,
+    /// When the law may ramp in.
+    pub enable: EnableMode,
+    /// The detector's on threshold: rms displacement in the band.
+    pub detect_threshold_m: f64,
+    /// Its off threshold (rms); `None`: half the on threshold.
+    pub detect_release_m: Option<f64>,
+    /// Least time on before it may turn off.
+    pub detect_hold_s: f64,
+    /// Time constant of the band energy's average.
+    pub detect_time_constant_s: f64,
+    /// Bandwidth of the band-pass around ω2.
+    pub detect_bandwidth_hz: f64,
 }
 
 impl Default for ControllerSpec {
@@ -338,6 +359,13 @@ impl Default for ControllerSpec {
             interlock_at_s: None,
             bad_sample_tolerance: 3,
             stuck_samples: None,
+            detect: Detection::Off,
+            enable: EnableMode::Always,
+            detect_threshold_m: 5e-6,
+            detect_release_m: None,
+            detect_hold_s: 0.1,
+            detect_time_constant_s: 0.02,
+            detect_bandwidth_hz: 40.0,
         }
     }
 }

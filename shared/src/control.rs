@@ -50,6 +50,30 @@ pub enum Estimator {
 
 crate::words!(Estimator { Observer => "observer", Differentiator => "differentiator" });
 
+/// When the damping law's output may ramp in (`controller.enable`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EnableMode {
+    /// Whenever the supervisory enable is high (the behaviour before the detector).
+    #[default]
+    Always,
+    /// Only once the chatter detector has first fired (and the enable is high).
+    OnDetect,
+}
+
+crate::words!(EnableMode { Always => "always", OnDetect => "on-detect" });
+
+/// Whether the board's chatter detector runs (`controller.detect`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Detection {
+    /// Not run: the CHATTER bit never appears (the goldens' traces).
+    #[default]
+    Off,
+    /// Run every tick.
+    On,
+}
+
+crate::words!(Detection { Off => "off", On => "on" });
+
 /// Everything a law needs; designed on the host, sent to the board.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LawConfig {

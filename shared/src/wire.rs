@@ -63,6 +63,9 @@ bitflags::bitflags! {
         /// The sensor samples have not changed for `stuck_samples` ticks (a
         /// frozen sensor chain).
         const ADC_STUCK = 1 << 7;
+        /// The chatter detector is on: the vertical mode's band energy is
+        /// above its threshold (or has not yet fallen below the release).
+        const CHATTER = 1 << 8;
     }
 }
 

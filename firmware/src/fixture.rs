@@ -31,6 +31,24 @@ pub fn board_config(kind: LawKind) -> BoardConfig {
     }
 }
 
+/// The chatter detector of `host::design::design_detector` at the defaults
+/// (ω2 = 1131 rad/s, 10 kHz, 40 Hz band, 5 µm rms on, 2.5 µm off, 0.1 s
+/// hold, τ = 20 ms): the benchmarks run the tick with it on, its worst case.
+pub fn detector_config() -> crate::DetectorConfig {
+    let (w0, q, t, tau) = (1131.0 * 1e-4, 1131.0 / core::f64::consts::TAU / 40.0, 1e-4, 0.02);
+    let alpha = libm::sin(w0) / (2.0 * q);
+    crate::DetectorConfig {
+        enabled: true,
+        b0: (alpha / (1.0 + alpha)) as f32,
+        a1: (-2.0 * libm::cos(w0) / (1.0 + alpha)) as f32,
+        a2: ((1.0 - alpha) / (1.0 + alpha)) as f32,
+        energy_weight: (1.0 - libm::exp(-t / tau)) as f32,
+        on_m2: 25e-12,
+        off_m2: 6.25e-12,
+        hold_ticks: 1000,
+    }
+}
+
 /// A sensor frame as the link carries it (postcard + CRC), for
 /// [`crate::board::VirtualBoard::tick`] at tick `frame.tick`.
 pub fn link_frame(frame: &SensorFrame) -> Frame {

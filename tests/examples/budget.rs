@@ -2,7 +2,8 @@
 //! callgrind can count its instructions alone (`--toggle-collect=budget::part_*`).
 //!
 //! `budget PART CASE N`: PART is controller | plant-reduced | plant-full |
-//! encode | decode; CASE is normal | saturated | fault (controller only).
+//! encode | decode; CASE is normal | saturated | fault | normal-no-detector
+//! (controller only; all but the last with the chatter detector on).
 //! Run by `tests/tests/timing.rs`.
 
 use std::hint::black_box;
@@ -57,6 +58,11 @@ fn main() {
         "controller" => {
             let mut config = board_config(LawKind::Velocity);
             config.law.ramp_s = 0.0;
+            // The chatter detector runs (its worst case: every tick filters);
+            // `normal-no-detector` measures the tick without it.
+            if case != "normal-no-detector" {
+                config.detector = firmware::fixture::detector_config();
+            }
             // Saturated: a small limit; the law's demand exceeds it every tick.
             if case == "saturated" {
                 config.law.force_limit_n = 1e3;

@@ -44,7 +44,8 @@ fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
     }
     for law in ["velocity", "delayed-displacement"] {
         let law_set = format!("controller.law={law}");
-        let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.2", &law_set]);
+        // The chatter detector on: its worst case (it filters every tick).
+        let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.2", "controller.detect=on", &law_set]);
         let runs: Vec<_> = (0..2).map(|_| over_qemu(&sc).link.expect("board statistics")).collect();
         let (a, b) = (&runs[0], &runs[1]);
         assert_eq!(a.board_instructions.len(), 2000, "{law}");

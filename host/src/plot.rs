@@ -87,6 +87,20 @@ fn legend_mark<DB: DrawingBackend>(
     }
 }
 
+/// Tick labels with enough digits to tell ticks ~`span`/20 apart (plotters'
+/// own labels repeat one value when a range is tiny against its values):
+/// fixed-point to four decimals, scientific below that.
+fn tick_format(span: f64) -> impl Fn(&f64) -> String {
+    let decimals = if span > 0.0 && span.is_finite() { (-(span / 20.0).log10().floor()).max(0.0) as usize } else { 0 };
+    move |v: &f64| {
+        if decimals > 4 {
+            format!("{v:.2e}")
+        } else {
+            format!("{v:.decimals$}")
+        }
+    }
+}
+
 /// How far beyond the data (as a share of their largest |value|) a limit line
 /// may widen a chart's range.
 const LIMIT_REACH: f64 = 0.5;
@@ -167,8 +181,11 @@ impl Chart {
                 .y_label_area_size(90)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(err)?;
+            let (fx, fy) = (tick_format(x1 - x0), tick_format(y1 - y0));
             chart
                 .configure_mesh()
+                .x_label_formatter(&fx)
+                .y_label_formatter(&fy)
                 .x_desc(&self.x_label)
                 .y_desc(&self.y_label)
                 .label_style(("sans-serif", 14))

@@ -598,10 +598,17 @@ fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) -> Result<(
 
 /// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.
 fn clip(text: &str) -> String {
-    match text.char_indices().nth(SHOWN_MAX) {
-        Some((at, _)) => format!("{}…", &text[..at]),
-        None => text.to_owned(),
+    let mut shown = one_line(&text.chars().take(SHOWN_MAX).collect::<String>());
+    if text.chars().nth(SHOWN_MAX).is_some() {
+        shown.push('…');
     }
+    shown
+}
+
+/// User text as one line of a message: control characters (a newline in a
+/// quoted TOML key, say) shown escaped.
+pub fn one_line(text: &str) -> String {
+    text.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
 }
 
 /// Longest value an error message repeats in full.

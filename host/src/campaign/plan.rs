@@ -144,7 +144,8 @@ struct Block {
 }
 
 fn bad(origin: &str, what: String) -> InputError {
-    InputError(format!("{origin}: {what}"))
+    // The keys and paths in it are the user's: one line whatever they hold.
+    InputError(crate::scenario::one_line(&format!("{origin}: {what}")))
 }
 
 /// A value as `--set` takes it.

@@ -16,8 +16,8 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use host::fmu::{variable, Failure, Phase, Stand, Type, TIME_VR};
 
 use crate::{
-    deserialize, failure, free_fmu_state, get_fmu_state, none_of, panic_text, resource_dir, serialize, serialized_size,
-    set_fmu_state, slice, slice_mut, text, with, Component, FmuState, Instance, Sink, Status,
+    deserialize, failure, free_fmu_state, get_each, get_fmu_state, none_of, panic_text, resource_dir, serialize,
+    serialized_size, set_each, set_fmu_state, slice, text, with, Component, FmuState, Instance, Sink, Status,
 };
 
 /// The 2.0 calls the slave's messages may name, and their 3.0 counterparts.
@@ -217,15 +217,6 @@ pub extern "C" fn fmi3Reset(instance: Component) -> Status {
     })
 }
 
-/// Scalars only: one value per value reference.
-fn scalars(nvr: usize, n_values: usize) -> Result<(), Failure> {
-    if nvr == n_values {
-        Ok(())
-    } else {
-        Err(failure(format!("{nvr} value references and {n_values} values: every variable is a scalar")))
-    }
-}
-
 /// The value reference must be a variable accessed with the functions of
 /// `want` (Float64, Int32, or Int64 for the enumerations).
 fn typed(vr: u32, want: &str) -> Result<(), Failure> {
@@ -254,20 +245,16 @@ pub unsafe extern "C" fn fmi3GetFloat64(
     values: *mut f64,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3GetFloat64", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice_mut(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values.iter_mut()) {
-            if *r == TIME_VR {
-                *v = i.stand.time_s();
-                continue;
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        get_each(instance, "fmi3GetFloat64", (vr, nvr), (values, n_values), |s, r| {
+            if r == TIME_VR {
+                return Ok(s.time_s());
             }
-            typed(*r, "Float64")?;
-            *v = i.stand.get_real(*r)?;
-        }
-        Ok(())
-    })
+            typed(r, "Float64")?;
+            s.get_real(r)
+        })
+    }
 }
 
 /// fmi3SetFloat64: inputs (finite) and Float64 parameters.
@@ -282,19 +269,16 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     values: *const f64,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3SetFloat64", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values) {
-            if *r == TIME_VR {
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        set_each(instance, "fmi3SetFloat64", (vr, nvr), (values, n_values), |s, r, v| {
+            if r == TIME_VR {
                 return Err(failure("time is the independent variable: it cannot be set"));
             }
-            typed(*r, "Float64")?;
-            i.stand.set_real(*r, *v)?;
-        }
-        Ok(())
-    })
+            typed(r, "Float64")?;
+            s.set_real(r, v)
+        })
+    }
 }
 
 /// fmi3GetInt32: the Integer parameters.
@@ -309,16 +293,13 @@ pub unsafe extern "C" fn fmi3GetInt32(
     values: *mut i32,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3GetInt32", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice_mut(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values.iter_mut()) {
-            typed(*r, "Int32")?;
-            *v = i.stand.get_integer(*r)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        get_each(instance, "fmi3GetInt32", (vr, nvr), (values, n_values), |s, r| {
+            typed(r, "Int32")?;
+            s.get_integer(r)
+        })
+    }
 }
 
 /// fmi3SetInt32: the Integer parameters.
@@ -333,16 +314,13 @@ pub unsafe extern "C" fn fmi3SetInt32(
     values: *const i32,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3SetInt32", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values) {
-            typed(*r, "Int32")?;
-            i.stand.set_integer(*r, *v)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        set_each(instance, "fmi3SetInt32", (vr, nvr), (values, n_values), |s, r, v| {
+            typed(r, "Int32")?;
+            s.set_integer(r, v)
+        })
+    }
 }
 
 /// fmi3GetInt64: the enumerations (FMI 3.0 accesses them as Int64).
@@ -357,16 +335,13 @@ pub unsafe extern "C" fn fmi3GetInt64(
     values: *mut i64,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3GetInt64", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice_mut(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values.iter_mut()) {
-            typed(*r, "Int64")?;
-            *v = i64::from(i.stand.get_integer(*r)?);
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        get_each(instance, "fmi3GetInt64", (vr, nvr), (values, n_values), |s, r| {
+            typed(r, "Int64")?;
+            s.get_integer(r).map(i64::from)
+        })
+    }
 }
 
 /// fmi3SetInt64: the enumerations.
@@ -381,17 +356,14 @@ pub unsafe extern "C" fn fmi3SetInt64(
     values: *const i64,
     n_values: usize,
 ) -> Status {
-    with(instance, "fmi3SetInt64", |i| {
-        scalars(nvr, n_values)?;
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, values) = unsafe { (slice(vr, nvr)?, slice(values, n_values)?) };
-        for (r, v) in vr.iter().zip(values) {
-            typed(*r, "Int64")?;
-            let item = i32::try_from(*v).map_err(|_| failure(format!("value reference {r} = {v}: no such item")))?;
-            i.stand.set_integer(*r, item)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        set_each(instance, "fmi3SetInt64", (vr, nvr), (values, n_values), |s, r, v| {
+            typed(r, "Int64")?;
+            let item = i32::try_from(v).map_err(|_| failure(format!("value reference {r} = {v}: no such item")))?;
+            s.set_integer(r, item)
+        })
+    }
 }
 
 /// Getters and setters of the types the FMU has no variable of: an empty

@@ -186,6 +186,60 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Result<&'a mut [T], Failure> 
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }
 
+/// The body of every getter of both FMI versions: `n_values` must equal
+/// `nvr` (every variable is a scalar), each reference's value by `get`.
+///
+/// # Safety
+/// `vr` holds `nvr` references and `values` has room for `n_values`.
+unsafe fn get_each<T>(
+    c: Component,
+    what: &str,
+    (vr, nvr): (*const c_uint, usize),
+    (values, n_values): (*mut T, usize),
+    get: impl Fn(&mut Stand, u32) -> Result<T, Failure>,
+) -> Status {
+    with(c, what, |i| {
+        scalars(nvr, n_values)?;
+        // SAFETY: the caller's contract on the arrays.
+        let (vr, values) = unsafe { (slice(vr, nvr)?, slice_mut(values, n_values)?) };
+        for (r, v) in vr.iter().zip(values.iter_mut()) {
+            *v = get(&mut i.stand, *r)?;
+        }
+        Ok(())
+    })
+}
+
+/// The body of every setter of both FMI versions, as [`get_each`].
+///
+/// # Safety
+/// `vr` holds `nvr` references and `values` `n_values` values.
+unsafe fn set_each<T: Copy>(
+    c: Component,
+    what: &str,
+    (vr, nvr): (*const c_uint, usize),
+    (values, n_values): (*const T, usize),
+    set: impl Fn(&mut Stand, u32, T) -> Result<(), Failure>,
+) -> Status {
+    with(c, what, |i| {
+        scalars(nvr, n_values)?;
+        // SAFETY: the caller's contract on the arrays.
+        let (vr, values) = unsafe { (slice(vr, nvr)?, slice(values, n_values)?) };
+        for (r, v) in vr.iter().zip(values) {
+            set(&mut i.stand, *r, *v)?;
+        }
+        Ok(())
+    })
+}
+
+/// Scalars only: one value per value reference.
+fn scalars(nvr: usize, n_values: usize) -> Result<(), Failure> {
+    if nvr == n_values {
+        Ok(())
+    } else {
+        Err(failure(format!("{nvr} value references and {n_values} values: every variable is a scalar")))
+    }
+}
+
 /// A C string of the importer, or `None` for null.
 ///
 /// # Safety
@@ -381,14 +435,8 @@ pub extern "C" fn fmi2Reset(c: Component) -> Status {
 /// `vr` holds `nvr` references and `value` has room for `nvr` reals.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetReal(c: Component, vr: *const c_uint, nvr: usize, value: *mut f64) -> Status {
-    with(c, "fmi2GetReal", |i| {
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, value) = unsafe { (slice(vr, nvr)?, slice_mut(value, nvr)?) };
-        for (r, v) in vr.iter().zip(value.iter_mut()) {
-            *v = i.stand.get_real(*r)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe { get_each(c, "fmi2GetReal", (vr, nvr), (value, nvr), |s, r| s.get_real(r)) }
 }
 
 /// fmi2GetInteger (integers and enumerations).
@@ -397,14 +445,8 @@ pub unsafe extern "C" fn fmi2GetReal(c: Component, vr: *const c_uint, nvr: usize
 /// As [`fmi2GetReal`].
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const c_uint, nvr: usize, value: *mut c_int) -> Status {
-    with(c, "fmi2GetInteger", |i| {
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, value) = unsafe { (slice(vr, nvr)?, slice_mut(value, nvr)?) };
-        for (r, v) in vr.iter().zip(value.iter_mut()) {
-            *v = i.stand.get_integer(*r)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe { get_each(c, "fmi2GetInteger", (vr, nvr), (value, nvr), |s, r| s.get_integer(r)) }
 }
 
 /// fmi2GetBoolean: the FMU has no Boolean variable.
@@ -448,14 +490,8 @@ fn none_of(ty: &str, vr: &[c_uint]) -> Result<(), Failure> {
 /// `vr` and `value` hold `nvr` elements.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetReal(c: Component, vr: *const c_uint, nvr: usize, value: *const f64) -> Status {
-    with(c, "fmi2SetReal", |i| {
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, value) = unsafe { (slice(vr, nvr)?, slice(value, nvr)?) };
-        for (r, v) in vr.iter().zip(value) {
-            i.stand.set_real(*r, *v)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe { set_each(c, "fmi2SetReal", (vr, nvr), (value, nvr), |s, r, v| s.set_real(r, v)) }
 }
 
 /// fmi2SetInteger: Integer and enumeration parameters.
@@ -464,14 +500,8 @@ pub unsafe extern "C" fn fmi2SetReal(c: Component, vr: *const c_uint, nvr: usize
 /// As [`fmi2SetReal`].
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const c_uint, nvr: usize, value: *const c_int) -> Status {
-    with(c, "fmi2SetInteger", |i| {
-        // SAFETY: the caller's contract on the arrays.
-        let (vr, value) = unsafe { (slice(vr, nvr)?, slice(value, nvr)?) };
-        for (r, v) in vr.iter().zip(value) {
-            i.stand.set_integer(*r, *v)?;
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, passed on.
+    unsafe { set_each(c, "fmi2SetInteger", (vr, nvr), (value, nvr), |s, r, v| s.set_integer(r, v)) }
 }
 
 /// fmi2SetBoolean: the FMU has no Boolean variable.

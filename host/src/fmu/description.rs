@@ -7,7 +7,7 @@ use std::fmt::Write;
 use sha2::{Digest, Sha256};
 
 use super::{read, variables, Role, Type, Value, MODEL_IDENTIFIER, MODEL_NAME};
-use crate::scenario::{InputError, Kind, Scenario};
+use crate::scenario::{InputError, Key, Kind, Scenario};
 
 /// Units by name suffix, longest first; with their SI base-unit exponents
 /// (kg, m, s, rad) for `UnitDefinitions`.
@@ -46,6 +46,43 @@ fn esc(s: &str) -> String {
 /// FMI's Integer is 32-bit.
 fn i32_bound(x: i64) -> i64 {
     x.clamp(i64::from(i32::MIN), i64::from(i32::MAX))
+}
+
+/// A parameter's range and start value as both FMI versions write them.
+enum Start {
+    Real {
+        min: f64,
+        max: f64,
+        s: f64,
+    },
+    /// FMI's integers are 32-bit: the range clamped to them.
+    Integer {
+        min: i64,
+        max: i64,
+        s: i64,
+    },
+    /// An enumeration's item, counted from 1.
+    Item(u32),
+}
+
+/// The start value of the parameter `key` in `sc`, with its range.
+fn start(sc: &Scenario, key: &Key) -> Result<Start, InputError> {
+    let value = read(sc, key.name).ok_or_else(|| InputError(format!("{}: no value", key.name)))?;
+    match (key.kind, value) {
+        (Kind::Real { min, max, .. }, Value::Real(s)) => Ok(Start::Real { min, max, s }),
+        (Kind::Integer { min, max, .. }, Value::Integer(s)) => {
+            if s != i32_bound(s) {
+                return Err(InputError(format!(
+                    "{} = {s}: an FMU parameter is a 32-bit integer (at most {})",
+                    key.name,
+                    i32::MAX
+                )));
+            }
+            Ok(Start::Integer { min: i32_bound(min), max: i32_bound(max), s })
+        }
+        (Kind::Choice { .. }, Value::Word(i)) => Ok(Start::Item(i + 1)),
+        _ => Err(InputError(format!("{}: no FMI type", key.name))),
+    }
 }
 
 /// The model description of the scenario `sc` (its parameters' start values).
@@ -91,25 +128,12 @@ pub fn model_description(sc: &Scenario, guid: &str) -> Result<String, InputError
                 );
             }
             Role::Parameter(key) => {
-                let start = read(sc, key.name).ok_or_else(|| InputError(format!("{}: no value", key.name)))?;
-                let element = match (key.kind, start) {
-                    (Kind::Real { min, max, .. }, Value::Real(s)) => {
+                let element = match start(sc, key)? {
+                    Start::Real { min, max, s } => {
                         format!(r#"<Real{unit} min="{min:?}" max="{max:?}" start="{s:?}"/>"#)
                     }
-                    (Kind::Integer { min, max, .. }, Value::Integer(s)) => {
-                        if s != i32_bound(s) {
-                            return Err(InputError(format!(
-                                "{} = {s}: an FMU parameter is a 32-bit integer (at most {})",
-                                key.name,
-                                i32::MAX
-                            )));
-                        }
-                        format!(r#"<Integer min="{}" max="{}" start="{s}"/>"#, i32_bound(min), i32_bound(max))
-                    }
-                    (Kind::Choice { .. }, Value::Word(i)) => {
-                        format!(r#"<Enumeration declaredType="{name}" start="{}"/>"#, i + 1)
-                    }
-                    _ => return Err(InputError(format!("{}: no FMI type", key.name))),
+                    Start::Integer { min, max, s } => format!(r#"<Integer min="{min}" max="{max}" start="{s}"/>"#),
+                    Start::Item(i) => format!(r#"<Enumeration declaredType="{name}" start="{i}"/>"#),
                 };
                 let _ = writeln!(
                     w,
@@ -193,26 +217,15 @@ pub fn model_description_3(sc: &Scenario, token: &str) -> Result<String, InputEr
                 );
             }
             Role::Parameter(key) => {
-                let start = read(sc, key.name).ok_or_else(|| InputError(format!("{}: no value", key.name)))?;
                 let p = r#"causality="parameter" variability="fixed" initial="exact""#;
-                let element = match (key.kind, start) {
-                    (Kind::Real { min, max, .. }, Value::Real(s)) => {
+                let element = match start(sc, key)? {
+                    Start::Real { min, max, s } => {
                         format!(r#"<Float64 {head} {p}{unit} min="{min:?}" max="{max:?}" start="{s:?}"/>"#)
                     }
-                    (Kind::Integer { min, max, .. }, Value::Integer(s)) => {
-                        if s != i32_bound(s) {
-                            return Err(InputError(format!(
-                                "{} = {s}: an FMU parameter is a 32-bit integer (at most {})",
-                                key.name,
-                                i32::MAX
-                            )));
-                        }
-                        format!(r#"<Int32 {head} {p} min="{}" max="{}" start="{s}"/>"#, i32_bound(min), i32_bound(max))
+                    Start::Integer { min, max, s } => {
+                        format!(r#"<Int32 {head} {p} min="{min}" max="{max}" start="{s}"/>"#)
                     }
-                    (Kind::Choice { .. }, Value::Word(i)) => {
-                        format!(r#"<Enumeration {head} {p} declaredType="{name}" start="{}"/>"#, i + 1)
-                    }
-                    _ => return Err(InputError(format!("{}: no FMI type", key.name))),
+                    Start::Item(i) => format!(r#"<Enumeration {head} {p} declaredType="{name}" start="{i}"/>"#),
                 };
                 let _ = writeln!(w, "    {element}");
             }

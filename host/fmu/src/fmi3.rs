@@ -233,136 +233,66 @@ fn typed(vr: u32, want: &str) -> Result<(), Failure> {
     }
 }
 
-/// fmi3GetFloat64.
-///
-/// # Safety
-/// `vr` holds `nvr` references and `values` has room for `n_values`.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetFloat64(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *mut f64,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        get_each(instance, "fmi3GetFloat64", (vr, nvr), (values, n_values), |s, r| {
-            if r == TIME_VR {
-                return Ok(s.time_s());
-            }
-            typed(r, "Float64")?;
-            s.get_real(r)
-        })
-    }
+/// The getters and setters of the types the FMU has variables of: each
+/// checks the reference's type, then calls the slave through
+/// [`get_each`]/[`set_each`].
+macro_rules! accessors {
+    ($($doc:literal $name:ident: $each:ident($value:ty) |$s:ident, $r:ident $(, $v:ident)?| $body:block)*) => {$(
+        #[doc = concat!("`", stringify!($name), "`: ", $doc)]
+        ///
+        /// # Safety
+        /// `vr` holds `nvr` references and `values` `n_values` values.
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            instance: Component,
+            vr: *const c_uint,
+            nvr: usize,
+            values: $value,
+            n_values: usize,
+        ) -> Status {
+            // SAFETY: the caller's contract, passed on.
+            unsafe { $each(instance, stringify!($name), (vr, nvr), (values, n_values), |$s, $r $(, $v)?| $body) }
+        }
+    )*};
 }
 
-/// fmi3SetFloat64: inputs (finite) and Float64 parameters.
-///
-/// # Safety
-/// `vr` holds `nvr` references and `values` `n_values` values.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetFloat64(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *const f64,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        set_each(instance, "fmi3SetFloat64", (vr, nvr), (values, n_values), |s, r, v| {
-            if r == TIME_VR {
-                return Err(failure("time is the independent variable: it cannot be set"));
-            }
-            typed(r, "Float64")?;
-            s.set_real(r, v)
-        })
+accessors! {
+    "the time, the outputs, the inputs and the Float64 parameters."
+    fmi3GetFloat64: get_each(*mut f64) |s, r| {
+        if r == TIME_VR {
+            return Ok(s.time_s());
+        }
+        typed(r, "Float64")?;
+        s.get_real(r)
     }
-}
-
-/// fmi3GetInt32: the Integer parameters.
-///
-/// # Safety
-/// As [`fmi3GetFloat64`].
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetInt32(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *mut i32,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        get_each(instance, "fmi3GetInt32", (vr, nvr), (values, n_values), |s, r| {
-            typed(r, "Int32")?;
-            s.get_integer(r)
-        })
+    "inputs (finite) and Float64 parameters."
+    fmi3SetFloat64: set_each(*const f64) |s, r, v| {
+        if r == TIME_VR {
+            return Err(failure("time is the independent variable: it cannot be set"));
+        }
+        typed(r, "Float64")?;
+        s.set_real(r, v)
     }
-}
-
-/// fmi3SetInt32: the Integer parameters.
-///
-/// # Safety
-/// As [`fmi3SetFloat64`].
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetInt32(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *const i32,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        set_each(instance, "fmi3SetInt32", (vr, nvr), (values, n_values), |s, r, v| {
-            typed(r, "Int32")?;
-            s.set_integer(r, v)
-        })
+    "the Integer parameters."
+    fmi3GetInt32: get_each(*mut i32) |s, r| {
+        typed(r, "Int32")?;
+        s.get_integer(r)
     }
-}
-
-/// fmi3GetInt64: the enumerations (FMI 3.0 accesses them as Int64).
-///
-/// # Safety
-/// As [`fmi3GetFloat64`].
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetInt64(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *mut i64,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        get_each(instance, "fmi3GetInt64", (vr, nvr), (values, n_values), |s, r| {
-            typed(r, "Int64")?;
-            s.get_integer(r).map(i64::from)
-        })
+    "the Integer parameters."
+    fmi3SetInt32: set_each(*const i32) |s, r, v| {
+        typed(r, "Int32")?;
+        s.set_integer(r, v)
     }
-}
-
-/// fmi3SetInt64: the enumerations.
-///
-/// # Safety
-/// As [`fmi3SetFloat64`].
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetInt64(
-    instance: Component,
-    vr: *const c_uint,
-    nvr: usize,
-    values: *const i64,
-    n_values: usize,
-) -> Status {
-    // SAFETY: the caller's contract, passed on.
-    unsafe {
-        set_each(instance, "fmi3SetInt64", (vr, nvr), (values, n_values), |s, r, v| {
-            typed(r, "Int64")?;
-            let item = i32::try_from(v).map_err(|_| failure(format!("value reference {r} = {v}: no such item")))?;
-            s.set_integer(r, item)
-        })
+    "the enumerations (FMI 3.0 accesses them as Int64)."
+    fmi3GetInt64: get_each(*mut i64) |s, r| {
+        typed(r, "Int64")?;
+        s.get_integer(r).map(i64::from)
+    }
+    "the enumerations."
+    fmi3SetInt64: set_each(*const i64) |s, r, v| {
+        typed(r, "Int64")?;
+        let item = i32::try_from(v).map_err(|_| failure(format!("value reference {r} = {v}: no such item")))?;
+        s.set_integer(r, item)
     }
 }
 

@@ -4,13 +4,15 @@
 //!   `runs/run-YYYYMMDD-HHMMSS` (UTC), made with `create_dir` (which fails
 //!   when it exists: the claim is atomic), and `-2`, `-3`, … when that name
 //!   is taken: two runs in the same second get two folders.
-//! - A folder named explicitly may hold an earlier run: its files are
-//!   replaced by the new run's as they are written (atomically, see
-//!   [`crate::output`]), and at the end of a successful run
-//!   [`finish_run_dir`] removes every run file this run did not write, so
-//!   the folder holds one run. Files that are no run's (see [`is_run_file`])
-//!   are left alone. A failed run removes nothing: its `*.incomplete.csv`
-//!   sits beside the last good run's files.
+//! - A folder named explicitly may hold an earlier run. Each run lists the
+//!   files it writes in the folder's manifest, [`MANIFEST`]: when the next
+//!   run starts, [`create_run_dir`] removes the files the manifest lists
+//!   (the earlier run, complete or failed) and writes the new run's names,
+//!   so the folder always holds one run's files, never two runs' mixed
+//!   (a failed run leaves its `*.incomplete.csv` and nothing of the run
+//!   before). Only listed files are removed: the user's own files, even
+//!   ones named like a run's (`trace-notes.csv`, `my-diagram.svg`), are
+//!   never touched. [`finish_run_dir`] writes the final list at the end.
 
 use std::io;
 use std::path::{Path, PathBuf};
@@ -18,15 +20,9 @@ use std::path::{Path, PathBuf};
 /// Where runs without a folder go.
 pub const RUNS: &str = "runs";
 
-/// Whether a file name is one a run writes: `trace.csv`, `trace-*.csv`,
-/// `*.incomplete.csv`, `afc.csv`, `summary.json`, `*.svg`, `index.html`.
-pub fn is_run_file(name: &str) -> bool {
-    name == "trace.csv"
-        || (name.starts_with("trace-") && name.ends_with(".csv"))
-        || name.ends_with(".incomplete.csv")
-        || name.ends_with(".svg")
-        || matches!(name, "afc.csv" | "summary.json" | "index.html")
-}
+/// The manifest of an explicit run folder: the names of the files the run
+/// in it wrote (or was writing), one per line.
+pub const MANIFEST: &str = ".mill-run";
 
 /// `YYYYMMDD-HHMMSS` of a time in seconds since 1970 (UTC).
 pub fn stamp(unix_s: u64) -> String {
@@ -55,49 +51,81 @@ pub fn create_unique_dir(root: &Path, stamp: &str) -> Result<PathBuf, String> {
     unreachable!("more than 2^32 runs in one second")
 }
 
-/// The folder of a run: `explicit` (created if missing, and it may hold an
-/// earlier run), or a new `runs/run-YYYYMMDD-HHMMSS[-N]`.
-pub fn create_run_dir(explicit: Option<&Path>) -> Result<PathBuf, String> {
-    match explicit {
+/// The folder of a run: `explicit` (created if missing; an earlier run in
+/// it is removed, see the module documentation), or a new
+/// `runs/run-YYYYMMDD-HHMMSS[-N]`. `names`: the files the run writes first
+/// (its traces, with their `*.incomplete.csv`), recorded before it starts
+/// so that even a killed run's files go with the next run.
+pub fn create_run_dir(explicit: Option<&Path>, names: &[&str]) -> Result<PathBuf, String> {
+    let dir = match explicit {
         Some(dir) => {
             if dir.exists() && !dir.is_dir() {
                 return Err(format!("{}: not a folder (the run's files go into a folder)", dir.display()));
             }
             std::fs::create_dir_all(dir).map_err(|e| failed(dir, &e))?;
-            Ok(dir.to_path_buf())
+            remove_earlier_run(dir)?;
+            dir.to_path_buf()
         }
         None => {
             let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-            create_unique_dir(Path::new(RUNS), &stamp(now))
+            create_unique_dir(Path::new(RUNS), &stamp(now))?
+        }
+    };
+    let mut listed: Vec<String> = Vec::new();
+    for n in names {
+        listed.push(n.to_string());
+        if let Some(stem) = n.strip_suffix(".csv") {
+            listed.push(format!("{stem}.incomplete.csv"));
         }
     }
+    write_manifest(&dir, &listed)?;
+    Ok(dir)
 }
 
-/// At the end of a successful run: removes the run files of `dir` that
-/// this run did not write (`written`: the paths it wrote, by name within
-/// `dir`). Returns what was removed.
-pub fn finish_run_dir(dir: &Path, written: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
-    let mine: Vec<&std::ffi::OsStr> = written.iter().filter_map(|p| p.file_name()).collect();
-    let entries = std::fs::read_dir(dir)
-        .map_err(|e| format!("cannot read the run folder {}: {}", dir.display(), crate::scenario::io_reason(&e)))?;
-    let mut removed = Vec::new();
-    for e in entries.flatten() {
-        let name = e.file_name();
-        if mine.contains(&name.as_os_str()) || !is_run_file(&name.to_string_lossy()) {
+/// Removes the files an earlier run's manifest lists (plain names in `dir`,
+/// regular files only), then the manifest.
+fn remove_earlier_run(dir: &Path) -> Result<(), String> {
+    let manifest = dir.join(MANIFEST);
+    let text = match std::fs::read_to_string(&manifest) {
+        Ok(t) => t,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(format!("cannot read {}: {}", manifest.display(), crate::scenario::io_reason(&e))),
+    };
+    for name in text.lines().map(str::trim) {
+        // A name with a separator or a dot-dot is no file this module wrote.
+        if name.is_empty() || name.contains('/') || name == "." || name == ".." || name == MANIFEST {
             continue;
         }
-        // Only files: a folder named like one is no run's output.
-        if e.file_type().is_ok_and(|t| t.is_dir()) {
-            continue;
+        let p = dir.join(name);
+        if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
+            std::fs::remove_file(&p).map_err(|e| {
+                format!("cannot remove {} of an earlier run: {}", p.display(), crate::scenario::io_reason(&e))
+            })?;
         }
-        let p = e.path();
-        std::fs::remove_file(&p).map_err(|err| {
-            format!("cannot remove {} of an earlier run: {}", p.display(), crate::scenario::io_reason(&err))
-        })?;
-        removed.push(p);
     }
-    removed.sort();
-    Ok(removed)
+    std::fs::remove_file(&manifest)
+        .or_else(|e| if e.kind() == io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
+        .map_err(|e| format!("cannot remove {}: {}", manifest.display(), crate::scenario::io_reason(&e)))
+}
+
+fn write_manifest(dir: &Path, names: &[String]) -> Result<(), String> {
+    let mut text = names.join("\n");
+    text.push('\n');
+    crate::output::AtomicFile::write_all(&dir.join(MANIFEST), &text)
+        .map_err(|e| format!("cannot write {}: {}", dir.join(MANIFEST).display(), crate::scenario::io_reason(&e)))
+}
+
+/// At the end of a successful run: the manifest lists what it wrote
+/// (`written`, paths in `dir`).
+pub fn finish_run_dir(dir: &Path, written: &[PathBuf]) -> Result<(), String> {
+    // A trace written elsewhere (`simulate --out X --report DIR`) is not the folder's.
+    let names: Vec<String> = written
+        .iter()
+        .filter(|p| p.parent() == Some(dir))
+        .filter_map(|p| p.file_name())
+        .map(|n| n.to_string_lossy().into_owned())
+        .collect();
+    write_manifest(dir, &names)
 }
 
 #[cfg(test)]
@@ -133,35 +161,47 @@ mod tests {
     }
 
     #[test]
-    fn an_explicit_folder_holds_one_run_after_a_successful_one() {
+    fn an_explicit_folder_holds_one_run_and_never_loses_a_users_file() {
         let dir = tempfile::tempdir().unwrap();
-        let d = create_run_dir(Some(&dir.path().join("today"))).unwrap();
-        // An earlier run: two traces, a failed one, plots, and a user's note.
-        for f in ["trace-off.csv", "trace-on.csv", "trace-on.incomplete.csv", "old.svg", "index.html", "notes.txt"] {
-            std::fs::write(d.join(f), "earlier").unwrap();
+        let today = dir.path().join("today");
+        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"]).unwrap();
+        // The user's own files, two of them named like a run's.
+        for f in ["notes.txt", "trace-notes.csv", "my-diagram.svg"] {
+            std::fs::write(d.join(f), "mine").unwrap();
         }
-        std::fs::create_dir(d.join("plots.svg")).unwrap();
-        // This run wrote only these.
-        let written: Vec<PathBuf> = ["trace-on.csv", "summary.json", "index.html"].iter().map(|f| d.join(f)).collect();
+        // A run that wrote its traces, a plot and a summary.
+        let written: Vec<PathBuf> =
+            ["trace-off.csv", "trace-on.csv", "vertical.svg", "summary.json"].iter().map(|f| d.join(f)).collect();
         for p in &written {
-            std::fs::write(p, "now").unwrap();
+            std::fs::write(p, "first run").unwrap();
         }
-        let removed = finish_run_dir(&d, &written).unwrap();
-        let names =
-            |v: &[PathBuf]| v.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect::<Vec<_>>();
-        assert_eq!(names(&removed), ["old.svg", "trace-off.csv", "trace-on.incomplete.csv"]);
-        let mut left: Vec<String> =
-            std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-        left.sort();
-        assert_eq!(left, ["index.html", "notes.txt", "plots.svg", "summary.json", "trace-on.csv"]);
+        finish_run_dir(&d, &written).unwrap();
+        // A second run starts and fails in its second trace.
+        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"]).unwrap();
+        std::fs::write(d.join("trace-off.csv"), "second run").unwrap();
+        std::fs::write(d.join("trace-on.incomplete.csv"), "second run, cut").unwrap();
+        let names = |d: &Path| {
+            let mut v: Vec<String> =
+                std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+            v.sort();
+            v
+        };
+        // Nothing of the first run beside the second's.
+        assert_eq!(
+            names(&d),
+            [MANIFEST, "my-diagram.svg", "notes.txt", "trace-notes.csv", "trace-off.csv", "trace-on.incomplete.csv"]
+        );
+        // A third run removes the failed one's files too, the user's never.
+        let d = create_run_dir(Some(&today), &["trace.csv"]).unwrap();
+        assert_eq!(names(&d), [MANIFEST, "my-diagram.svg", "notes.txt", "trace-notes.csv"]);
         // A file is not a folder.
-        assert!(create_run_dir(Some(&d.join("notes.txt"))).is_err());
+        assert!(create_run_dir(Some(&d.join("notes.txt")), &[]).is_err());
     }
 
     #[test]
     fn a_stale_incomplete_trace_is_removed_when_the_trace_completes() {
         let dir = tempfile::tempdir().unwrap();
-        let d = create_run_dir(Some(dir.path())).unwrap();
+        let d = create_run_dir(Some(dir.path()), &["trace-on.csv"]).unwrap();
         std::fs::write(d.join("trace-on.incomplete.csv"), "a failed run's rows").unwrap();
         let mut t = crate::output::TraceWriter::create(Some(&d.join("trace-on.csv")), &["a"]).unwrap();
         t.row(&[1.0]).unwrap();

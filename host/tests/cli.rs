@@ -329,16 +329,38 @@ fn two_runs_in_the_same_second_get_two_folders_and_a_folder_holds_one_run() {
     }
     let folders: Vec<_> = std::fs::read_dir(dir.path().join("runs")).unwrap().flatten().collect();
     assert_eq!(folders.len(), 2, "one folder per run");
-    // A folder that held an earlier (failed) run holds only the new run's files.
+    // A folder that holds an earlier run holds only the new run's files,
+    // whether the new one completes or fails; the user's own files stay,
+    // even those named like a run's.
     let reused = dir.path().join("reused");
-    std::fs::create_dir(&reused).unwrap();
-    std::fs::write(reused.join("trace-on.incomplete.csv"), "t_s\n").unwrap();
-    std::fs::write(reused.join("stale.svg"), "<svg/>").unwrap();
-    std::fs::write(reused.join("notes.txt"), "mine").unwrap();
-    assert!(run(&["--out-dir", reused.to_str().unwrap()]).wait().unwrap().success());
-    assert!(!reused.join("trace-on.incomplete.csv").exists() && !reused.join("stale.svg").exists());
-    assert!(reused.join("notes.txt").exists(), "a user's own file is left alone");
-    assert!(reused.join("trace-on.csv").exists() && reused.join("index.html").exists());
+    let out_dir = ["--out-dir", reused.to_str().unwrap()];
+    assert!(run(&out_dir).wait().unwrap().success());
+    for f in ["notes.txt", "trace-notes.csv", "my-diagram.svg"] {
+        std::fs::write(reused.join(f), "mine").unwrap();
+    }
+    let listing = || {
+        let mut v: Vec<String> = std::fs::read_dir(&reused)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert!(listing().contains(&"trace-on.csv".to_string()) && listing().contains(&"index.html".to_string()));
+    // The full model leaves the slab kinematics at the resonance: the run fails (exit 1).
+    let failed = run(&[&out_dir[..], &["--set", "sim.model=full", "--set", "sim.duration_s=1"]].concat());
+    assert_eq!(failed.wait_with_output().unwrap().status.code(), Some(1));
+    assert_eq!(
+        listing(),
+        [".mill-run", "my-diagram.svg", "notes.txt", "trace-notes.csv", "trace-off.incomplete.csv"],
+        "nothing of the earlier run beside the failed one's"
+    );
+    assert!(run(&out_dir).wait().unwrap().success());
+    let after = listing();
+    assert!(!after.iter().any(|f| f.ends_with(".incomplete.csv")), "{after:?}");
+    for f in ["notes.txt", "trace-notes.csv", "my-diagram.svg", "trace-off.csv", "trace-on.csv", "index.html"] {
+        assert!(after.contains(&f.to_string()), "{f} in {after:?}");
+    }
 }
 
 #[test]

@@ -82,7 +82,6 @@ struct Summary {
 
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
 fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> Result<(), RunError> {
-    let dir = crate::run_dir::create_run_dir(out_dir.as_deref()).map_err(InputError)?;
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
@@ -94,6 +93,9 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     }
     // Both runs' inputs are checked before the first starts.
     sim::check_controller_timing(&on)?;
+    // Only now, with the inputs checked, does an earlier run in the folder go.
+    let dir =
+        crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"]).map_err(InputError)?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;

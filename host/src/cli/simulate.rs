@@ -44,7 +44,11 @@ pub fn main(a: Args) -> Result<(), RunError> {
             if out.as_deref().is_some_and(|p| p.exists() && !p.is_file()) {
                 return Err(InputError("--report reads the trace back: --out must be a regular file".into()).into());
             }
-            Some(crate::run_dir::create_run_dir(Some(dir)).map_err(InputError)?)
+            // The trace is the folder's when it goes into it.
+            let trace = out.as_deref().filter(|p| p.parent() == Some(dir.as_path())).and_then(|p| p.file_name());
+            let trace = trace.map(|n| n.to_string_lossy().into_owned());
+            let names: Vec<&str> = trace.as_deref().into_iter().collect();
+            Some(crate::run_dir::create_run_dir(Some(dir), &names).map_err(InputError)?)
         }
         None => None,
     };

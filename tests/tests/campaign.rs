@@ -159,6 +159,25 @@ fn bad_campaigns_are_refused_before_any_work() {
             "differ in length",
         ),
         (
+            "fields-against-each-other.toml",
+            format!("{head}[[cases]]\nlist = [{{}}, {{ \"mill.exit_thickness_m\" = 0.2 }}]\n"),
+            "case 2 (cases block 1): scenario: mill.exit_thickness_m = 0.2",
+        ),
+        (
+            "huge-over-blocks.toml",
+            format!(
+                "{head}{}",
+                (0..3)
+                    .map(|b| format!(
+                        "[[cases]]\ngrid = {{ \"mill.mass_kg\" = [{}], \"mill.k2_n_m\" = [{}] }}\n",
+                        (0..600).map(|i| format!("{}.0", 100_000 + 1000 * b + i)).collect::<Vec<_>>().join(","),
+                        (0..600).map(|i| format!("{}.0", 1.8e11 as u64 + i)).collect::<Vec<_>>().join(",")
+                    ))
+                    .collect::<String>()
+            ),
+            "1080000 cases is more than 1000000",
+        ),
+        (
             "bad-field.toml",
             head.replace("[\"digest\"]", "[\"no_such_field\"]") + "[[cases]]\nlist = [{}]\n",
             "no \"no_such_field\"",
@@ -195,6 +214,50 @@ fn bad_campaigns_are_refused_before_any_work() {
     let out = mill(&["campaign", "run", s(&good), "--out", s(&stranger)]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("notes.txt"));
+    // A refused folder is left as it was.
+    let names: Vec<_> = std::fs::read_dir(&stranger).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert_eq!(names, ["notes.txt"]);
+}
+
+/// The plan's ids as `campaign plan --cases` prints them, run from `cwd`.
+fn ids(cwd: &Path, file: &str) -> String {
+    let out = Command::new(binary("mill-host"))
+        .current_dir(cwd)
+        .args(["campaign", "plan", file, "--cases"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn a_case_has_the_same_id_by_any_path_from_any_folder() {
+    // A regress campaign names files (its golden folder, its scenarios):
+    // its ids must not depend on how the campaign file is reached, or a
+    // Slurm task (given the absolute path) finds another campaign's records.
+    let tmp = tempfile::tempdir().unwrap();
+    let reg = tmp.path().join("reg");
+    std::fs::create_dir(&reg).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    for d in ["scenarios", "golden"] {
+        std::fs::create_dir(reg.join(d)).unwrap();
+        for e in std::fs::read_dir(root.join(d)).unwrap().flatten() {
+            std::fs::copy(e.path(), reg.join(d).join(e.file_name())).unwrap();
+        }
+    }
+    std::fs::write(
+        reg.join("reg.toml"),
+        "[campaign]\nname = \"reg\"\nrun = \"regress\"\ngolden = \"golden\"\nfields = [\"verdict\"]\n[[cases]]\nscenarios = \"scenarios\"\n",
+    )
+    .unwrap();
+    let from_above = ids(tmp.path(), "reg/reg.toml");
+    assert!(!from_above.is_empty());
+    assert_eq!(ids(&reg, "reg.toml"), from_above);
+    assert_eq!(ids(Path::new("/"), s(&reg.join("reg.toml"))), from_above);
 }
 
 fn have_slurm() -> bool {
@@ -218,7 +281,9 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     }
     // The folder must be where the Slurm tasks can write (here: this machine).
     let tmp = tempfile::tempdir().unwrap();
-    let file = campaign_file(tmp.path(), "slurm", 2.0, 64);
+    // 20 s a case: a task's 8 cases take about a second, long enough to be
+    // caught running.
+    let file = campaign_file(tmp.path(), "slurm", 20.0, 64);
     let local = local_table(&file, &tmp.path().join("local"));
     let dir = tmp.path().join("slurm");
     let submit = |wait: bool| {
@@ -234,23 +299,60 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     let job = String::from_utf8_lossy(&first.stdout).trim().to_string();
     assert!(job.chars().all(|c| c.is_ascii_digit()) && !job.is_empty(), "job id {job:?}");
     assert!(dir.join("campaign.sbatch").is_file(), "the script is kept for the user");
-    // Cancel one task mid-way: task 6 (pending behind the %2 throttle, or running).
-    let records = |d: &Path| std::fs::read_dir(d.join("records")).map_or(0, |r| r.count());
+    // Cancel one task mid-way: a running one that has written some of its
+    // records and not all.
+    let plan = mill(&["campaign", "plan", s(&file), "--cases"]);
+    let ids: Vec<String> = String::from_utf8_lossy(&plan.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(String::from)
+        .collect();
+    assert_eq!(ids.len(), 64);
+    let shard_ids = |t: u64| -> Vec<&String> {
+        ids.iter().filter(|id| host::campaign::Shard::parse(&format!("{t}/8")).unwrap().owns(id)).collect()
+    };
+    let done = |id: &str| dir.join("records").join(format!("{id}.json")).exists();
     let started = Instant::now();
-    while records(&dir) < 3 && started.elapsed() < Duration::from_secs(120) {
-        std::thread::sleep(Duration::from_millis(50));
+    let mut cancelled = None;
+    while cancelled.is_none() && active(&job) > 0 && started.elapsed() < Duration::from_secs(180) {
+        let running = Command::new("squeue").args(["-h", "-j", &job, "-t", "RUNNING", "-o", "%K"]).output().unwrap();
+        for t in String::from_utf8_lossy(&running.stdout).lines().filter_map(|l| l.trim().parse::<u64>().ok()) {
+            let mine = shard_ids(t);
+            let n = mine.iter().filter(|id| done(id)).count();
+            if n >= 1 && n < mine.len() {
+                assert!(Command::new("scancel").arg(format!("{job}_{t}")).status().unwrap().success());
+                cancelled = Some(t);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
-    let cancelled = Command::new("scancel").arg(format!("{job}_6")).status().unwrap();
-    assert!(cancelled.success());
+    let cancelled = cancelled.expect("no task was caught running mid-way");
     while active(&job) > 0 && started.elapsed() < Duration::from_secs(300) {
         std::thread::sleep(Duration::from_millis(200));
     }
+    let missing: Vec<&String> = shard_ids(cancelled).into_iter().filter(|id| !done(id)).collect();
     let partial = mill(&["campaign", "merge", s(&dir)]);
-    assert_eq!(partial.status.code(), Some(1), "task 6's cases are missing");
-    // Again: only what is missing runs, then the merge.
+    assert_eq!(partial.status.code(), Some(1), "task {cancelled}'s cases are missing");
+    let said: serde_json::Value = serde_json::from_slice(&partial.stdout).unwrap();
+    let mut named: Vec<&str> = said["missing"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    named.sort_unstable();
+    let mut want: Vec<&str> = missing.iter().map(|id| id.as_str()).collect();
+    want.sort_unstable();
+    assert_eq!(named, want, "the merge names the cancelled task's missing cases");
+    // Again: only what is missing runs (one task: the cancelled one), then the merge.
     let again = submit(true);
     let err = ok(&again);
     assert!(err.contains("64 of 64 cases done"), "{err}");
+    let second = std::fs::read_to_string(dir.join("logs").join("last-job")).unwrap().trim().to_string();
+    let mut logs: Vec<String> = std::fs::read_dir(dir.join("logs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("slurm-{second}_")))
+        .collect();
+    logs.sort();
+    assert_eq!(logs, [format!("slurm-{second}_{cancelled}.out")], "the resubmission ran only the cancelled task");
     assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
     let script = std::fs::read_to_string(dir.join("campaign.sbatch")).unwrap();
     assert!(script.contains("--shard \"${SLURM_ARRAY_TASK_ID}/8\""), "{script}");

@@ -238,13 +238,32 @@ fn scenario_files(origin: &str, dir: &Path) -> Result<Vec<PathBuf>, InputError> 
 }
 
 /// Stable id of a case: what it runs, its resolved scenario, the project
-/// version.
-fn case_id(kind: &RunKind, sc: &Scenario) -> String {
+/// version. Nothing of where the files are: the same case has the same id
+/// from any folder, by any path (a regress case hashes its golden file's
+/// content, not its path).
+fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
     let mut h = Sha256::new();
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
-    h.update(format!("{kind:?}").as_bytes());
+    h.update(kind.word().as_bytes());
+    if let RunKind::Afc { axis, sigma } | RunKind::Sweep { axis, sigma } = kind {
+        h.update(format!(" {axis:?} {sigma}").as_bytes());
+    }
+    if let Some(g) = golden {
+        h.update(g);
+    }
     h.update(format!("{sc:?}").as_bytes());
     h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+/// The checks a run makes before it starts, so that `plan` refuses what
+/// `simulate` would (the fields against each other, the integrator's
+/// limit, the controller's timing). Building the plant is the costly part:
+/// it is done once per distinct plant (`built`), as a grid over controller
+/// keys shares one.
+fn preflight(sc: &Scenario, built: &mut std::collections::HashMap<String, Result<(), String>>) -> Result<(), String> {
+    let plant = format!("{:?}", sc.plant);
+    built.entry(plant).or_insert_with(|| crate::sim::build_plant(&sc.plant).map(|_| ()).map_err(|e| e.0)).clone()?;
+    crate::sim::check_controller_timing(sc).map_err(|e| e.0)
 }
 
 impl Campaign {
@@ -309,8 +328,16 @@ impl Campaign {
         if file.cases.is_empty() {
             return Err(bad(origin, "no [[cases]]: give a grid, a zip, a list or scenarios".into()));
         }
+        // The count first, from the blocks' sizes: a campaign over the limit
+        // is refused before any case is resolved.
+        let hint = if limit < CASES_FORCED_MAX { " (--force allows up to 10000000)" } else { "" };
+        let count = file.cases.iter().map(block_size).try_fold(0usize, |n, k| n.checked_add(k)).unwrap_or(usize::MAX);
+        if count > limit {
+            return Err(bad(origin, format!("{count} cases is more than {limit}{hint}")));
+        }
         let mut cases = Vec::new();
         let mut keys: Vec<String> = Vec::new();
+        let mut built = std::collections::HashMap::new();
         for (b, block) in file.cases.iter().enumerate() {
             if let Some(folder) = &block.scenarios {
                 if !matches!(kind, RunKind::Regress { .. }) {
@@ -323,7 +350,13 @@ impl Campaign {
                     if !keys.iter().any(|k| k == "scenario") {
                         keys.push("scenario".into());
                     }
-                    let id = case_id(&kind, &sc);
+                    preflight(&sc, &mut built)
+                        .map_err(|e| bad(origin, format!("case {} ({name}): {e}", cases.len() + 1)))?;
+                    let golden = match &kind {
+                        RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
+                        _ => None,
+                    };
+                    let id = case_id(&kind, &sc, golden.as_deref());
                     cases.push(Case {
                         index: cases.len(),
                         id,
@@ -349,7 +382,9 @@ impl Campaign {
                         keys.push(k.clone());
                     }
                 }
-                let id = case_id(&kind, &sc);
+                preflight(&sc, &mut built)
+                    .map_err(|e| bad(origin, format!("case {} (cases block {}): {e}", cases.len() + 1, b + 1)))?;
+                let id = case_id(&kind, &sc, None);
                 cases.push(Case { index: cases.len(), id, overrides, scenario_file: None });
             }
         }
@@ -383,6 +418,23 @@ impl Campaign {
     pub fn override_of<'a>(&self, case: &'a Case, key: &str) -> &'a str {
         case.overrides.iter().find(|(k, _)| k == key).map_or("", |(_, v)| v.as_str())
     }
+}
+
+/// The cases of a block as far as its size can be told without resolving
+/// them (a folder of scenarios counts 0: it is small).
+fn block_size(block: &Block) -> usize {
+    let lengths = |t: &toml::Table| {
+        let mut flat = Vec::new();
+        flatten("", &toml::Value::Table(t.clone()), &mut flat);
+        flat.into_iter().map(|(_, v)| v.as_array().map_or(1, Vec::len)).collect::<Vec<_>>()
+    };
+    if let Some(grid) = &block.grid {
+        return lengths(grid).into_iter().try_fold(1usize, |n, k| n.checked_mul(k)).unwrap_or(usize::MAX);
+    }
+    if let Some(zip) = &block.zip {
+        return lengths(zip).first().copied().unwrap_or(0);
+    }
+    block.list.as_ref().map_or(0, Vec::len)
 }
 
 /// Two cases with the same id (the same scenario twice).

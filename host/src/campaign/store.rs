@@ -83,8 +83,7 @@ impl Store {
     /// that the plan it holds is this campaign's. Refuses a folder that
     /// holds another campaign or files that are not a campaign's.
     pub fn create(dir: &Path, c: &Campaign) -> Result<Self, InputError> {
-        std::fs::create_dir_all(dir.join("records")).map_err(|e| io(dir, e))?;
-        std::fs::create_dir_all(dir.join("logs")).map_err(|e| io(dir, e))?;
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         let plan_path = dir.join("plan.json");
         let plan = StoredPlan::of(c);
         if !plan_path.exists() {
@@ -125,6 +124,9 @@ impl Store {
                 c.id
             )));
         }
+        // Only a folder found to be this campaign's gets its subfolders.
+        std::fs::create_dir_all(dir.join("records")).map_err(|e| io(dir, e))?;
+        std::fs::create_dir_all(dir.join("logs")).map_err(|e| io(dir, e))?;
         Ok(Self { dir: dir.to_path_buf() })
     }
 

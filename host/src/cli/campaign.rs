@@ -157,28 +157,56 @@ fn load(file: &Path, force: bool) -> Result<(Campaign, f64), RunError> {
     Ok((c, seconds))
 }
 
-/// Runs a shortened copy of a case: its summary (to check the fields) and
-/// the seconds the whole case is expected to take.
+/// Runs two shortened copies of a case: its summary (to check the fields)
+/// and the seconds the whole case is expected to take, from a line through
+/// the two times (a fixed cost, the design and set-up, plus a cost per
+/// simulated second; one short run scaled up would count the fixed cost
+/// once per hundredth of a second).
 fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), RunError> {
     let sc = c.scenario(case)?;
-    let (short, scale) = match c.kind {
-        RunKind::Simulate => {
-            let mut s = sc.clone();
-            s.duration_s = sc.duration_s.min(0.01);
-            (s, sc.duration_s / sc.duration_s.min(0.01))
+    // A copy of the case whose simulated time is at most `cap` (per sweep
+    // point: settling and measuring), with that simulated time.
+    let shortened = |cap: f64| -> (Scenario, f64) {
+        let mut s = sc.clone();
+        match c.kind {
+            RunKind::Simulate => {
+                s.duration_s = sc.duration_s.min(cap);
+                let d = s.duration_s;
+                (s, d)
+            }
+            RunKind::Sweep { .. } => {
+                s.settle_s = sc.settle_s.min(cap / 2.0);
+                s.measure_s = sc.measure_s.min(cap / 2.0);
+                let d = s.settle_s + s.measure_s;
+                (s, d)
+            }
+            RunKind::Afc { .. } | RunKind::Regress { .. } => (s, 1.0),
         }
-        RunKind::Sweep { .. } => {
-            let mut s = sc.clone();
-            s.settle_s = sc.settle_s.min(0.005);
-            s.measure_s = sc.measure_s.min(0.005);
-            let scale = (sc.settle_s + sc.measure_s) / (s.settle_s + s.measure_s);
-            (s, scale)
-        }
-        RunKind::Afc { .. } | RunKind::Regress { .. } => (sc.clone(), 1.0),
     };
-    let started = Instant::now();
-    let summary = run_one(&c.kind, &short, case).map_err(|e| InputError(format!("case 1: {e}")))?;
-    Ok((summary, started.elapsed().as_secs_f64() * scale))
+    let timed = |s: &Scenario| -> Result<(Value, f64), RunError> {
+        let started = Instant::now();
+        let summary = run_one(&c.kind, s, case).map_err(|e| InputError(format!("case 1: {e}")))?;
+        Ok((summary, started.elapsed().as_secs_f64()))
+    };
+    let full = match c.kind {
+        RunKind::Simulate => sc.duration_s,
+        RunKind::Sweep { .. } => sc.settle_s + sc.measure_s,
+        RunKind::Afc { .. } | RunKind::Regress { .. } => 1.0,
+    };
+    let (short, d1) = shortened(0.01);
+    let (summary, t0) = timed(&short)?;
+    if matches!(c.kind, RunKind::Afc { .. } | RunKind::Regress { .. }) {
+        return Ok((summary, t0));
+    }
+    // The first run paid what a process pays once (pages, caches): timed again.
+    let (_, t1) = timed(&short)?;
+    if d1 >= full {
+        return Ok((summary, t1));
+    }
+    let (longer, d2) = shortened(0.05);
+    let (_, t2) = timed(&longer)?;
+    let per_second = if d2 > d1 { ((t2 - t1) / (d2 - d1)).max(0.0) } else { 0.0 };
+    Ok((summary, t2 + per_second * (full - d2)))
 }
 
 /// One case's summary as JSON.
@@ -219,8 +247,10 @@ fn duration(s: f64) -> String {
         format!("{} h {:02} min", (s / 3600.0) as u64, ((s % 3600.0) / 60.0) as u64)
     } else if s >= 60.0 {
         format!("{} min {:02} s", (s / 60.0) as u64, (s % 60.0) as u64)
-    } else {
+    } else if s >= 1.0 {
         format!("{s:.1} s")
+    } else {
+        format!("{:.0} ms", 1e3 * s)
     }
 }
 
@@ -239,7 +269,7 @@ fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
     let (c, per_case) = load(file, force)?;
     let cpu = per_case * c.cases.len() as f64;
     eprintln!(
-        "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from a short run of case 1), {} on 2 cores",
+        "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from two short runs of case 1), {} on 2 cores",
         c.name,
         c.id,
         c.cases.len(),

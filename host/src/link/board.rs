@@ -420,3 +420,86 @@ impl<P: Port> Drop for BoardLink<P> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use firmware::stream::{Reply, Session, BUILD_ID_LEN};
+
+    /// A board of this process: `firmware::stream::Session` answering on a
+    /// reliable port, with the build id it is given.
+    struct Native {
+        session: Session<fn() -> u32>,
+        deframer: Deframer,
+        answers: Vec<u8>,
+    }
+
+    impl Native {
+        fn new(build: &str) -> Self {
+            let mut id = [0u8; BUILD_ID_LEN];
+            id[..build.len()].copy_from_slice(build.as_bytes());
+            Self { session: Session::new(|| 0, 0, id), deframer: Deframer::new(), answers: Vec::new() }
+        }
+    }
+
+    impl Port for Native {
+        fn write_all(&mut self, mut bytes: &[u8]) -> Result<(), LinkError> {
+            let mut out = [0u8; RECORD_MAX];
+            while !bytes.is_empty() {
+                let (used, framed) = self.deframer.feed(bytes);
+                bytes = &bytes[used..];
+                if let Some(framed) = framed {
+                    if let Reply::Send(n) = self.session.handle(framed, &mut out) {
+                        self.answers.extend_from_slice(&out[..n]);
+                    }
+                }
+            }
+            Ok(())
+        }
+
+        fn read(&mut self, buf: &mut [u8], _deadline: Instant) -> Result<usize, LinkError> {
+            let n = buf.len().min(self.answers.len());
+            buf[..n].copy_from_slice(&self.answers[..n]);
+            self.answers.drain(..n);
+            Ok(n)
+        }
+
+        fn who(&self) -> String {
+            "the native board".into()
+        }
+
+        fn lossy(&self) -> bool {
+            false
+        }
+
+        fn close(&mut self, _grace: Duration) {}
+    }
+
+    fn start(build: &str) -> Result<BoardLink<Native>, LinkError> {
+        let config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
+        BoardLink::start(Native::new(build), "native", &config, 10, &LinkOptions::default())
+    }
+
+    #[test]
+    fn a_board_of_the_right_build_is_greeted() {
+        let mut link = start("mill-board 0.1.0").expect("handshake");
+        let frame = firmware::fixture::link_frame(&firmware::fixture::sensor_frame(0, 1e-4));
+        link.send(0, &[frame]).unwrap();
+        assert!(link.receive(0).unwrap().is_some(), "answered");
+    }
+
+    #[test]
+    fn a_board_of_another_build_is_named_and_the_users_to_fix() {
+        let e = match start("other-board 1.0") {
+            Ok(_) => panic!("a board that is not mill-board was accepted"),
+            Err(e) => e,
+        };
+        assert_eq!(e.cause, Cause::Input, "{}", e.message);
+        assert!(
+            e.message.contains("the native board answered as \"other-board 1.0\", not a mill-board image"),
+            "{}",
+            e.message
+        );
+        assert!(e.message.contains("MILL_BOARD_IMAGE"), "{}", e.message);
+    }
+}

@@ -3,9 +3,15 @@
 //! run under QEMU's `netduinoplus2`, speaking the records of
 //! [`firmware::stream`] with a host process.
 //!
-//! The link is chosen at boot from the semihosting command line (QEMU's
-//! `-append`, or `-semihosting-config …,arg=…`), so one image serves every
-//! case:
+//! Built with the `hardware` feature (a real board): the link is USART1,
+//! there is no semihosting at all (no command line, no console, no exit: a
+//! board without a debugger attached would stop at the first semihosting
+//! `bkpt`), and after `Stop` the image waits for the next `Hello`, so that
+//! one flashing serves many runs. A panic or fault halts the core.
+//!
+//! Under QEMU (the default build) the link is chosen at boot from the
+//! semihosting command line (QEMU's `-append`, or
+//! `-semihosting-config …,arg=…`), so one image serves every case:
 //!
 //! - default: two host FIFOs by semihosting, `to-board` (read) and
 //!   `from-board` (write), paths relative to QEMU's working directory, or
@@ -103,7 +109,9 @@ fn set_path(buf: &mut [u8; 96], path: &[u8]) {
 }
 
 fn options() -> Options {
-    let mut o = Options { serial: false, calibrate: false, quiet: false, panic: false, rx: [0; 96], tx: [0; 96] };
+    // The real board: USART1, and no command line to read.
+    let serial = cfg!(feature = "hardware");
+    let mut o = Options { serial, calibrate: false, quiet: serial, panic: false, rx: [0; 96], tx: [0; 96] };
     set_path(&mut o.rx, b"to-board");
     set_path(&mut o.tx, b"from-board");
     let mut line = [0u8; 256];
@@ -185,6 +193,13 @@ fn main() -> ! {
             counter::overhead()
         );
         line.print();
+    }
+    if cfg!(feature = "hardware") {
+        // No one to exit to: each `Stop` ends a session, the next `Hello`
+        // starts one (a fresh board).
+        loop {
+            serve(&mut link);
+        }
     }
     let code = serve(&mut link);
     semi::exit(code)

@@ -4,7 +4,13 @@
 //! directory), the console to QEMU's stdout/stderr.
 //!
 //! Without semihosting enabled, the first call faults (HardFault, and the
-//! image spins): the image always needs it, whichever link carries the data.
+//! image spins): the QEMU image always needs it, whichever link carries the
+//! data.
+//!
+//! With the `hardware` feature there is no semihosting at all (no `bkpt` in
+//! the image): a board without a debugger attached would stop on the first
+//! one. Every call then does nothing and fails (no command line, no file, no
+//! console), and [`exit`] halts the core.
 
 use core::arch::asm;
 
@@ -13,8 +19,10 @@ const SYS_WRITE0: u32 = 0x04;
 const SYS_WRITE: u32 = 0x05;
 const SYS_READ: u32 = 0x06;
 const SYS_GET_CMDLINE: u32 = 0x15;
+#[cfg(not(feature = "hardware"))]
 const SYS_EXIT_EXTENDED: u32 = 0x20;
 /// `ADP_Stopped_ApplicationExit`: a normal exit, with the status as subcode.
+#[cfg(not(feature = "hardware"))]
 const ADP_STOPPED_APPLICATION_EXIT: u32 = 0x20026;
 
 /// `fopen` modes of SYS_OPEN.
@@ -30,6 +38,7 @@ pub enum Mode {
 ///
 /// # Safety
 /// `arg` must be what the operation expects (a valid parameter block).
+#[cfg(not(feature = "hardware"))]
 #[inline(always)]
 unsafe fn call(op: u32, arg: usize) -> isize {
     let r: isize;
@@ -38,6 +47,16 @@ unsafe fn call(op: u32, arg: usize) -> isize {
     // those accesses ordered around it).
     unsafe { asm!("bkpt #0xab", inout("r0") op as isize => r, in("r1") arg, options(nostack, preserves_flags)) };
     r
+}
+
+/// The real board: no semihosting, every call fails (returns -1).
+///
+/// # Safety
+/// None needed; `unsafe` only to match the semihosting build.
+#[cfg(feature = "hardware")]
+#[inline(always)]
+unsafe fn call(_op: u32, _arg: usize) -> isize {
+    -1
 }
 
 /// Opens a host file; `path` must end with a NUL.
@@ -92,11 +111,22 @@ pub fn cmdline(buf: &mut [u8]) -> usize {
 }
 
 /// Ends the program (QEMU exits with `code`).
+#[cfg(not(feature = "hardware"))]
 pub fn exit(code: u32) -> ! {
     let block = [ADP_STOPPED_APPLICATION_EXIT as usize, code as usize];
     loop {
         // SAFETY: SYS_EXIT_EXTENDED takes [reason, subcode].
         unsafe { call(SYS_EXIT_EXTENDED, block.as_ptr() as usize) };
+    }
+}
+
+/// The real board: halts (asleep, interrupts masked); a debugger can look,
+/// the reset button starts the image again.
+#[cfg(feature = "hardware")]
+pub fn exit(_code: u32) -> ! {
+    loop {
+        // SAFETY: masking interrupts and `wfi` have no memory effects.
+        unsafe { asm!("cpsid i", "wfi", options(nomem, nostack)) };
     }
 }
 

@@ -153,10 +153,20 @@ fn qemu_floor_ns(sc: &Scenario, ticks: u64, handling: &std::cell::RefCell<Vec<u3
     Ok(ns)
 }
 
-/// ns per control period of the closed loop over the board image under QEMU.
-fn qemu_cycle_ns(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
+/// ns per control period of the closed loop over the board image under QEMU;
+/// the host's own time per tick (its measured `host_exec_ns`, p50: plant,
+/// sensor model, codec, trace, from an answer to the next send) is pushed to
+/// `host_ns`.
+fn qemu_cycle_ns(sc: &Scenario, ticks: u64, host_ns: &std::cell::RefCell<Vec<f64>>) -> Result<f64, RunError> {
     let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
-    loop_ns(sim::board_loop(sc, &opts, &BoardKind::Qemu)?, ticks)
+    let mut lp = sim::board_loop(sc, &opts, &BoardKind::Qemu)?;
+    let ns = timed_ns(ticks, |_| lp.step().map(drop))?;
+    if let Some(stats) = lp.link_mut().finish()? {
+        if !stats.host_exec_ns.is_empty() {
+            host_ns.borrow_mut().push(1000.0 * stats.host_exec_ns.percentile_us(0.5));
+        }
+    }
+    Ok(ns)
 }
 
 /// Simulated seconds per wall-clock second, in-process.
@@ -185,6 +195,8 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     let (fast, slow, inproc_ticks) = (20_000, 2_000, 100_000);
     // The board's instructions per record, per QEMU floor run.
     let handling = std::cell::RefCell::new(Vec::new());
+    // The host's measured time per QEMU tick, per closed-loop run.
+    let host_ns = std::cell::RefCell::new(Vec::new());
     // The run covers warm-up and measurement: the loop sends each sensor
     // frame ahead only inside the run.
     let sc = Scenario { duration_s: (WARM_UP + inproc_ticks) as f64 / sc.plant.control_rate_hz, ..sc };
@@ -262,7 +274,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             "qemu_lockstep_cycle_ns",
             "closed loop over the board image under QEMU (--link qemu), lockstep",
             fast,
-            Box::new(|| qemu_cycle_ns(&sc, fast)),
+            Box::new(|| qemu_cycle_ns(&sc, fast, &host_ns)),
         ));
     }
     // Round robin: every figure's runs spread over the whole bench, so that
@@ -318,13 +330,18 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             value: cycle / 1000.0,
             met: cycle <= 50_000.0,
         });
+        // The host's share as measured (not the cycle less the floor, which
+        // two runs at different moments of a loaded machine can make negative).
+        let mut hx = host_ns.borrow().clone();
+        hx.sort_unstable_by(f64::total_cmp);
+        let host = hx.get(hx.len() / 2).copied().unwrap_or(0.0).max(0.0);
         b.notes.push(format!(
-            "a QEMU tick: {:.1} µs, of which {:.1} µs the bare round trip (the pipes both ways, QEMU's semihosting \
-             read and write, and {record} emulated instructions per record at TCG speed) and {:.1} µs the host \
-             (plant, sensor model, codec, trace)",
+            "a QEMU tick: {:.1} µs; the bare round trip {:.1} µs (the pipes both ways, QEMU's semihosting \
+             read and write, and {record} emulated instructions per record at TCG speed); the host {:.1} µs a tick \
+             (plant, sensor model, codec, trace: its measured time from an answer to the next send, p50)",
             cycle / 1000.0,
             floor / 1000.0,
-            (cycle - floor) / 1000.0
+            host / 1000.0
         ));
     }
     Ok(b)

@@ -42,13 +42,25 @@ fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
     if !qemu_or_skip() {
         return;
     }
-    for law in ["velocity", "delayed-displacement"] {
+    let cases = ["velocity", "delayed-displacement"].into_iter().flat_map(|law| [(law, false), (law, true)]);
+    for (law, faults) in cases {
         let law_set = format!("controller.law={law}");
         // The chatter detector on: its worst case (it filters every tick).
-        let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.2", "controller.detect=on", &law_set]);
+        let mut sets = vec!["force.b7=1.87e16", "controller.detect=on"];
+        // Every frame fault: ticks that bring 0, 2, 3 or 4 sensor frames,
+        // copies and damaged ones (the receiver's checks are the tick's).
+        if faults {
+            sets.extend_from_slice(tests::ALL_FRAME_FAULTS);
+            sets.push("sim.duration_s=0.1");
+        } else {
+            sets.push("sim.duration_s=0.2");
+        }
+        sets.push(&law_set);
+        let law = if faults { format!("{law}, every frame fault") } else { law.to_string() };
+        let sc = scenario(&sets);
         let runs: Vec<_> = (0..2).map(|_| over_qemu(&sc).link.expect("board statistics")).collect();
         let (a, b) = (&runs[0], &runs[1]);
-        assert_eq!(a.board_instructions.len(), 2000, "{law}");
+        assert_eq!(a.board_instructions.len(), if faults { 1000 } else { 2000 }, "{law}");
         assert_eq!(a.board_instructions, b.board_instructions, "{law}: two runs, tick for tick");
         assert_eq!(a.board_handling, b.board_handling, "{law}: whole records, tick for tick");
         let mut ins = a.board_instructions.clone();
@@ -177,6 +189,44 @@ fn a_wrong_image_or_a_failing_one_is_reported_as_such() {
     assert_eq!(code, Some(3), "{err}");
     assert!(err.contains("qemu-system-arm (pid ") && err.contains("exit status: 101 (the image panicked)"), "{err}");
     assert!(err.contains("panicked at"), "what the image said: {err}");
+}
+
+#[test]
+fn a_qemu_that_never_answers_the_hello_is_named_and_nothing_is_left_behind() {
+    let _g = serial();
+    if !qemu_or_skip() {
+        return;
+    }
+    // A "QEMU" that starts and says nothing: a shell and its sleep, whose
+    // pids it writes down.
+    let dir = tempfile::tempdir().unwrap();
+    let pids = dir.path().join("pids");
+    let script = dir.path().join("silent-qemu");
+    std::fs::write(&script, format!("#!/bin/sh\nsleep 60 &\necho $$ $! > {}\nwait\n", pids.display())).unwrap();
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let image = host::link::qemu::board_image().expect("board image");
+    let started = Instant::now();
+    let out = Command::new(binary("mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01", "--out"])
+        .arg(dir.path().join("trace.csv"))
+        .env("MILL_QEMU", &script)
+        .env("MILL_BOARD_IMAGE", &image)
+        .output()
+        .unwrap();
+    let took = started.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    // max(link.timeout_s, 10 s): the handshake allows for a slow start.
+    assert!(err.contains("did not answer the Hello within 10 s"), "{err}");
+    assert!(err.contains(&format!("{} (pid ", host::link::qemu::QEMU)), "{err}");
+    assert!(took < Duration::from_secs(20), "{took:?}");
+    let pids: Vec<u32> =
+        std::fs::read_to_string(&pids).unwrap().split_whitespace().map(|p| p.parse().unwrap()).collect();
+    assert_eq!(pids.len(), 2);
+    for pid in pids {
+        assert!(!alive(pid), "pid {pid} of the silent QEMU left behind");
+    }
+    assert!(!dir.path().join("trace.csv").exists(), "no trace of a run that never started");
 }
 
 #[test]
@@ -319,6 +369,18 @@ fn the_serial_transport_over_the_emulated_usart_equals_in_process() {
         run.samples
     );
     assert_eq!(board.exit_code(Duration::from_secs(5)), Some(0), "Stop ends the image");
+    drop(board);
+    // The frame faults act on this link as over iceoryx2, with the same counts.
+    let sets = [&["force.b7=1.87e16", "sim.duration_s=0.02"], tests::ALL_FRAME_FAULTS].concat();
+    let sc = scenario(&sets);
+    let board = SerialQemu::start();
+    let kind = BoardKind::Serial { device: board.pty.clone(), baud: 115_200 };
+    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("run over the pty, frame faults");
+    let inproc = simulate_inproc(&sc, None).unwrap();
+    assert_eq!(run.digest, inproc.digest, "frame faults over the pty");
+    assert_eq!(run.faults, inproc.faults, "frame fault counts over the pty");
+    assert_eq!(run.samples, inproc.samples);
+    assert_ne!(inproc.faults, host::sim::FaultStats::default(), "some fault happened in 200 ticks");
 }
 
 /// A pty pair of this process: the host opens the slave's path; the master

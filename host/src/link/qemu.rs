@@ -356,6 +356,11 @@ impl Port for Qemu {
                 }
                 std::thread::sleep(Duration::from_millis(1));
             }
+            // Its whole process group (its own, `process_group(0)`): a
+            // wrapper script's children too. Not yet reaped, so the id is
+            // still this child's.
+            // SAFETY: kill(2) with a negative id signals that group only.
+            unsafe { libc::kill(-(self.pid as i32), libc::SIGKILL) };
             let _ = child.kill();
             let _ = child.wait();
         }

@@ -5,7 +5,8 @@
 //! The session: a lone `0x00` (ends whatever half record the line held),
 //! `Hello { protocol, config }` with the design's `BoardConfig`, then
 //! `Ready` (or `Refused`: the configuration is the user's to fix, exit 2;
-//! any other reason is the board's, exit 3). Per tick, `Tick { tick, frames }`
+//! any other reason is the board's, exit 3), waited for the larger of
+//! `link.timeout_s` and 10 s (a cold start on a loaded machine is slow). Per tick, `Tick { tick, frames }`
 //! with exactly the frames [`super::Framed`] passes (0 to 4), and the
 //! `Answer` of that tick; `Stop` at the end.
 //!

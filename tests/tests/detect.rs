@@ -11,24 +11,16 @@ use tests::scenario;
 const THRESHOLD_M: f64 = 5e-6;
 
 /// A self-excited vibration: the literal closure below its critical speed,
-/// no forcing, 10 nm to start from, the reduced model.
-const SELF_EXCITED: [&str; 5] = [
-    "force.neutral_point=paper",
-    "mill.roll_speed_m_s=3.0",
-    "disturbance.p2_n=0",
-    "sim.initial_y_m=1e-8",
-    "sim.model=reduced",
-];
+/// no forcing, 10 nm to start from (the speed and the model are the case's).
+const SELF_EXCITED: [&str; 3] = ["force.neutral_point=paper", "disturbance.p2_n=0", "sim.initial_y_m=1e-8"];
 
-#[test]
-fn the_detector_fires_soon_after_a_self_excited_vibration_crosses_its_threshold() {
-    // docs/model.md §3.8: the literal closure below its critical speed (3.40
-    // m/s) grows from 10 nm at ≈ 0.4 1/s. Reduced model, law off: the
-    // detector only watches.
-    let sc = scenario(&[SELF_EXCITED.as_slice(), &["controller.detect=on", "sim.duration_s=30"]].concat());
+/// Runs a self-excited case with the detector watching (law off): the times
+/// the true band amplitude crossed the threshold and CHATTER rose.
+fn crossing_and_alarm(case: &[&str]) -> (f64, f64) {
+    let sc = scenario(&[SELF_EXCITED.as_slice(), case, &["controller.detect=on", "sim.duration_s=30"]].concat());
     let w = build_model(&sc.plant).unwrap().modal.omega2_rad_s;
     let mut lp = inproc_loop(&sc).unwrap();
-    let (mut crossed, mut fired) = (None, None);
+    let mut crossed = None;
     for _ in 0..sc.periods(sc.duration_s) {
         let r = lp.step().unwrap();
         // The band amplitude of the true motion, as rms: √(y² + (ẏ/ω)²)/√2.
@@ -37,18 +29,33 @@ fn the_detector_fires_soon_after_a_self_excited_vibration_crosses_its_threshold(
             crossed = Some(r.t_s);
         }
         if r.board.contains(BoardStatus::CHATTER) {
-            assert!(crossed.is_some(), "a false alarm at t = {} s, {rms:e} m rms", r.t_s);
-            fired = Some(r.t_s);
-            break;
+            let crossed =
+                crossed.unwrap_or_else(|| panic!("{case:?}: a false alarm at t = {} s, {rms:e} m rms", r.t_s));
+            return (crossed, r.t_s);
         }
     }
-    let (crossed, fired) = (crossed.expect("the vibration grows past the threshold"), fired.expect("it fires"));
-    let delay = fired - crossed;
-    eprintln!(
-        "band rms crossed {THRESHOLD_M:e} m at t = {crossed:.4} s; CHATTER at {fired:.4} s: {:.1} ms",
-        1e3 * delay
-    );
-    assert!((0.0..0.05).contains(&delay), "detection delay {delay} s");
+    panic!("{case:?}: no alarm in {} s (crossed: {crossed:?})", sc.duration_s)
+}
+
+#[test]
+fn the_detector_fires_soon_after_a_self_excited_vibration_crosses_its_threshold() {
+    // docs/model.md §3.8: the literal closure below its critical speed (3.40
+    // m/s) grows from 10 nm (≈ 0.4 1/s at 3.0 m/s, faster further below):
+    // two speeds through the reduced model and one through the full model
+    // (slab forces at every stage). The law is off: the detector only watches.
+    for case in [
+        ["mill.roll_speed_m_s=3.0", "sim.model=reduced"],
+        ["mill.roll_speed_m_s=2.5", "sim.model=reduced"],
+        ["mill.roll_speed_m_s=3.0", "sim.model=full"],
+    ] {
+        let (crossed, fired) = crossing_and_alarm(&case);
+        let delay = fired - crossed;
+        eprintln!(
+            "{case:?}: band rms crossed {THRESHOLD_M:e} m at t = {crossed:.4} s; CHATTER at {fired:.4} s: {:.1} ms",
+            1e3 * delay
+        );
+        assert!((0.0..0.05).contains(&delay), "{case:?}: detection delay {delay} s");
+    }
 }
 
 #[test]
@@ -78,7 +85,7 @@ fn no_false_alarm_on_a_forced_vibration_below_the_threshold_with_sensor_noise() 
 #[test]
 fn on_detect_the_law_ramps_in_only_after_the_first_alarm_and_stops_the_growth() {
     let keys = ["controller.law=velocity", "controller.detect=on", "controller.enable=on-detect", "sim.duration_s=20"];
-    let sc = scenario(&[SELF_EXCITED.as_slice(), &keys].concat());
+    let sc = scenario(&[SELF_EXCITED.as_slice(), &["mill.roll_speed_m_s=3.0", "sim.model=reduced"], &keys].concat());
     let mut lp = inproc_loop(&sc).unwrap();
     let (mut fired, mut last) = (None, 0.0f64);
     for _ in 0..sc.periods(sc.duration_s) {

@@ -76,6 +76,8 @@ struct Summary {
     off: simulate::Summary,
     on: simulate::Summary,
     analytic_stable_amplitudes_m: Vec<f64>,
+    /// Both runs within the slab kinematics (each run's own `valid`).
+    valid: bool,
     suppression_db: f64,
     wall_time_per_tick_us: f64,
 }
@@ -123,6 +125,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         off: simulate::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
         on: simulate::Summary::new(&on, &s_on, Some(&dir.join("trace-on.csv"))),
         analytic_stable_amplitudes_m: analytic.clone(),
+        valid: s_off.kinematics_valid() && s_on.kinematics_valid(),
         suppression_db,
         wall_time_per_tick_us: 1e6 * wall / ticks,
     };
@@ -211,6 +214,17 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         format!("{:.4e} m", s_on.y.amplitude()),
         suppression_db
     )?;
+    outln!(
+        "  peak |ẏ|           {:<18} {:<18} limit {:.3} m/s (slab kinematics)",
+        format!("{:.3} m/s", s_off.peak_ydot_m_s),
+        format!("{:.3} m/s", s_on.peak_ydot_m_s),
+        s_on.limit_ydot_m_s
+    )?;
+    for (name, s) in [("control off", &s_off), ("control on", &s_on)] {
+        if let Some(w) = s.kinematics_warning() {
+            outln!("  warning            {name}: {w}")?;
+        }
+    }
     outln!(
         "  peak force         {:<18} {:<18} limit {:.2e} N",
         format!("{:.3e} N", s_off.peak_force_n),

@@ -58,6 +58,10 @@ pub fn main(a: Args) -> Result<(), RunError> {
         crate::run_dir::finish_run_dir(dir, &written).map_err(RunError::Io)?;
     }
     print_json(&doc)?;
+    // Always, not only at a terminal: a script's log should say it too.
+    if let Some(w) = summary.kinematics_warning() {
+        eprintln!("warning: {w}");
+    }
     if !summary.faults.board_reported {
         eprintln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
     }
@@ -87,6 +91,10 @@ pub struct Summary {
     poincare_y_spread_m: f64,
     poincare_x_spread_m: f64,
     peak_y_m: f64,
+    /// Whether the run stayed within the slab kinematics (peak |ẏ| below
+    /// the limit, docs/model.md §3.5); `false`: its amplitudes are extrapolated.
+    valid: bool,
+    validity: KinematicValidity,
     controller: Controller,
     actuator: Actuator,
     peak_force_n: f64,
@@ -96,6 +104,15 @@ pub struct Summary {
     fault_ticks: Option<u64>,
     status_seen: u16,
     faults: Faults,
+}
+
+/// What `valid` compares.
+#[derive(Serialize)]
+struct KinematicValidity {
+    /// The vertical roll velocity at which the slab model refuses the state.
+    limit_velocity_m_s: f64,
+    /// The run's largest |ẏ|.
+    peak_velocity_m_s: f64,
 }
 
 #[derive(Serialize)]
@@ -312,6 +329,8 @@ impl Summary {
             poincare_y_spread_m: s.y.strobe_spread(),
             poincare_x_spread_m: s.x.strobe_spread(),
             peak_y_m: s.peak_y_m,
+            valid: s.kinematics_valid(),
+            validity: KinematicValidity { limit_velocity_m_s: s.limit_ydot_m_s, peak_velocity_m_s: s.peak_ydot_m_s },
             controller: Controller {
                 law: law.kind.as_str(),
                 velocity_gain_n_s_m: law.velocity_gain_n_s_m,
@@ -351,6 +370,7 @@ fn print_table(s: &sim::RunSummary) {
     }
     let f = &s.faults;
     eprintln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
+    eprintln!("  peak |ẏ|           {:.3} m/s, slab kinematics' limit {:.3} m/s", s.peak_ydot_m_s, s.limit_ydot_m_s);
     eprintln!(
         "  actuator           peak {:.3e} N, limited {} ticks, fault {} ticks",
         s.peak_force_n, s.limited_ticks, s.fault_ticks

@@ -86,6 +86,12 @@ pub struct RunSummary {
     pub y: Window,
     /// Largest |y| over the whole run.
     pub peak_y_m: f64,
+    /// Largest |ẏ| over the whole run (the slab kinematics fail at any
+    /// instant, not only in the steady window).
+    pub peak_ydot_m_s: f64,
+    /// The slab model's vertical velocity limit at the run's operating
+    /// point ([`RollGap::kinematic_limit_m_s`](shared::force::RollGap::kinematic_limit_m_s)).
+    pub limit_ydot_m_s: f64,
     /// Largest |applied actuator force| over the run.
     pub peak_force_n: f64,
     /// Largest |force command| over the run.
@@ -109,6 +115,26 @@ pub struct RunSummary {
     pub fingerprint: Option<Fingerprint>,
     /// What was injected, and what each side found.
     pub faults: FaultStats,
+}
+
+impl RunSummary {
+    /// Whether the run stayed within the slab kinematics: its peak |ẏ|
+    /// strictly below the limit (docs/model.md §3.5); beyond it the
+    /// amplitudes are the reduced model's extrapolation.
+    pub fn kinematics_valid(&self) -> bool {
+        self.peak_ydot_m_s < self.limit_ydot_m_s
+    }
+
+    /// The warning a person is shown when the run is not
+    /// [`kinematics_valid`](Self::kinematics_valid).
+    pub fn kinematics_warning(&self) -> Option<String> {
+        (!self.kinematics_valid()).then(|| {
+            format!(
+                "beyond the slab kinematics' limit: amplitudes extrapolated (peak |ẏ| {:.3} m/s, limit {:.3} m/s)",
+                self.peak_ydot_m_s, self.limit_ydot_m_s
+            )
+        })
+    }
 }
 
 /// Injected faults and what the receiving sides counted (the README's fault
@@ -183,6 +209,8 @@ pub struct RunStats {
     x: Window,
     y: Window,
     peak_y_m: f64,
+    peak_ydot_m_s: f64,
+    limit_ydot_m_s: f64,
     peak_force_n: f64,
     peak_command_n: f64,
     limited_ticks: u64,
@@ -204,6 +232,8 @@ impl RunStats {
             x: Window::new(),
             y: Window::new(),
             peak_y_m: 0.0,
+            peak_ydot_m_s: 0.0,
+            limit_ydot_m_s: lp.plant().model().gap.kinematic_limit_m_s(Axis::Vertical),
             peak_force_n: 0.0,
             peak_command_n: 0.0,
             limited_ticks: 0,
@@ -220,6 +250,7 @@ impl RunStats {
         self.fault_ticks += u64::from(r.board.contains(BoardStatus::FAULT));
         self.status_seen |= r.status_bits();
         self.peak_y_m = self.peak_y_m.max(after.y_m.abs());
+        self.peak_ydot_m_s = self.peak_ydot_m_s.max(after.ydot_m_s.abs());
         if k < self.steady_from {
             return;
         }
@@ -316,6 +347,8 @@ pub fn run_loop_with(
         x: stats.x,
         y: stats.y,
         peak_y_m: stats.peak_y_m,
+        peak_ydot_m_s: stats.peak_ydot_m_s,
+        limit_ydot_m_s: stats.limit_ydot_m_s,
         peak_force_n: stats.peak_force_n,
         peak_command_n: stats.peak_command_n,
         limited_ticks: stats.limited_ticks,

@@ -34,6 +34,16 @@ impl Validity {
         Self { velocity_m_s: model.gap.kinematic_limit_m_s(axis), omega_rad_s: r.omega_rad_s }
     }
 
+    /// The limit of `axis` of `model` about its linear mode: the same as
+    /// [`Validity::new`] without Eq. 43, which an undriven axis has not.
+    pub fn of_axis(model: &Model, axis: Axis) -> Self {
+        let omega_rad_s = match axis {
+            Axis::Vertical => model.modal.omega2_rad_s,
+            Axis::Horizontal => model.modal.omega1_rad_s,
+        };
+        Self { velocity_m_s: model.gap.kinematic_limit_m_s(axis), omega_rad_s }
+    }
+
     /// The largest valid amplitude at detuning `sigma_rad_s`, m.
     pub fn amplitude_m(&self, sigma_rad_s: f64) -> f64 {
         self.velocity_m_s / (self.omega_rad_s + sigma_rad_s)
@@ -51,6 +61,11 @@ impl Validity {
             1e3 * self.amplitude_m(0.0),
             self.velocity_m_s
         )
+    }
+
+    /// The legend of the limit on a velocity axis (phase portraits).
+    pub fn velocity_label(&self) -> String {
+        format!("slab kinematics valid below |velocity| = {:.3} m/s", self.velocity_m_s)
     }
 
     /// The limit over `lo..=hi` as plot points (σ, scale·amplitude).

@@ -991,7 +991,6 @@ impl HopfResult {
         }
         let limit: Vec<(f64, f64)> = self.points.iter().map(|p| (p.speed_m_s, 1e3 * p.valid_below_m)).collect();
         c.add("slab kinematics valid below (roll-velocity limit / ω2)", Style::Dashed, 5, limit);
-        c.legend_outside = true;
         c
     }
 

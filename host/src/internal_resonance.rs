@@ -314,7 +314,6 @@ impl InternalResonance {
             5,
             vec![(lo, level), (hi, level)],
         );
-        c.legend_outside = true;
         c
     }
 

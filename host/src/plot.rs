@@ -3,7 +3,8 @@
 //!
 //! A chart is a title, two axis labels with their units, and series; each
 //! series has a label (its legend entry) and a [`Style`]. The SVG carries the
-//! labels as text, so a test can find every series in it.
+//! labels as text, so a test can find every series in it. The legend is
+//! drawn beside the plot, so it hides no data.
 
 use std::io;
 use std::path::Path;
@@ -55,9 +56,6 @@ pub struct Chart {
     pub y_label: String,
     /// The series.
     pub series: Vec<Series>,
-    /// The legend beside the plot (to its right) instead of in its upper
-    /// right corner: for charts whose data fill the corner (the studies).
-    pub legend_outside: bool,
 }
 
 const PALETTE: [RGBColor; 6] = [
@@ -93,6 +91,8 @@ fn legend_mark<DB: DrawingBackend>(
 fn tick_format(span: f64) -> impl Fn(&f64) -> String {
     let decimals = if span > 0.0 && span.is_finite() { (-(span / 20.0).log10().floor()).max(0.0) as usize } else { 0 };
     move |v: &f64| {
+        // A tick at zero lands a round-off off it: "0", not "-1.62e-27".
+        let v = &if v.abs() < 1e-9 * span { 0.0 } else { *v };
         if decimals > 4 {
             format!("{v:.2e}")
         } else {
@@ -112,13 +112,7 @@ fn err(e: impl std::fmt::Display) -> io::Error {
 impl Chart {
     /// A chart with no series yet.
     pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
-        Self {
-            title: title.into(),
-            x_label: x_label.into(),
-            y_label: y_label.into(),
-            series: Vec::new(),
-            legend_outside: false,
-        }
+        Self { title: title.into(), x_label: x_label.into(), y_label: y_label.into(), series: Vec::new() }
     }
 
     /// Adds a series (non-finite points are left out).
@@ -166,91 +160,112 @@ impl Chart {
 
     /// The SVG text.
     pub fn svg(&self) -> io::Result<String> {
-        let mut out = String::new();
-        {
-            const LEGEND_WIDTH: u32 = 620;
-            let width = if self.legend_outside { 960 + LEGEND_WIDTH } else { 960 };
-            let whole = SVGBackend::with_string(&mut out, (width, 560)).into_drawing_area();
-            whole.fill(&WHITE).map_err(err)?;
-            let (root, legend) = whole.split_horizontally(960);
-            let ((x0, x1), (y0, y1)) = self.ranges();
-            let mut chart = ChartBuilder::on(&root)
-                .caption(&self.title, ("sans-serif", 22))
-                .margin(14)
-                .x_label_area_size(50)
-                .y_label_area_size(90)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(err)?;
-            let (fx, fy) = (tick_format(x1 - x0), tick_format(y1 - y0));
-            chart
-                .configure_mesh()
-                .x_label_formatter(&fx)
-                .y_label_formatter(&fy)
-                .x_desc(&self.x_label)
-                .y_desc(&self.y_label)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(err)?;
-            let bar_width =
-                0.4 * (x1 - x0) / self.series.iter().map(|s| s.points.len()).max().unwrap_or(1).max(1) as f64;
-            let labels: Vec<String> = self
-                .series
-                .iter()
-                .map(|s| {
-                    let outside = s.points.iter().any(|p| !(y0..=y1).contains(&p.1));
-                    if s.style == Style::Dashed && outside {
-                        format!("{} (partly or wholly outside the plotted range)", s.label)
-                    } else {
-                        s.label.clone()
-                    }
-                })
-                .collect();
-            for (s, label) in self.series.iter().zip(&labels) {
-                let c = PALETTE[s.color % PALETTE.len()];
-                let in_range = |p: &(f64, f64)| s.style != Style::Dashed || (y0..=y1).contains(&p.1);
-                let pts = s.points.iter().copied().filter(in_range).collect::<Vec<_>>().into_iter();
-                let drawn = match s.style {
-                    Style::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2))),
-                    Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 8, 6, c.stroke_width(2))),
-                    Style::Dots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.filled()))),
-                    Style::HollowDots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.stroke_width(1)))),
-                    Style::Up => chart.draw_series(pts.map(|p| TriangleMarker::new(p, 5, c.filled()))),
-                    Style::Down => chart.draw_series(pts.map(|p| Cross::new(p, 5, c.stroke_width(2)))),
-                    Style::Bars => chart.draw_series(
-                        pts.map(|(x, y)| Rectangle::new([(x - bar_width, 0.0), (x + bar_width, y)], c.filled())),
-                    ),
-                }
-                .map_err(err)?;
-                let style = s.style;
-                if !self.legend_outside {
-                    drawn.label(label.as_str()).legend(move |p| legend_mark(style, c, p));
-                }
+        panels_svg(std::slice::from_ref(self))
+    }
+
+    /// Height of this chart's panel: the plot's, or more when its legend
+    /// (one [`LEGEND_ROW`] a series) is longer than the plot is high.
+    fn height(&self) -> u32 {
+        PLOT_HEIGHT.max(LEGEND_TOP as u32 + LEGEND_ROW as u32 * self.series.len() as u32 + 20)
+    }
+
+    /// Draws the chart on `root` and its legend on `legend` (beside it).
+    fn draw(&self, root: &Area<'_>, legend: &Area<'_>) -> io::Result<()> {
+        let ((x0, x1), (y0, y1)) = self.ranges();
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        let (fx, fy) = (tick_format(x1 - x0), tick_format(y1 - y0));
+        chart
+            .configure_mesh()
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy)
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let bar_width = 0.4 * (x1 - x0) / self.series.iter().map(|s| s.points.len()).max().unwrap_or(1).max(1) as f64;
+        for s in &self.series {
+            let c = PALETTE[s.color % PALETTE.len()];
+            let in_range = |p: &(f64, f64)| s.style != Style::Dashed || (y0..=y1).contains(&p.1);
+            let pts = s.points.iter().copied().filter(in_range).collect::<Vec<_>>().into_iter();
+            match s.style {
+                Style::Line => chart.draw_series(LineSeries::new(pts, c.stroke_width(2))),
+                Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 8, 6, c.stroke_width(2))),
+                Style::Dots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.filled()))),
+                Style::HollowDots => chart.draw_series(pts.map(|p| Circle::new(p, 2, c.stroke_width(1)))),
+                Style::Up => chart.draw_series(pts.map(|p| TriangleMarker::new(p, 5, c.filled()))),
+                Style::Down => chart.draw_series(pts.map(|p| Cross::new(p, 5, c.stroke_width(2)))),
+                Style::Bars => chart.draw_series(
+                    pts.map(|(x, y)| Rectangle::new([(x - bar_width, 0.0), (x + bar_width, y)], c.filled())),
+                ),
             }
-            if self.legend_outside {
-                for (i, (s, label)) in self.series.iter().zip(&labels).enumerate() {
-                    let y = 40 + 20 * i as i32;
-                    legend.draw(&legend_mark(s.style, PALETTE[s.color % PALETTE.len()], (8, y))).map_err(err)?;
-                    legend.draw(&Text::new(label.as_str(), (36, y - 7), ("sans-serif", 14))).map_err(err)?;
-                }
-            } else {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(RGBColor(180, 180, 180))
-                    .label_font(("sans-serif", 14))
-                    .draw()
-                    .map_err(err)?;
-            }
-            whole.present().map_err(err)?;
+            .map_err(err)?;
         }
-        Ok(out)
+        // The legend beside the plot, never over it: no corner of a plot is
+        // sure to be empty (a resonance peak, an envelope, a grid of points).
+        for (i, s) in self.series.iter().enumerate() {
+            let outside = s.points.iter().any(|p| !(y0..=y1).contains(&p.1));
+            let label = if s.style == Style::Dashed && outside {
+                format!("{} (partly or wholly outside the plotted range)", s.label)
+            } else {
+                s.label.clone()
+            };
+            let y = LEGEND_TOP + LEGEND_ROW * i as i32;
+            legend.draw(&legend_mark(s.style, PALETTE[s.color % PALETTE.len()], (8, y))).map_err(err)?;
+            legend.draw(&Text::new(label, (36, y - 7), ("sans-serif", 14))).map_err(err)?;
+        }
+        Ok(())
     }
 
     /// Writes the SVG to `path` (atomically).
     pub fn write(&self, path: &Path) -> io::Result<()> {
         AtomicFile::write_all(path, &self.svg()?)
     }
+}
+
+/// A drawing area of an SVG chart.
+type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+/// Width of the plot, and of the legend beside it.
+const PLOT_WIDTH: u32 = 960;
+/// See [`PLOT_WIDTH`].
+const LEGEND_WIDTH: u32 = 620;
+/// Least height of a panel.
+const PLOT_HEIGHT: u32 = 560;
+/// The legend's first row and its spacing, pixels.
+const LEGEND_TOP: i32 = 40;
+/// See [`LEGEND_TOP`].
+const LEGEND_ROW: i32 = 20;
+
+/// One SVG of `charts` stacked as panels, top to bottom, each with its own
+/// axes and legend (where one chart would draw series over each other).
+pub fn panels_svg(charts: &[Chart]) -> io::Result<String> {
+    let mut out = String::new();
+    {
+        let height = charts.iter().map(Chart::height).sum::<u32>().max(1);
+        let whole = SVGBackend::with_string(&mut out, (PLOT_WIDTH + LEGEND_WIDTH, height)).into_drawing_area();
+        whole.fill(&WHITE).map_err(err)?;
+        let mut rest = whole.clone();
+        for c in charts {
+            let (panel, below) = rest.split_vertically(c.height());
+            let (root, legend) = panel.split_horizontally(PLOT_WIDTH);
+            c.draw(&root, &legend)?;
+            rest = below;
+        }
+        whole.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// Writes [`panels_svg`] of `charts` to `path` (atomically).
+pub fn write_panels(charts: &[Chart], path: &Path) -> io::Result<()> {
+    AtomicFile::write_all(path, &panels_svg(charts)?)
 }

@@ -13,6 +13,7 @@ use crate::link::LinkStats;
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
 use crate::sim::{TraceRow, Validity};
+use shared::Axis;
 
 /// Time plots keep at most this many points a series.
 const MAX_POINTS: usize = 4000;
@@ -72,11 +73,15 @@ impl Trace {
 
     /// (t, scale·(column − its mean)), thinned to [`MAX_POINTS`]: a column
     /// whose variation is far below its value (the film) reads on its own
-    /// scale, not as one tick label repeated.
+    /// scale, not as one tick label repeated. The mean is compensated and
+    /// subtracted in the column's unit before scaling: the film's swing is
+    /// a few ulps of its value, and a naive sum's round-off alone would
+    /// shift the curve by ten times the swing.
     fn deviation(&self, name: &str, scale: f64) -> Vec<(f64, f64)> {
-        let v = self.col(name);
-        let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
-        self.series(name, scale).into_iter().map(|(t, x)| (t, x - scale * mean)).collect()
+        let (t, v) = (self.col("t_s"), self.col(name));
+        let mean = mean(v);
+        let step = t.len().div_ceil(MAX_POINTS).max(1);
+        t.iter().zip(v).step_by(step).map(|(&t, &v)| (t, scale * (v - mean))).collect()
     }
 
     /// (y, ẏ) over the last quarter: the steady orbit.
@@ -113,6 +118,85 @@ impl Trace {
     }
 }
 
+/// The mean of `v` by Neumaier's compensated sum (0 for none): correct to
+/// about an ulp of the mean however many values (a naive sum errs by up to
+/// n ulps).
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let (mut sum, mut c) = (0.0f64, 0.0f64);
+    for &x in v {
+        let t = sum + x;
+        c += if sum.abs() >= x.abs() { (sum - t) + x } else { (x - t) + sum };
+        sum = t;
+    }
+    (sum + c) / v.len() as f64
+}
+
+/// The slab model's kinematic limits (docs/model.md §3.5) at the runs'
+/// drive, for every plot that has an axis to mark them on.
+pub struct Limits {
+    /// Vertical: ẏ and y.
+    pub vertical: Validity,
+    /// Horizontal: x.
+    pub horizontal: Validity,
+    /// The detuning of the frequency each axis moves at from its
+    /// [`Validity::omega_rad_s`], rad/s: (horizontal, vertical).
+    pub sigma_rad_s: (f64, f64),
+}
+
+impl Limits {
+    /// The limits of `model` under `d`: each axis moves at its own drive's
+    /// frequency, an undriven one at the other axis's (the coupling carries
+    /// the drive to it).
+    pub fn new(model: &shared::plant::Model, d: &shared::plant::Disturbance) -> Self {
+        let (vertical, horizontal) =
+            (Validity::of_axis(model, Axis::Vertical), Validity::of_axis(model, Axis::Horizontal));
+        let drive_y = vertical.omega_rad_s + d.sigma2_rad_s;
+        let drive_x = horizontal.omega_rad_s + d.sigma1_rad_s;
+        let y = if d.p2_n != 0.0 || d.p1_n == 0.0 { drive_y } else { drive_x };
+        let x = if d.p1_n != 0.0 { drive_x } else { y };
+        Self { vertical, horizontal, sigma_rad_s: (x - horizontal.omega_rad_s, y - vertical.omega_rad_s) }
+    }
+}
+
+/// Marks the slab kinematics' limit on `c` as two dashed lines at ±`level`
+/// across the x extent of its data, the first labelled `label`: the one
+/// mark of every report plot that has an axis for the limit.
+fn mark_limit(c: &mut Chart, label: &str, level: f64) {
+    let (x0, x1) = c
+        .series
+        .iter()
+        .flat_map(|s| &s.points)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &(x, _)| (a.min(x), b.max(x)));
+    // No data: the lines have no extent and are left out by `Chart::add`; the legend stays.
+    c.add(label, Style::Dashed, 5, vec![(x0, level), (x1, level)]);
+    c.add("(its negative)", Style::Dashed, 5, vec![(x0, -level), (x1, -level)]);
+}
+
+/// For a plot with no axis for the limit: which rows of each run lie beyond
+/// the vertical velocity limit (|ẏ| ≥ v_lim, the complement of valid).
+fn beyond_rows(runs: &[(Trace, PathBuf)], limit_m_s: f64) -> String {
+    let each: Vec<String> = runs
+        .iter()
+        .map(|(tr, _)| {
+            let (t, v) = (tr.col("t_s"), tr.col("ydot_m_s"));
+            let beyond: Vec<f64> = t.iter().zip(v).filter(|(_, v)| !(v.abs() < limit_m_s)).map(|(&t, _)| t).collect();
+            match (beyond.first(), beyond.last()) {
+                (Some(a), Some(b)) => {
+                    format!("{}: {} of {} rows, t = {a:.4} s to {b:.4} s", tr.label, beyond.len(), t.len())
+                }
+                _ => format!("{}: none", tr.label),
+            }
+        })
+        .collect();
+    format!(
+        " Rows beyond the slab kinematics' limit (|ẏ| ≥ {limit_m_s:.3} m/s, docs/model.md §3.5): {}.",
+        each.join("; ")
+    )
+}
+
 /// Eq. 43 of the vertical axis over a detuning range, with each run's
 /// simulated amplitude at the operating detuning.
 pub struct AfcPanel {
@@ -124,9 +208,6 @@ pub struct AfcPanel {
     pub sigma: f64,
     /// Each run's steady amplitude, m (in the order of the runs).
     pub measured: Vec<f64>,
-    /// The slab model's kinematic limit (drawn dashed on this chart and, at
-    /// the runs' detuning, as ± the amplitude on the vertical one).
-    pub validity: Validity,
 }
 
 /// What a report shows.
@@ -145,6 +226,8 @@ pub struct Report<'a> {
     pub latency: Option<&'a LinkStats>,
     /// The runs' roll gap: the film along the bite, z(ξ, t) (the paper's Fig. 6a).
     pub gap: Option<RollGap>,
+    /// The slab kinematics' limits, marked on every plot (or named in its caption).
+    pub limits: Option<Limits>,
     /// Other files of the folder to link (summary, CSVs).
     pub files: Vec<String>,
 }
@@ -237,31 +320,28 @@ fn film_along(runs: &[(Trace, PathBuf)], gap: &RollGap, drive_rad_s: f64) -> Cha
             }
         }
     }
-    c.legend_outside = true;
     c
 }
 
 impl Report<'_> {
     /// The charts, by file name, with a caption each.
-    pub fn charts(&self) -> Vec<(&'static str, &'static str, Chart)> {
+    pub fn charts(&self) -> Vec<(&'static str, String, Chart)> {
         let runs = &self.runs;
+        let beyond = self.limits.as_ref().map_or_else(String::new, |l| beyond_rows(runs, l.vertical.velocity_m_s));
+        let mut vertical = time_chart("Vertical displacement", "y (mm)", runs, "y_m", 1e3);
+        let mut horizontal = time_chart("Horizontal displacement", "x (µm)", runs, "x_m", 1e6);
+        if let Some(Limits { vertical: v, horizontal: h, sigma_rad_s: (sx, sy) }) = &self.limits {
+            mark_limit(&mut vertical, &v.amplitude_label(*sy, 1e3, "mm"), 1e3 * v.amplitude_m(*sy));
+            mark_limit(&mut horizontal, &h.amplitude_label(*sx, 1e6, "µm"), 1e6 * h.amplitude_m(*sx));
+        }
         let mut out = vec![
-            (
-                "vertical.svg",
-                "Vertical roll displacement y",
-                time_chart("Vertical displacement", "y (mm)", runs, "y_m", 1e3),
-            ),
-            (
-                "horizontal.svg",
-                "Horizontal roll displacement x",
-                time_chart("Horizontal displacement", "x (µm)", runs, "x_m", 1e6),
-            ),
-            ("film.svg", "Entry film thickness z (Eq. 10), as its deviation from the run's mean", {
+            ("vertical.svg", "Vertical roll displacement y".to_owned(), vertical),
+            ("horizontal.svg", "Horizontal roll displacement x".to_owned(), horizontal),
+            ("film.svg", format!("Entry film thickness z (Eq. 10), as its deviation from the run's mean.{beyond}"), {
                 let mut c = Chart::new("Lubricant film at the entry, about its mean", "time t (s)", "z − z̄ (nm)");
                 for (i, (tr, _)) in runs.iter().enumerate() {
-                    let v = tr.col("z_m");
-                    let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
-                    c.add(&format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean), Style::Line, i, tr.deviation("z_m", 1e9));
+                    let label = format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean(tr.col("z_m")));
+                    c.add(&label, Style::Line, i, tr.deviation("z_m", 1e9));
                 }
                 c
             }),
@@ -269,7 +349,7 @@ impl Report<'_> {
         if let Some(gap) = &self.gap {
             out.push((
                 "film-along.svg",
-                "Film thickness along the bite z(ξ, t) at four instants of the last vibration period (the paper's Fig. 6a; film continuity, docs/model.md §3 item 4)",
+                "Film thickness along the bite z(ξ, t) at four instants of the last vibration period (the paper's Fig. 6a; film continuity, docs/model.md §3 item 4)".to_owned(),
                 film_along(runs, gap, self.drive_rad_s),
             ));
         }
@@ -284,22 +364,21 @@ impl Report<'_> {
                 force.add(&format!("{}: command", tr.label), Style::Line, i + 2, tr.series("u_cmd_n", 1e-3));
             }
         }
-        out.push(("phase.svg", "Phase portrait of the vertical motion", phase));
-        out.push(("poincare.svg", "Poincaré section (one point: a single-period motion)", poincare));
+        if let Some(l) = &self.limits {
+            for c in [&mut phase, &mut poincare] {
+                mark_limit(c, &l.vertical.velocity_label("ẏ"), 1e3 * l.vertical.velocity_m_s);
+            }
+        }
+        out.push(("phase.svg", "Phase portrait of the vertical motion".to_owned(), phase));
+        out.push(("poincare.svg", "Poincaré section (one point: a single-period motion)".to_owned(), poincare));
         if !force.series.is_empty() {
-            out.push(("force.svg", "Actuator force: what the board commanded and what the actuator applied", force));
+            out.push((
+                "force.svg",
+                format!("Actuator force: what the board commanded and what the actuator applied.{beyond}"),
+                force,
+            ));
         }
-        if let Some(AfcPanel { sigma, validity, .. }) = &self.afc {
-            let (_, _, vertical) = &mut out[0];
-            let (t0, t1) = self.runs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (tr, _)| {
-                let t = tr.col("t_s");
-                (a.min(t.first().copied().unwrap_or(a)), b.max(t.last().copied().unwrap_or(b)))
-            });
-            let a = 1e3 * validity.amplitude_m(*sigma);
-            vertical.add(&validity.label(), Style::Dashed, 5, vec![(t0, a), (t1, a)]);
-            vertical.add("(its negative)", Style::Dashed, 5, vec![(t0, -a), (t1, -a)]);
-        }
-        if let Some(AfcPanel { resonance: r, sigma_range: (lo, hi), sigma, measured, validity }) = &self.afc {
+        if let Some(AfcPanel { resonance: r, sigma_range: (lo, hi), sigma, measured }) = &self.afc {
             let mut c =
                 Chart::new("Amplitude–frequency curve, vertical (Eq. 43)", "detuning σ2 (rad/s)", "amplitude (mm)");
             let (mut stable, mut unstable) = (Vec::new(), Vec::new());
@@ -313,11 +392,17 @@ impl Report<'_> {
             if !unstable.is_empty() {
                 c.add("Eq. 43, unstable", Style::HollowDots, 0, unstable);
             }
-            c.add(&validity.label(), Style::Dashed, 5, validity.line(*lo, *hi, 1e3));
+            if let Some(l) = &self.limits {
+                c.add(&l.vertical.label(), Style::Dashed, 5, l.vertical.line(*lo, *hi, 1e3));
+            }
             for (i, ((tr, _), a)) in runs.iter().zip(measured).enumerate() {
                 c.add(&format!("{}: simulated", tr.label), Style::Up, i + 1, vec![(*sigma, 1e3 * a)]);
             }
-            out.push(("afc.svg", "The analytic curve and the simulated amplitudes at the operating point", c));
+            out.push((
+                "afc.svg",
+                "The analytic curve and the simulated amplitudes at the operating point".to_owned(),
+                c,
+            ));
         }
         if let Some(l) = self.latency {
             let us: Vec<(f64, f64)> = l
@@ -330,7 +415,7 @@ impl Report<'_> {
             let mut c =
                 Chart::new("Response latency, sensor frame sent to actuator frame received", "latency (µs)", "ticks");
             c.add(&format!("{under} ticks under 100 µs of {}", l.latency_ns.len()), Style::Bars, 0, histogram(&us, 60));
-            out.push(("latency.svg", "Latency histogram of the inter-process link", c));
+            out.push(("latency.svg", "Latency histogram of the inter-process link".to_owned(), c));
         }
         out
     }
@@ -355,7 +440,7 @@ impl Report<'_> {
             let _ = writeln!(
                 html,
                 "<figure><img src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>",
-                c = html_escape(caption)
+                c = html_escape(&caption)
             );
         }
         html.push_str("<h2>Files</h2>\n<ul>\n");
@@ -474,6 +559,7 @@ mod tests {
                 afc: None,
                 latency: None,
                 gap: Some(gap),
+                limits: None,
                 files: vec![],
             };
             report.write(dir.path()).unwrap();

@@ -339,7 +339,6 @@ impl StudyResult {
                 }
             }
         }
-        c.legend_outside = true;
         c
     }
 

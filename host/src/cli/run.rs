@@ -158,10 +158,10 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
             sigma_range: (-40.0, 60.0),
             sigma,
             measured: vec![s_off.y.amplitude(), s_on.y.amplitude()],
-            validity,
         }),
         latency: s_on.link.as_ref(),
         gap: Some(model.gap),
+        limits: Some(crate::report::Limits::new(&model, &sc.plant.disturbance)),
         files: vec!["summary.json".into(), "afc.csv".into()],
     };
     let mut written: Vec<PathBuf> =

@@ -408,7 +408,6 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
             sigma_range: (-40.0, 60.0),
             sigma: d.sigma2_rad_s,
             measured: vec![s.y.amplitude()],
-            validity: sim::Validity::new(&model, &resonance, Axis::Vertical),
         })
     } else {
         None
@@ -432,6 +431,7 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
         afc,
         latency: s.link.as_ref(),
         gap: Some(model.gap),
+        limits: Some(crate::report::Limits::new(&model, &sc.plant.disturbance)),
         files: vec!["summary.json".into()],
     };
     report.write(dir).map_err(|e| write_error(dir, e))

@@ -63,9 +63,21 @@ impl Validity {
         )
     }
 
-    /// The legend of the limit on a velocity axis (phase portraits).
-    pub fn velocity_label(&self) -> String {
-        format!("slab kinematics valid below |velocity| = {:.3} m/s", self.velocity_m_s)
+    /// The legend of the limit on a velocity axis (phase portraits, Poincaré
+    /// sections) of the velocity `symbol` (ẏ).
+    pub fn velocity_label(&self, symbol: &str) -> String {
+        format!("slab kinematics valid below |{symbol}| = {:.3} m/s (± dashed)", self.velocity_m_s)
+    }
+
+    /// The legend of the limit as ± an amplitude at detuning `sigma_rad_s`
+    /// on a time plot, in `unit` (`scale` of them a metre).
+    pub fn amplitude_label(&self, sigma_rad_s: f64, scale: f64, unit: &str) -> String {
+        format!(
+            "slab kinematics valid below ±{:.4} {unit} at {:.1} Hz (roll velocity {:.3} m/s)",
+            scale * self.amplitude_m(sigma_rad_s),
+            (self.omega_rad_s + sigma_rad_s) / std::f64::consts::TAU,
+            self.velocity_m_s
+        )
     }
 
     /// The limit over `lo..=hi` as plot points (σ, scale·amplitude).

@@ -349,7 +349,7 @@ impl Report<'_> {
         if let Some(gap) = &self.gap {
             out.push((
                 "film-along.svg",
-                "Film thickness along the bite z(ξ, t) at four instants of the last vibration period (the paper's Fig. 6a; film continuity, docs/model.md §3 item 4)".to_owned(),
+                format!("Film thickness along the bite z(ξ, t) at four instants of the last vibration period (the paper's Fig. 6a; film continuity, docs/model.md §3 item 4); an instant the slab kinematics refuse has no curve.{beyond}"),
                 film_along(runs, gap, self.drive_rad_s),
             ));
         }
@@ -539,6 +539,104 @@ mod tests {
             refused.label
         );
         assert!(c.svg().unwrap().contains("film thickness z (µm)"));
+    }
+
+    /// Every report plot with an axis for the slab kinematics' limit marks
+    /// it; the others name in their caption the rows beyond it. The film
+    /// deviation is centred on its mean to well within its swing.
+    #[test]
+    fn every_report_plot_marks_the_kinematic_limit_or_names_the_rows_beyond_it() {
+        let sc = crate::scenario::Scenario::default();
+        let model = crate::sim::build_model(&sc.plant).unwrap();
+        let limits = Limits::new(&model, &sc.plant.disturbance);
+        let v_lim = limits.vertical.velocity_m_s;
+        let w = model.modal.omega2_rad_s + sc.plant.disturbance.sigma2_rad_s;
+        let z0 = model.gap.steady().film_m;
+        // Growing from 0.1 to 2 times the limit's amplitude over 0.4 s; the
+        // film swings by ~150 ulps of its value, as a run's does.
+        let text: Vec<String> = std::iter::once(header())
+            .chain((0..4000).map(|i| {
+                let t = f64::from(i) * 1e-4;
+                let a = (0.1 + 1.9 * t / 0.4) * v_lim / w;
+                TraceRow::COLUMNS
+                    .iter()
+                    .map(|c| match *c {
+                        "t_s" => format!("{t:?}"),
+                        "y_m" => format!("{:?}", a * (w * t).sin()),
+                        "ydot_m_s" => format!("{:?}", a * w * (w * t).cos()),
+                        "z_m" => format!("{:?}", z0 + 1.6e-20 * (w * t).sin()),
+                        "u_y_n" | "u_cmd_n" => format!("{:?}", 1e5 * (w * t).cos()),
+                        _ => "0.0".into(),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(",")
+            }))
+            .collect();
+        let tr = Trace::parse(&text.join("\n"), "run").unwrap();
+        let beyond = tr.col("ydot_m_s").iter().filter(|v| v.abs() >= v_lim).count();
+        assert!(beyond > 100 && beyond < 4000, "{beyond}");
+        let resonance = crate::sim::resonance(&sc, &model, Axis::Vertical).unwrap();
+        let report = Report {
+            title: "t".into(),
+            summary: vec![],
+            runs: vec![(tr, PathBuf::from("trace.csv"))],
+            drive_rad_s: w,
+            afc: Some(AfcPanel { resonance, sigma_range: (-40.0, 60.0), sigma: 0.0, measured: vec![6.8e-4] }),
+            latency: None,
+            gap: Some(model.gap),
+            limits: Some(limits),
+            files: vec![],
+        };
+        let charts = report.charts();
+        let names: Vec<&str> = charts.iter().map(|(f, _, _)| *f).collect();
+        assert_eq!(
+            names,
+            [
+                "vertical.svg",
+                "horizontal.svg",
+                "film.svg",
+                "film-along.svg",
+                "phase.svg",
+                "poincare.svg",
+                "force.svg",
+                "afc.svg"
+            ]
+        );
+        for (file, caption, chart) in &charts {
+            let svg = chart.svg().unwrap();
+            match *file {
+                "vertical.svg" | "horizontal.svg" | "afc.svg" => {
+                    assert!(svg.contains("slab kinematics valid below"), "{file}")
+                }
+                "phase.svg" | "poincare.svg" => {
+                    assert!(svg.contains("slab kinematics valid below |ẏ| = 0.334 m/s"), "{file}");
+                    let limit = chart.series.iter().find(|s| s.style == Style::Dashed).unwrap();
+                    assert!(limit.points.iter().all(|p| (p.1 - 1e3 * v_lim).abs() < 1e-9), "{file}");
+                }
+                _ => assert!(
+                    caption.contains(&format!("Rows beyond the slab kinematics' limit (|ẏ| ≥ 0.334 m/s, docs/model.md §3.5): run: {beyond} of 4000 rows")),
+                    "{file}: {caption}"
+                ),
+            }
+        }
+        // ± the amplitude at the drive on the vertical plot.
+        let vertical = &charts[0].2;
+        let dashed: Vec<f64> =
+            vertical.series.iter().filter(|s| s.style == Style::Dashed).map(|s| s.points[0].1).collect();
+        assert_eq!(dashed.len(), 2);
+        assert!((dashed[0] - 1e3 * v_lim / w).abs() < 1e-12 && dashed[1] == -dashed[0], "{dashed:?}");
+        // The film about its mean: centred to 5 % of its swing.
+        let film = &charts[2].2.series[0].points;
+        let (lo, hi) = film.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let centre = film.iter().map(|p| p.1).sum::<f64>() / film.len() as f64;
+        assert!(hi > 0.0 && lo < 0.0 && centre.abs() < 0.05 * (hi - lo), "{lo} {hi} {centre}");
+    }
+
+    #[test]
+    fn a_compensated_mean_is_exact_where_a_naive_sum_is_not() {
+        let v = [1.0, 1e100, 1.0, -1e100];
+        assert_eq!(mean(&v), 0.5);
+        assert_eq!(mean(&[]), 0.0);
     }
 
     #[test]

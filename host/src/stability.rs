@@ -145,6 +145,28 @@ pub struct Cost {
     pub off_m: Result<f64, String>,
     /// With the law: the amplitude and the peak actuator force.
     pub on: Result<(f64, f64), String>,
+    /// Each run's peak |ẏ| and the slab kinematics' limit there, m/s
+    /// (without the law, with it); `None` where the run stopped.
+    pub kinematics: [Option<(f64, f64)>; 2],
+}
+
+impl Cost {
+    /// Whether run `i` (0 without the law, 1 with it) stayed within the
+    /// slab kinematics (peak |ẏ| below the limit, docs/model.md §3.5);
+    /// `false` for a run that stopped (no amplitude to trust).
+    pub fn valid(&self, i: usize) -> bool {
+        self.kinematics[i].is_some_and(|(peak, limit)| peak < limit)
+    }
+
+    /// The printed flag of run `i` beyond the limit; empty within it.
+    fn flag(&self, i: usize) -> String {
+        match self.kinematics[i] {
+            Some((peak, limit)) if !(peak < limit) => format!(
+                " (beyond the slab kinematics' limit: amplitudes extrapolated, peak |ẏ| {peak:.3} m/s against {limit:.3} m/s)"
+            ),
+            _ => String::new(),
+        }
+    }
 }
 
 /// A grid value as a person reads it (0.3, not 0.30000000000000004).
@@ -397,12 +419,16 @@ pub fn run(sc: &Scenario, speeds: &[f64], lambdas: &[f64]) -> Result<StabilityRe
                     let (sc, lp) = loop_at(sc, design, at, false).map_err(|e| e.to_string())?;
                     sim::run_loop(&sc, lp, None).map_err(|e| e.to_string())
                 };
+                let (off, on) = (amplitude(None), amplitude(Some(d)));
+                let kinematics =
+                    |r: &Result<RunSummary, String>| r.as_ref().ok().map(|r| (r.peak_ydot_m_s, r.limit_ydot_m_s));
                 costs.push(Cost {
                     speed_m_s: c.speed_m_s,
                     contact_ratio: c.contact_ratio,
                     closure: c.closure,
-                    off_m: amplitude(None).map(|r| r.y.amplitude()),
-                    on: amplitude(Some(d)).map(|r| (r.y.amplitude(), r.peak_force_n)),
+                    kinematics: [kinematics(&off), kinematics(&on)],
+                    off_m: off.map(|r| r.y.amplitude()),
+                    on: on.map(|r| (r.y.amplitude(), r.peak_force_n)),
                 });
                 continue;
             }
@@ -440,18 +466,25 @@ pub fn run(sc: &Scenario, speeds: &[f64], lambdas: &[f64]) -> Result<StabilityRe
 }
 
 impl StabilityResult {
-    /// `speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable`:
+    /// `speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable,y_amplitude_m,valid`:
     /// one row per mode of the plant (`loop` = `open`; a point whose model
     /// has no answer: one row, `error`, its values empty) and, with a law, one row of the closed
     /// loop's least-damped mode (`closed`, mode named by its frequency).
+    /// A mode has no amplitude and is `valid` (the linearisation is about
+    /// the equilibrium, at rest, within the slab kinematics; an `error` row
+    /// is not). With a law, at each plant critical speed, a `forced` row
+    /// of each loop: the scenario's forcing run there, its steady vertical
+    /// amplitude, `valid` when its peak |ẏ| stayed below the kinematics'
+    /// limit, and no mode values (empty, as a stopped run's amplitude).
     pub fn csv(&self) -> String {
-        let mut out =
-            String::from("speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable\n");
+        let mut out = String::from(
+            "speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable,y_amplitude_m,valid\n",
+        );
         let mut row = |p: &Point, lp: &str, name: &str, m: Option<&Mode>| {
             // No modes (an `error` row): empty fields, never NaN.
             let values = m.map_or_else(
-                || ",,,false".to_owned(),
-                |m| format!("{:?},{:?},{:?},{}", m.growth_1_s, m.frequency_hz, m.damping_ratio(), m.stable()),
+                || ",,,false,,false".to_owned(),
+                |m| format!("{:?},{:?},{:?},{},,true", m.growth_1_s, m.frequency_hz, m.damping_ratio(), m.stable()),
             );
             let _ = writeln!(out, "{:?},{:?},{},{lp},{name},{values}", p.speed_m_s, p.contact_ratio, p.closure);
         };
@@ -468,6 +501,20 @@ impl StabilityResult {
                 Some(Ok(m)) => row(p, "closed", self.closed_mode_name(p, &m.least), Some(&m.least)),
                 Some(Err(_)) => row(p, "closed", "error", None),
                 None => {}
+            }
+        }
+        for c in &self.costs {
+            let amplitudes = [c.off_m.as_ref().ok().copied(), c.on.as_ref().ok().map(|(a, _)| *a)];
+            for (i, (lp, a)) in ["open", "closed"].into_iter().zip(amplitudes).enumerate() {
+                let a = a.filter(|a| a.is_finite()).map_or_else(String::new, |a| format!("{a:?}"));
+                let _ = writeln!(
+                    out,
+                    "{:?},{:?},{},{lp},forced,,,,,{a},{}",
+                    c.speed_m_s,
+                    c.contact_ratio,
+                    c.closure,
+                    c.valid(i)
+                );
             }
         }
         out
@@ -542,25 +589,51 @@ impl StabilityResult {
         c
     }
 
-    /// The speed × λ map: stable points as dots, unstable as hollow dots.
-    pub fn map(&self) -> Chart {
-        let mut c = Chart::new(
-            "Linear stability: stable region over roll speed and contact ratio",
-            "roll speed v_R (m/s)",
-            "contact ratio λ",
-        );
-        for (i, &closure) in NeutralPoint::ALL.iter().enumerate() {
-            let pick = |stable: bool| -> Vec<(f64, f64)> {
-                self.points
-                    .iter()
-                    .filter(|p| p.closure == closure && p.growth().is_some_and(|g| (g < 0.0) == stable))
-                    .map(|p| (p.speed_m_s, p.contact_ratio))
-                    .collect()
-            };
-            c.add(&format!("{closure}: stable"), Style::Dots, i, pick(true));
-            c.add(&format!("{closure}: unstable"), Style::HollowDots, i, pick(false));
-        }
-        c
+    /// The speed × λ map, one panel per closure (the closures share the
+    /// grid: drawn on one they would cover each other): stable points as
+    /// dots, unstable as hollow dots, and the plant's critical speed
+    /// v_crit(λ) as a line through each λ's crossings, k-th with k-th.
+    pub fn maps(&self) -> Vec<Chart> {
+        NeutralPoint::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, &closure)| {
+                let mut c = Chart::new(
+                    &format!("Linear stability over roll speed and contact ratio: {closure} closure"),
+                    "roll speed v_R (m/s)",
+                    "contact ratio λ",
+                );
+                let pick = |stable: bool| -> Vec<(f64, f64)> {
+                    self.points
+                        .iter()
+                        .filter(|p| p.closure == closure && p.growth().is_some_and(|g| (g < 0.0) == stable))
+                        .map(|p| (p.speed_m_s, p.contact_ratio))
+                        .collect()
+                };
+                c.add(&format!("{closure}: stable"), Style::Dots, i, pick(true));
+                c.add(&format!("{closure}: unstable"), Style::HollowDots, i, pick(false));
+                let crossings = |lambda: f64| -> Vec<f64> {
+                    let mut v: Vec<f64> = self
+                        .critical
+                        .iter()
+                        .filter(|c| c.closure == closure && c.contact_ratio == lambda && c.of == Crossing::Plant)
+                        .map(|c| c.speed_m_s)
+                        .collect();
+                    v.sort_by(f64::total_cmp);
+                    v
+                };
+                let most = self.lambdas.iter().map(|&l| crossings(l).len()).max().unwrap_or(0);
+                if most == 0 {
+                    c.add(&format!("{closure}: no critical speed in the range"), Style::Line, 5, Vec::new());
+                }
+                for k in 0..most {
+                    let pts = self.lambdas.iter().filter_map(|&l| crossings(l).get(k).map(|&v| (v, l))).collect();
+                    let nth = if most > 1 { format!(" (crossing {})", k + 1) } else { String::new() };
+                    c.add(&format!("{closure}: critical speed v_crit(λ){nth}"), Style::Line, 5, pts);
+                }
+                c
+            })
+            .collect()
     }
 
     /// The terminal report: the critical speeds under each closure, or the
@@ -726,11 +799,11 @@ impl StabilityResult {
         }
         for c in self.costs.iter().filter(|c| c.closure == closure && c.contact_ratio == lambda) {
             let off = match &c.off_m {
-                Ok(a) => format!("{a:.4e} m"),
+                Ok(a) => format!("{a:.4e} m{}", c.flag(0)),
                 Err(e) => format!("stopped ({e})"),
             };
             let on = match &c.on {
-                Ok((a, f)) => format!("{a:.4e} m, peak actuator force {f:.4e} N"),
+                Ok((a, f)) => format!("{a:.4e} m{}, peak actuator force {f:.4e} N", c.flag(1)),
                 Err(e) => format!("stopped ({e})"),
             };
             let _ = writeln!(
@@ -750,13 +823,13 @@ impl StabilityResult {
         let csv = dir.join("stability.csv");
         AtomicFile::write_all(&csv, &self.csv()).map_err(|e| io(&csv, e))?;
         let mut paths = vec![csv];
-        let mut charts = vec![("stability.svg", self.chart(0)), ("stability-frequency.svg", self.chart(1))];
+        let mut charts = vec![("stability.svg", vec![self.chart(0)]), ("stability-frequency.svg", vec![self.chart(1)])];
         if self.lambdas.len() > 1 {
-            charts.push(("stability-map.svg", self.map()));
+            charts.push(("stability-map.svg", self.maps()));
         }
-        for (name, chart) in charts {
+        for (name, panels) in charts {
             let p = dir.join(name);
-            chart.write(&p).map_err(|e| io(&p, e))?;
+            crate::plot::write_panels(&panels, &p).map_err(|e| io(&p, e))?;
             paths.push(p);
         }
         Ok(paths)
@@ -784,7 +857,7 @@ mod tests {
         assert!((paper[0].frequency_hz - 179.6).abs() < 0.5);
         assert!(r
             .csv()
-            .starts_with("speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable\n"));
+            .starts_with("speed_m_s,contact_ratio,closure,loop,mode,growth_1_s,frequency_hz,damping_ratio,stable,y_amplitude_m,valid\n"));
         assert!(r.report().contains("no critical speed in 0.5..30.5 m/s, stable at every speed"), "{}", r.report());
     }
 
@@ -815,6 +888,19 @@ mod tests {
             let cost = &r.costs[0];
             let (on, force) = *cost.on.as_ref().unwrap();
             assert!(on < *cost.off_m.as_ref().unwrap() && force > 0.0, "{law}: {cost:?}");
+            // Without the law the forced amplitude there (0.78 mm) is beyond
+            // the slab kinematics: flagged in the CSV and the printed report.
+            assert!(!cost.valid(0), "{law}: {cost:?}");
+            assert!(r.report().contains("without the law (beyond the slab kinematics' limit: amplitudes extrapolated"));
+            let csv = r.csv();
+            assert!(!csv.to_lowercase().contains("nan") && !csv.contains("inf"), "{law}: {csv}");
+            let width = csv.lines().next().unwrap().split(',').count();
+            assert!(csv.lines().next().unwrap().ends_with(",y_amplitude_m,valid"));
+            assert!(csv.lines().all(|l| l.split(',').count() == width), "{law}");
+            let forced: Vec<&str> = csv.lines().filter(|l| l.contains(",forced,")).collect();
+            assert_eq!(forced.len(), 2, "{law}: {csv}");
+            assert!(forced[0].contains(",open,forced,") && forced[0].ends_with(",false"), "{law}: {forced:?}");
+            assert_eq!(forced[1].ends_with(",true"), cost.valid(1), "{law}: {forced:?}");
             assert!(r.report().contains("with the law: critical speed"), "{}", r.report());
         }
     }

@@ -891,7 +891,9 @@ mod tests {
             // Without the law the forced amplitude there (0.78 mm) is beyond
             // the slab kinematics: flagged in the CSV and the printed report.
             assert!(!cost.valid(0), "{law}: {cost:?}");
-            assert!(r.report().contains("without the law (beyond the slab kinematics' limit: amplitudes extrapolated"));
+            let text = r.report();
+            let line = text.lines().find(|l| l.contains("without the law")).unwrap();
+            assert!(line.contains("m (beyond the slab kinematics' limit: amplitudes extrapolated, peak |ẏ|"), "{line}");
             let csv = r.csv();
             assert!(!csv.to_lowercase().contains("nan") && !csv.contains("inf"), "{law}: {csv}");
             let width = csv.lines().next().unwrap().split(',').count();

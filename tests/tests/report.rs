@@ -89,6 +89,10 @@ fn the_run_report_has_every_plot_with_its_series_and_an_index() {
         ("poincare.svg", &["control off", "control on"]),
         ("force.svg", &["control on: applied u_y", "control on: command", "force (kN)"]),
         ("afc.svg", &["Eq. 43, stable", "control off: simulated", "control on: simulated"]),
+        // The slab kinematics' limit on every plot with an axis for it.
+        ("horizontal.svg", &["slab kinematics valid below"]),
+        ("phase.svg", &["slab kinematics valid below |ẏ| = 0.334 m/s"]),
+        ("poincare.svg", &["slab kinematics valid below |ẏ| = 0.334 m/s"]),
     ];
     let index = std::fs::read_to_string(dir.path().join("index.html")).unwrap();
     for (file, labels) in expect {
@@ -100,6 +104,82 @@ fn the_run_report_has_every_plot_with_its_series_and_an_index() {
     }
     for f in ["summary.json", "trace-off.csv", "trace-on.csv", "afc.csv"] {
         assert!(index.contains(&format!("href=\"{f}\"")), "index.html links {f}");
+    }
+    // The plots with no axis for the limit name the rows beyond it, in their captions.
+    let beyond = "Rows beyond the slab kinematics&#39; limit";
+    let beyond_plain = "Rows beyond the slab kinematics' limit";
+    let captions = index.matches(beyond).count() + index.matches(beyond_plain).count();
+    // film, film-along and force; each in the alt text and the caption.
+    assert_eq!(captions, 6, "{index}");
+    // The summary: control off (0.5 mm at resonance) beyond the limit, on within it.
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(doc["valid"], false);
+    assert_eq!(doc["off"]["valid"], false);
+    assert_eq!(doc["on"]["valid"], true);
+    let v = &doc["off"]["validity"];
+    assert!(v["peak_velocity_m_s"].as_f64().unwrap() > v["limit_velocity_m_s"].as_f64().unwrap(), "{v}");
+}
+
+/// `simulate`'s summary on stdout, and its stderr.
+fn simulate(sets: &[&str]) -> (serde_json::Value, String) {
+    let mut cmd = Command::new(binary("mill-host"));
+    cmd.args(["simulate", "--link", "inproc", "--set", "sim.duration_s=1"]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    (serde_json::from_slice(&out.stdout).unwrap(), err)
+}
+
+/// The paper's jump case (b7 = 1.87e16 at resonance, Eq. 43 0.68 mm) is
+/// beyond the slab kinematics: `valid` false and a warning; a small
+/// forcing (18 µm) is within them.
+#[test]
+fn the_summary_flags_a_run_beyond_the_slab_kinematics() {
+    let (jump, err) = simulate(&["force.b7=1.87e16", "disturbance.sigma2_rad_s=0"]);
+    assert_eq!(jump["valid"], false, "{jump}");
+    let v = &jump["validity"];
+    let (peak, limit) = (v["peak_velocity_m_s"].as_f64().unwrap(), v["limit_velocity_m_s"].as_f64().unwrap());
+    assert!((0.33..0.34).contains(&limit) && peak > limit, "{v}");
+    assert!(jump["y_amplitude_m"].as_f64().unwrap() > 5e-4, "{jump}");
+    assert!(err.contains("warning: beyond the slab kinematics' limit: amplitudes extrapolated"), "{err}");
+    let (small, err) = simulate(&["force.b7=1.87e16", "disturbance.sigma2_rad_s=0", "disturbance.p2_n=2e4"]);
+    assert_eq!(small["valid"], true, "{small}");
+    assert!(small["validity"]["peak_velocity_m_s"].as_f64().unwrap() < limit);
+    assert!(!err.contains("warning: beyond"), "{err}");
+}
+
+/// `study stability` over speed and λ with a law: the CSV's `valid` column
+/// (no NaN), and a map panel per closure with the critical speed drawn.
+#[test]
+fn the_stability_study_has_a_valid_column_and_a_map_panel_per_closure() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(binary("mill-host"))
+        .args(["study", "stability", "--out"])
+        .arg(dir.path())
+        .args(["--over", "mill.roll_speed_m_s=1:6:6", "--over", "lubrication.contact_ratio=0.4:0.6:2"])
+        .args(["--set", "controller.law=velocity"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("beyond the slab kinematics' limit: amplitudes extrapolated"), "{stdout}");
+    let csv = std::fs::read_to_string(dir.path().join("stability.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(header.last(), Some(&"valid"));
+    assert!(!csv.contains("NaN") && !csv.contains("inf"), "{csv}");
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), header.len(), "{line}");
+        assert!(["true", "false"].contains(&f[header.len() - 1]), "{line}");
+    }
+    assert!(csv.lines().any(|l| l.contains(",open,forced,") && l.ends_with(",false")), "{csv}");
+    let map = svg_text(&dir.path().join("stability-map.svg"));
+    for label in ["continuity closure", "paper closure", "paper: critical speed v_crit(λ)"] {
+        assert!(map.contains(label), "{label:?} in {map}");
     }
 }
 

@@ -136,7 +136,7 @@ fn simulate(sets: &[&str]) -> (serde_json::Value, String) {
 
 /// The paper's jump case (b7 = 1.87e16 at resonance; 0.37 mm after 1 s)
 /// is beyond the slab kinematics: `valid` false and a warning; a small
-/// forcing (P2 = 2e4 N, ~15 µm) is within them.
+/// forcing (P2 = 2e4 N, 18 µm steady, docs/model.md §3.5) is within them.
 #[test]
 fn the_summary_flags_a_run_beyond_the_slab_kinematics() {
     let (jump, err) = simulate(&["force.b7=1.87e16", "disturbance.sigma2_rad_s=0"]);

@@ -53,7 +53,8 @@ pub fn detector_config() -> crate::DetectorConfig {
 /// [`crate::board::VirtualBoard::tick`] at tick `frame.tick`.
 pub fn link_frame(frame: &SensorFrame) -> Frame {
     let mut buf = [0u8; WIRE_MAX];
-    let n = wire::encode(frame, &mut buf).unwrap_or(0);
+    // A sensor frame fits WIRE_MAX: checked when this compiles.
+    let n = wire::encode_frame(frame, &mut buf);
     Frame::new(&buf[..n])
 }
 

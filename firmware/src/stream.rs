@@ -463,8 +463,9 @@ impl<C: FnMut() -> u32> Session<C> {
                 let t1 = (self.clock)();
                 compiler_fence(Ordering::SeqCst);
                 let mut buf = [0u8; WIRE_MAX];
-                // An actuator frame always fits WIRE_MAX (tested in `shared`).
-                let n = wire::encode(&frame, &mut buf).unwrap_or(0);
+                // An actuator frame fits WIRE_MAX: a compile-time check in
+                // `encode_frame`, never an empty frame at run time.
+                let n = wire::encode_frame(&frame, &mut buf);
                 let instructions = t1.wrapping_sub(t0).saturating_sub(self.overhead);
                 let handling = (self.clock)().wrapping_sub(start).saturating_sub(self.overhead);
                 let frame = WireFrame(Frame::new(&buf[..n]));

@@ -273,8 +273,12 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         for (r, (_, _, _, measure)) in runs.iter_mut().zip(&plan) {
             // Between measurements (each well under a second): Ctrl-C ends
             // the bench promptly, its children reaped.
-            sim::check_interrupt(0.0)?;
-            r.push(measure()?);
+            // No simulated time to name: a bench is many short runs.
+            sim::check_interrupt(f64::NAN)?;
+            r.push(measure().map_err(|e| match e {
+                sim::RunError::Interrupted { partial, .. } => sim::RunError::Interrupted { t_s: f64::NAN, partial },
+                other => other,
+            })?);
         }
     }
     let figures = plan.iter().zip(runs).map(|((name, what, ticks, _), r)| figure(name, what, *ticks, r)).collect();

@@ -12,7 +12,10 @@
 //! - **A symlink**: followed (every link of a chain). A link to a regular
 //!   file has its *target* replaced atomically and stays a link; a dangling
 //!   link is written through to the path it names when that path's folder
-//!   exists; a link to a device or FIFO writes there in place. The
+//!   exists; a link to a device or FIFO writes there in place. A link into
+//!   a `/proc/PID/fd` folder (`/dev/stdout`, `/dev/fd/3`) to a pipe, a
+//!   socket or a tty is written in place, through the descriptor (its
+//!   last link, `pipe:[N]`, names no file). The
 //!   `.incomplete` copy of a failed trace goes beside the file written.
 //! - **Refused** ([`check_output`], also checked when a file is created,
 //!   before any row): a directory, a missing folder, a folder or an
@@ -51,6 +54,16 @@ fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
     // Linux's own limit on a chain (ELOOP).
     for _ in 0..40 {
         match std::fs::symlink_metadata(&p) {
+            // `/dev/stdout` → `/proc/self/fd/1` → `pipe:[N]`: the last link
+            // names no file; what it opens is the file itself.
+            Ok(m) if m.file_type().is_symlink() && open_fd(&p).is_some() => {
+                let to = std::fs::metadata(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+                if !to.is_file() {
+                    return Ok((p, Some(to)));
+                }
+                // A regular file open on the descriptor: its path.
+                p = std::fs::read_link(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+            }
             Ok(m) if m.file_type().is_symlink() => {
                 let to = std::fs::read_link(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
                 p = match p.parent() {
@@ -64,6 +77,26 @@ fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
         }
     }
     Err(format!("{}: too many levels of symbolic links; {ALLOWED}", path.display()))
+}
+
+/// Whether `path` is an entry of a `/proc/PID/fd` folder (`/dev/fd/N`,
+/// `/proc/self/fd/N`): `Some(N)` when the descriptor is this process's
+/// own, `Some(None)` when another's.
+fn open_fd(path: &Path) -> Option<Option<i32>> {
+    let n: i32 = path.file_name()?.to_str()?.parse().ok()?;
+    let dir = path.parent()?.canonicalize().ok()?;
+    let mut parts = dir.iter().map(|c| c.to_string_lossy().into_owned());
+    let (root, proc, pid) = (parts.next()?, parts.next()?, parts.next()?);
+    if root != "/" || proc != "proc" || !pid.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let rest: Vec<String> = parts.collect();
+    let fd_dir = matches!(rest.as_slice(), [fd] if fd == "fd")
+        || matches!(rest.as_slice(), [task, _, fd] if task == "task" && fd == "fd");
+    if !fd_dir {
+        return None;
+    }
+    Some((pid == std::process::id().to_string()).then_some(n))
 }
 
 fn reason(e: &io::Error) -> String {
@@ -102,6 +135,11 @@ fn plan(path: &Path) -> Result<Plan, String> {
         return Ok(Plan::Replace { file, exists: false });
     };
     let t = meta.file_type();
+    if open_fd(&file).is_some() && !t.is_dir() && !t.is_block_device() {
+        // A pipe, a socket or a tty the caller opened (`--out /dev/stdout |
+        // cat`): written in place, through the descriptor.
+        return Ok(Plan::InPlace(file));
+    }
     if t.is_dir() {
         return Err(format!("{shown}: is a directory; {ALLOWED}"));
     }
@@ -127,9 +165,13 @@ pub fn check_output(path: &Path) -> Result<(), String> {
     plan(path).map(|_| ())
 }
 
-/// The pid of a temporary `.NAME.tmp-PID` of `name`.
-fn leftover_pid(entry: &str, name: &str) -> Option<u32> {
-    let pid = entry.strip_prefix('.')?.strip_prefix(name)?.strip_prefix(".tmp-")?;
+/// The pid of a temporary `.NAME.tmp-PID` of `name` (of any name: `None`).
+fn leftover_pid(entry: &str, name: Option<&str>) -> Option<u32> {
+    let rest = entry.strip_prefix('.')?;
+    let pid = match name {
+        Some(name) => rest.strip_prefix(name)?.strip_prefix(".tmp-")?,
+        None => rest.rsplit_once(".tmp-").filter(|(n, _)| !n.is_empty())?.1,
+    };
     if pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
@@ -141,14 +183,24 @@ fn leftover_pid(entry: &str, name: &str) -> Option<u32> {
 pub fn remove_leftovers(file: &Path) -> Vec<PathBuf> {
     let (Some(dir), Some(name)) = (file.parent(), file.file_name()) else { return Vec::new() };
     let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
-    let name = name.to_string_lossy();
+    sweep(dir, Some(&name.to_string_lossy()))
+}
+
+/// Removes every `.NAME.tmp-PID` in `dir` whose process is gone (the
+/// folder of a run that was killed). Returns what was removed.
+pub fn remove_dead_temporaries(dir: &Path) -> Vec<PathBuf> {
+    sweep(dir, None)
+}
+
+/// The dead-pid sweep of a folder: the temporaries of `name` (any: `None`).
+fn sweep(dir: &Path, name: Option<&str>) -> Vec<PathBuf> {
     let mut removed = Vec::new();
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         let entry = e.file_name();
-        let Some(pid) = leftover_pid(&entry.to_string_lossy(), &name) else { continue };
+        let Some(pid) = leftover_pid(&entry.to_string_lossy(), name) else { continue };
         if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
             let p = e.path();
-            if std::fs::remove_file(&p).is_ok() {
+            if e.file_type().is_ok_and(|t| t.is_file()) && std::fs::remove_file(&p).is_ok() {
                 removed.push(p);
             }
         }
@@ -176,7 +228,17 @@ impl AtomicFile {
         let (file, exists) = match plan {
             Plan::InPlace(file) => {
                 // No truncation: a device or a pipe has nothing to truncate.
-                let f = OpenOptions::new().write(true).open(&file)?;
+                let f = match open_fd(&file) {
+                    // This process's descriptor (a socket cannot be opened
+                    // by its /proc name): a duplicate of it.
+                    Some(Some(n)) => {
+                        // SAFETY: `n` is a descriptor of this process (it is
+                        // listed in /proc/self/fd); borrowed only to be duplicated.
+                        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(n) };
+                        File::from(fd.try_clone_to_owned()?)
+                    }
+                    _ => OpenOptions::new().write(true).open(&file)?,
+                };
                 return Ok(Self { path: file, tmp: None, out: Some(BufWriter::new(f)), committed: false });
             }
             Plan::Replace { file, exists } => (file, exists),
@@ -519,6 +581,45 @@ mod tests {
         assert_eq!(reader.join().unwrap(), "a,b\n1.0,2.5\n");
         assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
         assert_eq!(names(dir.path()), ["pipe.csv"], "no temporary");
+    }
+
+    #[test]
+    fn dev_stdout_into_a_pipe_is_written_in_place_through_the_descriptor() {
+        use std::io::Read;
+        use std::os::fd::{AsRawFd, FromRawFd};
+        let mut fds = [0; 2];
+        // SAFETY: pipe writes two descriptors into the array.
+        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+        // SAFETY: both descriptors were just made and are owned here.
+        let (mut r, w) = unsafe { (File::from_raw_fd(fds[0]), File::from_raw_fd(fds[1])) };
+        let path = PathBuf::from(format!("/dev/fd/{}", w.as_raw_fd()));
+        assert_eq!(plan(&path), Ok(Plan::InPlace(path.clone())));
+        let proc_path = PathBuf::from(format!("/proc/self/fd/{}", w.as_raw_fd()));
+        assert!(check_output(&proc_path).is_ok());
+        let mut t = TraceWriter::create(Some(&path), &["a"]).unwrap();
+        t.row(&[1.0]).unwrap();
+        t.finish().unwrap();
+        drop(w);
+        let mut got = String::new();
+        r.read_to_string(&mut got).unwrap();
+        assert_eq!(got, "a\n1.0\n");
+    }
+
+    #[test]
+    fn the_sweep_of_a_folder_takes_every_dead_processs_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        for f in [format!(".trace-off.csv.tmp-{dead}"), format!(".summary.json.tmp-{dead}"), ".a.csv.tmp-1".into()] {
+            std::fs::write(dir.path().join(f), "left").unwrap();
+        }
+        std::fs::write(dir.path().join(".tmp-5"), "no name").unwrap();
+        std::fs::write(dir.path().join("trace.csv"), "kept").unwrap();
+        let mut removed = remove_dead_temporaries(dir.path());
+        removed.sort();
+        assert_eq!(removed.len(), 2, "{removed:?}");
+        assert_eq!(names(dir.path()), [".a.csv.tmp-1", ".tmp-5", "trace.csv"]);
     }
 
     #[test]

@@ -29,6 +29,8 @@ pub enum Verdict {
     Fail(String),
     /// Golden written (`--bless`).
     Blessed,
+    /// Not run to the end: stopped by Ctrl-C (or SIGTERM) before or during it.
+    NotRun,
 }
 
 /// One scenario's result.
@@ -120,12 +122,19 @@ fn judge(path: &Path, golden_dir: &Path, bless: bool) -> Outcome {
         digest,
         seconds: started.elapsed().as_secs_f64(),
     };
+    let stopped = || crate::sim::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed);
+    if stopped() {
+        return outcome(Verdict::NotRun, String::new());
+    }
     let sc = match Scenario::load(Some(path), &[]) {
         Ok(s) => s,
         Err(e) => return outcome(Verdict::Fail(format!("bad scenario: {e}")), String::new()),
     };
     let (digest, f) = match fingerprint(&sc) {
         Ok(x) => x,
+        // A case Ctrl-C stopped did not fail: it was not run to the end.
+        Err(crate::sim::RunError::Interrupted { .. }) => return outcome(Verdict::NotRun, String::new()),
+        Err(_) if stopped() => return outcome(Verdict::NotRun, String::new()),
         Err(e) => return outcome(Verdict::Fail(format!("run failed: {e}")), String::new()),
     };
     let golden = golden_dir.join(format!("{name}.json"));

@@ -47,12 +47,28 @@ pub fn create_unique_dir(root: &Path, stamp: &str) -> Result<PathBuf, String> {
             _ => root.join(format!("run-{stamp}-{n}")),
         };
         match std::fs::create_dir(&dir) {
-            Ok(()) => return Ok(dir),
+            Ok(()) => {
+                sweep_siblings(root, &dir);
+                return Ok(dir);
+            }
             Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
             Err(e) => return Err(failed(&dir, &e)),
         }
     }
     unreachable!("more than 2^32 runs in one second")
+}
+
+/// The dead processes' temporaries in the run folders of `root` other than
+/// `mine` ([`crate::output::remove_dead_temporaries`]).
+fn sweep_siblings(root: &Path, mine: &Path) -> Vec<PathBuf> {
+    let mut removed = Vec::new();
+    for e in std::fs::read_dir(root).into_iter().flatten().flatten() {
+        let run = e.file_name().to_string_lossy().starts_with("run-");
+        if run && e.file_type().is_ok_and(|t| t.is_dir()) && e.path() != mine {
+            removed.extend(crate::output::remove_dead_temporaries(&e.path()));
+        }
+    }
+    removed
 }
 
 /// The folder of a run: `explicit` (created if missing, and it may hold an
@@ -130,6 +146,27 @@ mod tests {
         unique.sort();
         unique.dedup();
         assert_eq!(unique.len(), 8, "{claimed:?}");
+    }
+
+    #[test]
+    fn a_new_run_folder_sweeps_a_killed_runs_temporaries_beside_it() {
+        let root = tempfile::tempdir().unwrap();
+        let runs = root.path().join("runs");
+        let killed = create_unique_dir(&runs, "20260101-120000").unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let left = killed.join(format!(".trace-off.csv.tmp-{dead}"));
+        let live = killed.join(".trace-on.csv.tmp-1");
+        for p in [&left, &live] {
+            std::fs::write(p, "rows").unwrap();
+        }
+        std::fs::write(runs.join(format!(".x.tmp-{dead}")), "not a run folder's").unwrap();
+        let next = create_unique_dir(&runs, "20260101-120001").unwrap();
+        assert!(!left.exists(), "the dead run's temporary is swept");
+        assert!(live.exists(), "a live process's temporary is kept");
+        assert!(runs.join(format!(".x.tmp-{dead}")).exists());
+        assert!(next.is_dir());
     }
 
     #[test]

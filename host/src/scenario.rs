@@ -580,6 +580,12 @@ fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) -> Result<(
             let x = match value {
                 toml::Value::Float(f) => *f,
                 toml::Value::Integer(i) => *i as f64,
+                // `NaN`, `Inf`, `infinity`: not TOML's spelling (`nan`,
+                // `inf`), but a number all the same, refused by its range
+                // as `nan` is, not as "not a number".
+                toml::Value::String(w) if w.trim().parse::<f64>().is_ok_and(|x| !x.is_finite()) => {
+                    w.trim().parse::<f64>().unwrap_or(f64::NAN)
+                }
                 _ => return Err(InputError(format!("{name} = {shown}: expected a number"))),
             };
             let lo_ok = if open_min { x > min } else { x >= min };
@@ -603,6 +609,72 @@ fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) -> Result<(
         },
     }
     Ok(())
+}
+
+/// A number as a message shows it: four significant digits, in exponent
+/// form outside [1e-3, 1e6) (a damping ratio of 2.6e150, not 150 digits).
+pub fn short_number(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    if !(1e-3..1e6).contains(&a) {
+        return format!("{x:.3e}");
+    }
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        s
+    }
+}
+
+/// Why the plant of a scenario cannot be built, naming the `--set` that
+/// caused it when the message names another key (a sub-step count, a
+/// roll radius, a derived coefficient): each `--set` is left out in turn,
+/// and the ones without which the plant builds are the cause. `Ok` when
+/// the plant builds.
+pub fn explain_plant(sc: &Scenario, file: Option<&Path>, sets: &[String]) -> Result<(), InputError> {
+    let Err(e) = shared::plant::Plant::new(&sc.plant) else { return Ok(()) };
+    let builds =
+        |rest: &[String]| Scenario::load(file, rest).is_ok_and(|s| shared::plant::Plant::new(&s.plant).is_ok());
+    let causes: Vec<(String, String)> = (0..sets.len())
+        .filter(|&i| {
+            let rest: Vec<String> = sets.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, s)| s.clone()).collect();
+            builds(&rest)
+        })
+        .filter_map(|i| sets[i].split_once('=').map(|(k, v)| (k.trim().to_owned(), clip(v.trim()))))
+        .collect();
+    let named = causes.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ");
+    if let shared::plant::SetupError::StepTooLong { substeps, omega_h, needed } = &e {
+        let max = KEYS
+            .iter()
+            .find(|k| k.name == "sim.plant_substeps")
+            .and_then(|k| match k.kind {
+                Kind::Integer { max, .. } => u32::try_from(max).ok(),
+                _ => None,
+            })
+            .unwrap_or(u32::MAX);
+        if *needed > max {
+            let cause = if named.is_empty() { "the scenario".to_owned() } else { named.clone() };
+            let fix = if causes.is_empty() {
+                "a less stiff plant".to_owned()
+            } else {
+                format!("another {}", causes.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(" or "))
+            };
+            return Err(InputError(format!(
+                "scenario: {cause}: makes the fastest mode too fast for the integrator (ω·h = {} at sim.plant_substeps = {substeps}, stable only up to {}); it would take {needed} sub-steps, past that key's maximum {max}: use {fix}",
+                short_number(*omega_h),
+                shared::plant::OMEGA_H_MAX
+            )));
+        }
+    }
+    let text = e.to_string();
+    if causes.is_empty() || causes.iter().any(|(k, _)| text.starts_with(k.as_str())) {
+        return Err(InputError(format!("scenario: {text}")));
+    }
+    Err(InputError(format!("scenario: {named}: with it, {text}")))
 }
 
 /// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.

@@ -1,5 +1,37 @@
-//! Process helpers of both ends: CPUs, pinning, and the board
-//! configuration as hex on `mill-firmware`'s command line.
+//! Process helpers of both ends: CPUs, pinning, the board configuration as
+//! hex on `mill-firmware`'s command line, and writing to standard output.
+
+/// Why standard output could not be written.
+#[derive(Debug, PartialEq, Eq)]
+pub enum StdoutError {
+    /// Its reader went away (`| head -1`): end quietly, as a process killed
+    /// by SIGPIPE would (exit 141).
+    Closed,
+    /// Anything else (`> /dev/full`): one line, the reason (exit 1).
+    Failed(String),
+}
+
+/// Exit code when standard output's reader went away (128 + SIGPIPE).
+pub const EXIT_OUTPUT_CLOSED: u8 = 141;
+
+/// Writes to standard output and flushes: never a panic (`println!` panics
+/// on a closed or full stdout, since Rust ignores SIGPIPE).
+pub fn write_stdout(text: std::fmt::Arguments) -> Result<(), StdoutError> {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    o.write_fmt(text).and_then(|()| o.flush()).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            StdoutError::Closed
+        } else {
+            let s = e.to_string();
+            let reason = match s.find(" (os error") {
+                Some(i) => s[..i].to_lowercase(),
+                None => s,
+            };
+            StdoutError::Failed(format!("cannot write to standard output: {reason}"))
+        }
+    })
+}
 
 /// CPUs online on the machine (not the process's affinity mask, which
 /// pinning narrows: a second run in the same process must still see two).

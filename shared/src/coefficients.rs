@@ -59,7 +59,7 @@ impl core::fmt::Display for CoefficientError {
             Self::Force(e) => write!(f, "{e}"),
             Self::MixedNotConverged { name, value, change } => write!(
                 f,
-                "mixed coefficient {name} = {value:e} did not converge under step halving (relative change {change:e}); set force.mixed_terms = off"
+                "mixed coefficient {name} = {value:.4e} did not converge under step halving (relative change {change:.2e}); set force.mixed_terms = off"
             ),
             Self::NotConverged {
                 name,
@@ -67,7 +67,7 @@ impl core::fmt::Display for CoefficientError {
                 change,
             } => write!(
                 f,
-                "coefficient {name} = {value:e} did not converge under step halving (relative change {change:e}); set force.{name} explicitly"
+                "coefficient {name} = {value:.4e} did not converge under step halving (relative change {change:.2e}); set force.{name} explicitly"
             ),
         }
     }

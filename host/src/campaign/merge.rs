@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use super::store::{Store, StoredPlan};
 use crate::scenario::InputError;
+use crate::sim::RunError;
 
 /// What a merge found.
 #[derive(Clone, Debug, Serialize)]
@@ -109,13 +110,20 @@ pub fn table(dir: &Path, plan: &StoredPlan) -> (String, MergeSummary) {
     (out, s)
 }
 
-/// Merges a campaign folder: writes `out` (default `DIR/results.csv`).
-pub fn merge(dir: &Path, out: Option<&Path>) -> Result<MergeSummary, InputError> {
+/// Merges a campaign folder: writes `out` (default `DIR/results.csv`). A
+/// folder that is no campaign's or an `out` that cannot be written where it
+/// is asked for (a missing folder, a directory: `output::check_output`) is
+/// bad input, refused before the table; a failed write (a full disk) is a
+/// failed run.
+pub fn merge(dir: &Path, out: Option<&Path>) -> Result<MergeSummary, RunError> {
+    if let Some(p) = out {
+        crate::output::check_output(p).map_err(|e| InputError(format!("--out {e}")))?;
+    }
     let plan = Store::read_plan(dir)?;
     let (csv, mut summary) = table(dir, &plan);
     let target = out.map_or_else(|| dir.join("results.csv"), Path::to_path_buf);
     crate::output::AtomicFile::write_all(&target, &csv)
-        .map_err(|e| InputError(format!("cannot write {}: {}", target.display(), crate::scenario::io_reason(&e))))?;
+        .map_err(|e| RunError::Io(format!("cannot write {}: {}", target.display(), crate::scenario::io_reason(&e))))?;
     summary.table = target.display().to_string();
     Ok(summary)
 }

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Campaign, Record};
 use crate::scenario::InputError;
+use crate::sim::RunError;
 
 /// The plan as the folder keeps it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,13 +79,29 @@ fn io(path: &Path, e: std::io::Error) -> InputError {
     InputError(format!("{}: {}", path.display(), crate::scenario::io_reason(&e)))
 }
 
+/// A failed write of the folder: a full disk or quota is a failed run (exit
+/// 1), not bad input; anything else (no permission, a file in the way) is
+/// the folder the user gave.
+fn written(path: &Path, e: std::io::Error) -> RunError {
+    if is_full(&e) {
+        RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
+    } else {
+        RunError::Input(io(path, e))
+    }
+}
+
+/// Whether an error is a full disk or an exhausted quota.
+pub fn is_full(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull || matches!(e.raw_os_error(), Some(libc::ENOSPC | libc::EDQUOT))
+}
+
 impl Store {
     /// Opens `dir` for the campaign `c`: creates it with the plan, or checks
     /// that the plan it holds is this campaign's. Refuses a folder that
     /// holds another campaign or files that are not a campaign's.
-    pub fn create(dir: &Path, c: &Campaign) -> Result<Self, InputError> {
-        std::fs::create_dir_all(dir.join("records")).map_err(|e| io(dir, e))?;
-        std::fs::create_dir_all(dir.join("logs")).map_err(|e| io(dir, e))?;
+    pub fn create(dir: &Path, c: &Campaign) -> Result<Self, RunError> {
+        std::fs::create_dir_all(dir.join("records")).map_err(|e| written(dir, e))?;
+        std::fs::create_dir_all(dir.join("logs")).map_err(|e| written(dir, e))?;
         let plan_path = dir.join("plan.json");
         let plan = StoredPlan::of(c);
         if !plan_path.exists() {
@@ -95,35 +112,38 @@ impl Store {
                 .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.json"))
                 .collect();
             if !strangers.is_empty() {
-                return Err(InputError(format!(
+                return Err(RunError::Input(InputError(format!(
                     "{}: holds {} that no campaign wrote; give an empty or new folder",
                     dir.display(),
                     strangers.join(", ")
-                )));
+                ))));
             }
             // Written aside, then linked into place: of workers starting at
             // once, one plan wins and the others compare theirs with it.
             let tmp = dir.join(format!(".plan.json.tmp-{}", std::process::id()));
             let text = serde_json::to_string_pretty(&plan).unwrap_or_default();
-            std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
+            if let Err(e) = std::fs::write(&tmp, text) {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(written(&tmp, e));
+            }
             let linked = std::fs::hard_link(&tmp, &plan_path);
             let _ = std::fs::remove_file(&tmp);
             if let Err(e) = linked {
                 if e.kind() != std::io::ErrorKind::AlreadyExists {
-                    return Err(io(&plan_path, e));
+                    return Err(written(&plan_path, e));
                 }
             }
         }
         let theirs = Self::read_plan(dir)?;
         if theirs.id != plan.id {
-            return Err(InputError(format!(
+            return Err(RunError::Input(InputError(format!(
                 "{}: holds the records of campaign {:?} (id {}), not of {:?} (id {}); give another folder",
                 dir.display(),
                 theirs.name,
                 theirs.id,
                 c.name,
                 c.id
-            )));
+            ))));
         }
         Ok(Self { dir: dir.to_path_buf() })
     }

@@ -108,12 +108,15 @@ pub fn run(
         std::process::id()
     ));
     let next = AtomicUsize::new(0);
+    // A record that cannot be written (a full disk) stops the worker, but
+    // is no Ctrl-C: `stop` stays as the user left it.
+    let write_failed = AtomicBool::new(false);
     let finished = AtomicUsize::new(0);
     let results = Mutex::new((0usize, 0usize, None::<String>));
     std::thread::scope(|s| {
         for _ in 0..threads.clamp(1, todo.len().max(1)) {
             s.spawn(|| loop {
-                if stop.load(Ordering::Relaxed) {
+                if stop.load(Ordering::Relaxed) || write_failed.load(Ordering::Relaxed) {
                     break;
                 }
                 let Some(case) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
@@ -141,7 +144,7 @@ pub fn run(
                 ));
                 progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
                 if written.is_err() {
-                    stop.store(true, Ordering::Relaxed);
+                    write_failed.store(true, Ordering::Relaxed);
                 }
             });
         }

@@ -1,7 +1,6 @@
 //! What the subcommands share: the scenario and link arguments, and the
 //! output helpers (JSON on stdout, a table for a person on stderr, progress).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
@@ -28,8 +27,12 @@ pub struct Common {
 
 impl Common {
     /// The default scenario, the file, then the overrides.
+    /// A plant that cannot be built is refused here, before any work,
+    /// naming the `--set` that caused it ([`crate::scenario::explain_plant`]).
     pub fn load(&self) -> Result<Scenario, InputError> {
-        Scenario::load(self.scenario.as_deref(), &self.sets)
+        let sc = Scenario::load(self.scenario.as_deref(), &self.sets)?;
+        crate::scenario::explain_plant(&sc, self.scenario.as_deref(), &self.sets)?;
+        Ok(sc)
     }
 
     /// What titles call the scenario: the file's name, or the built-in one.
@@ -65,6 +68,15 @@ impl CurveArgs {
         let sc = self.common.load()?;
         let sigmas = parse_range(&self.sigma)?;
         check_out(Some(&self.out))?;
+        Ok((sc, sigmas))
+    }
+
+    /// [`CurveArgs::load`] for a time-domain sweep: at most
+    /// `SWEEP_POINTS_MAX` points.
+    pub fn load_sweep(&self) -> Result<(Scenario, Vec<f64>), InputError> {
+        let (sc, sigmas) = self.load()?;
+        crate::sim::sweep::check_points(sigmas.len())
+            .map_err(|e| InputError(format!("--sigma {}: {}", self.sigma, e.0)))?;
         Ok((sc, sigmas))
     }
 }
@@ -212,13 +224,9 @@ pub fn print_json<T: Serialize>(v: &T) -> Result<(), RunError> {
 /// the command quietly ([`RunError::OutputClosed`]); a full disk or another
 /// failure is a one-line error: never a panic.
 pub fn out(text: std::fmt::Arguments) -> Result<(), RunError> {
-    let mut o = std::io::stdout().lock();
-    o.write_fmt(text).and_then(|()| o.flush()).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            RunError::OutputClosed
-        } else {
-            RunError::Io(format!("cannot write to standard output: {}", crate::scenario::io_reason(&e)))
-        }
+    ipc::os::write_stdout(text).map_err(|e| match e {
+        ipc::os::StdoutError::Closed => RunError::OutputClosed,
+        ipc::os::StdoutError::Failed(line) => RunError::Io(line),
     })
 }
 

@@ -11,7 +11,7 @@ use std::process::Command;
 
 use serde::Serialize;
 
-use super::common::{print_json, Common};
+use super::common::{check_out, print_json, Common};
 use crate::fmu::{self, Role, MODEL_IDENTIFIER};
 use crate::output::AtomicFile;
 use crate::sim::RunError;
@@ -54,6 +54,9 @@ pub fn main(a: Args) -> Result<(), RunError> {
         }
     };
     let sc = a.common.load()?;
+    // Before the library's build (minutes the first time): a folder, a
+    // missing folder, no permission are refused now.
+    check_out(Some(&a.out))?;
     // The description needs a buildable plant only at instantiation, but a
     // scenario that cannot be built is better refused now.
     crate::sim::build_plant(&sc.plant)?;

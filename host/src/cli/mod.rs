@@ -104,8 +104,16 @@ pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) if !e.use_stderr() => {
-            let _ = e.print(); // --help, --version
-            return 0;
+            // --help, --version: through `out`, as every other output (a
+            // closed pipe 141, a full disk one line and 1).
+            return match common::out(format_args!("{}", e.render())) {
+                Ok(()) => 0,
+                Err(RunError::OutputClosed) => EXIT_OUTPUT_CLOSED,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    EXIT_RUN_FAILED
+                }
+            };
         }
         Err(e) => {
             // One line: clap's message without the usage block.

@@ -49,10 +49,15 @@ pub fn main(a: Args) -> Result<(), RunError> {
     let started = std::time::Instant::now();
     let outcomes = regress::regress(&cases, golden, a.bless, n);
     let mut failed = Vec::new();
+    let mut not_run = 0;
     for o in &outcomes {
         let (word, detail) = match &o.verdict {
             Verdict::Pass => ("pass", String::new()),
             Verdict::Blessed => ("blessed", String::new()),
+            Verdict::NotRun => {
+                not_run += 1;
+                ("not run", "  (interrupted)".into())
+            }
             Verdict::Fail(why) => {
                 failed.push(o.name.clone());
                 ("FAIL", format!("  {why}"))
@@ -60,12 +65,18 @@ pub fn main(a: Args) -> Result<(), RunError> {
         };
         outln!("{:<24} {:<8} {:>6.2} s  {}{detail}", o.name, word, o.seconds, &o.digest.get(..23).unwrap_or(""))?;
     }
+    // As many workers as ran: one a case at most.
+    let workers = n.clamp(1, cases.len().max(1));
+    let not_run_text = if not_run > 0 { format!(", {not_run} not run (interrupted)") } else { String::new() };
     outln!(
-        "{} scenarios, {} failed, {:.2} s on {n} worker(s)",
+        "{} scenarios, {} failed{not_run_text}, {:.2} s on {workers} worker(s)",
         outcomes.len(),
         failed.len(),
         started.elapsed().as_secs_f64()
     )?;
+    if not_run > 0 {
+        return Err(RunError::Interrupted { t_s: f64::NAN, partial: None });
+    }
     if failed.is_empty() {
         Ok(())
     } else {

@@ -231,12 +231,17 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     )?;
     if s_on.faults.any() {
         let f = &s_on.faults;
+        // No actuator frame arrived: the board's counts are unknown, not 0.
+        let board = if f.board_reported {
+            format!(
+                "board found {} missing, {} corrupt, {} duplicate, {} late",
+                f.board_rx.missing, f.board_rx.corrupt, f.board_rx.duplicate, f.board_rx.late
+            )
+        } else {
+            "board's counts not reported".to_string()
+        };
         outln!(
-            "  faults             sensor link: board found {} missing, {} corrupt, {} duplicate, {} late; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",
-            f.board_rx.missing,
-            f.board_rx.corrupt,
-            f.board_rx.duplicate,
-            f.board_rx.late,
+            "  faults             sensor link: {board}; actuator link: host found {} missing, {} corrupt, {} duplicate, {} late; held {} ticks, zeroed {}",
             f.host_rx.missing,
             f.host_rx.corrupt,
             f.host_rx.duplicate,
@@ -244,6 +249,9 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
             f.held_ticks,
             f.zeroed_ticks
         )?;
+    }
+    if !s_on.faults.board_reported || !s_off.faults.board_reported {
+        eprintln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
     }
     match &s_on.link {
         Some(l) => {

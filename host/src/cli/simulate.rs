@@ -145,7 +145,9 @@ struct Faults {
     failed_ticks: u64,
     dropout_ticks: u64,
     stuck_ticks: u64,
-    bad_sample_ticks: BadSamples,
+    /// `None`: the board's counts never arrived (its status rides on its
+    /// actuator frames).
+    bad_sample_ticks: Option<BadSamples>,
 }
 
 #[derive(Serialize)]
@@ -274,7 +276,7 @@ impl Faults {
             failed_ticks: f.failed_ticks,
             dropout_ticks: f.dropout_ticks,
             stuck_ticks: f.stuck_ticks,
-            bad_sample_ticks: f.bad_samples,
+            bad_sample_ticks: f.board_reported.then_some(f.bad_samples),
         }
     }
 }
@@ -350,10 +352,15 @@ fn print_table(s: &sim::RunSummary) {
         return;
     }
     let f = &s.faults;
+    // What the board reports rides on its actuator frames: with none
+    // arrived, its counts are unknown, not 0.
+    let reported = |n: u64| if f.board_reported { n.to_string() } else { "not reported".into() };
     eprintln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
     eprintln!(
         "  actuator           peak {:.3e} N, limited {} ticks, fault {} ticks",
-        s.peak_force_n, s.limited_ticks, s.fault_ticks
+        s.peak_force_n,
+        s.limited_ticks,
+        reported(s.fault_ticks)
     );
     if let Some(l) = &s.link {
         eprintln!(
@@ -368,7 +375,7 @@ fn print_table(s: &sim::RunSummary) {
     if f.any() {
         eprintln!(
             "  faults             board found {} of the sensor link, host {} of the actuator link; held {} ticks",
-            f.board_rx.total(),
+            reported(u64::from(f.board_rx.total())),
             f.host_rx.total(),
             f.held_ticks
         );

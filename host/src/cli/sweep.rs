@@ -88,7 +88,7 @@ pub fn sweep(
 }
 
 pub fn main(Args { curve: a }: Args) -> Result<(), RunError> {
-    let (sc, sigmas) = a.load()?;
+    let (sc, sigmas) = a.load_sweep()?;
     let out = a.out;
     let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));
     let (csv, points, summary) = with_progress("sweep", total, || sweep(&sc, a.axis, &sigmas, &out))?;

@@ -45,7 +45,7 @@ pub enum RunError {
     Mismatch(String),
     /// Stopped by Ctrl-C (SIGINT) or SIGTERM; the rows so far are kept.
     Interrupted {
-        /// Simulated time reached.
+        /// Simulated time reached (NaN: not within a run).
         t_s: f64,
         /// Where the rows written so far were kept.
         partial: Option<PathBuf>,
@@ -85,6 +85,8 @@ impl fmt::Display for RunError {
             Self::Io(e) => write!(f, "{e}"),
             Self::Link(e) => write!(f, "link: {e}"),
             Self::Mismatch(e) => write!(f, "{e}"),
+            // NaN: stopped outside one run's time (between a bench's runs).
+            Self::Interrupted { t_s, partial } if !t_s.is_finite() => write!(f, "interrupted{}", kept(partial)),
             Self::Interrupted { t_s, partial } => write!(f, "interrupted at t = {t_s:.4} s{}", kept(partial)),
             Self::Peer { message, partial } => write!(f, "{message}{}", kept(partial)),
             Self::OutputClosed => write!(f, "standard output closed"),

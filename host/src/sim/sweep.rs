@@ -88,12 +88,27 @@ pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryReso
         let omega_min = r.alpha_1_s.abs() / (2.0 * ZETA_MAX);
         let k_min = m * omega_min * omega_min - tangent;
         return Err(InputError(format!(
-            "{k_key} = {k:.3e}: the {} mode (ω = {:.3e} rad/s, damping ratio {zeta:.3}) is no resonance Eq. 43 describes (it needs a damping ratio below {ZETA_MAX}); use {k_key} >= {k_min:.3e}",
+            "{k_key} = {k:.3e}: the {} mode (ω = {:.3e} rad/s, damping ratio {}) is no resonance Eq. 43 describes (it needs a damping ratio below {ZETA_MAX}); use {k_key} >= {k_min:.3e}",
             axis.as_str(),
-            r.omega_rad_s
+            r.omega_rad_s,
+            crate::scenario::short_number(zeta)
         )));
     }
     Ok(r)
+}
+
+/// Most detunings a time-domain sweep takes: each is seconds of simulated
+/// time both ways (10,000 is hours; 100,000 would be days).
+pub const SWEEP_POINTS_MAX: usize = 10_000;
+
+/// Refuses a sweep of more than [`SWEEP_POINTS_MAX`] detunings.
+pub fn check_points(n: usize) -> Result<(), InputError> {
+    if n > SWEEP_POINTS_MAX {
+        return Err(InputError(format!(
+            "{n} sweep points: a time-domain sweep takes at most {SWEEP_POINTS_MAX} (each is a settled run both ways); use fewer, or `afc` for the analytic curve"
+        )));
+    }
+    Ok(())
 }
 
 /// The largest damping ratio for which Eq. 43 is used.
@@ -134,6 +149,7 @@ pub struct SweepPoint {
 /// equilibrium at its first detuning; the state carries over between steps, so
 /// each direction follows its branch until the branch ends.
 pub fn sweep(sc: &Scenario, axis: Axis, sigmas: &[f64]) -> Result<Vec<SweepPoint>, RunError> {
+    check_points(sigmas.len())?;
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
     let _active = super::Active::start();

@@ -108,8 +108,14 @@ Exit: 0 stopped by the host, 1 link failure, 2 bad arguments, 3 host gone or sil
 
 fn main() -> ExitCode {
     if std::env::args().skip(1).any(|a| a == "--help" || a == "-h") {
-        println!("{USAGE}");
-        return ExitCode::SUCCESS;
+        return match os::write_stdout(format_args!("{USAGE}\n")) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(os::StdoutError::Closed) => ExitCode::from(os::EXIT_OUTPUT_CLOSED),
+            Err(os::StdoutError::Failed(e)) => {
+                eprintln!("mill-firmware: {e}");
+                ExitCode::from(1)
+            }
+        };
     }
     let args = match parse() {
         Ok(a) => a,

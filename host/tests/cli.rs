@@ -486,3 +486,199 @@ fn simulate_report_creates_its_folder() {
         assert!(dir.join(f).is_file(), "{f}");
     }
 }
+
+/// A pipe whose reader is already gone: a write to it fails with EPIPE.
+fn closed_pipe() -> std::io::PipeWriter {
+    let (r, w) = std::io::pipe().unwrap();
+    drop(r);
+    w
+}
+
+#[test]
+fn fmu_and_merge_outputs_are_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = std::time::Instant::now();
+    bad_input(&["fmu", "--out", dir.path().to_str().unwrap()], "is a directory");
+    let missing = dir.path().join("nope/x.fmu");
+    bad_input(&["fmu", "--out", missing.to_str().unwrap()], "does not exist");
+    // Refused before the library's build (minutes the first time).
+    assert!(t.elapsed() < std::time::Duration::from_secs(20), "{:?}", t.elapsed());
+    // `campaign merge --out` into a missing folder: refused, the folder not made.
+    let file = dir.path().join("c.toml");
+    std::fs::write(
+        &file,
+        "[campaign]\nname = \"m\"\nrun = \"simulate\"\nfields = [\"digest\"]\n\n[set]\n\"sim.duration_s\" = 0.005\n\n\
+         [[cases]]\ngrid = { \"controller.velocity_gain_n_s_m\" = [1e7, 2e7] }\n",
+    )
+    .unwrap();
+    let camp = dir.path().join("camp");
+    let out = mill(&["campaign", "run", file.to_str().unwrap(), "--out", camp.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = dir.path().join("nope2/x.csv");
+    bad_input(&["campaign", "merge", camp.to_str().unwrap(), "--out", table.to_str().unwrap()], "--out");
+    assert!(!dir.path().join("nope2").exists());
+}
+
+#[test]
+fn out_dev_stdout_into_a_pipe_is_written_in_place() {
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--set", "sim.duration_s=0.01", "--out", "/dev/stdout"])
+        .stdout(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("t_s,x_m,y_m"), "the trace first: {}", &text[..text.len().min(200)]);
+    assert!(text.contains("\"digest\""), "then the summary");
+}
+
+#[test]
+fn help_on_a_full_or_closed_stdout_ends_quietly() {
+    let full = || std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let host = env!("CARGO_BIN_EXE_mill-host");
+    let firmware = Path::new(host).with_file_name("mill-firmware");
+    let mut exes = vec![Path::new(host).to_path_buf()];
+    // Built by `cargo build -p ipc` (the firmware is its own package).
+    if firmware.exists() {
+        exes.push(firmware);
+    }
+    for exe in exes {
+        let out = Command::new(&exe).arg("--help").stdout(full()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{exe:?} > /dev/full: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+        assert!(err.contains("no space left") && !err.contains("panicked"), "{err}");
+        let out = Command::new(&exe).arg("--help").stdout(closed_pipe()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(141), "{exe:?} | head: {err}");
+        assert!(err.is_empty(), "quietly: {err}");
+    }
+}
+
+#[test]
+fn board_counts_that_never_arrived_are_not_reported_in_run_and_bad_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let lost = ["--set", "fault.sensor_drop=1", "--set", "fault.actuator_drop=1", "--set", "sim.duration_s=0.05"];
+    let mut args = vec!["run", "--inproc", "--out-dir", dir.path().to_str().unwrap()];
+    args.extend(lost);
+    let out = mill(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(!table.contains("board found 0"), "{table}");
+    assert!(table.contains("not reported"), "{table}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not reported"));
+    let mut args = vec!["simulate", "--set", "controller.law=velocity"];
+    args.extend(lost);
+    let v = ok_json(&args);
+    assert!(v["faults"]["bad_sample_ticks"].is_null(), "{}", v["faults"]["bad_sample_ticks"]);
+    // With the board's counts known, they are there.
+    let v = ok_json(&["simulate", "--set", "sim.duration_s=0.05", "--set", "fault.sensor_drop=0.5"]);
+    assert!(v["faults"]["bad_sample_ticks"]["stale"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn plant_errors_name_the_key_that_was_set_and_print_numbers_short() {
+    let out = mill(&[
+        "afc",
+        "--axis",
+        "horizontal",
+        "--sigma=-1:1:3",
+        "--out",
+        "/dev/null",
+        "--set",
+        "mill.k1_n_m=1e-300",
+        "--set",
+        "disturbance.p1_n=5e5",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.len() < 300 && err.contains("damping ratio 2.635e153"), "{err}");
+    let out = mill(&["simulate", "--set", "force.a1=1e22"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("force.a1 = 1e22") && err.contains("maximum 1000") && !err.contains(">= 10541"), "{err}");
+    bad_input(
+        &["simulate", "--set", "mill.yield_stress_pa=5e9"],
+        "mill.yield_stress_pa = 5e9: with it, coefficient a5",
+    );
+    let out = mill(&["simulate", "--set", "mill.yield_stress_pa=5e9"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("1.3845359099025754e-4") && err.contains("1.38e-4"), "{err}");
+    bad_input(
+        &["simulate", "--set", "mill.entry_thickness_m=0.5"],
+        "mill.entry_thickness_m = 0.5: with it, mill.roll_radius_m",
+    );
+    // NaN however spelled: a range error, not "expected a number".
+    for nan in ["NaN", "nan", "inf", "Infinity"] {
+        bad_input(&["simulate", "--set", &format!("disturbance.p2_n={nan}")], "must be in [0e0, 1e9]");
+    }
+}
+
+#[test]
+fn sweep_points_are_bounded_and_regress_names_its_clamped_workers() {
+    bad_input(&["sweep", "--axis", "vertical", "--sigma=0:30:100000", "--out", "/dev/null"], "at most 10000");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .current_dir(root)
+        .args(["regress", "--threads", "256"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let cases = text.lines().filter(|l| l.contains(" pass ")).count();
+    assert!(text.contains(&format!("on {cases} worker(s)")), "{text}");
+}
+
+#[test]
+fn ctrl_c_in_regress_says_not_run_and_exits_130() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .current_dir(root)
+        .args(["regress", "--threads", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(130), "{text}");
+    assert!(!text.contains("FAIL"), "{text}");
+    assert!(text.contains("not run"), "{text}");
+}
+
+#[test]
+fn a_full_disk_in_a_campaign_is_a_failed_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("tiny");
+    std::fs::create_dir(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs", mnt.to_str().unwrap()])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    let file = dir.path().join("c.toml");
+    std::fs::write(
+        &file,
+        "[campaign]\nname = \"full\"\nrun = \"simulate\"\nfields = [\"digest\"]\n\n[set]\n\"sim.duration_s\" = 0.005\n\n\
+         [[cases]]\ngrid = { \"controller.velocity_gain_n_s_m\" = [1e7, 2e7, 3e7, 4e7, 5e7, 6e7, 7e7, 8e7], \"actuator.delay_samples\" = [1, 2, 3] }\n",
+    )
+    .unwrap();
+    let camp = mnt.join("camp");
+    let run = mill(&["campaign", "run", file.to_str().unwrap(), "--out", camp.to_str().unwrap(), "--threads", "1"]);
+    let _ = std::fs::write(mnt.join("fill"), vec![0u8; 1 << 20]);
+    let merge = mill(&["campaign", "merge", camp.to_str().unwrap()]);
+    let _ = Command::new("umount").arg(&mnt).status();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "campaign run: {err}");
+    assert!(err.contains("no space left"), "{err}");
+    let err = String::from_utf8_lossy(&merge.stderr);
+    assert_eq!(merge.status.code(), Some(1), "campaign merge: {err}");
+    assert!(err.contains("no space left"), "{err}");
+}

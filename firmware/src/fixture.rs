@@ -68,3 +68,20 @@ pub fn sensor_frame(k: u64, amplitude_m: f64) -> SensorFrame {
     let adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
     SensorFrame { seq: k as u32, tick: k, status: SensorStatus::ENABLE, adc }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_link_frame_is_never_empty_and_decodes_to_its_frame() {
+        // The bounded encoder: a frame that did not fit would not compile,
+        // where `encode(..).unwrap_or(0)` sent an empty frame.
+        for k in [0, 1, 17, 1_000_000] {
+            let f = sensor_frame(k, 1e-4);
+            let bytes = link_frame(&f);
+            assert!(!bytes.bytes().is_empty());
+            assert_eq!(wire::decode::<SensorFrame>(bytes.bytes()).unwrap(), f);
+        }
+    }
+}

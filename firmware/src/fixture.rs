@@ -53,7 +53,8 @@ pub fn detector_config() -> crate::DetectorConfig {
 /// [`crate::board::VirtualBoard::tick`] at tick `frame.tick`.
 pub fn link_frame(frame: &SensorFrame) -> Frame {
     let mut buf = [0u8; WIRE_MAX];
-    let n = wire::encode(frame, &mut buf).unwrap_or(0);
+    // A sensor frame fits WIRE_MAX: checked when this compiles.
+    let n = wire::encode_frame(frame, &mut buf);
     Frame::new(&buf[..n])
 }
 
@@ -66,4 +67,21 @@ pub fn sensor_frame(k: u64, amplitude_m: f64) -> SensorFrame {
     let a = (-1.27e6 * amplitude_m * s / 1000.0 * 8_388_608.0).clamp(-8e6, 8e6) as i32;
     let adc = AdcFrame { status: STATUS_WLENGTH_24 | STATUS_DRDY, codes: [y, a, 0, 0] }.encode();
     SensorFrame { seq: k as u32, tick: k, status: SensorStatus::ENABLE, adc }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_link_frame_is_never_empty_and_decodes_to_its_frame() {
+        // The bounded encoder: a frame that did not fit would not compile,
+        // where `encode(..).unwrap_or(0)` sent an empty frame.
+        for k in [0, 1, 17, 1_000_000] {
+            let f = sensor_frame(k, 1e-4);
+            let bytes = link_frame(&f);
+            assert!(!bytes.bytes().is_empty());
+            assert_eq!(wire::decode::<SensorFrame>(bytes.bytes()).unwrap(), f);
+        }
+    }
 }

@@ -73,3 +73,12 @@ pub fn from_hex(text: &str) -> Option<std::vec::Vec<u8>> {
     }
     (0..text.len()).step_by(2).map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok()).collect()
 }
+
+/// Whether process `pid` is stopped (SIGSTOP, Ctrl-Z) or held by a
+/// debugger: state `T` or `t` in `/proc/PID/stat`. A process that cannot
+/// be read is not stopped (it may be gone: the caller checks that itself).
+pub fn is_stopped(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { return false };
+    // The state follows the command name, which is in parentheses and may hold any byte.
+    stat.rfind(')').and_then(|i| stat[i + 1..].trim_start().chars().next()).is_some_and(|c| c == 'T' || c == 't')
+}

@@ -279,32 +279,36 @@ fn ctrl_c_while_blocking_on_events_is_an_interrupt_not_a_firmware_failure() {
 
 #[test]
 fn a_stopped_and_continued_run_goes_on() {
-    // Ctrl-Z and `fg` (or a debugger) stop the whole process group: the
-    // time neither process ran is nobody's silence.
+    // Ctrl-Z and `fg` stop the whole process group: the time neither
+    // process ran is nobody's silence. A debugger on the host stops it
+    // alone: the firmware waits for it, however long.
     let _g = serial();
     let prefix = Prefix::unique();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("trace.csv");
-    for wait in ["poll", "event"] {
+    for (wait, whole_group) in [("poll", true), ("event", true), ("poll", false)] {
         let mut cmd = Command::new(binary("mill-host"));
-        cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", &format!("stopped-{wait}")])
+        let run_id = format!("stopped-{wait}-{whole_group}");
+        cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", &run_id])
             .args(["--out", out.to_str().unwrap(), "--wait", wait, "--set", "sim.duration_s=1"])
             .args(["--set", "link.timeout_s=1", "--no-pin"])
             .stdout(Stdio::null())
             .stderr(Stdio::piped());
         std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
         let child = cmd.spawn().unwrap();
-        let group = child.id() as i32;
+        // The group (the host leads it), or the host alone.
+        let target = if whole_group { -(child.id() as i32) } else { child.id() as i32 };
         std::thread::sleep(Duration::from_millis(400));
-        // SAFETY: kill(2) on the process group we made; no memory involved.
-        unsafe { libc::kill(-group, libc::SIGSTOP) };
-        std::thread::sleep(Duration::from_millis(2500)); // longer than both timeouts
-                                                         // SAFETY: as above.
-        unsafe { libc::kill(-group, libc::SIGCONT) };
+        // SAFETY: kill(2) on the process (group) we made; no memory involved.
+        unsafe { libc::kill(target, libc::SIGSTOP) };
+        // Longer than both timeouts (the firmware's is 2 s).
+        std::thread::sleep(Duration::from_millis(2500));
+        // SAFETY: as above.
+        unsafe { libc::kill(target, libc::SIGCONT) };
         let result = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&result.stderr);
-        assert_eq!(result.status.code(), Some(0), "{wait}: {err}");
-        assert!(out.exists(), "{wait}");
+        assert_eq!(result.status.code(), Some(0), "{run_id}: {err}");
+        assert!(out.exists(), "{run_id}");
     }
 }
 

@@ -192,6 +192,12 @@ fn serve(args: &Args) -> Result<u8, String> {
                 eprintln!("mill-firmware: host process gone; safe state, exiting");
                 return Ok(3);
             }
+            // A host stopped alone (a debugger on it, SIGSTOP) is not gone:
+            // its stopped time is not its silence either.
+            if os::is_stopped(parent) {
+                last_frame = now;
+                continue;
+            }
             if last_frame.elapsed() > args.host_timeout {
                 // A host that keeps a silent link open past the timeout is
                 // treated as gone: the board must not hold a command forever.

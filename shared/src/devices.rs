@@ -306,7 +306,11 @@ pub const MAX_ACTUATOR_DELAY: usize = 64;
 pub const ACTUATOR_SUBSTEPS: usize = 8;
 
 /// The actuator: delay line, exact-discretised dynamics, force limit.
+///
+/// With the feature `snapshot` it is serde data, delay line and dynamics
+/// included (an FMU's serialized state).
 #[derive(Clone, Debug)]
+#[cfg_attr(feature = "snapshot", derive(Serialize, Deserialize))]
 pub struct ActuatorModel {
     config: ActuatorConfig,
     queue: Deque<f64, { MAX_ACTUATOR_DELAY + 1 }>,

@@ -18,6 +18,7 @@ pub use stand::{Failure, Phase, Saved, Stand};
 
 use std::sync::OnceLock;
 
+use shared::devices::ActuatorKind;
 use shared::plant::Fidelity;
 use shared::Words;
 
@@ -52,6 +53,9 @@ pub enum Input {
     DxN,
     /// Extra disturbance force along y (N).
     DyN,
+    /// The amplifier's commanded force along y (N), through the actuator
+    /// model ([`shared::devices::ActuatorModel`]) and added to `u_y_n`.
+    UCmdYN,
 }
 
 /// The outputs.
@@ -85,6 +89,9 @@ pub enum Output {
     RollingForce,
     /// Q_x.
     HorizontalForce,
+    /// The actuator model's force along y over the last communication step
+    /// (the mean of its control periods).
+    ActuatorForceY,
 }
 
 /// FMI type of a variable.
@@ -113,9 +120,13 @@ pub struct Variable {
     pub help: String,
 }
 
-const INPUTS: [(Input, &str, &str); 4] = [
+const INPUTS: [(Input, &str, &str); 5] = [
     (Input::UxN, "u_x_n", "actuator force along x_c (N), held over the communication step"),
-    (Input::UyN, "u_y_n", "actuator force along y_c (N, opening the gap), held over the communication step"),
+    (
+        Input::UyN,
+        "u_y_n",
+        "force along y_c (N, opening the gap) applied directly, held over the communication step; added to the actuator model's force from u_cmd_y_n",
+    ),
     (
         Input::DxN,
         "disturbance_x_n",
@@ -126,9 +137,14 @@ const INPUTS: [(Input, &str, &str); 4] = [
         "disturbance_y_n",
         "external force along y_c (N) added to u_y_n (beside the harmonic disturbance.p2_n)",
     ),
+    (
+        Input::UCmdYN,
+        "u_cmd_y_n",
+        "the amplifier's commanded force along y_c (N, the trace's u_cmd_n), held over the communication step: through the actuator model (actuator.*: delay line, dynamics, force limit) each control period, added to u_y_n",
+    ),
 ];
 
-const OUTPUTS: [(Output, &str, &str); 14] = [
+const OUTPUTS: [(Output, &str, &str); 15] = [
     (Output::X, "x_m", "horizontal roll displacement x_c from the equilibrium"),
     (Output::Y, "y_m", "vertical roll displacement y_c from the equilibrium"),
     (Output::Z, "z_m", "entry film thickness z_c (absolute)"),
@@ -151,11 +167,27 @@ const OUTPUTS: [(Output, &str, &str); 14] = [
         "horizontal_force_n",
         "horizontal force of the strip on the roll Q_x (Taylor model in reduced fidelity)",
     ),
+    (
+        Output::ActuatorForceY,
+        "actuator_force_y_n",
+        "force of the actuator model along y_c from u_cmd_y_n, the mean over the last communication step (the trace's u_y_n; u_y_n the input not included)",
+    ),
 ];
 
 /// Sections of the key table whose keys make sense when the plant is
 /// instantiated; every one of their keys must be readable by [`read`].
 pub const PARAMETER_SECTIONS: [&str; 4] = ["mill.", "lubrication.", "disturbance.", "sensor."];
+
+/// Keys of the `actuator.` section that are parameters: the actuator model
+/// behind `u_cmd_y_n` (not `actuator.hold_ticks`, the amplifier's policy
+/// for lost frames, which the FMU has none of).
+pub const ACTUATOR_PARAMETERS: [&str; 5] = [
+    "actuator.kind",
+    "actuator.force_limit_n",
+    "actuator.bandwidth_hz",
+    "actuator.damping_ratio",
+    "actuator.delay_samples",
+];
 
 /// Keys of the `sim.` section that are parameters too.
 pub const SIM_PARAMETERS: [&str; 5] =
@@ -192,6 +224,9 @@ impl Value {
 pub fn read(sc: &Scenario, key: &str) -> Option<Value> {
     use Value::{Integer as I, Real as R};
     let (p, m, l, d, s) = (&sc.plant, &sc.plant.mill, &sc.plant.lubrication, &sc.plant.disturbance, &sc.sensor);
+    // The actuator keys as the model is built from them: the kind's
+    // defaults where a key is not set.
+    let a = sc.actuator.resolve();
     Some(match key {
         "mill.mass_kg" => R(m.mass_kg),
         "mill.entry_thickness_m" => R(m.entry_thickness_m),
@@ -223,13 +258,20 @@ pub fn read(sc: &Scenario, key: &str) -> Option<Value> {
         "sensor.accel_range_m_s2" => R(s.full_scale[1]),
         "sensor.adc_bits" => I(i64::from(s.bits)),
         "sensor.seed" => I(s.seed as i64),
+        "actuator.kind" => Value::Word(ActuatorKind::ALL.iter().position(|k| *k == a.kind).unwrap_or(0) as u32),
+        "actuator.force_limit_n" => R(a.force_limit_n),
+        "actuator.bandwidth_hz" => R(a.bandwidth_hz),
+        "actuator.damping_ratio" => R(a.damping_ratio),
+        "actuator.delay_samples" => I(i64::from(a.delay_samples)),
         _ => return None,
     })
 }
 
 /// Whether a key of the table is a parameter of the FMU.
 pub fn is_parameter(key: &Key) -> bool {
-    SIM_PARAMETERS.contains(&key.name) || PARAMETER_SECTIONS.iter().any(|s| key.name.starts_with(s))
+    SIM_PARAMETERS.contains(&key.name)
+        || ACTUATOR_PARAMETERS.contains(&key.name)
+        || PARAMETER_SECTIONS.iter().any(|s| key.name.starts_with(s))
 }
 
 /// Every variable, value references from 1: the inputs, the outputs, then

@@ -8,15 +8,23 @@
 //! chain does at each tick: the probes see the state, the accelerometers
 //! the acceleration with the last period's force (`sim::closed_loop`). With
 //! the step equal to the control period the noise stream is the host's.
+//!
+//! The commanded force `u_cmd_y_n` goes through the host's actuator model
+//! ([`ActuatorModel`], the one `sim::amplifier` drives: delay line of
+//! `actuator.delay_samples`, dynamics, force limit, 8 sub-steps averaged),
+//! one [`ActuatorModel::step`] per control period, and its force is added
+//! to the direct input `u_y_n`.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use shared::devices::{code_to_si, AdcFrame, SensorModel, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y};
+use shared::devices::{
+    code_to_si, ActuatorModel, AdcFrame, SensorModel, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y,
+};
 use shared::force::GapState;
 use shared::plant::{Fidelity, Plant, Snapshot};
 
-use super::{read, variable, Output, Role, Type, Value, Variable};
+use super::{read, variable, Input, Output, Role, Type, Value, Variable};
 use crate::scenario::{Key, Scenario};
 use crate::sim::setup_error;
 
@@ -58,7 +66,11 @@ struct Run {
     plant: Plant,
     fidelity: Fidelity,
     sensor: SensorModel,
-    /// Force of the last period (actuator plus disturbance input).
+    /// The actuator behind `u_cmd_y_n`.
+    actuator: ActuatorModel,
+    /// The actuator's force, mean over the last communication step.
+    actuator_n: f64,
+    /// Force of the last period (direct input, actuator and disturbance).
     applied: [f64; 2],
     /// The last conversion, and the accelerations it saw.
     adc: AdcFrame,
@@ -73,7 +85,7 @@ pub struct Saved {
     phase: Phase,
     /// Every parameter's value, by value reference.
     params: Vec<(u32, Value)>,
-    inputs: [f64; 4],
+    inputs: [f64; INPUTS],
     start_time: f64,
     run: Option<SavedRun>,
 }
@@ -82,14 +94,19 @@ pub struct Saved {
 struct SavedRun {
     plant: Snapshot,
     sensor: SensorModel,
+    actuator: ActuatorModel,
+    actuator_n: f64,
     applied: [f64; 2],
     adc_status: u16,
     adc_codes: [i32; 4],
     accel: [f64; 2],
 }
 
-/// Version tag of the serialized state.
-const SAVED_MAGIC: &[u8; 8] = b"MILLFMU1";
+/// Version tag of the serialized state (2: the actuator model and its input).
+const SAVED_MAGIC: &[u8; 8] = b"MILLFMU2";
+
+/// How many inputs there are ([`Input`] indexes them).
+const INPUTS: usize = super::INPUTS.len();
 
 /// One instance of the FMU.
 #[derive(Clone, Debug)]
@@ -100,7 +117,7 @@ pub struct Stand {
     /// The base with the parameters set so far.
     scenario: Scenario,
     phase: Phase,
-    inputs: [f64; 4],
+    inputs: [f64; INPUTS],
     start_time: f64,
     run: Option<Run>,
 }
@@ -116,7 +133,7 @@ impl Stand {
             scenario: base.clone(),
             base,
             phase: Phase::Instantiated,
-            inputs: [0.0; 4],
+            inputs: [0.0; INPUTS],
             start_time: 0.0,
             run: None,
         }
@@ -215,10 +232,19 @@ impl Stand {
     fn ensure_run(&mut self) -> Result<&mut Run> {
         if self.run.is_none() {
             let plant = Plant::new(&self.scenario.plant).map_err(|e| Failure::error(setup_error(e).0))?;
+            // As `sim::amplifier` builds it: the scenario's actuator at the
+            // plant's period.
+            let actuator = ActuatorModel::new(self.scenario.actuator.resolve(), plant.period_s()).ok_or_else(|| {
+                Failure::error(
+                    "actuator: the configuration is outside the model (actuator.damping_ratio must be in (0, 1))",
+                )
+            })?;
             let mut run = Run {
                 plant,
                 fidelity: self.scenario.plant.fidelity,
                 sensor: SensorModel::new(self.scenario.sensor),
+                actuator,
+                actuator_n: 0.0,
                 applied: [0.0; 2],
                 adc: AdcFrame::default(),
                 accel: [0.0; 2],
@@ -340,19 +366,37 @@ impl Stand {
         if let Some((i, x)) = self.inputs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
             return Err(Failure::error(format!("input {i} = {x}: must be finite")));
         }
-        // Held over the step; a zero disturbance adds nothing, not even a
-        // signed zero, so zero inputs give the control-off run's bits.
-        let add = |u: f64, d: f64| if d == 0.0 { u } else { u + d };
-        let u = [add(self.inputs[0], self.inputs[2]), add(self.inputs[1], self.inputs[3])];
+        // Held over the step; a zero term adds nothing, not even a signed
+        // zero, so zero inputs give the control-off run's bits and the
+        // actuator's force alone the closed loop's.
+        let add = |u: f64, d: f64| {
+            if d == 0.0 {
+                u
+            } else if u == 0.0 {
+                d
+            } else {
+                u + d
+            }
+        };
+        let at = |i: Input| self.inputs[i as usize];
+        let direct = [add(at(Input::UxN), at(Input::DxN)), add(at(Input::UyN), at(Input::DyN))];
+        let command = at(Input::UCmdYN);
         let run = self.ensure_run()?;
         let mut result = Ok(());
+        let mut actuator_sum = 0.0;
         for _ in 0..ticks as u64 {
+            // The command of this period into the delay line, the force
+            // over it out, as the closed loop's amplifier does each tick.
+            let force = run.actuator.step(command);
+            actuator_sum += force;
+            let u = [direct[0], add(direct[1], force)];
             if let Err(e) = run.plant.step(u) {
                 result = Err(e.to_string());
                 break;
             }
             run.applied = u;
         }
+        run.actuator_n = actuator_sum / ticks;
         if let Err(message) = result.and_then(|_| run.sample()) {
             self.phase = Phase::Error;
             return Err(Failure::error(message));
@@ -360,24 +404,30 @@ impl Stand {
         Ok(())
     }
 
-    /// fmi2GetFMUstate.
-    pub fn save(&self) -> Saved {
-        let params = super::variables()
+    /// Every parameter's value, by value reference.
+    fn params(&self) -> Vec<(u32, Value)> {
+        super::variables()
             .iter()
             .filter_map(|v| match v.role {
                 Role::Parameter(k) => read(&self.scenario, k.name).map(|x| (v.vr, x)),
                 _ => None,
             })
-            .collect();
+            .collect()
+    }
+
+    /// fmi2GetFMUstate.
+    pub fn save(&self) -> Saved {
         Saved {
             guid: self.guid.clone(),
             phase: self.phase,
-            params,
+            params: self.params(),
             inputs: self.inputs,
             start_time: self.start_time,
             run: self.run.as_ref().map(|r| SavedRun {
                 plant: r.plant.snapshot(),
                 sensor: r.sensor.clone(),
+                actuator: r.actuator.clone(),
+                actuator_n: r.actuator_n,
                 applied: r.applied,
                 adc_status: r.adc.status,
                 adc_codes: r.adc.codes,
@@ -386,20 +436,22 @@ impl Stand {
         }
     }
 
-    /// fmi2SetFMUstate: the plant is rebuilt only if the parameters differ.
+    /// fmi2SetFMUstate: the plant is rebuilt only if the parameters differ
+    /// (by their values: an actuator key reads as the kind's default when
+    /// it was not set, and the same value set is the same model).
     pub fn restore(&mut self, saved: &Saved) -> Result<()> {
         if saved.guid != self.guid {
             return Err(Failure::error(format!("the state belongs to the FMU {}, not {}", saved.guid, self.guid)));
         }
-        let mut sc = self.base.clone();
-        for (vr, value) in &saved.params {
-            let v = Self::var(*vr)?;
-            let Role::Parameter(key) = v.role else {
-                return Err(Failure::error(format!("the state sets {}, not a parameter", v.name)));
-            };
-            sc.apply(key.name, &value.to_toml(key)).map_err(|e| Failure::error(e.0))?;
-        }
-        if sc != self.scenario {
+        if saved.params != self.params() {
+            let mut sc = self.base.clone();
+            for (vr, value) in &saved.params {
+                let v = Self::var(*vr)?;
+                let Role::Parameter(key) = v.role else {
+                    return Err(Failure::error(format!("the state sets {}, not a parameter", v.name)));
+                };
+                sc.apply(key.name, &value.to_toml(key)).map_err(|e| Failure::error(e.0))?;
+            }
             self.scenario = sc;
             self.run = None;
         }
@@ -408,6 +460,8 @@ impl Stand {
                 let run = self.ensure_run()?;
                 run.plant.restore(&r.plant);
                 run.sensor = r.sensor.clone();
+                run.actuator = r.actuator.clone();
+                run.actuator_n = r.actuator_n;
                 run.applied = r.applied;
                 run.adc = AdcFrame { status: r.adc_status, codes: r.adc_codes };
                 run.accel = r.accel;
@@ -465,6 +519,7 @@ impl Run {
                 let (gap, film) = (&model.gap, model.film());
                 film.source(gap.entry_speed_m_s(), gap.roll_speed_m_s(), s.xdot_m_s) - film.phi_1_s * s.film_m
             }
+            Output::ActuatorForceY => self.actuator_n,
             Output::Xddot => self.accel[0],
             Output::Yddot => self.accel[1],
             Output::XMeas => si(CH_PROBE_X),
@@ -552,6 +607,69 @@ mod tests {
         }
     }
 
+    /// The closed loop's commands (the trace's u_cmd_n) fed to `u_cmd_y_n`:
+    /// the slave's actuator model gives the loop's applied force and the
+    /// plant its state, bit for bit, whatever the actuator.
+    #[test]
+    fn the_commanded_force_goes_through_the_closed_loops_actuator() {
+        let cases: [&[&str]; 4] = [
+            &[],
+            &["actuator.delay_samples=0"],
+            &["actuator.delay_samples=4", "actuator.bandwidth_hz=600"],
+            &["actuator.kind=hydraulic"],
+        ];
+        let mut traces = Vec::new();
+        for sets in cases {
+            let mut all = vec!["controller.law=velocity".to_owned(), "sim.duration_s=0.05".into()];
+            all.extend(sets.iter().map(|s| s.to_string()));
+            let sc = Scenario::load(None, &all).unwrap();
+            let mut lp = inproc_loop(&sc).unwrap();
+            let mut s = started(&sc);
+            let mut trace = Vec::new();
+            for k in 0..500 {
+                let row = lp.step().unwrap();
+                let want = [row.x_m, row.y_m, row.z_m, row.xdot_m_s, row.ydot_m_s, row.y_meas_m, row.ydd_meas_m_s2];
+                assert_eq!(outputs(&mut s), want.map(f64::to_bits), "{sets:?}, tick {k}");
+                s.set_real(vr("u_cmd_y_n"), row.u_cmd_n).unwrap();
+                s.do_step(k as f64 * 1e-4, 1e-4).unwrap();
+                let force = s.get_real(vr("actuator_force_y_n")).unwrap();
+                assert_eq!(force.to_bits(), row.u_y_n.to_bits(), "{sets:?}, tick {k}");
+                trace.push(row.y_m);
+            }
+            traces.push(trace);
+        }
+        // The actuator settings matter: each trace is its own.
+        for (i, t) in traces.iter().enumerate() {
+            assert!(traces[..i].iter().all(|u| u != t), "case {i} repeats an earlier trace");
+        }
+    }
+
+    /// A step of n periods holds the command n ticks; the output is the
+    /// mean actuator force over them; `u_y_n` adds to it.
+    #[test]
+    fn a_long_step_holds_the_command_and_the_direct_force_adds() {
+        let sc = Scenario::default();
+        let period = 1.0 / sc.plant.control_rate_hz;
+        let mut model = ActuatorModel::new(sc.actuator.resolve(), period).unwrap();
+        let want: f64 = (0..5).map(|_| model.step(1e5)).sum::<f64>() / 5.0;
+        let mut s = started(&sc);
+        s.set_real(vr("u_cmd_y_n"), 1e5).unwrap();
+        s.do_step(0.0, 5e-4).unwrap();
+        assert_eq!(s.get_real(vr("actuator_force_y_n")).unwrap(), want);
+        // The same total force split between u_y_n and the actuator is the
+        // same plant input.
+        let (mut a, mut b) = (started(&sc), started(&sc));
+        a.set_real(vr("u_cmd_y_n"), 1e5).unwrap();
+        a.set_real(vr("u_y_n"), 3e4).unwrap();
+        b.set_real(vr("u_cmd_y_n"), 1e5).unwrap();
+        for k in 0..20 {
+            a.do_step(k as f64 * period, period).unwrap();
+            b.do_step(k as f64 * period, period).unwrap();
+        }
+        assert_ne!(outputs(&mut a), outputs(&mut b), "u_y_n adds to the actuator's force");
+        assert_eq!(a.get_real(vr("actuator_force_y_n")).unwrap(), b.get_real(vr("actuator_force_y_n")).unwrap());
+    }
+
     #[test]
     fn bad_use_is_refused_and_leaves_the_slave_as_it_was() {
         let sc = Scenario::default();
@@ -575,16 +693,21 @@ mod tests {
         assert!((s.time_s() - 3e-4).abs() < 1e-18, "three periods: {}", s.time_s());
     }
 
+    /// The actuator's delay line and dynamics are in the state: with a
+    /// delay of 4 and a commanded force that changes every step, the rerun
+    /// after the roll-back repeats the force and the state.
     #[test]
     fn a_saved_state_rolls_back_bit_for_bit_through_its_bytes() {
-        let sc = Scenario::load(None, &["sensor.probe_noise_m=1e-6".into()]).unwrap();
+        let sc =
+            Scenario::load(None, &["sensor.probe_noise_m=1e-6".into(), "actuator.delay_samples=4".into()]).unwrap();
         let mut s = started(&sc);
         let run = |s: &mut Stand, from: u64| {
             (from..from + 40)
                 .map(|k| {
                     s.set_real(vr("u_y_n"), 1e4 * (k as f64).sin()).unwrap();
+                    s.set_real(vr("u_cmd_y_n"), 2e5 * (0.3 * k as f64).cos()).unwrap();
                     s.do_step(k as f64 * 1e-4, 1e-4).unwrap();
-                    outputs(s)
+                    (outputs(s), s.get_real(vr("actuator_force_y_n")).unwrap().to_bits())
                 })
                 .collect::<Vec<_>>()
         };

@@ -6,11 +6,14 @@
     python3 examples/fmu_velocity_law.py mill-stand.fmu [--gain 2.5e7] [--duration 1.0]
 
 Each communication step (the control period, 1e-4 s): read the outputs, set
-the vertical actuator force u_y = -gain * ydot (the true velocity, one period
-late, as a board's answer is), step. Runs once with the law off and once on,
-and prints the vertical amplitude of the last 0.2 s of each. For the board's
-own law (observer on the measured channels, f32, DAC codes, the actuator)
-see tests/fmu_check.py, which matches `mill-host simulate` bit for bit.
+the amplifier's commanded vertical force u_cmd_y_n = -gain * ydot (the true
+velocity), step. The FMU's actuator model (the scenario's actuator.*: the
+piezo's one-period transport delay, its 1 kHz lag, its force limit) turns
+the command into the force on the roll, as in `mill-host simulate`; the
+output actuator_force_y_n is that force. Runs once with the law off and once
+on, and prints the vertical amplitude of the last 0.2 s of each. For the
+board's own law (observer on the measured channels, f32, DAC codes) see
+tests/fmu_check.py, which matches `mill-host simulate` bit for bit.
 """
 
 import argparse
@@ -35,17 +38,18 @@ def run(path, gain, duration, p2_n):
     fmu.exitInitializationMode()
     h = float(md.defaultExperiment.stepSize)
     n = round(duration / h)
-    ys, u = [], 0.0
+    ys, peak = [], 0.0
     for k in range(n):
-        y, ydot = fmu.getReal([vr["y_m"], vr["ydot_m_s"]])
+        y, ydot, force = fmu.getReal([vr["y_m"], vr["ydot_m_s"], vr["actuator_force_y_n"]])
         ys.append(y)
-        fmu.setReal([vr["u_y_n"]], [u])  # last period's command acts now
-        u = -gain * ydot
+        peak = max(peak, abs(force))
+        # The command of this period; the actuator applies it a period later.
+        fmu.setReal([vr["u_cmd_y_n"]], [-gain * ydot])
         fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
     fmu.terminate()
     fmu.freeInstance()
     tail = ys[-round(0.2 / h):]
-    return (max(tail) - min(tail)) / 2
+    return (max(tail) - min(tail)) / 2, peak
 
 
 def main():
@@ -55,9 +59,12 @@ def main():
     ap.add_argument("--duration", type=float, default=1.0, help="simulated time, s")
     ap.add_argument("--p2", type=float, default=7.7e5, help="vertical disturbance amplitude P2, N")
     a = ap.parse_args()
-    off = run(a.fmu, 0.0, a.duration, a.p2)
-    on = run(a.fmu, a.gain, a.duration, a.p2)
-    print(f"vertical amplitude, last 0.2 s: law off {off * 1e6:.1f} um, velocity law {on * 1e6:.1f} um ({on / off:.2f}x)")
+    off, _ = run(a.fmu, 0.0, a.duration, a.p2)
+    on, peak = run(a.fmu, a.gain, a.duration, a.p2)
+    print(
+        f"vertical amplitude, last 0.2 s: law off {off * 1e6:.1f} um, velocity law {on * 1e6:.1f} um ({on / off:.2f}x);"
+        f" peak actuator force {peak / 1e3:.1f} kN"
+    )
 
 
 if __name__ == "__main__":

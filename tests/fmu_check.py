@@ -14,15 +14,17 @@ What it checks (one line each on stdout, a JSON summary as the last line):
 3. The CLI's own force sequence (`simulate --set controller.law=velocity`,
    column u_y_n) fed to the FMU: the state bit for bit.
 4. The velocity law written in Python (numpy float32, as the board's f32
-   code: observer, output stage, DAC codes; then the host's f64 amplifier and
-   piezo actuator) closing the loop over the FMU: x, y, z, rates, u_y_n and
-   u_cmd_n against the CLI's trace, max relative error <= 1e-12 (reported,
-   and whether bit-identical).
+   code: observer, output stage, DAC codes decoded to the commanded force)
+   closing the loop over the FMU through its input u_cmd_y_n (the FMU's own
+   actuator model, the host's, makes the force: output actuator_force_y_n):
+   x, y, z, rates, u_y_n and u_cmd_n against the CLI's trace, bit for bit.
+   With actuator.delay_samples=4 set as an FMU parameter the trace differs
+   from the default's and equals `simulate --set actuator.delay_samples=4`.
 5. Bad use: out-of-range parameter, a step not a multiple of the period, a
    NaN input, calls out of order: an FMI error status with a logged message,
    the process goes on.
 6. State get/set and serialize/deserialize: a rolled-back run repeats bit
-   for bit.
+   for bit, the actuator's force (delay line of 4 and dynamics) with it.
 7. FMI 3.0 (`mill-host fmu --fmi 3`, the same library and slave): FMPy
    validates and simulates it; its zero-input run and its Python velocity-law
    run equal the FMI 2.0 FMU's bit for bit; state get/set and
@@ -133,10 +135,12 @@ class Slave3:
         )
         self.fmu.instantiate(logMessage=logger)
 
-    def init(self, reals=None):
+    def init(self, reals=None, ints=None):
         self.fmu.enterInitializationMode(startTime=0.0)
         for k, v in (reals or {}).items():
             self.fmu.setFloat64([self.vr[k]], [v])
+        for k, v in (ints or {}).items():
+            self.fmu.setInt32([self.vr[k]], [v])
         self.fmu.exitInitializationMode()
 
     def get(self, names):
@@ -165,34 +169,36 @@ def zero_input_run(s, names, n, period):
     return got
 
 
-def velocity_law_run(s, summary, period, n):
-    """The Python velocity law and piezo closing the loop over the slave s."""
+def velocity_law_run(s, summary, period, n, ints=None):
+    """The Python velocity law closing the loop over the slave s through
+    u_cmd_y_n; the FMU's actuator model makes the force (actuator_force_y_n).
+    `ints`: integer parameters set in the initialization."""
     act = summary["actuator"]
     law = VelocityLaw(summary, period, (2.5e-3, 1000.0), act["force_limit_n"])
-    piezo = Piezo(period, act["bandwidth_hz"], act["force_limit_n"], act["delay_samples"])
-    s.init()
+    s.init(ints=ints)
     py = {k: [] for k in STATE + ["u_y_n", "u_cmd_n"]}
     for k in range(n):
         out = s.get(STATE + ["y_meas_m", "ydd_meas_m_s2"])
         for name, v in zip(STATE, out):
             py[name].append(v)
         code = law.command(out[5], out[6])
+        # The DAC code decoded as the host's amplifier does (dac_decode).
         command = (float(code) - 32768.0) / 32768.0 * act["force_limit_n"]
-        applied = piezo.advance()
-        piezo.push(command)
-        py["u_y_n"].append(applied)
         py["u_cmd_n"].append(command)
-        s.set("u_y_n", applied)
+        s.set("u_cmd_y_n", command)
         s.step(k * period, period)
+        py["u_y_n"].append(s.get(["actuator_force_y_n"])[0])
     s.free()
     return py
 
 
 def roll_back3(s, period):
-    """FMI 3.0: steps 50 periods, saves, runs 100 more with a varying input,
+    """FMI 3.0: steps 50 periods with a varying command (actuator delay 4),
+    saves, runs 100 more with varying inputs,
     rolls back by set-state and by deserialize, reruns: [(label, equal)], bytes."""
-    s.init(reals={"sensor.probe_noise_m": 1e-6})
+    s.init(reals={"sensor.probe_noise_m": 1e-6}, ints={"actuator.delay_samples": 4})
     for k in range(50):
+        s.set("u_cmd_y_n", 2e5 * math.cos(0.3 * k))
         s.step(k * period, period)
     saved = s.fmu.getFMUState()
     blob = s.fmu.serializeFMUState(saved)
@@ -201,8 +207,9 @@ def roll_back3(s, period):
         out = []
         for k in range(50, 150):
             s.set("u_y_n", 1e4 * math.sin(k))
+            s.set("u_cmd_y_n", 0.0 if k < 54 else 2e5 * math.cos(0.3 * k))
             s.step(k * period, period)
-            out.append(s.get(STATE + ["y_meas_m", "ydd_meas_m_s2"]))
+            out.append(s.get(STATE + ["y_meas_m", "ydd_meas_m_s2", "actuator_force_y_n"]))
         return out
 
     first = rerun()
@@ -287,34 +294,6 @@ class VelocityLaw:
         return min(max(code, 0), 0xFFFF)
 
 
-class Piezo:
-    """The host's amplifier and piezo actuator (shared::devices::ActuatorModel), f64."""
-
-    def __init__(self, period_s, bandwidth_hz, limit_n, delay):
-        dt = period_s / 8.0
-        w = 2.0 * math.pi * bandwidth_hz
-        self.p = math.exp(-w * dt)
-        self.g = 1.0 - self.p
-        self.limit = limit_n
-        self.state = [0.0, 0.0]
-        self.queue = [0.0] * delay
-
-    def clamp(self, x):
-        return min(max(x, -self.limit), self.limit)
-
-    def advance(self):
-        u = self.queue.pop(0) if self.queue else 0.0
-        total = 0.5 * self.clamp(self.state[0])
-        for i in range(8):
-            x, v = self.state
-            self.state = [self.p * x + 0.0 * v + self.g * u, 0.0 * x + 0.0 * v + 0.0 * u]
-            total += (0.5 if i == 7 else 1.0) * self.clamp(self.state[0])
-        return total / 8.0
-
-    def push(self, demand):
-        self.queue.append(demand)
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--mill-host", required=True)
@@ -390,14 +369,43 @@ def main():
     results["cli_force_sequence_replayed"] = replay
     check(all(c["bit_identical"] for c in replay), "the CLI's u_y_n fed to the FMU: the state bit for bit")
 
-    act = summary["actuator"]
-    check(act["kind"] == "piezo", "the Python amplifier models the piezo actuator")
     py = velocity_law_run(Slave(fmu_path, unzipped, md), summary, period, n)
     closed = [compare(k, py[k], vel[k]) for k in STATE + ["u_y_n", "u_cmd_n"]]
     results["python_velocity_law_vs_cli"] = closed
     worst = max(c["max_rel"] for c in closed)
-    check(worst <= 1e-12, f"Python velocity law vs simulate --set controller.law=velocity: max rel {worst:.3e}")
+    check(
+        all(c["bit_identical"] for c in closed),
+        f"Python velocity law through u_cmd_y_n vs simulate --set controller.law=velocity: bit for bit (max rel {worst:.3e})",
+    )
     check(max(abs(x) for x in vel["u_y_n"]) > 1e3, "the law acts (the force is not zero)")
+
+    # The actuator's delay as an FMU parameter: its own trace, the CLI's
+    # with the same setting (whose design, observer and gain, follows it).
+    vel4_csv = os.path.join(a.work, "velocity-delay4.csv")
+    delay4 = ["--set", "actuator.delay_samples=4"]
+    summary4 = json.loads(run([mh, "simulate", "--out", vel4_csv, *dur, "--set", "controller.law=velocity", *delay4]))
+    vel4 = read_trace(vel4_csv)
+    check(summary4["actuator"]["delay_samples"] == 4, "simulate --set actuator.delay_samples=4 took the delay")
+    py4 = velocity_law_run(Slave(fmu_path, unzipped, md), summary4, period, n, ints={"actuator.delay_samples": 4})
+    closed4 = [compare(k, py4[k], vel4[k]) for k in STATE + ["u_y_n", "u_cmd_n"]]
+    results["python_velocity_law_delay4_vs_cli"] = closed4
+    worst4 = max(c["max_rel"] for c in closed4)
+    check(
+        all(c["bit_identical"] for c in closed4),
+        f"actuator.delay_samples=4 (FMU parameter) vs simulate --set actuator.delay_samples=4: bit for bit (max rel {worst4:.3e})",
+    )
+    check(py4["y_m"] != py["y_m"] and py4["u_y_n"] != py["u_y_n"], "actuator.delay_samples=4 changes the trace")
+    # Baked in (`mill-host fmu --set actuator.delay_samples=4`): the same.
+    fmu4_path = os.path.join(a.work, "mill-stand-delay4.fmu")
+    run([mh, "fmu", "--out", fmu4_path, *dur, *delay4])
+    md4 = read_model_description(fmu4_path)
+    start4 = next(v.start for v in md4.modelVariables if v.name == "actuator.delay_samples")
+    baked4 = velocity_law_run(Slave(fmu4_path, extract(fmu4_path), md4), summary4, period, n)
+    same4 = all(compare(k, baked4[k], vel4[k])["bit_identical"] for k in baked4)
+    check(
+        same4 and str(start4) == "4",
+        f"mill-host fmu --set actuator.delay_samples=4 (start {start4}): the CLI's delay-4 trace, bit for bit",
+    )
 
     # 5. Bad use.
     bad = {}
@@ -450,26 +458,39 @@ def main():
     s.fmu.freeInstance()
     results["bad_use"] = bad
 
-    # 6. Roll back.
+    # 6. Roll back. The commanded force varies before the save too, so at
+    # the save the actuator's delay line (4 periods) and its lag hold
+    # commands the rerun's first forces are made of.
     s = Slave(fmu_path, unzipped, md)
-    s.init(reals={"sensor.probe_noise_m": 1e-6})
+    s.init(reals={"sensor.probe_noise_m": 1e-6}, ints={"actuator.delay_samples": 4})
+    rolled_out = STATE + ["y_meas_m", "ydd_meas_m_s2", "actuator_force_y_n"]
     for k in range(50):
+        s.set("u_cmd_y_n", 2e5 * math.cos(0.3 * k))
         s.step(k * period, period)
     saved = s.fmu.getFMUstate()
     blob = s.fmu.serializeFMUstate(saved)
-    first = []
-    for k in range(50, 150):
-        s.set("u_y_n", 1e4 * math.sin(k))
-        s.step(k * period, period)
-        first.append(s.get(STATE + ["y_meas_m", "ydd_meas_m_s2"]))
-    for label, state in [("fmi2SetFMUstate", saved), ("fmi2DeSerializeFMUstate", s.fmu.deSerializeFMUstate(blob))]:
-        s.fmu.setFMUstate(state)
-        again = []
+
+    def rerun2():
+        out = []
         for k in range(50, 150):
             s.set("u_y_n", 1e4 * math.sin(k))
+            s.set("u_cmd_y_n", 0.0 if k < 54 else 2e5 * math.cos(0.3 * k))
             s.step(k * period, period)
-            again.append(s.get(STATE + ["y_meas_m", "ydd_meas_m_s2"]))
-        check(again == first, f"rolled back with {label} ({len(blob)} bytes serialized): the run repeats bit for bit")
+            out.append(s.get(rolled_out))
+        return out
+
+    first = rerun2()
+    check(
+        all(row[-1] != 0.0 for row in first[:4]),
+        "after the save the actuator's first forces come from the commands before it (delay line, lag)",
+    )
+    for label, state in [("fmi2SetFMUstate", saved), ("fmi2DeSerializeFMUstate", s.fmu.deSerializeFMUstate(blob))]:
+        s.fmu.setFMUstate(state)
+        again = rerun2()
+        check(
+            again == first,
+            f"rolled back with {label} ({len(blob)} bytes serialized): the run and the actuator's force repeat bit for bit",
+        )
     s.fmu.freeFMUstate(saved)
     s.free()
 
@@ -497,7 +518,10 @@ def main():
     check(all(c["bit_identical"] for c in cmp3), "FMI 3.0 Python velocity law = FMI 2.0's, bit for bit")
     rolled, size3 = roll_back3(Slave3(fmu3_path, unzipped3, md3), period)
     for label, same in rolled:
-        check(same, f"FMI 3.0: rolled back with {label} ({size3} bytes serialized): the run repeats bit for bit")
+        check(
+            same,
+            f"FMI 3.0: rolled back with {label} ({size3} bytes serialized): the run and the actuator's force repeat bit for bit",
+        )
 
     bad3 = {}
 
@@ -536,7 +560,7 @@ def main():
     s.init()
     steps = 20000
     outs = [s.vr[k] for k in STATE + ["y_meas_m", "ydd_meas_m_s2"]]
-    inp = [s.vr["u_y_n"]]
+    inp = [s.vr["u_cmd_y_n"]]
     t0 = time.perf_counter()
     for k in range(steps):
         s.fmu.setReal(inp, [0.0])

@@ -2,8 +2,9 @@
 //! `cargo bench -p mill-fmu --bench fmu`.
 //!
 //! One communication step as an importer pays it through the C functions:
-//! fmi2SetReal (u_y), fmi2DoStep (one control period), fmi2GetReal (the
-//! state and the two measured channels). The plant period is
+//! fmi2SetReal (u_cmd_y, the commanded force, through the actuator model),
+//! fmi2DoStep (one control period), fmi2GetReal (the state and the two
+//! measured channels). The plant period is
 //! `cargo bench -p shared --bench plant`'s (same spec: P2 = 7e4 N, on the
 //! steady orbit), in the same run.
 
@@ -58,7 +59,7 @@ fn step(c: Component, k: u64, input: &[c_uint; 1], outputs: &[c_uint; 7], out: &
 
 fn fmu_vs_plant(cr: &mut Criterion) {
     let mut g = cr.benchmark_group("fmu_step_vs_plant_period");
-    let input = [vr("u_y_n")];
+    let input = [vr("u_cmd_y_n")];
     let outputs = ["x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "y_meas_m", "ydd_meas_m_s2"].map(vr);
     for (name, fidelity) in [("reduced", Fidelity::Reduced), ("full", Fidelity::Full)] {
         let mut plant = Plant::new(&spec(fidelity)).unwrap();

@@ -6,7 +6,8 @@
 //! fmi2DoStep (one control period), fmi2GetReal (the state and the two
 //! measured channels). The plant period is
 //! `cargo bench -p shared --bench plant`'s (same spec: P2 = 7e4 N, on the
-//! steady orbit), in the same run.
+//! steady orbit), in the same run; so is the actuator model's period alone
+//! (`ActuatorModel::step`, the default piezo), its share of the FMU step.
 
 use std::hint::black_box;
 use std::os::raw::c_uint;
@@ -15,6 +16,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use host::fmu::by_name;
 use mill_stand::{fmi2DoStep, fmi2EnterInitializationMode, fmi2ExitInitializationMode, fmi2FreeInstance};
 use mill_stand::{fmi2GetReal, fmi2Instantiate, fmi2SetReal, fmi2SetupExperiment, Component, OK};
+use shared::devices::{ActuatorConfig, ActuatorModel};
 use shared::plant::{Fidelity, Plant, PlantSpec};
 
 const WARM_UP: u64 = 5000;
@@ -61,6 +63,14 @@ fn fmu_vs_plant(cr: &mut Criterion) {
     let mut g = cr.benchmark_group("fmu_step_vs_plant_period");
     let input = [vr("u_cmd_y_n")];
     let outputs = ["x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "y_meas_m", "ydd_meas_m_s2"].map(vr);
+    let mut actuator = ActuatorModel::new(ActuatorConfig::piezo(), PERIOD).unwrap();
+    let mut k = 0u32;
+    g.bench_function("actuator_period", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            actuator.step(black_box(f64::from(k % 7) * 1e5))
+        })
+    });
     for (name, fidelity) in [("reduced", Fidelity::Reduced), ("full", Fidelity::Full)] {
         let mut plant = Plant::new(&spec(fidelity)).unwrap();
         for _ in 0..WARM_UP {

@@ -121,6 +121,24 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     }
 }
 
+/// The body of the instantiations this FMU does not offer: the refusal
+/// logged (a panic in the logging swallowed), null returned.
+///
+/// # Safety
+/// `instance_name` is null or NUL-terminated; `log` is callable.
+unsafe fn not_offered(
+    instance_name: *const c_char,
+    environment: *mut c_void,
+    log: Option<LogMessage>,
+    what: &str,
+) -> Component {
+    // SAFETY: the caller's contract: null or NUL-terminated.
+    let name = unsafe { text(instance_name) };
+    let f = failure("this FMU is for co-simulation only (the plant keeps its own integrator)");
+    let _ = catch_unwind(AssertUnwindSafe(|| refuse_instance(name, environment, log, what, f)));
+    std::ptr::null_mut()
+}
+
 /// fmi3InstantiateModelExchange: not offered (co-simulation only).
 ///
 /// # Safety
@@ -135,13 +153,8 @@ pub unsafe extern "C" fn fmi3InstantiateModelExchange(
     instance_environment: *mut c_void,
     log_message: Option<LogMessage>,
 ) -> Component {
-    // SAFETY: the caller's contract: null or NUL-terminated.
-    let name = unsafe { text(instance_name) };
-    let f = failure("this FMU is for co-simulation only (the plant keeps its own integrator)");
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        refuse_instance(name, instance_environment, log_message, "fmi3InstantiateModelExchange", f)
-    }));
-    std::ptr::null_mut()
+    // SAFETY: the caller's contract, passed on.
+    unsafe { not_offered(instance_name, instance_environment, log_message, "fmi3InstantiateModelExchange") }
 }
 
 /// fmi3InstantiateScheduledExecution: not offered (co-simulation only).
@@ -161,13 +174,8 @@ pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
     _lock_preemption: *const c_void,
     _unlock_preemption: *const c_void,
 ) -> Component {
-    // SAFETY: the caller's contract: null or NUL-terminated.
-    let name = unsafe { text(instance_name) };
-    let f = failure("this FMU is for co-simulation only");
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        refuse_instance(name, instance_environment, log_message, "fmi3InstantiateScheduledExecution", f)
-    }));
-    std::ptr::null_mut()
+    // SAFETY: the caller's contract, passed on.
+    unsafe { not_offered(instance_name, instance_environment, log_message, "fmi3InstantiateScheduledExecution") }
 }
 
 /// fmi3FreeInstance.

@@ -453,7 +453,9 @@ fn a_lossy_serial_line_counts_corrupt_and_missing_frames_and_the_run_goes_on() {
                 for &x in &b[..n] {
                     to_board += 1;
                     match to_board {
-                        i if i > 1000 && i % 1499 == 0 => out.push(x ^ 0x5A),
+                        // Only once the board has answered: a Hello sent again
+                        // while a slow emulator boots must not be the one damaged.
+                        i if to_host > 500 && i % 1499 == 0 => out.push(x ^ 0x5A),
                         _ => out.push(x),
                     }
                 }

@@ -15,8 +15,7 @@ use ipc::WaitMode;
 use serde::Serialize;
 use shared::plant::Fidelity;
 
-use crate::link::board::BoardKind;
-use crate::link::{qemu, EndpointKind, FirmwareProcess, LinkOptions, Pacing, Transport};
+use crate::link::{qemu, EndpointKind, FirmwareProcess, LinkChoice, Pacing, ProcessOptions, Transport};
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
@@ -81,15 +80,15 @@ impl Bench {
     }
 }
 
-fn link_opts(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str) -> LinkOptions {
-    LinkOptions {
-        pacing: Pacing::Lockstep,
-        wait,
-        endpoint,
-        prefix: prefix.to_string(),
-        telemetry_every: 0,
-        ..sc.link.clone()
-    }
+fn link_opts(endpoint: EndpointKind, wait: WaitMode, prefix: &str) -> ProcessOptions {
+    ProcessOptions { pacing: Pacing::Lockstep, wait, endpoint, prefix: prefix.to_string(), ..ProcessOptions::default() }
+}
+
+/// The scenario without telemetry: a bench times the loop, not a tap.
+fn untapped(sc: &Scenario) -> Scenario {
+    let mut sc = sc.clone();
+    sc.link.telemetry_every = 0;
+    sc
 }
 
 /// ns per call of `tick` over the `ticks` ticks after the warm-up; it is
@@ -109,14 +108,14 @@ fn timed_ns<E>(ticks: u64, mut tick: impl FnMut(u64) -> Result<(), E>) -> Result
 fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
     let model = sim::build_model(&sc.plant)?;
     let d = crate::design::design(sc, &model)?;
-    let opts = LinkOptions { echo: true, ..link_opts(sc, EndpointKind::Iceoryx2, WaitMode::Poll, prefix) };
-    let mut link = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, opts)?;
+    let opts = ProcessOptions { echo: true, ..link_opts(EndpointKind::Iceoryx2, WaitMode::Poll, prefix) };
+    let (mut link, _) = FirmwareProcess::start(&d.board, &untapped(sc), &opts)?;
     let frame = link_frame(&sensor_frame(0, 1e-4));
     let ns = timed_ns(ticks, |k| {
         link.send(k, &[frame])?;
         link.receive(k).map(drop)
     })?;
-    link.finish()?;
+    link.close()?;
     Ok(ns)
 }
 
@@ -124,13 +123,13 @@ fn floor_ns(sc: &Scenario, prefix: &str, ticks: u64) -> Result<f64, RunError> {
 /// the loop's link is finished after.
 fn loop_ns(mut lp: sim::ClosedLoop, ticks: u64) -> Result<f64, RunError> {
     let ns = timed_ns(ticks, |_| lp.step().map(drop))?;
-    lp.link_mut().finish()?;
+    lp.close_link()?;
     Ok(ns)
 }
 
 /// ns per control period of the closed loop over a transport and wait.
 fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str, ticks: u64) -> Result<f64, RunError> {
-    loop_ns(sim::process_loop(sc, link_opts(sc, endpoint, wait, prefix))?, ticks)
+    loop_ns(sim::build_loop(&untapped(sc), &LinkChoice::Process(link_opts(endpoint, wait, prefix)))?.0, ticks)
 }
 
 /// ns per round trip of `ticks` ticks to the board image under QEMU, no
@@ -139,13 +138,12 @@ fn cycle_ns(sc: &Scenario, endpoint: EndpointKind, wait: WaitMode, prefix: &str,
 fn qemu_floor_ns(sc: &Scenario, ticks: u64, handling: &std::cell::RefCell<Vec<u32>>) -> Result<f64, RunError> {
     let model = sim::build_model(&sc.plant)?;
     let d = crate::design::design(sc, &model)?;
-    let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
-    let mut link = qemu::start(&d.board, WARM_UP + ticks, &opts)?;
+    let mut link = qemu::start(&d.board, WARM_UP + ticks, &sc.link)?;
     let ns = timed_ns(ticks, |k| {
         link.send(k, &[link_frame(&sensor_frame(k, 1e-4))])?;
         link.receive(k).map(drop)
     })?;
-    if let Some(stats) = link.finish()? {
+    if let Some(stats) = link.close()? {
         let mut h = stats.board_handling;
         h.sort_unstable();
         handling.borrow_mut().push(h.get(h.len() / 2).copied().unwrap_or(0));
@@ -158,10 +156,9 @@ fn qemu_floor_ns(sc: &Scenario, ticks: u64, handling: &std::cell::RefCell<Vec<u3
 /// sensor model, codec, trace, from an answer to the next send) is pushed to
 /// `host_ns`.
 fn qemu_cycle_ns(sc: &Scenario, ticks: u64, host_ns: &std::cell::RefCell<Vec<f64>>) -> Result<f64, RunError> {
-    let opts = LinkOptions { telemetry_every: 0, ..sc.link.clone() };
-    let mut lp = sim::board_loop(sc, &opts, &BoardKind::Qemu)?;
+    let (mut lp, _) = sim::build_loop(sc, &LinkChoice::Qemu)?;
     let ns = timed_ns(ticks, |_| lp.step().map(drop))?;
-    if let Some(stats) = lp.link_mut().finish()? {
+    if let Some(stats) = lp.close_link()? {
         if !stats.host_exec_ns.is_empty() {
             host_ns.borrow_mut().push(1000.0 * stats.host_exec_ns.percentile_us(0.5));
         }

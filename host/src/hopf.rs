@@ -33,9 +33,10 @@ use shared::Axis;
 
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
-use crate::scenario::{parse_range, InputError, Scenario};
+use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError, Window, INTERRUPTED, PROGRESS};
 use crate::stability::{self, SPEED_KEY};
+use crate::text::parse_range;
 
 /// The study's own defaults, applied before the user's file and `--set`s
 /// (which win): the literal closure that makes the stand self-excited

@@ -24,3 +24,4 @@ pub mod scenario;
 pub mod sim;
 pub mod stability;
 pub mod study;
+pub mod text;

@@ -100,7 +100,7 @@ fn open_fd(path: &Path) -> Option<Option<i32>> {
 }
 
 fn reason(e: &io::Error) -> String {
-    crate::scenario::io_reason(e)
+    crate::text::io_reason(e)
 }
 
 /// Whether this process may write `path` (effective ids: as root, only a

@@ -49,7 +49,7 @@ pub struct Outcome {
 /// The scenario files of a folder, sorted.
 pub fn cases(dir: &Path) -> Result<Vec<PathBuf>, InputError> {
     let entries = std::fs::read_dir(dir)
-        .map_err(|e| InputError(format!("cannot read {}: {}", dir.display(), crate::scenario::io_reason(&e))))?;
+        .map_err(|e| InputError(format!("cannot read {}: {}", dir.display(), crate::text::io_reason(&e))))?;
     let mut out: Vec<PathBuf> =
         entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect();
     out.sort();
@@ -76,7 +76,7 @@ pub fn fingerprint(sc: &Scenario) -> Result<(String, Fingerprint), RunError> {
         }
         None => {
             let lp = sim::inproc_loop(sc)?;
-            let s = sim::run_loop_with(sc, lp, None, true)?;
+            let s = sim::run_loop_with(sc, lp, None, sim::Trace::create(sc, None, true)?)?;
             let f = s.fingerprint.unwrap_or_default();
             Ok((s.digest, f))
         }

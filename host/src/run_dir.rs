@@ -31,7 +31,7 @@ pub fn stamp(unix_s: u64) -> String {
 }
 
 fn failed(dir: &Path, e: &io::Error) -> String {
-    format!("cannot create the run folder {}: {}", dir.display(), crate::scenario::io_reason(e))
+    format!("cannot create the run folder {}: {}", dir.display(), crate::text::io_reason(e))
 }
 
 /// Claims a new folder `root/run-STAMP`, or `-2`, `-3`, … when taken.
@@ -105,7 +105,7 @@ fn remove_earlier_run(dir: &Path) -> Result<(), String> {
     let text = match std::fs::read_to_string(&manifest) {
         Ok(t) => t,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(format!("cannot read {}: {}", manifest.display(), crate::scenario::io_reason(&e))),
+        Err(e) => return Err(format!("cannot read {}: {}", manifest.display(), crate::text::io_reason(&e))),
     };
     for name in text.lines().map(str::trim) {
         // A name with a separator or a dot-dot is no file this module wrote.
@@ -115,20 +115,20 @@ fn remove_earlier_run(dir: &Path) -> Result<(), String> {
         let p = dir.join(name);
         if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
             std::fs::remove_file(&p).map_err(|e| {
-                format!("cannot remove {} of an earlier run: {}", p.display(), crate::scenario::io_reason(&e))
+                format!("cannot remove {} of an earlier run: {}", p.display(), crate::text::io_reason(&e))
             })?;
         }
     }
     std::fs::remove_file(&manifest)
         .or_else(|e| if e.kind() == io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
-        .map_err(|e| format!("cannot remove {}: {}", manifest.display(), crate::scenario::io_reason(&e)))
+        .map_err(|e| format!("cannot remove {}: {}", manifest.display(), crate::text::io_reason(&e)))
 }
 
 fn write_manifest(dir: &Path, names: &[String]) -> Result<(), String> {
     let mut text = names.join("\n");
     text.push('\n');
     crate::output::AtomicFile::write_all(&dir.join(MANIFEST), &text)
-        .map_err(|e| format!("cannot write {}: {}", dir.join(MANIFEST).display(), crate::scenario::io_reason(&e)))
+        .map_err(|e| format!("cannot write {}: {}", dir.join(MANIFEST).display(), crate::text::io_reason(&e)))
 }
 
 /// At the end of a successful run: the manifest lists what it wrote

@@ -15,7 +15,7 @@ use shared::{Axis, Words};
 
 use shared::channel::{ChannelFaults, DELAY_TICKS_MAX};
 
-use crate::link::LinkOptions;
+use crate::text::{clip, parse_range, read_bounded, short_number};
 
 /// What a key accepts, and where it stores it: a key is one entry of
 /// [`KEYS`], so that its range, its help and its field cannot drift apart.
@@ -196,7 +196,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "link.max_overruns", help: "realtime: overruns after the grace period that abort the run", kind: int(0, i64::MAX, |s, i| s.link.max_overruns = i as u64) },
     Key { name: "link.watchdog_periods", help: "realtime: consecutive overruns that declare the firmware hung", kind: int(1, 1_000_000, |s, i| s.link.watchdog_periods = i as u32) },
     Key { name: "link.telemetry_every", help: "ticks per telemetry sample for outside taps (0: off)", kind: int(0, 1_000_000, |s, i| s.link.telemetry_every = i as u32) },
-    Key { name: "fault.firmware_delay_us", help: "fault injection: the firmware sleeps this long in every tick (ipc)", kind: int(0, 1_000_000, |s, i| s.link.firmware_delay_us = i as u32) },
+    Key { name: "fault.firmware_delay_us", help: "fault injection: the firmware sleeps this long in every tick (ipc)", kind: int(0, 1_000_000, |s, i| s.fault.firmware_delay_us = i as u32) },
     Key { name: "fault.seed", help: "seed of the frame faults (default 1)", kind: int(0, i64::MAX, |s, i| {
         s.fault.sensor.seed = i as u64;
         s.fault.actuator.seed = i as u64 ^ ACTUATOR_SEED_SALT;
@@ -273,8 +273,9 @@ pub struct Scenario {
     pub actuator: ActuatorSpec,
     /// The sensor chain (noise, ranges, resolution, seed).
     pub sensor: SensorConfig,
-    /// The link's timing rules (the transport itself is chosen on the command line).
-    pub link: LinkOptions,
+    /// The link's timing rules (`link.*`; the transport itself is chosen on
+    /// the command line).
+    pub link: LinkTiming,
     /// Injected faults (`fault.*`).
     pub fault: FaultSpec,
     /// When set, the scenario is a detuning sweep: the axis and the detunings.
@@ -402,6 +403,42 @@ impl Default for ActuatorSpec {
     }
 }
 
+/// The timing rules of a link to a board elsewhere (`link.*`): data, read
+/// by the link kinds that need them (`host::link`, whose module
+/// documentation says which rule is whose).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkTiming {
+    /// Lockstep answer timeout, and the start-up timeout.
+    pub timeout_s: f64,
+    /// A board on a serial line: an answer not in within this is missing
+    /// that tick (the run goes on).
+    pub serial_answer_timeout_s: f64,
+    /// Realtime: share of the period an answer may take.
+    pub response_budget: f64,
+    /// Realtime: start-up grace period.
+    pub grace_s: f64,
+    /// Realtime: overruns allowed after the grace period.
+    pub max_overruns: u64,
+    /// Realtime: consecutive overruns that make the firmware "silent".
+    pub watchdog_periods: u32,
+    /// Telemetry decimation (ticks per sample; 0: off).
+    pub telemetry_every: u32,
+}
+
+impl Default for LinkTiming {
+    fn default() -> Self {
+        Self {
+            timeout_s: 5.0,
+            serial_answer_timeout_s: 0.1,
+            response_budget: 0.5,
+            grace_s: 0.1,
+            max_overruns: 1000,
+            watchdog_periods: 500,
+            telemetry_every: 10,
+        }
+    }
+}
+
 /// A time window of a fault: from `at_s`, for `for_s`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FaultWindow {
@@ -434,6 +471,8 @@ pub struct FaultSpec {
     pub actuator_limit_n: Option<f64>,
     /// The amplifier fails from here.
     pub actuator_fail_at_s: Option<f64>,
+    /// The firmware sleeps this long in every tick (a process link).
+    pub firmware_delay_us: u32,
 }
 
 /// The actuator channel's seed from `fault.seed`: a different stream.
@@ -449,6 +488,7 @@ impl Default for FaultSpec {
             sensor_stuck: None,
             actuator_limit_n: None,
             actuator_fail_at_s: None,
+            firmware_delay_us: 0,
         }
     }
 }
@@ -498,7 +538,7 @@ impl Default for Scenario {
             controller: ControllerSpec::default(),
             actuator: ActuatorSpec::default(),
             sensor: default_sensor(),
-            link: LinkOptions::default(),
+            link: LinkTiming::default(),
             fault: FaultSpec::default(),
             sweep: None,
         }
@@ -611,25 +651,6 @@ fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) -> Result<(
     Ok(())
 }
 
-/// A number as a message shows it: four significant digits, in exponent
-/// form outside [1e-3, 1e6) (a damping ratio of 2.6e150, not 150 digits).
-pub fn short_number(x: f64) -> String {
-    let a = x.abs();
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    if !(1e-3..1e6).contains(&a) {
-        return format!("{x:.3e}");
-    }
-    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
-    let s = format!("{x:.decimals$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_owned()
-    } else {
-        s
-    }
-}
-
 /// Why the plant of a scenario cannot be built, naming the `--set` that
 /// caused it when the message names another key (a sub-step count, a
 /// roll radius, a derived coefficient): each `--set` is left out in turn,
@@ -677,50 +698,9 @@ pub fn explain_plant(sc: &Scenario, file: Option<&Path>, sets: &[String]) -> Res
     Err(InputError(format!("scenario: {named}: with it, {text}")))
 }
 
-/// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.
-fn clip(text: &str) -> String {
-    let mut shown = one_line(&text.chars().take(SHOWN_MAX).collect::<String>());
-    if text.chars().nth(SHOWN_MAX).is_some() {
-        shown.push('…');
-    }
-    shown
-}
-
-/// User text as one line of a message: control characters (a newline in a
-/// quoted TOML key, say) shown escaped.
-pub fn one_line(text: &str) -> String {
-    text.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
-}
-
-/// Longest value an error message repeats in full.
-const SHOWN_MAX: usize = 40;
-
 /// The value of a word that `check_and_set` found in the same table.
 fn word<E: Words>(w: &str) -> E {
     E::from_word(w).unwrap_or(E::ALL[0])
-}
-
-/// `MIN:MAX:N` → N evenly spaced values.
-pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
-    let bad =
-        |why: &str| InputError(format!("{}: {why}; expected MIN:MAX:N, e.g. -20:60:401", clip(&format!("{text:?}"))));
-    let parts: Vec<&str> = text.split(':').collect();
-    if parts.len() != 3 {
-        return Err(bad("three fields needed"));
-    }
-    let min: f64 = parts[0].trim().parse().map_err(|_| bad("MIN is not a number"))?;
-    let max: f64 = parts[1].trim().parse().map_err(|_| bad("MAX is not a number"))?;
-    let n: usize = parts[2].trim().parse().map_err(|_| bad("N is not a whole number"))?;
-    if !(min.is_finite() && max.is_finite()) || min.abs() > 1e4 || max.abs() > 1e4 {
-        return Err(bad("MIN and MAX must be finite, within ±1e4 rad/s"));
-    }
-    if max < min {
-        return Err(bad("MAX must be >= MIN"));
-    }
-    if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
-        return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
-    }
-    Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
 }
 
 /// The dotted `KEY`, value pairs of a (possibly nested) TOML table.
@@ -750,33 +730,6 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, col)
-}
-
-/// Bytes a scenario or campaign file may have: far above any real one (the
-/// built-in scenario written out is 3 kB), so that a source that never ends
-/// (`--scenario /dev/zero`, a pipe from `yes`) is refused, not read forever.
-pub const FILE_MAX: u64 = 1 << 20;
-
-/// Reads a scenario or campaign file of at most [`FILE_MAX`] bytes of UTF-8.
-pub fn read_bounded(path: &Path) -> Result<String, InputError> {
-    use std::io::Read;
-    let what = |why: String| InputError(format!("cannot read {}: {why}", path.display()));
-    let file = std::fs::File::open(path).map_err(|e| what(io_reason(&e)))?;
-    let mut bytes = Vec::new();
-    file.take(FILE_MAX + 1).read_to_end(&mut bytes).map_err(|e| what(io_reason(&e)))?;
-    if bytes.len() as u64 > FILE_MAX {
-        return Err(what(format!("more than {} KiB (a scenario file is a few kB of TOML)", FILE_MAX >> 10)));
-    }
-    String::from_utf8(bytes).map_err(|_| what("not UTF-8 text".into()))
-}
-
-/// The reason of an I/O error without the "(os error N)" tail.
-pub fn io_reason(e: &std::io::Error) -> String {
-    let s = e.to_string();
-    match s.find(" (os error") {
-        Some(i) => s[..i].to_lowercase(),
-        None => s,
-    }
 }
 
 #[cfg(test)]

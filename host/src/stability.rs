@@ -20,8 +20,9 @@ use crate::design::Design;
 use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
 use crate::sampled_loop::SampledLoop;
-use crate::scenario::{parse_range, InputError, Scenario};
+use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError, RunSummary};
+use crate::text::parse_range;
 
 /// The keys `--over` may vary.
 pub const SPEED_KEY: &str = "mill.roll_speed_m_s";
@@ -417,7 +418,7 @@ pub fn run(sc: &Scenario, speeds: &[f64], lambdas: &[f64]) -> Result<StabilityRe
                 // The scenario's own forcing at the plant's critical speed.
                 let amplitude = |design: Option<&Design>| -> Result<RunSummary, String> {
                     let (sc, lp) = loop_at(sc, design, at, false).map_err(|e| e.to_string())?;
-                    sim::run_loop(&sc, lp, None).map_err(|e| e.to_string())
+                    sim::run_loop(&sc, lp, None, None).map_err(|e| e.to_string())
                 };
                 let (off, on) = (amplitude(None), amplitude(Some(d)));
                 let kinematics =

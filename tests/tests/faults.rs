@@ -2,8 +2,8 @@
 //! each fault is found by the side that receives it, counted as what it is,
 //! and handled by its policy; nothing is used that failed a check.
 
-use host::link::{LinkOptions, Pacing};
-use host::sim::{simulate_inproc, simulate_process, RunSummary};
+use host::link::{LinkChoice, Pacing, ProcessOptions};
+use host::sim::{simulate, simulate_inproc, RunSummary};
 use shared::channel::{Injected, RxCounters};
 use shared::wire::BoardStatus;
 use tests::{scenario, serial, Prefix};
@@ -181,7 +181,7 @@ fn faults_are_seeded_and_the_same_over_iceoryx2_as_in_process() {
     // Over iceoryx2 in lockstep: no frame is waited for in vain (every tick
     // is answered), and the run is the in-process one bit for bit.
     let prefix = Prefix::unique();
-    let o = LinkOptions { pacing: Pacing::Lockstep, prefix: prefix.0.clone(), ..sc.link.clone() };
-    let b = simulate_process(&sc, o, None).unwrap();
+    let o = ProcessOptions { pacing: Pacing::Lockstep, prefix: prefix.0.clone(), ..ProcessOptions::default() };
+    let b = simulate(&sc, &LinkChoice::Process(o), None).unwrap();
     assert_eq!((b.digest, b.faults), (a.digest, a.faults));
 }

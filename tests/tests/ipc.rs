@@ -8,19 +8,15 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use host::link::{LinkOptions, Pacing};
-use host::scenario::Scenario;
-use host::sim::{simulate_inproc, simulate_process};
+use host::link::{LinkChoice, Pacing, ProcessOptions};
+use host::sim::{simulate, simulate_inproc};
 use ipc::WaitMode;
 use tests::{alive, binary, pids_with, scenario, serial, signal, Prefix};
 
-/// The scenario's link rules with this test's prefix, pacing and wait.
-fn opts_for(sc: &Scenario, prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {
-    LinkOptions { pacing, wait, prefix: prefix.0.clone(), ..sc.link.clone() }
-}
-
-fn opts(prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {
-    opts_for(&Scenario::default(), prefix, pacing, wait)
+/// A process link with this test's prefix, pacing and wait (the timing
+/// rules are the scenario's).
+fn opts(prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> ProcessOptions {
+    ProcessOptions { pacing, wait, prefix: prefix.0.clone(), ..ProcessOptions::default() }
 }
 
 #[test]
@@ -31,7 +27,7 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
         let law_set = format!("controller.law={law}");
         let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.3", &law_set]);
         let inproc = simulate_inproc(&sc, None).unwrap();
-        let ipc = simulate_process(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+        let ipc = simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Lockstep, WaitMode::Poll)), None).unwrap();
         assert_eq!(inproc.digest, ipc.digest, "{law}");
         let stats = ipc.link.unwrap();
         assert_eq!(stats.ticks, 3000);
@@ -41,14 +37,14 @@ fn lockstep_over_iceoryx2_equals_inproc_bit_for_bit_for_every_law() {
     // sampled or sent ahead, and the run is the same too.
     let sc = scenario(&["sim.duration_s=0.1", "controller.law=velocity", "actuator.delay_samples=0"]);
     let inproc = simulate_inproc(&sc, None).unwrap();
-    let ipc = simulate_process(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+    let ipc = simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Lockstep, WaitMode::Poll)), None).unwrap();
     assert_eq!(inproc.digest, ipc.digest, "no actuator delay");
     assert_eq!(ipc.link.unwrap().ticks, 1000);
     // The event and hybrid waits change how the ends wait, not what they compute.
     let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity"]);
     let inproc = simulate_inproc(&sc, None).unwrap();
     for wait in [WaitMode::Event, WaitMode::Hybrid] {
-        let ipc = simulate_process(&sc, opts(&prefix, Pacing::Lockstep, wait), None).unwrap();
+        let ipc = simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Lockstep, wait)), None).unwrap();
         assert_eq!(inproc.digest, ipc.digest, "{wait:?} wait");
     }
 }
@@ -59,8 +55,8 @@ fn both_process_endpoints_keep_the_transport_contract() {
     let prefix = Prefix::unique();
     for endpoint in [host::link::EndpointKind::Iceoryx2, host::link::EndpointKind::Uds] {
         tests::assert_transport_contract(&format!("{endpoint:?}"), 0.1, |sc| {
-            let o = LinkOptions { endpoint, ..opts_for(sc, &prefix, Pacing::Lockstep, WaitMode::Poll) };
-            simulate_process(sc, o, None).expect("process run")
+            let o = ProcessOptions { endpoint, ..opts(&prefix, Pacing::Lockstep, WaitMode::Poll) };
+            simulate(sc, &LinkChoice::Process(o), None).expect("process run")
         });
     }
 }
@@ -72,9 +68,8 @@ fn the_socket_transport_gives_the_same_run_with_every_wait() {
     let sc = scenario(&["sim.duration_s=0.05", "controller.law=velocity", "fault.actuator_drop=0.01"]);
     let inproc = simulate_inproc(&sc, None).unwrap();
     for wait in [WaitMode::Poll, WaitMode::Event, WaitMode::Hybrid] {
-        let o =
-            LinkOptions { endpoint: host::link::EndpointKind::Uds, ..opts_for(&sc, &prefix, Pacing::Lockstep, wait) };
-        let uds = simulate_process(&sc, o, None).unwrap();
+        let o = ProcessOptions { endpoint: host::link::EndpointKind::Uds, ..opts(&prefix, Pacing::Lockstep, wait) };
+        let uds = simulate(&sc, &LinkChoice::Process(o), None).unwrap();
         assert_eq!((uds.digest, uds.faults), (inproc.digest.clone(), inproc.faults), "{wait:?}");
         assert_eq!(uds.link_name, "uds");
     }
@@ -83,7 +78,7 @@ fn the_socket_transport_gives_the_same_run_with_every_wait() {
 /// Lockstep round trips of 2,000 ticks with `wait`.
 fn lockstep_round_trips(prefix: &Prefix, wait: WaitMode) -> host::link::Samples {
     let sc = scenario(&["sim.duration_s=0.2", "controller.law=velocity"]);
-    simulate_process(&sc, opts(prefix, Pacing::Lockstep, wait), None).unwrap().link.unwrap().latency_ns
+    simulate(&sc, &LinkChoice::Process(opts(prefix, Pacing::Lockstep, wait)), None).unwrap().link.unwrap().latency_ns
 }
 
 #[test]
@@ -110,7 +105,7 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
         "link.max_overruns=20000",
         "link.watchdog_periods=20000",
     ]);
-    let run = simulate_process(&sc, opts_for(&sc, &prefix, Pacing::Realtime, WaitMode::Poll), None).unwrap();
+    let run = simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Realtime, WaitMode::Poll)), None).unwrap();
     let s = run.link.unwrap();
     let p = |q| s.latency_ns.percentile_us(q);
     eprintln!(
@@ -136,7 +131,7 @@ fn realtime_runs_report_their_timing_and_reproduce_lockstep_without_overruns() {
     let lockstep = simulate_inproc(&short, None).unwrap().digest;
     let mut clean = None;
     for _ in 0..20 {
-        let r = simulate_process(&short, opts_for(&short, &prefix, Pacing::Realtime, WaitMode::Poll), None).unwrap();
+        let r = simulate(&short, &LinkChoice::Process(opts(&prefix, Pacing::Realtime, WaitMode::Poll)), None).unwrap();
         let st = r.link.unwrap();
         if st.overruns + st.grace_overruns == 0 {
             clean = Some(r.digest);
@@ -196,7 +191,7 @@ fn a_killed_firmware_is_noticed_named_and_an_immediate_rerun_works() {
     assert!(!out.exists() && dir.path().join("trace.incomplete.csv").exists(), "partial trace kept and marked");
     // The dead node's resources are cleaned by the next run, which just works.
     let sc = scenario(&["sim.duration_s=0.05"]);
-    simulate_process(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+    simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Lockstep, WaitMode::Poll)), None).unwrap();
 }
 
 #[test]
@@ -238,7 +233,7 @@ fn the_firmware_goes_safe_and_exits_when_the_host_disappears() {
     assert!(!alive(fw), "the orphaned firmware must exit");
     // And the next run cleans up after both and works.
     let sc = scenario(&["sim.duration_s=0.05"]);
-    simulate_process(&sc, opts(&prefix, Pacing::Lockstep, WaitMode::Poll), None).unwrap();
+    simulate(&sc, &LinkChoice::Process(opts(&prefix, Pacing::Lockstep, WaitMode::Poll)), None).unwrap();
 }
 
 #[test]
@@ -370,10 +365,10 @@ fn two_runs_at_once_do_not_interfere() {
     let b = scenario(&["sim.duration_s=0.1", "controller.law=delayed-displacement", "force.b7=1.87e16"]);
     let (da, db) = (simulate_inproc(&a, None).unwrap().digest, simulate_inproc(&b, None).unwrap().digest);
     // Four processes on two cores: the event wait, unpinned.
-    let o = || LinkOptions { pin: false, ..opts(&prefix, Pacing::Lockstep, WaitMode::Event) };
+    let o = || ProcessOptions { pin: false, ..opts(&prefix, Pacing::Lockstep, WaitMode::Event) };
     let (ra, rb) = std::thread::scope(|s| {
-        let ta = s.spawn(|| simulate_process(&a, o(), None).map(|r| r.digest));
-        let tb = s.spawn(|| simulate_process(&b, o(), None).map(|r| r.digest));
+        let ta = s.spawn(|| simulate(&a, &LinkChoice::Process(o()), None).map(|r| r.digest));
+        let tb = s.spawn(|| simulate(&b, &LinkChoice::Process(o()), None).map(|r| r.digest));
         (ta.join().unwrap(), tb.join().unwrap())
     });
     assert_eq!(ra.unwrap(), da);

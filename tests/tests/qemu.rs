@@ -13,18 +13,14 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use host::link::board::BoardKind;
-use host::link::{Cause, LinkOptions};
+use host::link::{Cause, LinkChoice, SerialOptions};
+use host::scenario::LinkTiming;
 use host::scenario::Scenario;
-use host::sim::{simulate_board, simulate_inproc};
+use host::sim::{simulate, simulate_inproc};
 use tests::{alive, binary, children_of, qemu_or_skip, scenario, serial, signal};
 
-fn qemu_opts(sc: &Scenario) -> LinkOptions {
-    LinkOptions { telemetry_every: 0, ..sc.link.clone() }
-}
-
 fn over_qemu(sc: &Scenario) -> host::sim::RunSummary {
-    simulate_board(sc, &qemu_opts(sc), &BoardKind::Qemu, None).expect("run over qemu")
+    simulate(sc, &LinkChoice::Qemu, None).expect("run over qemu")
 }
 
 #[test]
@@ -273,7 +269,7 @@ fn a_refused_handshake_names_the_key_and_is_the_users_to_fix() {
     // configuration made by hand can be, and the board says which key.
     let mut config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
     config.law.observer_gains = [3.0, 0.1];
-    let e = match host::link::qemu::start(&config, 10, &LinkOptions::default()) {
+    let e = match host::link::qemu::start(&config, 10, &LinkTiming::default()) {
         Ok(_) => panic!("the board accepted an unstable observer"),
         Err(e) => e,
     };
@@ -355,8 +351,8 @@ fn the_serial_transport_over_the_emulated_usart_equals_in_process() {
     // The USART through a pty takes ~1 ms a tick: 200 ticks.
     let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.02", "controller.law=velocity"]);
     let mut board = SerialQemu::start();
-    let kind = BoardKind::Serial { device: board.pty.clone(), baud: 115_200 };
-    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("run over the pty");
+    let kind = LinkChoice::Serial(SerialOptions { device: board.pty.clone(), baud: 115_200 });
+    let run = simulate(&sc, &kind, None).expect("run over the pty");
     let inproc = simulate_inproc(&sc, None).unwrap();
     assert_eq!(run.digest, inproc.digest);
     assert_eq!(run.faults, inproc.faults);
@@ -374,8 +370,8 @@ fn the_serial_transport_over_the_emulated_usart_equals_in_process() {
     let sets = [&["force.b7=1.87e16", "sim.duration_s=0.02"], tests::ALL_FRAME_FAULTS].concat();
     let sc = scenario(&sets);
     let board = SerialQemu::start();
-    let kind = BoardKind::Serial { device: board.pty.clone(), baud: 115_200 };
-    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("run over the pty, frame faults");
+    let kind = LinkChoice::Serial(SerialOptions { device: board.pty.clone(), baud: 115_200 });
+    let run = simulate(&sc, &kind, None).expect("run over the pty, frame faults");
     let inproc = simulate_inproc(&sc, None).unwrap();
     assert_eq!(run.digest, inproc.digest, "frame faults over the pty");
     assert_eq!(run.faults, inproc.faults, "frame fault counts over the pty");
@@ -477,9 +473,9 @@ fn a_lossy_serial_line_counts_corrupt_and_missing_frames_and_the_run_goes_on() {
         }
     });
     let sc = scenario(&["force.b7=1.87e16", "sim.duration_s=0.05", "controller.law=velocity"]);
-    let kind = BoardKind::Serial { device: pty.path.clone(), baud: 115_200 };
+    let kind = LinkChoice::Serial(SerialOptions { device: pty.path.clone(), baud: 115_200 });
     let started = Instant::now();
-    let run = simulate_board(&sc, &qemu_opts(&sc), &kind, None).expect("the run goes on over a lossy line");
+    let run = simulate(&sc, &kind, None).expect("the run goes on over a lossy line");
     stop.store(true, Ordering::Relaxed);
     relay.join().unwrap();
     let f = run.faults;

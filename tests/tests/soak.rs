@@ -24,8 +24,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use host::link::{LinkOptions, Pacing};
-use host::sim::{simulate_inproc, simulate_process, FaultStats, PROGRESS};
+use host::link::{LinkChoice, Pacing, ProcessOptions};
+use host::sim::{simulate, simulate_inproc, FaultStats, PROGRESS};
 use tests::{pids_with, scenario, serial, Prefix};
 
 const RATE_HZ: u64 = 10_000;
@@ -151,8 +151,8 @@ fn ten_minutes_realtime_with_frame_faults_lose_nothing_and_leak_nothing() {
         })
     };
     let started = Instant::now();
-    let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
-    let run = simulate_process(&sc, o, None);
+    let o = ProcessOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..ProcessOptions::default() };
+    let run = simulate(&sc, &LinkChoice::Process(o), None);
     let wall = started.elapsed().as_secs_f64();
     let rss_end = rss("self").unwrap();
     done.store(true, Ordering::Relaxed);
@@ -229,8 +229,8 @@ fn ten_minutes_realtime_with_frame_faults_lose_nothing_and_leak_nothing() {
         short[1] = "sim.duration_s=60";
         let sc = scenario(&short);
         let inproc = simulate_inproc(&sc, None).unwrap();
-        let o = LinkOptions { pacing: Pacing::Lockstep, prefix: prefix.0.clone(), ..sc.link.clone() };
-        let lock = simulate_process(&sc, o, None).unwrap();
+        let o = ProcessOptions { pacing: Pacing::Lockstep, prefix: prefix.0.clone(), ..ProcessOptions::default() };
+        let lock = simulate(&sc, &LinkChoice::Process(o), None).unwrap();
         assert_eq!(lock.digest, inproc.digest, "lockstep over iceoryx2 is the in-process run");
         assert_eq!(lock.faults, inproc.faults);
         assert_eq!((lock.samples, lock.link.as_ref().unwrap().ticks), (600_000, 600_000));

@@ -26,8 +26,8 @@ use std::cell::Cell;
 use std::process::Command;
 
 use firmware::board::VirtualBoard;
-use host::link::{LinkOptions, Pacing};
-use host::sim::{inproc_loop, process_loop, simulate_process};
+use host::link::{LinkChoice, Pacing, ProcessOptions};
+use host::sim::{build_loop, inproc_loop, simulate};
 use ipc::iceoryx::{self, Role};
 use ipc::{Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, WaitMode};
 use shared::channel::{decode_all, Frame};
@@ -182,8 +182,8 @@ fn realtime(extra: &[&str], prefix: &Prefix) -> Realtime {
     ];
     sets.extend_from_slice(extra);
     let sc = scenario(&sets);
-    let o = LinkOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..sc.link.clone() };
-    let s = simulate_process(&sc, o, None).unwrap().link.unwrap();
+    let o = ProcessOptions { pacing: Pacing::Realtime, prefix: prefix.0.clone(), ..ProcessOptions::default() };
+    let s = simulate(&sc, &LinkChoice::Process(o), None).unwrap().link.unwrap();
 
     let counted = (s.ticks - (0.1 * 10_000.0) as u64) as f64;
     let r = Realtime {
@@ -296,8 +296,8 @@ fn no_allocation_in_a_tick_on_either_side() {
     // The host's closed loop with the firmware as a process (telemetry off:
     // each telemetry sample is one more loan).
     let sc = scenario(&["controller.law=velocity", "sim.duration_s=2", "link.telemetry_every=0"]);
-    let o = LinkOptions { prefix: prefix.0.clone(), ..sc.link.clone() };
-    let mut lp = process_loop(&sc, o).unwrap();
+    let o = ProcessOptions { prefix: prefix.0.clone(), ..ProcessOptions::default() };
+    let mut lp = build_loop(&sc, &LinkChoice::Process(o)).map(|(lp, _)| lp).unwrap();
     for _ in 0..1000 {
         lp.step().unwrap();
     }

@@ -123,7 +123,7 @@ pub fn merge(dir: &Path, out: Option<&Path>) -> Result<MergeSummary, RunError> {
     let (csv, mut summary) = table(dir, &plan);
     let target = out.map_or_else(|| dir.join("results.csv"), Path::to_path_buf);
     crate::output::AtomicFile::write_all(&target, &csv)
-        .map_err(|e| RunError::Io(format!("cannot write {}: {}", target.display(), crate::scenario::io_reason(&e))))?;
+        .map_err(|e| RunError::Io(format!("cannot write {}: {}", target.display(), crate::text::io_reason(&e))))?;
     summary.table = target.display().to_string();
     Ok(summary)
 }

@@ -145,7 +145,7 @@ struct Block {
 
 fn bad(origin: &str, what: String) -> InputError {
     // The keys and paths in it are the user's: one line whatever they hold.
-    InputError(crate::scenario::one_line(&format!("{origin}: {what}")))
+    InputError(crate::text::one_line(&format!("{origin}: {what}")))
 }
 
 /// A value as `--set` takes it.
@@ -227,7 +227,7 @@ fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Vec<Vec
 /// The scenario files of a folder, sorted by name.
 fn scenario_files(origin: &str, dir: &Path) -> Result<Vec<PathBuf>, InputError> {
     let entries = std::fs::read_dir(dir)
-        .map_err(|e| bad(origin, format!("scenarios = {}: {}", dir.display(), crate::scenario::io_reason(&e))))?;
+        .map_err(|e| bad(origin, format!("scenarios = {}: {}", dir.display(), crate::text::io_reason(&e))))?;
     let mut files: Vec<PathBuf> =
         entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect();
     files.sort();
@@ -271,7 +271,7 @@ impl Campaign {
     /// (exit 2 naming the case and the key when one is bad).
     pub fn load(path: &Path, force: bool) -> Result<Self, InputError> {
         let origin = path.display().to_string();
-        let text = crate::scenario::read_bounded(path)?;
+        let text = crate::text::read_bounded(path)?;
         let file: File = toml::from_str(&text).map_err(|e| {
             let line = e.span().map_or(1, |r| text[..r.start.min(text.len())].matches('\n').count() + 1);
             bad(&origin, format!("line {line}: {}", e.message().replace('\n', " ")))
@@ -294,7 +294,7 @@ impl Campaign {
             let axis = h.axis.as_deref().ok_or_else(|| bad(origin, format!("run = {:?} needs axis", h.run)))?;
             let axis = axis.parse::<Axis>().map_err(|e| bad(origin, format!("axis: {e}")))?;
             let sigma = h.sigma.clone().ok_or_else(|| bad(origin, format!("run = {:?} needs sigma", h.run)))?;
-            crate::scenario::parse_range(&sigma).map_err(|e| bad(origin, format!("sigma {}", e.0)))?;
+            crate::text::parse_range(&sigma).map_err(|e| bad(origin, format!("sigma {}", e.0)))?;
             Ok((axis, sigma))
         };
         let kind = match h.run.as_str() {

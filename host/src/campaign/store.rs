@@ -76,7 +76,7 @@ pub struct Store {
 }
 
 fn io(path: &Path, e: std::io::Error) -> InputError {
-    InputError(format!("{}: {}", path.display(), crate::scenario::io_reason(&e)))
+    InputError(format!("{}: {}", path.display(), crate::text::io_reason(&e)))
 }
 
 /// A failed write of the folder: a full disk or quota is a failed run (exit
@@ -84,7 +84,7 @@ fn io(path: &Path, e: std::io::Error) -> InputError {
 /// the folder the user gave.
 fn written(path: &Path, e: std::io::Error) -> RunError {
     if is_full(&e) {
-        RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
+        RunError::Io(format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e)))
     } else {
         RunError::Input(io(path, e))
     }
@@ -154,7 +154,7 @@ impl Store {
     pub fn read_plan(dir: &Path) -> Result<StoredPlan, InputError> {
         let path = dir.join("plan.json");
         let text = std::fs::read_to_string(&path).map_err(|e| {
-            InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::scenario::io_reason(&e)))
+            InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::text::io_reason(&e)))
         })?;
         serde_json::from_str(&text).map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))
     }
@@ -180,7 +180,7 @@ impl Store {
         let text = serde_json::to_string(r).map_err(|e| e.to_string())?;
         let failed = |e: std::io::Error| {
             let _ = std::fs::remove_file(&tmp);
-            format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e))
+            format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e))
         };
         std::fs::write(&tmp, text).map_err(failed)?;
         std::fs::rename(&tmp, &path).map_err(failed)

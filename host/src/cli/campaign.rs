@@ -218,12 +218,12 @@ fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, String> 
             value(serde_json::to_value(super::simulate::Summary::new(sc, &s, None)))
         }
         RunKind::Afc { axis, sigma } => {
-            let sigmas = crate::scenario::parse_range(sigma).map_err(|e| e.0)?;
+            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
             let (_, s) = super::afc::curve(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
             value(serde_json::to_value(s))
         }
         RunKind::Sweep { axis, sigma } => {
-            let sigmas = crate::scenario::parse_range(sigma).map_err(|e| e.0)?;
+            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
             let (_, _, s) = super::sweep::sweep(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
             value(serde_json::to_value(s))
         }

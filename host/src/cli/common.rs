@@ -3,12 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use clap::builder::{PossibleValuesParser, TypedValueParser};
-use clap::ValueEnum;
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use serde::Serialize;
 
-use crate::link::board::{check_pacing, BoardKind};
-use crate::link::{EndpointKind, LinkOptions, Pacing};
+use crate::link::{self, LinkChoice, LinkRequest, Pacing};
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
 use ipc::WaitMode;
@@ -87,29 +85,11 @@ pub fn words<E: Words + Send + Sync>() -> impl TypedValueParser<Value = E> {
     PossibleValuesParser::new(E::WORDS).map(|w| E::from_word(&w).unwrap_or(E::ALL[0]))
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum LinkKind {
-    /// The plant and the firmware in one process, through the same frames.
-    Inproc,
-    /// The firmware as its own process (`mill-firmware`), over iceoryx2.
-    Ipc,
-    /// The firmware as its own process, over a Unix domain socket.
-    Uds,
-    /// The board image `mill-board` under qemu-system-arm (Cortex-M4F), over its stdin and stdout.
-    Qemu,
-    /// A board on a serial line (--device, --baud), e.g. a real STM32F4 running mill-board.
-    Serial,
-}
-
-/// Where a run's board is, as the subcommands pass it to [`one_run`].
-#[derive(Clone, Debug)]
-pub enum RunLink {
-    /// In this process.
-    Inproc,
-    /// `mill-firmware` over iceoryx2 or a socket.
-    Process(LinkOptions),
-    /// A board speaking `firmware::stream`: QEMU or a serial line.
-    Board(LinkOptions, BoardKind),
+/// A clap parser of the link kinds (`host::link::KINDS`: each kind's word
+/// and help come from its row there).
+pub fn link_kinds() -> impl TypedValueParser<Value = &'static link::Kind> {
+    let values = link::KINDS.iter().map(|k| PossibleValue::new(k.word).help(k.help));
+    PossibleValuesParser::new(values).map(|w| link::kind(&w).unwrap_or(&link::KINDS[0]))
 }
 
 /// A clap parser of the wait modes (`ipc`'s table of words).
@@ -129,8 +109,15 @@ pub struct IpcPrefix {
 #[derive(clap::Args, Debug, Clone)]
 pub struct LinkArgs {
     /// Transport between plant and firmware.
-    #[arg(long, value_enum, default_value_t = LinkKind::Inproc)]
-    pub link: LinkKind,
+    #[arg(long, value_parser = link_kinds(), default_value = "inproc")]
+    pub link: &'static link::Kind,
+    #[command(flatten)]
+    pub request: RequestArgs,
+}
+
+/// What the link flags ask for, whichever the kind (`host::link::LinkRequest`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct RequestArgs {
     /// Pacing of an ipc run.
     #[arg(long, value_enum, default_value_t = Pacing::Lockstep)]
     pub pacing: Pacing,
@@ -154,57 +141,31 @@ pub struct LinkArgs {
     pub baud: u32,
 }
 
-impl LinkArgs {
-    /// Where the run's board is, with the scenario's timing rules.
-    pub fn options(&self, sc: &Scenario) -> Result<RunLink, InputError> {
-        if self.device.is_some() && self.link != LinkKind::Serial {
-            return Err(InputError("--device is for --link serial".into()));
+impl RequestArgs {
+    /// The flags as the link layer takes them.
+    pub fn request(&self) -> LinkRequest {
+        LinkRequest {
+            pacing: self.pacing,
+            wait: self.wait,
+            pin: !self.no_pin,
+            prefix: self.prefix.ipc_prefix.clone(),
+            run_id: self.run_id.clone(),
+            device: self.device.clone(),
+            baud: self.baud,
         }
-        if self.link == LinkKind::Inproc {
-            if self.pacing == Pacing::Realtime {
-                return Err(InputError(
-                    "--pacing realtime needs --link ipc or uds: in-process runs are lockstep".into(),
-                ));
-            }
-            return Ok(RunLink::Inproc);
-        }
-        let mut o = sc.link.clone();
-        o.endpoint = if self.link == LinkKind::Uds { EndpointKind::Uds } else { EndpointKind::Iceoryx2 };
-        o.pacing = self.pacing;
-        o.wait = self.wait;
-        o.pin = !self.no_pin;
-        o.prefix = self.prefix.ipc_prefix.clone();
-        o.run_id = self.run_id.clone();
-        let board = match self.link {
-            LinkKind::Qemu => Some(BoardKind::Qemu),
-            LinkKind::Serial => {
-                let device = self
-                    .device
-                    .clone()
-                    .ok_or_else(|| InputError("--link serial needs --device PATH (e.g. /dev/ttyACM0)".into()))?;
-                Some(BoardKind::Serial { device, baud: self.baud })
-            }
-            _ => None,
-        };
-        match board {
-            Some(kind) => {
-                check_pacing(&o).map_err(|e| InputError(e.message))?;
-                Ok(RunLink::Board(o, kind))
-            }
-            None => {
-                o.check_names().map_err(|e| InputError(e.message))?;
-                Ok(RunLink::Process(o))
-            }
-        }
+    }
+
+    /// `kind` with what these flags ask of it, checked before any resource
+    /// is made.
+    pub fn choose(&self, kind: &link::Kind) -> Result<LinkChoice, InputError> {
+        kind.choose(&self.request()).map_err(|e| InputError(e.message))
     }
 }
 
-/// One run over the chosen link.
-pub fn one_run(sc: &Scenario, link: &RunLink, out: Option<&Path>) -> Result<sim::RunSummary, RunError> {
-    match link {
-        RunLink::Inproc => sim::simulate_inproc(sc, out),
-        RunLink::Process(o) => sim::simulate_process(sc, o.clone(), out),
-        RunLink::Board(o, kind) => sim::simulate_board(sc, o, kind, out),
+impl LinkArgs {
+    /// The chosen link with its options.
+    pub fn choice(&self) -> Result<LinkChoice, InputError> {
+        self.request.choose(self.link)
     }
 }
 
@@ -276,7 +237,7 @@ pub fn with_progress<T: Send>(label: &str, total: u64, f: impl FnOnce() -> T + S
 
 /// A failed write, naming the path.
 pub fn write_error(path: &Path, e: std::io::Error) -> RunError {
-    RunError::Io(format!("cannot write {}: {}", path.display(), crate::scenario::io_reason(&e)))
+    RunError::Io(format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e)))
 }
 
 /// Fails early, before any work, when an output cannot be written where it
@@ -291,7 +252,7 @@ pub fn check_out(out: Option<&Path>) -> Result<(), InputError> {
 
 /// `--sigma MIN:MAX:N` → N evenly spaced values.
 pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
-    crate::scenario::parse_range(text).map_err(|e| InputError(format!("--sigma {}", e.0)))
+    crate::text::parse_range(text).map_err(|e| InputError(format!("--sigma {}", e.0)))
 }
 
 #[cfg(test)]

@@ -61,7 +61,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
     // scenario that cannot be built is better refused now.
     crate::sim::build_plant(&sc.plant)?;
     let scenario_text = match &a.common.scenario {
-        Some(p) => crate::scenario::read_bounded(p)?,
+        Some(p) => crate::text::read_bounded(p)?,
         None => String::new(),
     };
     let sets: String = a.common.sets.iter().map(|s| format!("{s}\n")).collect();

@@ -11,9 +11,9 @@ use serde::Serialize;
 use shared::control::LawKind;
 use shared::{Axis, Words};
 
-use super::common::{json_text, one_run, with_progress, write_error, Common, IpcPrefix, LinkArgs, LinkKind, RunLink};
+use super::common::{json_text, with_progress, write_error, Common, IpcPrefix};
 use super::{coefficients, simulate};
-use crate::link::{percentile_us, sorted};
+use crate::link::{self, percentile_us, sorted, LinkChoice, LinkRequest};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
 use crate::scenario::InputError;
@@ -29,8 +29,8 @@ pub struct Args {
     #[arg(long, conflicts_with = "link")]
     inproc: bool,
     /// Where the firmware runs: its own process over iceoryx2 (default) or a socket, in this process, the board image under QEMU, or a board on a serial line.
-    #[arg(long, value_enum)]
-    link: Option<LinkKind>,
+    #[arg(long, value_parser = super::common::link_kinds())]
+    link: Option<&'static link::Kind>,
     /// The serial line of --link serial (/dev/ttyACM0, /dev/ttyUSB0, a pty).
     #[arg(long, value_name = "PATH")]
     device: Option<PathBuf>,
@@ -51,17 +51,17 @@ pub struct Args {
 
 pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
-    let link = LinkArgs {
-        link: if a.inproc { LinkKind::Inproc } else { a.link.unwrap_or(LinkKind::Ipc) },
-        pacing: crate::link::Pacing::Lockstep,
+    let word = if a.inproc { "inproc" } else { a.link.map_or("ipc", |k| k.word) };
+    let request = LinkRequest {
         wait: a.wait,
-        no_pin: a.no_pin,
-        prefix: a.prefix,
-        run_id: None,
+        pin: !a.no_pin,
+        prefix: a.prefix.ipc_prefix,
         device: a.device,
         baud: a.baud,
+        ..LinkRequest::default()
     };
-    let opts = link.options(&sc)?;
+    let kind = link::kind(word).ok_or_else(|| InputError(format!("--link {word}: unknown")))?;
+    let opts = kind.choose(&request).map_err(|e| InputError(e.message))?;
     let title = format!("{}, vertical primary resonance", a.common.scenario_name());
     run(&sc, &title, a.out_dir, opts)
 }
@@ -83,7 +83,7 @@ struct Summary {
 }
 
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
-fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> Result<(), RunError> {
+fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -> Result<(), RunError> {
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
@@ -100,8 +100,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"]).map_err(InputError)?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
-        let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;
-        let s_on = one_run(&on, &link, Some(&dir.join("trace-on.csv")))?;
+        let s_off = sim::simulate(&off, &link, Some(&dir.join("trace-off.csv")))?;
+        let s_on = sim::simulate(&on, &link, Some(&dir.join("trace-on.csv")))?;
         Ok::<_, RunError>((s_off, s_on))
     })?;
     // The loops alone: not the firmware's build on first use, nor its start.

@@ -9,7 +9,7 @@ use shared::channel::{Injected, RxCounters};
 use shared::control::LawKind;
 use shared::{Axis, Words};
 
-use super::common::{check_out, json_text, one_run, print_json, with_progress, write_error, Common, LinkArgs};
+use super::common::{check_out, json_text, print_json, with_progress, write_error, Common, LinkArgs};
 use crate::link::{percentile_us, sorted, LinkStats, Samples};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
@@ -32,7 +32,7 @@ pub struct Args {
 
 pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
-    let opts = a.link.options(&sc)?;
+    let opts = a.link.choice()?;
     let out = match (&a.out, &a.report) {
         (None, Some(dir)) => Some(dir.join("trace.csv")),
         _ => a.out,
@@ -53,7 +53,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
         None => None,
     };
     check_out(out.as_deref())?;
-    let summary = with_progress("simulate", sc.periods(sc.duration_s), || one_run(&sc, &opts, out.as_deref()))?;
+    let summary = with_progress("simulate", sc.periods(sc.duration_s), || sim::simulate(&sc, &opts, out.as_deref()))?;
     let doc = Summary::new(&sc, &summary, out.as_deref());
     if let (Some(dir), Some(trace)) = (&report, &out) {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;

@@ -32,7 +32,7 @@ pub struct Args {
 /// any work.
 fn check_files(dir: &Path, files: &[String]) -> Result<(), InputError> {
     std::fs::create_dir_all(dir)
-        .map_err(|e| InputError(format!("--out {}: {}", dir.display(), crate::scenario::io_reason(&e))))?;
+        .map_err(|e| InputError(format!("--out {}: {}", dir.display(), crate::text::io_reason(&e))))?;
     for f in files {
         crate::output::check_output(&dir.join(f)).map_err(|e| InputError(format!("--out {e}")))?;
     }

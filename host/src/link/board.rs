@@ -26,7 +26,6 @@
 //!   record the board could not read (it answers `Refused`) gets no answer.
 //!   A board silent for longer than `link.timeout_s` has failed (exit 3).
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use firmware::stream::{
@@ -36,7 +35,8 @@ use firmware::BoardConfig;
 use shared::channel::Frame;
 use shared::wire::WIRE_MAX;
 
-use super::{nanos, Cause, LinkError, LinkOptions, LinkStats, Pacing, Transport};
+use super::{nanos, Cause, LinkError, LinkStats, Pacing, Transport};
+use crate::scenario::LinkTiming;
 
 /// The board's core clock (STM32F405 at 168 MHz): what an instruction count
 /// is turned into time and a share of the tick with, at one instruction per
@@ -48,20 +48,6 @@ pub const BUILD_PREFIX: &[u8] = b"mill-board";
 
 /// A serial line's default speed.
 pub const DEFAULT_BAUD: u32 = 115_200;
-
-/// Where the board is.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum BoardKind {
-    /// The image `mill-board` under `qemu-system-arm`, records on its `:tt`.
-    Qemu,
-    /// A board on a serial line (a USB CDC port, a USB-UART, a pty).
-    Serial {
-        /// The tty.
-        device: PathBuf,
-        /// Its speed (ignored by ptys and USB CDC ports).
-        baud: u32,
-    },
-}
 
 /// A byte stream to a board.
 pub trait Port {
@@ -127,9 +113,8 @@ impl<P: Port> BoardLink<P> {
         name: &'static str,
         config: &BoardConfig,
         ticks: u64,
-        opts: &LinkOptions,
+        timing: &LinkTiming,
     ) -> Result<Self, LinkError> {
-        check_pacing(opts)?;
         let n = ticks as usize;
         let mut link = Self {
             stats: LinkStats {
@@ -145,14 +130,14 @@ impl<P: Port> BoardLink<P> {
             pos: 0,
             filled: 0,
             out: [0; RECORD_MAX],
-            timeout: Duration::from_secs_f64(opts.timeout_s),
-            answer_timeout: Duration::from_secs_f64(opts.serial_answer_timeout_s),
+            timeout: Duration::from_secs_f64(timing.timeout_s),
+            answer_timeout: Duration::from_secs_f64(timing.serial_answer_timeout_s),
             sent: None,
             last_answer: None,
             heard: Instant::now(),
             done: false,
         };
-        if let Err(mut e) = link.handshake(config, Duration::from_secs_f64(opts.timeout_s.max(10.0))) {
+        if let Err(mut e) = link.handshake(config, Duration::from_secs_f64(timing.timeout_s.max(10.0))) {
             link.port.close(Duration::ZERO);
             link.done = true;
             if e.cause == Cause::Peer && !e.message.contains("Hello") {
@@ -303,8 +288,8 @@ impl<P: Port> BoardLink<P> {
 }
 
 /// Board links are lockstep only (module documentation).
-pub fn check_pacing(opts: &LinkOptions) -> Result<(), LinkError> {
-    if opts.pacing == Pacing::Realtime {
+pub fn check_pacing(pacing: Pacing) -> Result<(), LinkError> {
+    if pacing == Pacing::Realtime {
         return Err(LinkError::input(
             "--pacing realtime needs --link ipc or uds: the board image under QEMU runs on virtual time \
              (-icount shift=0, 1 ns per instruction), not the wall clock, so wall-clock deadlines would \
@@ -403,7 +388,7 @@ impl<P: Port> Transport for BoardLink<P> {
         Ok(None)
     }
 
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
+    fn close(&mut self) -> Result<Option<LinkStats>, LinkError> {
         self.stop();
         Ok(Some(std::mem::take(&mut self.stats)))
     }
@@ -478,7 +463,7 @@ mod tests {
 
     fn start(build: &str) -> Result<BoardLink<Native>, LinkError> {
         let config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
-        BoardLink::start(Native::new(build), "native", &config, 10, &LinkOptions::default())
+        BoardLink::start(Native::new(build), "native", &config, 10, &LinkTiming::default())
     }
 
     #[test]

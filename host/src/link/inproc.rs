@@ -9,15 +9,15 @@ use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
 use super::{Framed, Link, LinkError, Transport};
 use crate::design::Design;
-use crate::scenario::{FaultSpec, InputError};
+use crate::scenario::FaultSpec;
 
-fn board(design: &Design) -> Result<VirtualBoard, InputError> {
-    VirtualBoard::new(design.board).map_err(|e| InputError(format!("{}: {}", e.key, e.allowed)))
+fn board(design: &Design) -> Result<VirtualBoard, LinkError> {
+    VirtualBoard::new(design.board).map_err(|e| LinkError::input(format!("{}: {}", e.key, e.allowed)))
 }
 
 /// The in-process link of a scenario: values when its frame faults are
 /// off, bytes through the fault channels when they are on.
-pub fn link(design: &Design, faults: &FaultSpec) -> Result<Box<dyn Link>, InputError> {
+pub fn link(design: &Design, faults: &FaultSpec) -> Result<Box<dyn Link>, LinkError> {
     let board = board(design)?;
     Ok(if faults.sensor.any() || faults.actuator.any() {
         Box::new(Framed::new(Loopback { board, arrived: Bundle::new(), answer: None }, faults.sensor, faults.actuator))

@@ -1,301 +1,227 @@
 //! The link between the plant and the board, in two layers:
 //!
 //! - [`Link`]: what the closed loop talks to, in values. Send tick k's
-//!   [`SensorFrame`], wait for the answer, take tick k's [`ActuatorFrame`] as
-//!   the plant's receiver kept it (or none this tick). One trait for every
-//!   place the board runs.
+//!   [`SensorFrame`](shared::wire::SensorFrame), wait for the answer, take
+//!   tick k's [`ActuatorFrame`](shared::wire::ActuatorFrame) as the plant's
+//!   receiver kept it (or none this tick). One trait for every place the
+//!   board runs.
 //! - [`Transport`]: what carries bytes to a board elsewhere (its own process
 //!   over iceoryx2 or a Unix socket: [`process`]; the board image under
 //!   QEMU: [`qemu`]; a board on a serial line: [`serial`]; the last two
 //!   speak `firmware::stream` through [`board`]). One type per transport.
 //!
-//! [`Framed`] joins the two: it is the one place where frames are encoded,
-//! pass the seeded fault channels of `shared::channel` (so that faults act
-//! on bytes wherever bytes exist) and are checked and decoded, once, by the
-//! plant's receiver. A board in this process without faults needs no bytes:
+//! [`Framed`] joins the two: codec, fault channels and the plant's receiver
+//! in one place. A board in this process without faults needs no bytes:
 //! [`inproc::Direct`] hands it the values (the codec is the identity on a
 //! valid frame; `wire`'s round-trip tests and the fuzzers check it). With
 //! faults it is [`Framed`] over [`inproc::Loopback`], like any transport.
 //!
-//! Adding a transport is one type implementing [`Transport`]; the steps and
-//! the test it must pass are in `docs/link.md`.
+//! This file is the one place that knows the link kinds: [`KINDS`] (the
+//! word, the help, what each takes of a [`LinkRequest`]) and
+//! [`LinkChoice::open`] (how each is opened). Adding a transport is its own
+//! file, its row and its arm here, and its test (`docs/link.md`, "Adding a
+//! transport").
 
 pub mod board;
+mod contract;
+mod framed;
 pub mod inproc;
 pub mod process;
 pub mod qemu;
 pub mod samples;
 pub mod serial;
+mod stats;
 
-use std::time::Duration;
+use std::path::PathBuf;
 
-use ipc::telemetry::Telemetry;
-use shared::channel::{decode_all, Bundle, ChannelFaults, FaultChannel, Frame, Injected, Receiver, RxCounters};
-use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
+use ipc::telemetry::TelemetryPublisher;
+use ipc::WaitMode;
 
-pub use process::{EndpointKind, FirmwareProcess, LinkOptions, Pacing};
+use crate::design::Design;
+use crate::scenario::Scenario;
+
+pub use contract::{Cause, Link, LinkError, LinkFaults, Transport};
+pub use framed::Framed;
+pub use process::{EndpointKind, FirmwareProcess, Pacing, ProcessOptions};
 pub use samples::Samples;
+pub use serial::SerialOptions;
+pub(crate) use stats::nanos;
+pub use stats::{percentile_us, sorted, LinkStats};
 
-/// A link failure: one line naming what failed, and whose failure it is.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct LinkError {
-    /// One line naming what failed.
-    pub message: String,
-    /// Whose failure.
-    pub cause: Cause,
+/// What a user asks of a link, whichever its kind: the command line's
+/// flags, or a test's. Each kind takes what it needs into its own options
+/// ([`LinkChoice`]) and refuses what it cannot do, before any resource is
+/// made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkRequest {
+    /// How ticks are paced.
+    pub pacing: Pacing,
+    /// How both ends of a process link wait for a frame.
+    pub wait: WaitMode,
+    /// Pin host and firmware to CPUs 0 and 1.
+    pub pin: bool,
+    /// iceoryx2 prefix of a process link's resources.
+    pub prefix: String,
+    /// Run id of a process link (service namespace); generated when `None`.
+    pub run_id: Option<String>,
+    /// The tty of a serial link.
+    pub device: Option<PathBuf>,
+    /// Its speed.
+    pub baud: u32,
 }
 
-/// Whose failure a [`LinkError`] is (it decides the exit code).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Cause {
-    /// This process (exit 1).
-    Local,
-    /// The peer, the firmware: died, hung, fell silent (exit 3).
-    Peer,
-    /// What the user asked for cannot be had: a name in use or not allowed
-    /// (exit 2, before any resource is made).
-    Input,
-}
-
-impl LinkError {
-    /// A failure on this side.
-    pub fn local(message: String) -> Self {
-        Self { message, cause: Cause::Local }
-    }
-
-    /// A failure of the peer.
-    pub fn peer(message: String) -> Self {
-        Self { message, cause: Cause::Peer }
-    }
-
-    /// A request that cannot be had.
-    pub fn input(message: String) -> Self {
-        Self { message, cause: Cause::Input }
-    }
-}
-
-/// What a link's fault channels injected and the plant's receiver found.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct LinkFaults {
-    /// What the sensor channel did to the frames.
-    pub sensor_injected: Injected,
-    /// What the actuator channel did to the frames.
-    pub actuator_injected: Injected,
-    /// What the plant's receiver counted of the actuator frames.
-    pub host_rx: RxCounters,
-}
-
-/// The closed loop's view of the board: frames as values, one tick at a time.
-///
-/// Per tick k, in this order: [`Link::send`] frame k (possibly made ready
-/// earlier with [`Link::prepare`]), [`Link::receive`] (wait for the answer),
-/// then [`Link::answer`] (the answer as the plant's receiver kept it). The
-/// loop may send frame k + 1 between `receive` and `answer`: the check of
-/// answer k is then off the round trip's critical path.
-pub trait Link {
-    /// Makes tick `frame.tick`'s sensor frame ready to go (codec, faults)
-    /// ahead of its send, while the board computes; optional.
-    fn prepare(&mut self, _frame: &SensorFrame) {}
-
-    /// Hands the sensor frame of tick `frame.tick` to the board; in real
-    /// time, at the tick's start.
-    fn send(&mut self, frame: &SensorFrame) -> Result<(), LinkError>;
-
-    /// Waits for the board's answer to `tick`: until it arrives (lockstep)
-    /// or its deadline passes (realtime). Between `send` and `receive` the
-    /// host may work while the board computes.
-    fn receive(&mut self, tick: u64) -> Result<(), LinkError>;
-
-    /// Tick `tick`'s actuator frame as the plant's receiver kept it, after
-    /// [`Link::receive`]; `None` when nothing usable arrived.
-    fn answer(&mut self, tick: u64) -> Option<ActuatorFrame>;
-
-    /// Injected faults and the plant's receiver's counts so far.
-    fn faults(&self) -> LinkFaults {
-        LinkFaults::default()
-    }
-
-    /// Publishes one telemetry sample for outside taps (if the link has them).
-    fn telemetry(&mut self, _sample: &Telemetry) {}
-
-    /// Ends the run: the peer is told to stop and is reaped; the timing of a
-    /// paced run.
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        Ok(None)
-    }
-
-    /// Name for summaries (`inproc`, `ipc`, `uds`).
-    fn name(&self) -> &'static str;
-}
-
-/// What carries encoded frames to a board and back.
-pub trait Transport {
-    /// Delivers what the sensor channel let through in tick `tick` (none to
-    /// `BUNDLE_MAX` frames).
-    fn send(&mut self, tick: u64, frames: &[Frame]) -> Result<(), LinkError>;
-
-    /// The board's answer to `tick`, sent before; `None` when none came in
-    /// time (realtime).
-    fn receive(&mut self, tick: u64) -> Result<Option<Frame>, LinkError>;
-
-    /// The answer the plant's receiver kept, for the transport's statistics
-    /// (the board's execution time).
-    fn kept(&mut self, _frame: &ActuatorFrame) {}
-
-    /// Publishes one telemetry sample (if the transport has taps).
-    fn telemetry(&mut self, _sample: &Telemetry) {}
-
-    /// Ends the run.
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        Ok(None)
-    }
-
-    /// Name for summaries.
-    fn name(&self) -> &'static str;
-}
-
-/// A [`Transport`] as a [`Link`]: the codec, the two fault channels and
-/// the plant's receiver.
-pub struct Framed<T> {
-    transport: T,
-    sensor: FaultChannel,
-    actuator: FaultChannel,
-    rx: Receiver,
-    /// A sensor frame made ready ahead: its tick, what the channel let through.
-    ready: Option<(u64, Bundle)>,
-    /// The answer received for a tick, not yet checked.
-    received: Option<(u64, Option<Frame>)>,
-}
-
-impl<T: Transport> Framed<T> {
-    /// The transport behind these fault channels.
-    pub fn new(transport: T, sensor: ChannelFaults, actuator: ChannelFaults) -> Self {
+impl Default for LinkRequest {
+    fn default() -> Self {
         Self {
-            transport,
-            sensor: FaultChannel::new(sensor),
-            actuator: FaultChannel::new(actuator),
-            rx: Receiver::default(),
-            ready: None,
-            received: None,
+            pacing: Pacing::Lockstep,
+            wait: WaitMode::Poll,
+            pin: true,
+            prefix: ipc::iceoryx::DEFAULT_PREFIX.to_string(),
+            run_id: None,
+            device: None,
+            baud: board::DEFAULT_BAUD,
         }
     }
+}
 
-    /// The transport.
-    pub fn transport_mut(&mut self) -> &mut T {
-        &mut self.transport
+/// One kind of link: its `--link` word, its help, and what it takes of a
+/// request.
+pub struct Kind {
+    /// The `--link` word.
+    pub word: &'static str,
+    /// One line of help.
+    pub help: &'static str,
+    choose: fn(&LinkRequest) -> Result<LinkChoice, LinkError>,
+}
+
+impl std::fmt::Debug for Kind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.word)
     }
 }
 
-impl<T: Transport> Link for Framed<T> {
-    fn prepare(&mut self, frame: &SensorFrame) {
-        let mut buf = [0u8; WIRE_MAX];
-        let n = wire::encode_frame(frame, &mut buf);
-        self.ready = Some((frame.tick, self.sensor.pass(frame.tick, Some(&buf[..n]))));
-    }
-
-    fn send(&mut self, frame: &SensorFrame) -> Result<(), LinkError> {
-        if self.ready.as_ref().is_none_or(|(tick, _)| *tick != frame.tick) {
-            self.prepare(frame);
+impl Kind {
+    /// This kind's options from `request`, checked before any resource is made.
+    pub fn choose(&self, request: &LinkRequest) -> Result<LinkChoice, LinkError> {
+        if request.device.is_some() && self.word != "serial" {
+            return Err(LinkError::input("--device is for --link serial".into()));
         }
-        let (tick, arrived) = self.ready.take().unwrap_or_default();
-        self.transport.send(tick, &arrived)
+        (self.choose)(request)
     }
+}
 
-    fn receive(&mut self, tick: u64) -> Result<(), LinkError> {
-        self.received = Some((tick, self.transport.receive(tick)?));
-        Ok(())
+/// Every kind of link, in the order `--help` lists them.
+pub static KINDS: [Kind; 5] = [
+    Kind {
+        word: "inproc",
+        help: "The plant and the firmware in one process, through the same frames",
+        choose: |r| {
+            if r.pacing == Pacing::Realtime {
+                return Err(LinkError::input(
+                    "--pacing realtime needs --link ipc or uds: in-process runs are lockstep".into(),
+                ));
+            }
+            Ok(LinkChoice::Inproc)
+        },
+    },
+    Kind {
+        word: "ipc",
+        help: "The firmware as its own process (`mill-firmware`), over iceoryx2",
+        choose: |r| ProcessOptions::from_request(EndpointKind::Iceoryx2, r).map(LinkChoice::Process),
+    },
+    Kind {
+        word: "uds",
+        help: "The firmware as its own process, over a Unix domain socket",
+        choose: |r| ProcessOptions::from_request(EndpointKind::Uds, r).map(LinkChoice::Process),
+    },
+    Kind {
+        word: "qemu",
+        help: "The board image `mill-board` under qemu-system-arm (Cortex-M4F), over its stdin and stdout",
+        choose: |r| board::check_pacing(r.pacing).map(|()| LinkChoice::Qemu),
+    },
+    Kind {
+        word: "serial",
+        help: "A board on a serial line (--device, --baud), e.g. a real STM32F4 running mill-board",
+        choose: |r| {
+            board::check_pacing(r.pacing)?;
+            let device = r
+                .device
+                .clone()
+                .ok_or_else(|| LinkError::input("--link serial needs --device PATH (e.g. /dev/ttyACM0)".into()))?;
+            Ok(LinkChoice::Serial(SerialOptions { device, baud: r.baud }))
+        },
+    },
+];
+
+/// The kind of `word`.
+pub fn kind(word: &str) -> Option<&'static Kind> {
+    KINDS.iter().find(|k| k.word == word)
+}
+
+/// A link kind with its own options: what a run is opened over.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LinkChoice {
+    /// The board in this process ([`inproc`]).
+    Inproc,
+    /// `mill-firmware` over iceoryx2 or a Unix socket ([`process`]).
+    Process(ProcessOptions),
+    /// The board image under QEMU ([`qemu`]).
+    Qemu,
+    /// A board on a serial line ([`serial`]).
+    Serial(SerialOptions),
+}
+
+/// An opened link, and the telemetry tap its peer offers outside
+/// programs (a process link over iceoryx2 with `link.telemetry_every > 0`):
+/// the run's observer publishes on it, not the link.
+pub struct Opened {
+    /// The link.
+    pub link: Box<dyn Link>,
+    /// Where the run's telemetry goes, if anywhere.
+    pub tap: Option<TelemetryPublisher>,
+}
+
+impl LinkChoice {
+    /// Opens the link for one run of `sc` with the board of `design`: the
+    /// peer started and greeted, its faults in place.
+    pub fn open(&self, sc: &Scenario, design: &Design) -> Result<Opened, LinkError> {
+        let (sensor, actuator) = (sc.fault.sensor, sc.fault.actuator);
+        let ticks = sc.periods(sc.duration_s);
+        let framed = |t| -> Box<dyn Link> { Box::new(Framed::new(t, sensor, actuator)) };
+        Ok(match self {
+            Self::Inproc => Opened { link: inproc::link(design, &sc.fault)?, tap: None },
+            Self::Process(o) => {
+                let (process, tap) = FirmwareProcess::start(&design.board, sc, o)?;
+                Opened { link: Box::new(Framed::new(process, sensor, actuator)), tap }
+            }
+            Self::Qemu => Opened { link: framed(qemu::start(&design.board, ticks, &sc.link)?), tap: None },
+            Self::Serial(o) => {
+                let board = serial::start(o, &design.board, ticks, &sc.link)?;
+                Opened { link: Box::new(Framed::new(board, sensor, actuator)), tap: None }
+            }
+        })
     }
+}
 
-    fn answer(&mut self, tick: u64) -> Option<ActuatorFrame> {
-        let got = self.received.take().filter(|(t, _)| *t == tick).and_then(|(_, f)| f);
-        let back = self.actuator.pass(tick, got.as_ref().map(Frame::bytes));
-        let kept = self.rx.accept::<ActuatorFrame>(tick, decode_all(&back));
-        if let Some(f) = &kept {
-            self.transport.kept(f);
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_kind_has_one_word_and_refuses_what_it_cannot_do() {
+        let mut words: Vec<_> = KINDS.iter().map(|k| k.word).collect();
+        words.sort_unstable();
+        words.dedup();
+        assert_eq!(words.len(), KINDS.len(), "one word per kind");
+        let realtime = LinkRequest { pacing: Pacing::Realtime, ..LinkRequest::default() };
+        for k in &KINDS {
+            let takes_realtime = matches!(k.word, "ipc" | "uds");
+            assert_eq!(k.choose(&realtime).is_ok(), takes_realtime, "{}: realtime", k.word);
+            let device = LinkRequest { device: Some("/dev/null".into()), ..LinkRequest::default() };
+            assert_eq!(k.choose(&device).is_ok(), k.word == "serial", "{}: --device", k.word);
+            assert!(kind(k.word).is_some_and(|found| std::ptr::eq(found, k)));
         }
-        kept
+        let e = kind("serial").unwrap().choose(&LinkRequest::default()).unwrap_err();
+        assert_eq!(e.cause, Cause::Input, "{e:?}");
     }
-
-    fn faults(&self) -> LinkFaults {
-        LinkFaults {
-            sensor_injected: self.sensor.injected(),
-            actuator_injected: self.actuator.injected(),
-            host_rx: self.rx.counters(),
-        }
-    }
-
-    fn telemetry(&mut self, sample: &Telemetry) {
-        self.transport.telemetry(sample);
-    }
-
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
-        self.transport.finish()
-    }
-
-    fn name(&self) -> &'static str {
-        self.transport.name()
-    }
-}
-
-/// Measurements of a paced run.
-#[derive(Clone, Debug, Default)]
-pub struct LinkStats {
-    /// Send → answer, per answered tick, in time or late (a late answer is
-    /// measured when it arrives and is discarded), ns.
-    pub latency_ns: Samples,
-    /// Answers that came after their deadline (realtime).
-    pub late_answers: u64,
-    /// Host work between an answer and the next tick's send (plant, sensor
-    /// model, codec, trace), ns.
-    pub host_exec_ns: Samples,
-    /// Realtime: how late the host sent each tick after its scheduled start, ns.
-    pub start_lag_ns: Samples,
-    /// Realtime: ticks after the grace period sent more than one period late.
-    pub late_starts: u64,
-    /// Firmware tick time as it reports it, ns.
-    pub firmware_exec_ns: Samples,
-    /// Overruns after the grace period.
-    pub overruns: u64,
-    /// Overruns during the grace period.
-    pub grace_overruns: u64,
-    /// Ticks exchanged.
-    pub ticks: u64,
-    /// Firmware process id (QEMU's over `--link qemu`; 0 for a board on a
-    /// serial line).
-    pub firmware_pid: u32,
-    /// A board image's instructions per controller tick, per answered tick
-    /// (`firmware::stream` `Answer.instructions`; empty when the board
-    /// does not count them).
-    pub board_instructions: Vec<u32>,
-    /// A board image's instructions per whole record, per answered tick
-    /// (`Answer.handling`: decoding, the tick, encoding the frame).
-    pub board_handling: Vec<u32>,
-}
-
-impl LinkStats {
-    /// Response latency percentile, µs.
-    pub fn latency_us(&self, p: f64) -> f64 {
-        self.latency_ns.percentile_us(p)
-    }
-}
-
-/// A duration as a sample, saturating at `u32::MAX` ns (4.3 s).
-pub(crate) fn nanos(d: Duration) -> u32 {
-    d.as_nanos().min(u128::from(u32::MAX)) as u32
-}
-
-/// A copy of a sample, sorted.
-pub fn sorted(v: &[u32]) -> Vec<u32> {
-    let mut s = v.to_vec();
-    s.sort_unstable();
-    s
-}
-
-/// Percentile (nearest rank) of a sorted sample, in µs.
-pub fn percentile_us(sorted: &[u32], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil().max(1.0) as usize;
-    f64::from(sorted[rank.min(sorted.len()) - 1]) / 1000.0
 }

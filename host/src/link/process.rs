@@ -34,12 +34,13 @@ use std::os::unix::net::{UnixListener, UnixStream};
 
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
-use ipc::telemetry::{Telemetry, TelemetryPublisher};
+use ipc::telemetry::TelemetryPublisher;
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
 use shared::channel::Frame;
 use shared::wire::ActuatorFrame;
 
-use super::{nanos, LinkError, LinkStats, Transport};
+use super::{nanos, LinkError, LinkRequest, LinkStats, Transport};
+use crate::scenario::{LinkTiming, Scenario};
 
 /// Realtime: sleep towards a tick only when it is further away than this…
 const SLEEP_THRESHOLD: Duration = Duration::from_micros(1000);
@@ -75,9 +76,13 @@ impl Pacing {
     }
 }
 
-/// Link settings (scenario keys `link.*` and command-line flags).
+/// The options of a process link: what carries the envelopes, how both
+/// ends wait and pace, and the names of the run's resources. (The timing
+/// rules are the scenario's `link.*`, [`LinkTiming`].)
 #[derive(Clone, Debug, PartialEq)]
-pub struct LinkOptions {
+pub struct ProcessOptions {
+    /// What carries the envelopes.
+    pub endpoint: EndpointKind,
     /// Pacing.
     pub pacing: Pacing,
     /// Wait mode of both ends.
@@ -88,25 +93,6 @@ pub struct LinkOptions {
     pub prefix: String,
     /// Run id (service namespace); generated when `None`.
     pub run_id: Option<String>,
-    /// Lockstep answer timeout, and the start-up timeout.
-    pub timeout_s: f64,
-    /// A board on a serial line: an answer not in within this is missing
-    /// that tick (the run goes on; `link::board`).
-    pub serial_answer_timeout_s: f64,
-    /// Realtime: share of the period an answer may take.
-    pub response_budget: f64,
-    /// Realtime: start-up grace period.
-    pub grace_s: f64,
-    /// Realtime: overruns allowed after the grace period.
-    pub max_overruns: u64,
-    /// Realtime: consecutive overruns that make the firmware "silent".
-    pub watchdog_periods: u32,
-    /// Telemetry decimation (ticks per sample; 0: off).
-    pub telemetry_every: u32,
-    /// Fault injection: the firmware sleeps this long in every tick.
-    pub firmware_delay_us: u32,
-    /// What carries the envelopes.
-    pub endpoint: EndpointKind,
     /// The firmware echoes every envelope and runs no board (`bench`'s
     /// transport floor).
     pub echo: bool,
@@ -121,7 +107,23 @@ pub enum EndpointKind {
     Uds,
 }
 
-impl LinkOptions {
+impl ProcessOptions {
+    /// A process link over `endpoint` as `request` asks for it, its names
+    /// checked.
+    pub fn from_request(endpoint: EndpointKind, request: &LinkRequest) -> Result<Self, LinkError> {
+        let o = Self {
+            endpoint,
+            pacing: request.pacing,
+            wait: request.wait,
+            pin: request.pin,
+            prefix: request.prefix.clone(),
+            run_id: request.run_id.clone(),
+            echo: false,
+        };
+        o.check_names()?;
+        Ok(o)
+    }
+
     /// Checks the process names before any resource is made: the prefix and
     /// the run id are file-name parts, so letters, digits, '-' and '_' only
     /// (and '.' in the prefix), bounded in length.
@@ -146,25 +148,9 @@ impl LinkOptions {
     }
 }
 
-impl Default for LinkOptions {
+impl Default for ProcessOptions {
     fn default() -> Self {
-        Self {
-            pacing: Pacing::Lockstep,
-            wait: WaitMode::Poll,
-            pin: true,
-            prefix: iceoryx::DEFAULT_PREFIX.to_string(),
-            run_id: None,
-            timeout_s: 5.0,
-            serial_answer_timeout_s: 0.1,
-            response_budget: 0.5,
-            grace_s: 0.1,
-            max_overruns: 1000,
-            watchdog_periods: 500,
-            telemetry_every: 10,
-            firmware_delay_us: 0,
-            endpoint: EndpointKind::Iceoryx2,
-            echo: false,
-        }
+        Self::from_request(EndpointKind::Iceoryx2, &LinkRequest::default()).expect("the default names are valid")
     }
 }
 
@@ -206,9 +192,9 @@ fn accept(l: &UnixListener, child: &mut Child, timeout: Duration) -> Result<Unix
 /// A `mill-firmware` child over iceoryx2 or a Unix domain socket.
 pub struct FirmwareProcess {
     endpoint: Box<dyn Endpoint>,
-    telemetry: Option<TelemetryPublisher>,
     child: Option<Child>,
-    opts: LinkOptions,
+    opts: ProcessOptions,
+    timing: LinkTiming,
     period: Duration,
     t0: Option<Instant>,
     last_answer: Option<Instant>,
@@ -222,10 +208,18 @@ pub struct FirmwareProcess {
 }
 
 impl FirmwareProcess {
-    /// Cleans stale resources, opens the services, starts the firmware and
-    /// waits for its "ready" frame.
-    pub fn start(board: &BoardConfig, control_rate_hz: f64, mut opts: LinkOptions) -> Result<Self, LinkError> {
+    /// Cleans stale resources, opens the services, starts the firmware with
+    /// `sc`'s timing rules and firmware delay, and waits for its "ready"
+    /// frame. With `link.telemetry_every > 0` over iceoryx2, also the
+    /// telemetry publisher for the run's tap.
+    pub fn start(
+        board: &BoardConfig,
+        sc: &Scenario,
+        opts: &ProcessOptions,
+    ) -> Result<(Self, Option<TelemetryPublisher>), LinkError> {
         iceoryx::quiet();
+        let mut opts = opts.clone();
+        let (timing, control_rate_hz) = (sc.link.clone(), sc.plant.control_rate_hz);
         opts.check_names()?;
         let run_id = opts.run_id.get_or_insert_with(default_run_id).clone();
         let two_cores = os::online_cpus() >= 2;
@@ -246,7 +240,7 @@ impl FirmwareProcess {
                     )));
                 }
                 let ep = Iceoryx2Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
-                let telemetry = if opts.telemetry_every > 0 {
+                let telemetry = if timing.telemetry_every > 0 {
                     Some(TelemetryPublisher::open(&ep, &run_id).map_err(LinkError::local)?)
                 } else {
                     None
@@ -273,8 +267,8 @@ impl FirmwareProcess {
         };
         cmd.args(["--config", &os::to_hex(config_bytes)])
             .args(["--wait", opts.wait.as_str()])
-            .args(["--host-timeout-ms", &format!("{}", (opts.timeout_s * 1000.0).max(500.0) as u64)])
-            .args(["--tick-delay-us", &opts.firmware_delay_us.to_string()])
+            .args(["--host-timeout-ms", &format!("{}", (timing.timeout_s * 1000.0).max(500.0) as u64)])
+            .args(["--tick-delay-us", &sc.fault.firmware_delay_us.to_string()])
             .stdin(Stdio::null());
         if opts.echo {
             cmd.arg("--echo");
@@ -284,7 +278,7 @@ impl FirmwareProcess {
         }
         let mut child = cmd.spawn().map_err(|e| LinkError::local(format!("cannot start {}: {e}", binary.display())))?;
         if let Some((l, path)) = listener {
-            let accepted = accept(&l, &mut child, Duration::from_secs_f64(opts.timeout_s.max(10.0)));
+            let accepted = accept(&l, &mut child, Duration::from_secs_f64(timing.timeout_s.max(10.0)));
             let _ = std::fs::remove_file(&path);
             let stream = accepted.inspect_err(|_| {
                 let _ = child.kill();
@@ -296,11 +290,11 @@ impl FirmwareProcess {
         let period = Duration::from_secs_f64(1.0 / control_rate_hz);
         let mut link = Self {
             endpoint,
-            telemetry,
             stats: LinkStats { firmware_pid: child.id(), ..LinkStats::default() },
             child: Some(child),
-            grace_ticks: (opts.grace_s * control_rate_hz).round() as u64,
+            grace_ticks: (timing.grace_s * control_rate_hz).round() as u64,
             opts,
+            timing,
             period,
             t0: None,
             last_answer: None,
@@ -310,7 +304,7 @@ impl FirmwareProcess {
             got: Delivery::default(),
         };
         // Start-up: the firmware's ready frame.
-        let deadline = Instant::now() + Duration::from_secs_f64(link.opts.timeout_s.max(10.0));
+        let deadline = Instant::now() + Duration::from_secs_f64(link.timing.timeout_s.max(10.0));
         loop {
             link.check_child()?;
             match link.endpoint.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
@@ -323,14 +317,14 @@ impl FirmwareProcess {
                     let pid = link.stats.firmware_pid;
                     return Err(link.fail(format!(
                         "mill-firmware (pid {pid}) did not come up within {:.0} s",
-                        link.opts.timeout_s.max(10.0)
+                        link.timing.timeout_s.max(10.0)
                     )));
                 }
                 Ok(false) => {}
                 Err(e) => return Err(link.fail(e)),
             }
         }
-        Ok(link)
+        Ok((link, telemetry))
     }
 
     /// Kills and reaps the child, returns the error to report.
@@ -463,8 +457,8 @@ impl Transport for FirmwareProcess {
             return Err(LinkError::local(format!("tick {tick} received before it was sent")));
         };
         let deadline = match self.opts.pacing {
-            Pacing::Lockstep => sent + Duration::from_secs_f64(self.opts.timeout_s),
-            Pacing::Realtime => sent + self.period.mul_f64(self.opts.response_budget),
+            Pacing::Lockstep => sent + Duration::from_secs_f64(self.timing.timeout_s),
+            Pacing::Realtime => sent + self.period.mul_f64(self.timing.response_budget),
         };
         let got = self.answer(tick, deadline);
         let got = match got {
@@ -483,7 +477,7 @@ impl Transport for FirmwareProcess {
                 let pid = self.stats.firmware_pid;
                 Err(self.fail(format!(
                     "mill-firmware (pid {pid}) did not answer tick {tick} within {} s (hung or silent)",
-                    self.opts.timeout_s
+                    self.timing.timeout_s
                 )))
             }
             None => {
@@ -495,19 +489,19 @@ impl Transport for FirmwareProcess {
                     self.stats.overruns += 1;
                 }
                 let pid = self.stats.firmware_pid;
-                if self.misses_in_a_row >= self.opts.watchdog_periods {
+                if self.misses_in_a_row >= self.timing.watchdog_periods {
                     self.check_child().map_err(|e| self.fail(e.message))?;
                     return Err(self.fail(format!(
                         "mill-firmware (pid {pid}) silent for {} control periods at tick {tick} (hung)",
                         self.misses_in_a_row
                     )));
                 }
-                if self.stats.overruns > self.opts.max_overruns {
+                if self.stats.overruns > self.timing.max_overruns {
                     return Err(LinkError::local(format!(
                         "{} overruns after the {} s grace period exceed link.max_overruns = {}; the machine cannot hold {:.0} Hz",
                         self.stats.overruns,
-                        self.opts.grace_s,
-                        self.opts.max_overruns,
+                        self.timing.grace_s,
+                        self.timing.max_overruns,
                         1.0 / self.period.as_secs_f64()
                     )));
                 }
@@ -516,17 +510,11 @@ impl Transport for FirmwareProcess {
         }
     }
 
-    fn kept(&mut self, frame: &ActuatorFrame) {
+    fn answered(&mut self, frame: &ActuatorFrame) {
         self.stats.firmware_exec_ns.push(frame.exec_ns);
     }
 
-    fn telemetry(&mut self, sample: &Telemetry) {
-        if let Some(p) = &self.telemetry {
-            p.publish(sample);
-        }
-    }
-
-    fn finish(&mut self) -> Result<Option<LinkStats>, LinkError> {
+    fn close(&mut self) -> Result<Option<LinkStats>, LinkError> {
         let _ = self.endpoint.send(u64::MAX, EnvelopeKind::Stop, &[]);
         self.reap(Duration::from_secs(2));
         Ok(Some(std::mem::take(&mut self.stats)))

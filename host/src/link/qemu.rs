@@ -31,7 +31,8 @@ use std::time::{Duration, Instant};
 use firmware::BoardConfig;
 
 use super::board::{BoardLink, Port};
-use super::{LinkError, LinkOptions};
+use super::LinkError;
+use crate::scenario::LinkTiming;
 
 /// The QEMU transport: [`BoardLink`] over [`Qemu`].
 pub type QemuBoard = BoardLink<Qemu>;
@@ -52,11 +53,10 @@ pub const TARGET_HINT: &str = "rustup target add thumbv7em-none-eabihf";
 const CONSOLE_KEEP: usize = 2048;
 
 /// Starts the image under QEMU and greets it.
-pub fn start(config: &BoardConfig, ticks: u64, opts: &LinkOptions) -> Result<QemuBoard, LinkError> {
-    super::board::check_pacing(opts)?;
+pub fn start(config: &BoardConfig, ticks: u64, timing: &LinkTiming) -> Result<QemuBoard, LinkError> {
     let image = board_image()?;
     let qemu = Qemu::spawn(&image)?;
-    BoardLink::start(qemu, "qemu", config, ticks, opts)
+    BoardLink::start(qemu, "qemu", config, ticks, timing)
 }
 
 /// `firmware/image` of this source tree.
@@ -167,7 +167,7 @@ pub fn board_image() -> Result<PathBuf, LinkError> {
 /// Whether `path` is a 32-bit little-endian ARM ELF executable.
 fn check_elf(path: &Path) -> Result<(), String> {
     let mut head = [0u8; 20];
-    let mut f = std::fs::File::open(path).map_err(|e| crate::scenario::io_reason(&e))?;
+    let mut f = std::fs::File::open(path).map_err(|e| crate::text::io_reason(&e))?;
     f.read_exact(&mut head).map_err(|_| "not a board image (too short for an ELF file)".to_string())?;
     if &head[..4] != b"\x7fELF" {
         return Err("not a board image (not an ELF file)".into());

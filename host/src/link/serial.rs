@@ -19,21 +19,29 @@ use std::time::{Duration, Instant};
 use firmware::BoardConfig;
 
 use super::board::{BoardLink, Port};
-use super::{LinkError, LinkOptions};
+use super::LinkError;
+use crate::scenario::LinkTiming;
 
 /// The serial transport: [`BoardLink`] over [`Serial`].
 pub type SerialBoard = BoardLink<Serial>;
 
-/// Opens `device` at `baud` and greets the board.
+/// The options of a serial link.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SerialOptions {
+    /// The tty.
+    pub device: PathBuf,
+    /// Its speed (ignored by ptys and USB CDC ports).
+    pub baud: u32,
+}
+
+/// Opens the line of `opts` and greets the board.
 pub fn start(
-    device: &Path,
-    baud: u32,
+    opts: &SerialOptions,
     config: &BoardConfig,
     ticks: u64,
-    opts: &LinkOptions,
+    timing: &LinkTiming,
 ) -> Result<SerialBoard, LinkError> {
-    super::board::check_pacing(opts)?;
-    BoardLink::start(Serial::open(device, baud)?, "serial", config, ticks, opts)
+    BoardLink::start(Serial::open(&opts.device, opts.baud)?, "serial", config, ticks, timing)
 }
 
 /// The termios speed of `baud`.
@@ -76,7 +84,7 @@ impl Serial {
             .write(true)
             .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
             .open(device)
-            .map_err(|e| bad(crate::scenario::io_reason(&e)))?;
+            .map_err(|e| bad(crate::text::io_reason(&e)))?;
         let fd = tty.as_raw_fd();
         // SAFETY: termios calls on an open descriptor, on a zeroed struct they fill.
         unsafe {

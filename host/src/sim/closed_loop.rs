@@ -1,18 +1,8 @@
-//! The closed loop: four stages stepped in one written-down order per
-//! control tick ([`ClosedLoop::step`]):
-//!
-//! 1. **sensor chain** ([`SensorChain`]): the plant's state at tick k as a
-//!    sensor frame;
-//! 2. **link** ([`Link`]): the frame to the board, the board's answer back;
-//! 3. **amplifier** ([`Amplifier`]): the answer's command, held or zeroed
-//!    without one, through the actuator's delay and dynamics;
-//! 4. **plant** ([`Plant`]): one control period with the actuator's force.
-//!
-//! With a transport delay of one sample or more, period k's force does not
-//! depend on command k: the plant integrates period k and the sensor chain
-//! samples tick k + 1 while the board computes (the look-ahead), and frame
-//! k + 1 leaves as soon as answer k is in. The same operations in the same
-//! order as without the overlap, so the same trace.
+//! The closed loop: the plant ([`Plant`]), its sensor chain
+//! ([`SensorChain`]), the board behind a [`Link`] and the amplifier
+//! ([`Amplifier`]), stepped one control tick at a time by
+//! [`ClosedLoop::step`], the one place the order of a tick's stages is
+//! written (sense, send, look-ahead, receive, actuate, integrate).
 
 use shared::channel::RxCounters;
 use shared::devices::{code_to_si, AdcFrame, CH_ACCEL_Y, CH_PROBE_Y};
@@ -125,8 +115,8 @@ pub struct ClosedLoop {
     /// The force applied over the last period (the accelerometer sees it).
     applied_n: f64,
     board: BoardCounts,
-    /// The next tick's sample, made ahead while the board computes.
-    next: Option<Result<Sample, PlantError>>,
+    /// The next tick's sample, made by the look-ahead while the board computes.
+    ahead: Option<Result<Sample, PlantError>>,
     /// Ticks of the run: nothing is sampled ahead for a tick past them.
     horizon: u64,
 }
@@ -144,44 +134,58 @@ impl ClosedLoop {
             design,
             applied_n: 0.0,
             board: BoardCounts::default(),
-            next: None,
+            ahead: None,
             horizon: sc.periods(sc.duration_s),
         })
     }
 
-    /// One control tick: sample, exchange frames, actuate, integrate.
+    /// One control tick, its stages in the one order they run:
+    ///
+    /// 1. **sense**: tick k's sample (made by tick k − 1's look-ahead, or now);
+    /// 2. **send**: frame k to the board, unless the look-ahead sent it;
+    /// 3. **look-ahead** (an actuator delay of a sample or more): period k
+    ///    does not depend on command k, so it is integrated while the board
+    ///    computes, and tick k + 1 is sensed and its frame made ready;
+    /// 4. **receive**: answer k; frame k + 1, if sensed ahead, leaves the
+    ///    moment answer k is in, before answer k is checked;
+    /// 5. **actuate**: the answer's command through the amplifier;
+    /// 6. **integrate** (no delay): period k with command k.
+    ///
+    /// With or without the look-ahead the same operations meet the same
+    /// data in the same order: the trace is the same bit for bit.
     pub fn step(&mut self) -> Result<TraceRow, RunError> {
         let plant_error = |error| RunError::Plant { error, partial: None };
-        // 1. Tick k's sample: made ahead during tick k - 1, or now.
-        let now = match self.next.take() {
+        // 1. Sense.
+        let now = match self.ahead.take() {
             Some(sample) => sample,
-            None => self.sample(),
+            None => self.sense(),
         }
         .map_err(plant_error)?;
         let k = now.frame.tick;
-        // 2. The frame to the board (unless it left ahead).
+        // 2. Send.
         if !now.sent {
             self.link.send(&now.frame)?;
         }
-        // 4, ahead: with a transport delay, period k while the board computes.
-        let overlap = self.design.actuator.delay_samples > 0;
-        let mut applied = 0.0;
-        if overlap {
-            applied = self.integrate(now.failed).map_err(plant_error)?;
-        }
-        // 2. The answer; the next frame leaves the moment it is in.
+        // 3. Look-ahead.
+        let ahead = self.design.actuator.delay_samples > 0;
+        let applied_ahead = if ahead { Some(self.look_ahead(now.failed).map_err(plant_error)?) } else { None };
+        // 4. Receive.
         self.link.receive(k)?;
-        self.send_ahead()?;
+        if let Some(Ok(next)) = &mut self.ahead {
+            self.link.send(&next.frame)?;
+            next.sent = true;
+        }
         let answer = self.link.answer(k);
         if let Some(f) = &answer {
             self.count_board(f);
         }
-        // 3. The command through the amplifier.
+        // 5. Actuate.
         let (command, board, host) = self.amplifier.command(answer.as_ref(), now.failed);
-        // 4. Without a delay, the period needs this command.
-        if !overlap {
-            applied = self.integrate(now.failed).map_err(plant_error)?;
-        }
+        // 6. Integrate.
+        let applied = match applied_ahead {
+            Some(applied) => applied,
+            None => self.integrate(now.failed).map_err(plant_error)?,
+        };
         let (s, fs) = (now.state, self.sensors.full_scale());
         Ok(TraceRow {
             t_s: now.t_s,
@@ -199,8 +203,8 @@ impl ClosedLoop {
         })
     }
 
-    /// Stage 1: the sensor chain samples the plant at the current tick.
-    fn sample(&mut self) -> Result<Sample, PlantError> {
+    /// Stage 1, sense: the sensor chain samples the plant at its current tick.
+    fn sense(&mut self) -> Result<Sample, PlantError> {
         let k = self.plant.tick();
         let state = *self.plant.state();
         // The chock accelerometer sees the acceleration just before the
@@ -209,29 +213,32 @@ impl ClosedLoop {
         let t_s = self.plant.time_s();
         let failed = self.amplifier.failed(k);
         let (adc, frame) = self.sensors.sample(k, t_s, &state, accel, failed);
-        self.link.prepare(&frame);
         Ok(Sample { t_s, state, adc, failed, frame, sent: false })
     }
 
-    /// Sends the sample made ahead, if there is one (its error stays the
-    /// next tick's to report).
-    fn send_ahead(&mut self) -> Result<(), RunError> {
-        if let Some(Ok(next)) = &mut self.next {
-            self.link.send(&next.frame)?;
-            next.sent = true;
+    /// Stage 3, look-ahead: period k integrated with the force already in
+    /// the actuator's delay line, then (within the run) tick k + 1 sensed
+    /// and its frame made ready to go (`Link::prepare`: codec and fault
+    /// channel) while the board computes tick k. Its contract: nothing it
+    /// touches depends on answer k. A failed sample stays the next tick's
+    /// to report.
+    fn look_ahead(&mut self, failed: bool) -> Result<f64, PlantError> {
+        let applied = self.integrate(failed)?;
+        if self.plant.tick() < self.horizon {
+            let next = self.sense();
+            if let Ok(sample) = &next {
+                self.link.prepare(&sample.frame);
+            }
+            self.ahead = Some(next);
         }
-        Ok(())
+        Ok(applied)
     }
 
-    /// Stage 4: one control period with the actuator's force, then (within
-    /// the run) the next tick's sample.
+    /// Stages 3 and 6: one control period with the actuator's force.
     fn integrate(&mut self, failed: bool) -> Result<f64, PlantError> {
         let applied = self.amplifier.force(failed);
         self.plant.step([0.0, applied])?;
         self.applied_n = applied;
-        if self.plant.tick() < self.horizon {
-            self.next = Some(self.sample());
-        }
         Ok(applied)
     }
 
@@ -276,7 +283,7 @@ impl ClosedLoop {
     /// the plant before the change.
     pub fn plant_mut(&mut self) -> &mut Plant {
         self.horizon = 0;
-        debug_assert!(self.next.is_none(), "plant changed after a sample was made ahead");
+        debug_assert!(self.ahead.is_none(), "plant changed after a sample was made ahead");
         &mut self.plant
     }
 
@@ -285,8 +292,14 @@ impl ClosedLoop {
         &self.design
     }
 
-    /// The link.
-    pub fn link_mut(&mut self) -> &mut dyn Link {
-        self.link.as_mut()
+    /// Ends the link ([`Link::close`]): the peer stopped and reaped, what
+    /// the link measured.
+    pub fn close_link(&mut self) -> Result<Option<crate::link::LinkStats>, RunError> {
+        Ok(self.link.close()?)
+    }
+
+    /// The link's name for summaries.
+    pub fn link_name(&self) -> &'static str {
+        self.link.name()
     }
 }

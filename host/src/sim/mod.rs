@@ -16,13 +16,14 @@ use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
 use shared::Words;
 
 use crate::design::{design, Design};
-use crate::link::board::BoardKind;
-use crate::link::{inproc, qemu, serial, Cause, FirmwareProcess, Framed, Link, LinkError, LinkOptions};
+use crate::link::{Cause, LinkChoice, LinkError};
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::HostStatus;
 pub use closed_loop::{ClosedLoop, TraceRow};
-pub use run::{run_loop, run_loop_with, BadSamples, FaultStats, RunSummary, Window};
+pub use run::{
+    run_loop, run_loop_with, BadSamples, FaultStats, RowObserver, RunStats, RunSummary, TelemetryTap, Trace, Window,
+};
 pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint, Validity};
 
 /// Why a run did not complete.
@@ -131,8 +132,8 @@ pub fn build_model(spec: &PlantSpec) -> Result<Model, InputError> {
 
 fn io(path: Option<&Path>, e: std::io::Error) -> RunError {
     match path {
-        Some(p) => RunError::Io(format!("cannot write {}: {}", p.display(), crate::scenario::io_reason(&e))),
-        None => RunError::Io(crate::scenario::io_reason(&e)),
+        Some(p) => RunError::Io(format!("cannot write {}: {}", p.display(), crate::text::io_reason(&e))),
+        None => RunError::Io(crate::text::io_reason(&e)),
     }
 }
 
@@ -214,51 +215,30 @@ fn designed(sc: &Scenario) -> Result<(Model, Design), InputError> {
     Ok((model, d))
 }
 
-/// Builds the in-process loop of a scenario: the board called directly.
+/// Builds the loop of a scenario over `link`, and the telemetry tap its
+/// peer offers (the run's observer publishes on it).
+pub fn build_loop(sc: &Scenario, link: &LinkChoice) -> Result<(ClosedLoop, Option<TelemetryTap>), RunError> {
+    let (model, d) = designed(sc)?;
+    let opened = link.open(sc, &d)?;
+    let tap = opened.tap.map(|publisher| TelemetryTap::new(publisher, sc.link.telemetry_every));
+    Ok((ClosedLoop::new(sc, &model, d, opened.link)?, tap))
+}
+
+/// One run over `link`; trace to `out` if given.
+pub fn simulate(sc: &Scenario, link: &LinkChoice, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    let (lp, tap) = build_loop(sc, link)?;
+    run_loop(sc, lp, tap, out)
+}
+
+/// The in-process loop of a scenario (the board called directly), which
+/// studies, sweeps and tests step themselves.
 pub fn inproc_loop(sc: &Scenario) -> Result<ClosedLoop, InputError> {
     let (model, d) = designed(sc)?;
-    ClosedLoop::new(sc, &model, d, inproc::link(&d, &sc.fault)?)
+    let link = LinkChoice::Inproc.open(sc, &d).map_err(|e| InputError(e.message))?.link;
+    ClosedLoop::new(sc, &model, d, link)
 }
 
 /// One run in-process; trace to `out` if given.
 pub fn simulate_inproc(sc: &Scenario, out: Option<&Path>) -> Result<RunSummary, RunError> {
-    run_loop(sc, inproc_loop(sc)?, out)
-}
-
-/// Builds the loop of a scenario with the firmware in its own process.
-pub fn process_loop(sc: &Scenario, opts: LinkOptions) -> Result<ClosedLoop, RunError> {
-    let (model, d) = designed(sc)?;
-    let process = FirmwareProcess::start(&d.board, sc.plant.control_rate_hz, opts)?;
-    let link = Framed::new(process, sc.fault.sensor, sc.fault.actuator);
-    Ok(ClosedLoop::new(sc, &model, d, Box::new(link))?)
-}
-
-/// One run with the firmware in its own process; trace to `out` if given.
-pub fn simulate_process(sc: &Scenario, opts: LinkOptions, out: Option<&Path>) -> Result<RunSummary, RunError> {
-    run_loop(sc, process_loop(sc, opts)?, out)
-}
-
-/// Builds the loop of a scenario with the board elsewhere, speaking
-/// `firmware::stream`: the image under QEMU, or a board on a serial line.
-pub fn board_loop(sc: &Scenario, opts: &LinkOptions, kind: &BoardKind) -> Result<ClosedLoop, RunError> {
-    let (model, d) = designed(sc)?;
-    let ticks = sc.periods(sc.duration_s);
-    let (sensor, actuator) = (sc.fault.sensor, sc.fault.actuator);
-    let link: Box<dyn Link> = match kind {
-        BoardKind::Qemu => Box::new(Framed::new(qemu::start(&d.board, ticks, opts)?, sensor, actuator)),
-        BoardKind::Serial { device, baud } => {
-            Box::new(Framed::new(serial::start(device, *baud, &d.board, ticks, opts)?, sensor, actuator))
-        }
-    };
-    Ok(ClosedLoop::new(sc, &model, d, link)?)
-}
-
-/// One run with the board elsewhere ([`board_loop`]); trace to `out` if given.
-pub fn simulate_board(
-    sc: &Scenario,
-    opts: &LinkOptions,
-    kind: &BoardKind,
-    out: Option<&Path>,
-) -> Result<RunSummary, RunError> {
-    run_loop(sc, board_loop(sc, opts, kind)?, out)
+    simulate(sc, &LinkChoice::Inproc, out)
 }

@@ -1,13 +1,13 @@
 //! One closed-loop run: the loop stepped over the scenario's ticks, each
-//! [`TraceRow`] handed to its observers: the trace file, the run's
-//! statistics ([`RunStats`]: peaks, steady windows, Poincaré strobes,
-//! status counts) and the telemetry taps.
+//! [`TraceRow`] handed to its [`RowObserver`]s: the trace file ([`Trace`]),
+//! the run's statistics ([`RunStats`]: peaks, steady windows, Poincaré
+//! strobes, status counts) and the telemetry tap ([`TelemetryTap`]).
 
 use std::path::Path;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
 
-use ipc::telemetry::Telemetry;
+use ipc::telemetry::{Telemetry, TelemetryPublisher};
 use shared::channel::{Injected, RxCounters};
 use shared::plant::State;
 use shared::wire::BoardStatus;
@@ -243,7 +243,7 @@ impl RunStats {
     }
 
     /// Row `k`, and the state at the end of its period.
-    pub fn observe(&mut self, k: u64, r: &TraceRow, after: &State) {
+    fn add(&mut self, k: u64, r: &TraceRow, after: &State) {
         self.peak_force_n = self.peak_force_n.max(r.u_y_n.abs());
         self.peak_command_n = self.peak_command_n.max(r.u_cmd_n.abs());
         self.limited_ticks += u64::from(r.board.contains(BoardStatus::LIMITED));
@@ -271,41 +271,105 @@ impl RunStats {
     }
 }
 
-/// The telemetry sample of row `k`.
-fn telemetry(k: u64, r: &TraceRow) -> Telemetry {
-    Telemetry {
-        tick: k,
-        t_s: r.t_s,
-        x_m: r.x_m,
-        y_m: r.y_m,
-        z_m: r.z_m,
-        xdot_m_s: r.xdot_m_s,
-        ydot_m_s: r.ydot_m_s,
-        u_y_n: r.u_y_n,
-        u_cmd_n: r.u_cmd_n,
-        status: u32::from(r.status_bits()),
-        _reserved: 0,
+/// What watches a run tick by tick: each row and the plant's state at the
+/// end of its period, in tick order, as rapier hands its events to an
+/// `EventHandler`. The run owns its observers: the trace file ([`Trace`]),
+/// the statistics ([`RunStats`]) and the telemetry tap ([`TelemetryTap`]).
+/// A new statistic is an observer (or a field of [`RunStats`]).
+pub trait RowObserver {
+    /// Row `k`, and the state at the end of its period.
+    fn observe(&mut self, k: u64, row: &TraceRow, after: &State) -> Result<(), RunError>;
+}
+
+impl RowObserver for RunStats {
+    fn observe(&mut self, k: u64, row: &TraceRow, after: &State) -> Result<(), RunError> {
+        self.add(k, row, after);
+        Ok(())
     }
 }
 
-/// One closed-loop run; trace to `out` if given.
-pub fn run_loop(sc: &Scenario, lp: ClosedLoop, out: Option<&Path>) -> Result<RunSummary, RunError> {
-    run_loop_with(sc, lp, out, false)
+/// The trace file of a run: every `sim.record_every`-th row, its digest
+/// and (for `regress`) its fingerprint.
+pub struct Trace<'a> {
+    writer: TraceWriter,
+    every: u64,
+    out: Option<&'a Path>,
 }
 
-/// [`run_loop`], keeping a [`Fingerprint`] of the trace when `fingerprint`.
+impl<'a> Trace<'a> {
+    /// The trace of a run of `sc` to `out` (none: the digest alone).
+    pub fn create(sc: &Scenario, out: Option<&'a Path>, fingerprint: bool) -> Result<Self, RunError> {
+        let mut writer = TraceWriter::create(out, &TraceRow::COLUMNS).map_err(|e| io(out, e))?;
+        if fingerprint {
+            writer = writer.with_fingerprint(&TraceRow::COLUMNS, sc.periods(sc.duration_s) as usize);
+        }
+        Ok(Self { writer, every: u64::from(sc.record_every), out })
+    }
+}
+
+impl RowObserver for Trace<'_> {
+    fn observe(&mut self, k: u64, row: &TraceRow, _after: &State) -> Result<(), RunError> {
+        if k % self.every == 0 {
+            self.writer.row(&row.values()).map_err(|e| io(self.out, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// The telemetry of a run for outside taps: every `link.telemetry_every`-th
+/// row, published where the link's peer offers it.
+pub struct TelemetryTap {
+    publisher: TelemetryPublisher,
+    every: u64,
+}
+
+impl TelemetryTap {
+    /// A tap on `publisher`, one sample every `every` ticks (0: none).
+    pub fn new(publisher: TelemetryPublisher, every: u32) -> Self {
+        Self { publisher, every: u64::from(every) }
+    }
+}
+
+impl RowObserver for TelemetryTap {
+    fn observe(&mut self, k: u64, r: &TraceRow, _after: &State) -> Result<(), RunError> {
+        if self.every > 0 && k % self.every == 0 {
+            self.publisher.publish(&Telemetry {
+                tick: k,
+                t_s: r.t_s,
+                x_m: r.x_m,
+                y_m: r.y_m,
+                z_m: r.z_m,
+                xdot_m_s: r.xdot_m_s,
+                ydot_m_s: r.ydot_m_s,
+                u_y_n: r.u_y_n,
+                u_cmd_n: r.u_cmd_n,
+                status: u32::from(r.status_bits()),
+                _reserved: 0,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One closed-loop run; trace to `out` if given, telemetry to `tap`.
+pub fn run_loop(
+    sc: &Scenario,
+    lp: ClosedLoop,
+    tap: Option<TelemetryTap>,
+    out: Option<&Path>,
+) -> Result<RunSummary, RunError> {
+    run_loop_with(sc, lp, tap, Trace::create(sc, out, false)?)
+}
+
+/// [`run_loop`] into a [`Trace`] made by the caller (with a fingerprint:
+/// `regress`).
 pub fn run_loop_with(
     sc: &Scenario,
     mut lp: ClosedLoop,
-    out: Option<&Path>,
-    fingerprint: bool,
+    mut tap: Option<TelemetryTap>,
+    mut trace: Trace,
 ) -> Result<RunSummary, RunError> {
     let periods = sc.periods(sc.duration_s);
-    let mut trace = TraceWriter::create(out, &TraceRow::COLUMNS).map_err(|e| io(out, e))?;
-    if fingerprint {
-        trace = trace.with_fingerprint(&TraceRow::COLUMNS, periods as usize);
-    }
-    let telemetry_every = u64::from(sc.link.telemetry_every);
     let mut stats = RunStats::new(sc, &lp, periods);
     let _active = super::Active::start();
     let started = Instant::now();
@@ -321,25 +385,24 @@ pub fn run_loop_with(
             Err(e) => {
                 // A dead peer cannot be told to stop; everything else can.
                 if !matches!(e, RunError::Peer { .. }) {
-                    let _ = lp.link_mut().finish();
+                    let _ = lp.close_link();
                 }
-                let partial = trace.abandon().map_err(|e| io(out, e))?;
+                let partial = trace.writer.abandon().map_err(|e| io(trace.out, e))?;
                 return Err(e.with_partial(partial));
             }
         };
-        stats.observe(k, &row, lp.plant().state());
-        if k % u64::from(sc.record_every) == 0 {
-            trace.row(&row.values()).map_err(|e| io(out, e))?;
-        }
-        if telemetry_every > 0 && k % telemetry_every == 0 {
-            lp.link_mut().telemetry(&telemetry(k, &row));
+        let after = lp.plant().state();
+        stats.observe(k, &row, after)?;
+        trace.observe(k, &row, after)?;
+        if let Some(tap) = &mut tap {
+            tap.observe(k, &row, after)?;
         }
     }
     let loop_s = started.elapsed().as_secs_f64();
-    let link = lp.link_mut().finish()?;
-    let fingerprint = trace.take_fingerprint();
-    let samples = trace.rows();
-    let digest = trace.finish().map_err(|e| io(out, e))?;
+    let link = lp.close_link()?;
+    let fingerprint = trace.writer.take_fingerprint();
+    let samples = trace.writer.rows();
+    let digest = trace.writer.finish().map_err(|e| io(trace.out, e))?;
     Ok(RunSummary {
         digest,
         samples,
@@ -356,7 +419,7 @@ pub fn run_loop_with(
         status_seen: stats.status_seen,
         design: *lp.design(),
         loop_s,
-        link_name: lp.link_mut().name(),
+        link_name: lp.link_name(),
         link,
         fingerprint,
         faults: lp.fault_stats(),

@@ -118,7 +118,7 @@ pub fn resonance(sc: &Scenario, model: &Model, axis: Axis) -> Result<PrimaryReso
             "{k_key} = {k:.3e}: the {} mode (ω = {:.3e} rad/s, damping ratio {}) is no resonance Eq. 43 describes (it needs a damping ratio below {ZETA_MAX}); use {k_key} >= {k_min:.3e}",
             axis.as_str(),
             r.omega_rad_s,
-            crate::scenario::short_number(zeta)
+            crate::text::short_number(zeta)
         )));
     }
     Ok(r)

@@ -1,0 +1,94 @@
+//! People's text in and out: numbers and values as messages show them
+//! (short, clipped, on one line), `MIN:MAX:N` ranges, files read with a
+//! bound, and I/O errors as one-line reasons.
+
+use std::path::Path;
+
+use crate::scenario::InputError;
+
+/// A number as a message shows it: four significant digits, in exponent
+/// form outside [1e-3, 1e6) (a damping ratio of 2.6e150, not 150 digits).
+pub fn short_number(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    if !(1e-3..1e6).contains(&a) {
+        return format!("{x:.3e}");
+    }
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        s
+    }
+}
+
+/// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.
+pub fn clip(text: &str) -> String {
+    let mut shown = one_line(&text.chars().take(SHOWN_MAX).collect::<String>());
+    if text.chars().nth(SHOWN_MAX).is_some() {
+        shown.push('…');
+    }
+    shown
+}
+
+/// User text as one line of a message: control characters (a newline in a
+/// quoted TOML key, say) shown escaped.
+pub fn one_line(text: &str) -> String {
+    text.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+}
+
+/// Longest value an error message repeats in full.
+const SHOWN_MAX: usize = 40;
+
+/// `MIN:MAX:N` → N evenly spaced values.
+pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
+    let bad =
+        |why: &str| InputError(format!("{}: {why}; expected MIN:MAX:N, e.g. -20:60:401", clip(&format!("{text:?}"))));
+    let parts: Vec<&str> = text.split(':').collect();
+    if parts.len() != 3 {
+        return Err(bad("three fields needed"));
+    }
+    let min: f64 = parts[0].trim().parse().map_err(|_| bad("MIN is not a number"))?;
+    let max: f64 = parts[1].trim().parse().map_err(|_| bad("MAX is not a number"))?;
+    let n: usize = parts[2].trim().parse().map_err(|_| bad("N is not a whole number"))?;
+    if !(min.is_finite() && max.is_finite()) || min.abs() > 1e4 || max.abs() > 1e4 {
+        return Err(bad("MIN and MAX must be finite, within ±1e4 rad/s"));
+    }
+    if max < min {
+        return Err(bad("MAX must be >= MIN"));
+    }
+    if !(1..=1_000_000).contains(&n) || (n == 1 && max != min) {
+        return Err(bad("N must be in [2, 1000000] (or 1 with MIN = MAX)"));
+    }
+    Ok((0..n).map(|i| if n == 1 { min } else { min + (max - min) * i as f64 / (n - 1) as f64 }).collect())
+}
+
+/// Bytes a scenario or campaign file may have: far above any real one (the
+/// built-in scenario written out is 3 kB), so that a source that never ends
+/// (`--scenario /dev/zero`, a pipe from `yes`) is refused, not read forever.
+pub const FILE_MAX: u64 = 1 << 20;
+
+/// Reads a scenario or campaign file of at most [`FILE_MAX`] bytes of UTF-8.
+pub fn read_bounded(path: &Path) -> Result<String, InputError> {
+    use std::io::Read;
+    let what = |why: String| InputError(format!("cannot read {}: {why}", path.display()));
+    let file = std::fs::File::open(path).map_err(|e| what(io_reason(&e)))?;
+    let mut bytes = Vec::new();
+    file.take(FILE_MAX + 1).read_to_end(&mut bytes).map_err(|e| what(io_reason(&e)))?;
+    if bytes.len() as u64 > FILE_MAX {
+        return Err(what(format!("more than {} KiB (a scenario file is a few kB of TOML)", FILE_MAX >> 10)));
+    }
+    String::from_utf8(bytes).map_err(|_| what("not UTF-8 text".into()))
+}
+
+/// The reason of an I/O error without the "(os error N)" tail.
+pub fn io_reason(e: &std::io::Error) -> String {
+    let s = e.to_string();
+    match s.find(" (os error") {
+        Some(i) => s[..i].to_lowercase(),
+        None => s,
+    }
+}

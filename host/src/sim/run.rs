@@ -309,7 +309,7 @@ impl<'a> Trace<'a> {
 
 impl RowObserver for Trace<'_> {
     fn observe(&mut self, k: u64, row: &TraceRow, _after: &State) -> Result<(), RunError> {
-        if k % self.every == 0 {
+        if k.is_multiple_of(self.every) {
             self.writer.row(&row.values()).map_err(|e| io(self.out, e))?;
         }
         Ok(())
@@ -332,7 +332,7 @@ impl TelemetryTap {
 
 impl RowObserver for TelemetryTap {
     fn observe(&mut self, k: u64, r: &TraceRow, _after: &State) -> Result<(), RunError> {
-        if self.every > 0 && k % self.every == 0 {
+        if self.every > 0 && k.is_multiple_of(self.every) {
             self.publisher.publish(&Telemetry {
                 tick: k,
                 t_s: r.t_s,

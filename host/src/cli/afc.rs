@@ -8,9 +8,10 @@ use serde::Serialize;
 use shared::resonance::PrimaryResonance;
 
 use super::common::{print_json, terminal_table, write_error, CurveArgs};
+use super::CliError;
 use crate::output::AtomicFile;
 use crate::scenario::Scenario;
-use crate::sim::{self, RunError};
+use crate::sim;
 use shared::{Axis, Words};
 
 #[derive(clap::Args, Debug)]
@@ -58,7 +59,7 @@ pub struct Summary {
 
 /// The curve of a scenario over `sigmas` (CSV) and its summary; `out` is
 /// where the CSV is said to go.
-pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(String, Summary), RunError> {
+pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(String, Summary), CliError> {
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, axis)?;
     let v = sim::Validity::new(&model, &r, axis);
@@ -86,7 +87,7 @@ pub fn curve(sc: &Scenario, axis: Axis, sigmas: &[f64], out: &Path) -> Result<(S
     Ok((csv, summary))
 }
 
-pub fn main(Args { curve: a }: Args) -> Result<(), RunError> {
+pub fn main(Args { curve: a }: Args) -> Result<(), CliError> {
     let (sc, sigmas) = a.load()?;
     let out = a.out;
     let (csv, summary) = curve(&sc, a.axis, &sigmas, &out)?;

@@ -1,7 +1,7 @@
 //! `mill-host bench`: the closed loop's cost over each transport ([`crate::bench`]).
 
 use super::common::{print_json, Common, IpcPrefix};
-use crate::sim::RunError;
+use super::CliError;
 
 #[derive(clap::Args, Debug)]
 #[command(mut_arg("ipc_prefix", |a| a.help("iceoryx2 prefix of the runs' resources")))]
@@ -15,7 +15,7 @@ pub struct Args {
     common: Common,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
     let b = crate::bench::run(&sc, &a.prefix.ipc_prefix)?;
     if a.json {

@@ -2,6 +2,7 @@
 //! grid of scenario keys, sharded over machines ([`crate::campaign`]).
 
 use super::common::outln;
+use super::CliError;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
@@ -101,7 +102,7 @@ pub enum Args {
     },
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     match a {
         Args::Plan { file, force, cases } => plan(&file, force, cases),
         Args::Run { file, out, shard, threads, force } => {
@@ -139,7 +140,7 @@ fn threads_of(threads: Option<usize>) -> Result<usize, InputError> {
 
 /// Loads and plans a campaign, with its fields checked against what a case
 /// of its kind reports (one short probe run).
-fn load(file: &Path, force: bool) -> Result<(Campaign, f64), RunError> {
+fn load(file: &Path, force: bool) -> Result<(Campaign, f64), CliError> {
     let c = Campaign::load(file, force)?;
     let first = c.cases.first().ok_or_else(|| InputError(format!("{}: no cases", file.display())))?;
     let (summary, seconds) = probe(&c, first)?;
@@ -162,7 +163,7 @@ fn load(file: &Path, force: bool) -> Result<(Campaign, f64), RunError> {
 /// the two times (a fixed cost, the design and set-up, plus a cost per
 /// simulated second; one short run scaled up would count the fixed cost
 /// once per hundredth of a second).
-fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), RunError> {
+fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), CliError> {
     let sc = c.scenario(case)?;
     // A copy of the case whose simulated time is at most `cap` (per sweep
     // point: settling and measuring), with that simulated time.
@@ -183,7 +184,7 @@ fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), RunError> {
             RunKind::Afc { .. } | RunKind::Regress { .. } => (s, 1.0),
         }
     };
-    let timed = |s: &Scenario| -> Result<(Value, f64), RunError> {
+    let timed = |s: &Scenario| -> Result<(Value, f64), CliError> {
         let started = Instant::now();
         let summary = run_one(&c.kind, s, case).map_err(|e| InputError(format!("case 1: {e}")))?;
         Ok((summary, started.elapsed().as_secs_f64()))
@@ -265,7 +266,7 @@ struct PlanSummary<'a> {
     expected_cpu_s: f64,
 }
 
-fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
+fn plan(file: &Path, force: bool, cases: bool) -> Result<(), CliError> {
     let (c, per_case) = load(file, force)?;
     let cpu = per_case * c.cases.len() as f64;
     eprintln!(
@@ -310,7 +311,7 @@ fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
     }
 }
 
-fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), RunError> {
+fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), CliError> {
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let runner: &Runner = &|c: &Campaign, case: &Case| {
@@ -334,10 +335,10 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
         started.elapsed().as_secs_f64(),
         out.join("records").display()
     );
-    sim::check_interrupt(0.0)
+    Ok(sim::check_interrupt(0.0)?)
 }
 
-fn report(s: &MergeSummary) -> Result<(), RunError> {
+fn report(s: &MergeSummary) -> Result<(), CliError> {
     print_json(s)?;
     eprintln!(
         "campaign {:?}: {} of {} cases done, {} failed, {} missing; {:.1} s CPU ({:.2} cases per core-second); table {}",
@@ -357,11 +358,12 @@ fn report(s: &MergeSummary) -> Result<(), RunError> {
             "{} cases have no record yet (first {}); run or submit the campaign again to run only them",
             s.missing.len(),
             s.missing[0]
-        )))
+        ))
+        .into())
     }
 }
 
-fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool) -> Result<(), RunError> {
+fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool) -> Result<(), CliError> {
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
@@ -403,7 +405,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     }
     if sim::INTERRUPTED.load(Relaxed) {
         eprintln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
-        return sim::check_interrupt(0.0);
+        return Ok(sim::check_interrupt(0.0)?);
     }
     for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
         eprintln!("  task {task}: {state}");

@@ -2,6 +2,7 @@
 //! Eq. 27 and the modal constants of Eq. 31.
 
 use super::common::outln;
+use super::CliError;
 use serde::Serialize;
 
 use shared::coefficients::{A_NAMES, B_NAMES};
@@ -9,7 +10,7 @@ use shared::plant::Model;
 
 use super::common::{print_json, Common};
 use crate::scenario::Scenario;
-use crate::sim::{self, RunError};
+use crate::sim;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -20,7 +21,7 @@ pub struct Args {
     common: Common,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
     let model = sim::build_model(&sc.plant)?;
     if a.json {
@@ -118,7 +119,7 @@ fn overridden(sc: &Scenario) -> Vec<String> {
         .collect()
 }
 
-fn print_table(model: &Model, sc: &Scenario) -> Result<(), RunError> {
+fn print_table(model: &Model, sc: &Scenario) -> Result<(), CliError> {
     let st = model.gap.steady();
     let c = &model.modal;
     let over = overridden(sc);

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use serde::Serialize;
 
+use super::CliError;
 use crate::link::{self, LinkChoice, LinkRequest, Pacing};
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
@@ -177,17 +178,17 @@ pub fn json_text<T: Serialize>(v: &T) -> String {
 }
 
 /// A summary as pretty JSON on stdout, for programs.
-pub fn print_json<T: Serialize>(v: &T) -> Result<(), RunError> {
+pub fn print_json<T: Serialize>(v: &T) -> Result<(), CliError> {
     out(format_args!("{}\n", json_text(v)))
 }
 
 /// Writes to standard output. A reader that went away (`| head -1`) ends
-/// the command quietly ([`RunError::OutputClosed`]); a full disk or another
+/// the command quietly ([`CliError::OutputClosed`]); a full disk or another
 /// failure is a one-line error: never a panic.
-pub fn out(text: std::fmt::Arguments) -> Result<(), RunError> {
+pub fn out(text: std::fmt::Arguments) -> Result<(), CliError> {
     ipc::os::write_stdout(text).map_err(|e| match e {
-        ipc::os::StdoutError::Closed => RunError::OutputClosed,
-        ipc::os::StdoutError::Failed(line) => RunError::Io(line),
+        ipc::os::StdoutError::Closed => CliError::OutputClosed,
+        ipc::os::StdoutError::Failed(line) => RunError::Io(line).into(),
     })
 }
 

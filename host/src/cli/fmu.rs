@@ -12,6 +12,7 @@ use std::process::Command;
 use serde::Serialize;
 
 use super::common::{check_out, print_json, Common};
+use super::CliError;
 use crate::fmu::{self, Role, MODEL_IDENTIFIER};
 use crate::output::AtomicFile;
 use crate::sim::RunError;
@@ -43,14 +44,12 @@ struct Summary {
     bytes: u64,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let three = match a.fmi.trim() {
         "2" | "2.0" => false,
         "3" | "3.0" => true,
         other => {
-            return Err(RunError::Input(crate::scenario::InputError(format!(
-                "--fmi {other}: the FMI version must be 2 or 3"
-            ))))
+            return Err(crate::scenario::InputError(format!("--fmi {other}: the FMI version must be 2 or 3")).into())
         }
     };
     let sc = a.common.load()?;

@@ -10,6 +10,7 @@
 
 use clap::{Parser, Subcommand};
 
+use crate::scenario::InputError;
 use crate::sim::{self, RunError};
 
 mod afc;
@@ -37,6 +38,45 @@ pub const EXIT_PEER_FAILED: i32 = 3;
 pub const EXIT_OUTPUT_CLOSED: i32 = 141;
 /// Exit code of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT).
 pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// Why a command failed: the layers' errors, and the command line's own.
+/// [`CliError::exit_code`] is the one place the exit codes are decided.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// A run, a study or its outputs failed, or the input was refused.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// Regression cases did not match their golden fingerprints.
+    #[error("{0}")]
+    Mismatch(String),
+    /// Standard output was closed by its reader (`| head -1`): the command
+    /// ends quietly.
+    #[error("standard output closed")]
+    OutputClosed,
+}
+
+impl From<InputError> for CliError {
+    fn from(e: InputError) -> Self {
+        Self::Run(RunError::Input(e))
+    }
+}
+
+impl CliError {
+    /// The exit code of this failure (the module documentation's table).
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            // As a process killed by SIGPIPE (128 + 13) would end.
+            Self::OutputClosed => EXIT_OUTPUT_CLOSED,
+            Self::Run(RunError::Interrupted { .. }) => EXIT_INTERRUPTED,
+            // Whatever failed after Ctrl-C (a build or a child it also
+            // reached) failed because of it.
+            _ if sim::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => EXIT_INTERRUPTED,
+            Self::Run(RunError::Input(_)) => EXIT_BAD_INPUT,
+            Self::Run(RunError::Peer { .. }) => EXIT_PEER_FAILED,
+            Self::Run(_) | Self::Mismatch(_) => EXIT_RUN_FAILED,
+        }
+    }
+}
 
 #[derive(Parser, Debug)]
 #[command(
@@ -108,10 +148,11 @@ pub fn main() -> i32 {
             // closed pipe 141, a full disk one line and 1).
             return match common::out(format_args!("{}", e.render())) {
                 Ok(()) => 0,
-                Err(RunError::OutputClosed) => EXIT_OUTPUT_CLOSED,
                 Err(e) => {
-                    eprintln!("error: {e}");
-                    EXIT_RUN_FAILED
+                    if !matches!(e, CliError::OutputClosed) {
+                        eprintln!("error: {e}");
+                    }
+                    e.exit_code()
                 }
             };
         }
@@ -139,27 +180,18 @@ pub fn main() -> i32 {
             std::process::exit(EXIT_INTERRUPTED);
         }
     });
-    let result = dispatch(cli.command);
-    if let Err(e) = &result {
-        if !matches!(e, RunError::OutputClosed) {
-            eprintln!("error: {e}");
-        }
-    }
-    match result {
+    match dispatch(cli.command) {
         Ok(()) => 0,
-        // As a process killed by SIGPIPE (128 + 13) would end.
-        Err(RunError::OutputClosed) => EXIT_OUTPUT_CLOSED,
-        Err(RunError::Interrupted { .. }) => EXIT_INTERRUPTED,
-        // Whatever failed after Ctrl-C (a build or a child it also reached)
-        // failed because of it.
-        Err(_) if sim::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => EXIT_INTERRUPTED,
-        Err(RunError::Input(_)) => EXIT_BAD_INPUT,
-        Err(RunError::Peer { .. }) => EXIT_PEER_FAILED,
-        Err(_) => EXIT_RUN_FAILED,
+        Err(e) => {
+            if !matches!(e, CliError::OutputClosed) {
+                eprintln!("error: {e}");
+            }
+            e.exit_code()
+        }
     }
 }
 
-fn dispatch(cmd: Command) -> Result<(), RunError> {
+fn dispatch(cmd: Command) -> Result<(), CliError> {
     match cmd {
         Command::Run(a) => run::main(a),
         Command::Simulate(a) => simulate::main(a),

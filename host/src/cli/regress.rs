@@ -1,6 +1,7 @@
 //! `mill-host regress`: every scenario against its golden digest ([`crate::regress`]).
 
 use super::common::outln;
+use super::CliError;
 use std::path::PathBuf;
 
 use super::common::write_error;
@@ -24,7 +25,7 @@ pub struct Args {
     golden: PathBuf,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let cases = regress::cases(&a.scenarios)?;
     if let Some(t) = a.threads {
         if t == 0 || t > regress::MAX_THREADS {
@@ -75,11 +76,11 @@ pub fn main(a: Args) -> Result<(), RunError> {
         started.elapsed().as_secs_f64()
     )?;
     if not_run > 0 {
-        return Err(RunError::Interrupted { t_s: f64::NAN, partial: None });
+        return Err(RunError::Interrupted { t_s: f64::NAN, partial: None }.into());
     }
     if failed.is_empty() {
         Ok(())
     } else {
-        Err(RunError::Mismatch(format!("regression failed: {}", failed.join(", "))))
+        Err(CliError::Mismatch(format!("regression failed: {}", failed.join(", "))))
     }
 }

@@ -4,6 +4,7 @@
 //! `index.html`.
 
 use super::common::outln;
+use super::CliError;
 use std::path::PathBuf;
 
 use serde::Serialize;
@@ -49,7 +50,7 @@ pub struct Args {
     common: Common,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
     let word = if a.inproc { "inproc" } else { a.link.map_or("ipc", |k| k.word) };
     let request = LinkRequest {
@@ -83,7 +84,7 @@ struct Summary {
 }
 
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
-fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -> Result<(), RunError> {
+fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -> Result<(), CliError> {
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
@@ -102,7 +103,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = sim::simulate(&off, &link, Some(&dir.join("trace-off.csv")))?;
         let s_on = sim::simulate(&on, &link, Some(&dir.join("trace-on.csv")))?;
-        Ok::<_, RunError>((s_off, s_on))
+        Ok::<_, CliError>((s_off, s_on))
     })?;
     // The loops alone: not the firmware's build on first use, nor its start.
     let wall = s_off.loop_s + s_on.loop_s;

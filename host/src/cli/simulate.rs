@@ -10,6 +10,7 @@ use shared::control::LawKind;
 use shared::{Axis, Words};
 
 use super::common::{check_out, json_text, print_json, with_progress, write_error, Common, LinkArgs};
+use super::CliError;
 use crate::link::{percentile_us, sorted, LinkStats, Samples};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
@@ -30,7 +31,7 @@ pub struct Args {
     common: Common,
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
     let opts = a.link.choice()?;
     let out = match (&a.out, &a.report) {
@@ -409,7 +410,7 @@ fn print_table(s: &sim::RunSummary) {
 
 /// The report of the run: its plots and `index.html` in `dir`.
 /// Writes the report's plots and page; the files it wrote.
-fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
+fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
     let model = sim::build_model(&sc.plant)?;
     let d = &sc.plant.disturbance;
     let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
@@ -445,5 +446,5 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
         limits: Some(crate::report::Limits::new(&model, &sc.plant.disturbance)),
         files: vec!["summary.json".into()],
     };
-    report.write(dir).map_err(|e| write_error(dir, e))
+    Ok(report.write(dir).map_err(|e| write_error(dir, e))?)
 }

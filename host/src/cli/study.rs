@@ -1,13 +1,13 @@
 //! `mill-host study`: the paper's parameter studies ([`crate::study`]).
 
 use super::common::outln;
+use super::CliError;
 use std::path::{Path, PathBuf};
 
 use super::common::{with_progress, Common};
 use crate::hopf;
 use crate::internal_resonance;
 use crate::scenario::InputError;
-use crate::sim::RunError;
 use crate::stability;
 use crate::study::{self, Study, STUDIES};
 
@@ -39,7 +39,7 @@ fn check_files(dir: &Path, files: &[String]) -> Result<(), InputError> {
     Ok(())
 }
 
-pub fn main(a: Args) -> Result<(), RunError> {
+pub fn main(a: Args) -> Result<(), CliError> {
     let figure = !matches!(a.name.as_str(), "hopf" | "stability" | internal_resonance::NAME);
     if a.points.is_some() && !figure {
         return Err(
@@ -100,7 +100,7 @@ pub fn main(a: Args) -> Result<(), RunError> {
 
 /// `study hopf`: every input checked and every model built before the
 /// first run (docs/model.md §3.8).
-fn hopf_main(a: &Args) -> Result<(), RunError> {
+fn hopf_main(a: &Args) -> Result<(), CliError> {
     let speeds = hopf::speeds(&a.over)?;
     let sc = hopf::scenario(a.common.scenario.as_deref(), &a.common.sets)?;
     let points = hopf::prepare(&sc, &speeds)?;

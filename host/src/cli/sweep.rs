@@ -7,9 +7,10 @@ use serde::Serialize;
 
 use super::afc::{jump_points, Point};
 use super::common::{print_json, terminal_table, with_progress, write_error, CurveArgs};
+use super::CliError;
 use crate::output::AtomicFile;
 use crate::scenario::Scenario;
-use crate::sim::{self, Direction, RunError};
+use crate::sim::{self, Direction};
 use shared::{Axis, Words};
 
 #[derive(clap::Args, Debug)]
@@ -54,7 +55,7 @@ pub fn sweep(
     axis: Axis,
     sigmas: &[f64],
     out: &Path,
-) -> Result<(String, Vec<sim::SweepPoint>, Summary), RunError> {
+) -> Result<(String, Vec<sim::SweepPoint>, Summary), CliError> {
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, axis)?;
     let points = sim::sweep(sc, axis, sigmas)?;
@@ -87,7 +88,7 @@ pub fn sweep(
     Ok((csv, points, summary))
 }
 
-pub fn main(Args { curve: a }: Args) -> Result<(), RunError> {
+pub fn main(Args { curve: a }: Args) -> Result<(), CliError> {
     let (sc, sigmas) = a.load_sweep()?;
     let out = a.out;
     let total = 2 * sigmas.len() as u64 * (sc.periods(sc.settle_s) + sc.periods(sc.measure_s));

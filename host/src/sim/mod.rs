@@ -9,7 +9,6 @@ pub mod run;
 pub mod sensor_chain;
 pub mod sweep;
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use shared::plant::{Model, Plant, PlantError, PlantSpec, SetupError};
@@ -26,12 +25,15 @@ pub use run::{
 };
 pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint, Validity};
 
-/// Why a run did not complete.
-#[derive(Debug)]
+/// Why a run did not complete: the simulator's error (the command line
+/// wraps it in its own, `cli::CliError`, which maps it to an exit code).
+#[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The scenario cannot be built (bad or non-physical input).
-    Input(InputError),
+    #[error("{0}")]
+    Input(#[from] InputError),
     /// The plant failed during the run; the rows so far are kept.
+    #[error("{error}{}", kept(partial))]
     Plant {
         /// What failed, when, which signal.
         error: PlantError,
@@ -39,22 +41,21 @@ pub enum RunError {
         partial: Option<PathBuf>,
     },
     /// An output could not be written.
+    #[error("{0}")]
     Io(String),
     /// The link between plant and board failed on this side.
+    #[error("link: {0}")]
     Link(String),
-    /// Regression cases did not match their golden fingerprints.
-    Mismatch(String),
     /// Stopped by Ctrl-C (SIGINT) or SIGTERM; the rows so far are kept.
+    #[error("{}{}", interrupted_at(*t_s), kept(partial))]
     Interrupted {
         /// Simulated time reached (NaN: not within a run).
         t_s: f64,
         /// Where the rows written so far were kept.
         partial: Option<PathBuf>,
     },
-    /// Standard output was closed by its reader (`| head -1`): the command
-    /// ends quietly.
-    OutputClosed,
     /// The peer (firmware) failed: died, hung, fell silent.
+    #[error("{message}{}", kept(partial))]
     Peer {
         /// What happened, naming the firmware.
         message: String,
@@ -78,20 +79,13 @@ fn kept(partial: &Option<PathBuf>) -> String {
     partial.as_ref().map_or_else(String::new, |p| format!("; the trace so far is in {} (incomplete)", p.display()))
 }
 
-impl fmt::Display for RunError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Input(e) => write!(f, "{e}"),
-            Self::Plant { error, partial } => write!(f, "{error}{}", kept(partial)),
-            Self::Io(e) => write!(f, "{e}"),
-            Self::Link(e) => write!(f, "link: {e}"),
-            Self::Mismatch(e) => write!(f, "{e}"),
-            // NaN: stopped outside one run's time (between a bench's runs).
-            Self::Interrupted { t_s, partial } if !t_s.is_finite() => write!(f, "interrupted{}", kept(partial)),
-            Self::Interrupted { t_s, partial } => write!(f, "interrupted at t = {t_s:.4} s{}", kept(partial)),
-            Self::Peer { message, partial } => write!(f, "{message}{}", kept(partial)),
-            Self::OutputClosed => write!(f, "standard output closed"),
-        }
+/// "interrupted at t = …" within a run; NaN: stopped outside one run's
+/// time (between a bench's runs).
+fn interrupted_at(t_s: f64) -> String {
+    if t_s.is_finite() {
+        format!("interrupted at t = {t_s:.4} s")
+    } else {
+        "interrupted".into()
     }
 }
 
@@ -105,12 +99,6 @@ impl RunError {
             Self::Interrupted { t_s, .. } => Self::Interrupted { t_s, partial: kept },
             other => other,
         }
-    }
-}
-
-impl From<InputError> for RunError {
-    fn from(e: InputError) -> Self {
-        Self::Input(e)
     }
 }
 

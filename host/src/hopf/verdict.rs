@@ -1,0 +1,146 @@
+//! What the runs of `study hopf` mean: the speeds where a cycle coexists
+//! with the stable equilibrium, the branch (sub- or supercritical) and the
+//! hysteresis, from the data.
+
+use std::fmt::Write as _;
+
+use super::render::mm;
+use super::{HopfResult, Outcome, Start};
+
+/// The verdict on the branch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Branch {
+    /// A cycle coexists with the stable equilibrium past v_crit: hard onset, hysteresis.
+    Subcritical,
+    /// No coexistence, and the amplitude falls towards v_crit: soft onset.
+    Supercritical,
+    /// The data do not decide.
+    Undetermined,
+}
+
+impl HopfResult {
+    /// Speeds on the linearly stable side where the equilibrium decayed
+    /// from the small start while a continued run kept a cycle, with the
+    /// largest such cycle's amplitude.
+    pub fn bistable(&self) -> Vec<(f64, f64)> {
+        self.points
+            .iter()
+            .filter(|p| p.linear_growth_1_s < 0.0)
+            .filter(|p| self.at(p.speed_m_s, Start::Small).is_some_and(|r| r.measured.outcome == Outcome::Decayed))
+            .filter_map(|p| {
+                let cycles = [Start::ContinuedUp, Start::ContinuedDown]
+                    .into_iter()
+                    .filter_map(|s| self.at(p.speed_m_s, s))
+                    .filter(|r| r.measured.outcome == Outcome::LimitCycle);
+                let a = cycles.map(|r| r.measured.y_amplitude_m).reduce(f64::max)?;
+                Some((p.speed_m_s, a))
+            })
+            .collect()
+    }
+
+    /// The verdict and its reasons, from the data.
+    pub fn verdict(&self) -> (Branch, String) {
+        let Some(c) = self.critical.first() else {
+            return (
+                Branch::Undetermined,
+                format!(
+                    "no linear critical speed within the grid under the {} closure: no Hopf point to classify",
+                    self.closure
+                ),
+            );
+        };
+        let v = c.speed_m_s;
+        let by_distance = |mut v_a: Vec<(f64, f64)>| {
+            v_a.sort_by(|a, b| (a.0 - v).abs().total_cmp(&(b.0 - v).abs()));
+            v_a
+        };
+        let unstable: Vec<(f64, f64)> = by_distance(
+            self.rows
+                .iter()
+                .filter(|r| r.start == Start::Small && r.linear_growth_1_s > 0.0)
+                .filter(|r| r.measured.outcome == Outcome::LimitCycle)
+                .map(|r| (r.speed_m_s, r.measured.y_amplitude_m))
+                .collect(),
+        );
+        let bistable = by_distance(self.bistable());
+        let near = |list: &[(f64, f64)]| list.first().map(|(s, a)| format!("{} mm at {s} m/s", mm(*a)));
+        if let Some(&(s, a)) = bistable.first() {
+            let mut unstable_text = near(&unstable).map_or_else(String::new, |t| format!(", {t} on the unstable side"));
+            let mut t = self.thresholds.clone();
+            t.sort_by(|a, b| (a.speed_m_s - v).abs().total_cmp(&(b.speed_m_s - v).abs()));
+            if let (Some(near), Some(far)) = (t.first(), t.last()) {
+                let _ = write!(
+                    unstable_text,
+                    "; the unstable cycle between them grows from {:.2} µm at {} m/s to {:.2} µm at {} m/s, away from v_crit",
+                    1e6 * near.amplitude_m(),
+                    near.speed_m_s,
+                    1e6 * far.amplitude_m(),
+                    far.speed_m_s
+                );
+            }
+            return (
+                Branch::Subcritical,
+                format!(
+                    "subcritical (hard) Hopf at v_crit = {v:.4} m/s: on the linearly stable side the equilibrium decays from {:e} m while a limit cycle coexists (continued runs), {} mm at {s} m/s{unstable_text}; the branch does not go to zero at v_crit",
+                    self.small_m,
+                    mm(a)
+                ),
+            );
+        }
+        match unstable.as_slice() {
+            [(s0, a0), (s1, a1), ..] if a0 < a1 => (
+                Branch::Supercritical,
+                format!(
+                    "supercritical (soft) Hopf at v_crit = {v:.4} m/s: no cycle coexists with the stable equilibrium past v_crit, and the amplitude falls towards it ({} mm at {s1} m/s, {} mm at {s0} m/s)",
+                    mm(*a1),
+                    mm(*a0)
+                ),
+            ),
+            [] => (
+                Branch::Undetermined,
+                format!("undetermined: no limit cycle from the small start on the unstable side of v_crit = {v:.4} m/s"),
+            ),
+            _ => (
+                Branch::Undetermined,
+                format!(
+                    "undetermined: no cycle coexists with the stable equilibrium past v_crit = {v:.4} m/s, but the amplitude does not fall towards it either; refine the grid near v_crit"
+                ),
+            ),
+        }
+    }
+
+    /// The hysteresis range in words, when there is one.
+    pub fn hysteresis(&self) -> Option<String> {
+        let c = self.critical.first()?;
+        let bistable = self.bistable();
+        let (lo, hi) =
+            bistable.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), (s, _)| (l.min(*s), h.max(*s)));
+        if bistable.is_empty() {
+            return None;
+        }
+        // The side of v_crit the coexistence lies on, and its grid's end there.
+        let above = lo > c.speed_m_s;
+        let far = if above { hi } else { lo };
+        let end =
+            if above { self.points.last().map(|p| p.speed_m_s) } else { self.points.first().map(|p| p.speed_m_s) };
+        let beyond = if end == Some(far) {
+            format!("at least to {far} m/s (the grid's end: the large cycle may persist beyond)")
+        } else {
+            let next = self
+                .points
+                .iter()
+                .map(|p| p.speed_m_s)
+                .filter(|s| if above { *s > far } else { *s < far })
+                .min_by(|a, b| (a - far).abs().total_cmp(&(b - far).abs()));
+            match next {
+                Some(n) => format!("to {far} m/s (the large cycle is not kept at {n} m/s)"),
+                None => format!("to {far} m/s"),
+            }
+        };
+        Some(format!(
+            "bistable at {} m/s: the hysteresis loop spans v_crit = {:.4} m/s {beyond}",
+            bistable.iter().map(|(s, _)| format!("{s}")).collect::<Vec<_>>().join(", "),
+            c.speed_m_s
+        ))
+    }
+}

@@ -84,9 +84,4 @@ impl Detector {
     pub fn fired(&self) -> bool {
         self.fired
     }
-
-    /// The band energy (mean square of the band-passed displacement, m²).
-    pub fn energy_m2(&self) -> f32 {
-        self.energy
-    }
 }

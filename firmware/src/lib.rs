@@ -9,6 +9,7 @@
 //! process. Nothing here needs `std`.
 #![no_std]
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
 pub mod board;
 pub mod controller;

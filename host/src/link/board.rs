@@ -30,7 +30,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use firmware::stream::{
-    self, BoardRecord, Deframer, Framed as Record, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
+    self, BoardRecord, Deframed as Record, Deframer, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
 };
 use firmware::BoardConfig;
 use shared::channel::Frame;

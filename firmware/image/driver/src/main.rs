@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use firmware::board::VirtualBoard;
 use firmware::fixture::{board_config, link_frame, sensor_frame};
 use firmware::stream::{
-    self, digest, BoardRecord, Deframer, Framed, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
+    self, digest, BoardRecord, Deframer, Deframed, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
 };
 use firmware::BoardConfig;
 use shared::channel::{decode_all, Frame};
@@ -258,13 +258,13 @@ impl Board {
                 let (used, framed) = self.deframer.feed(&self.buf[start..filled]);
                 start += used;
                 match framed {
-                    Some(Framed::Record(bytes)) => {
+                    Some(Deframed::Record(bytes)) => {
                         let r = stream::decode::<BoardRecord>(bytes).map_err(|e| format!("from the board: {e}"));
                         self.buf.copy_within(start..filled, 0);
                         self.pos = filled - start;
                         return r;
                     }
-                    Some(Framed::TooLong) => return Err("from the board: record too long".into()),
+                    Some(Deframed::TooLong) => return Err("from the board: record too long".into()),
                     None => {}
                 }
             }
@@ -522,7 +522,7 @@ fn faults(args: &Args) -> Result<()> {
     let mut bad = config;
     bad.law.observer_gains = [3.0, 0.1];
     b.send(&hello(bad))?;
-    expect(b.recv(timeout)?, Refusal::Config { key: stream::Key::new("controller.observer_hz") }, "unstable observer")?;
+    expect(b.recv(timeout)?, Refusal::Config { key: stream::KeyName::new("controller.observer_hz") }, "unstable observer")?;
     // A good session, garbage in the middle, the session goes on.
     b.send(&hello(config))?;
     match b.recv(timeout)? {
@@ -642,7 +642,7 @@ fn serial_pty(args: &Args) -> Result<()> {
             if n == 0 {
                 return Err("pty closed".into());
             }
-            if let (_, Some(Framed::Record(bytes))) = d.feed(&b[..n]) {
+            if let (_, Some(Deframed::Record(bytes))) = d.feed(&b[..n]) {
                 return stream::decode::<BoardRecord>(bytes).map(Some).map_err(|e| e.to_string());
             }
         }

@@ -29,20 +29,24 @@
 //!
 //! No allocation and no panic on any input: every length is bounded by
 //! [`RECORD_MAX`].
+//!
+//! The records, their encoding and the COBS framing are here; the board's
+//! end of a session ([`Session`]) is in `session.rs`.
+
+mod session;
+
+pub use session::{Reply, Session};
 
 use core::fmt;
 
 use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use shared::channel::{decode_all, Frame, BUNDLE_MAX};
+use shared::channel::{Frame, BUNDLE_MAX};
 use shared::wire::WIRE_MAX;
-
-use core::sync::atomic::{compiler_fence, Ordering};
 
 use shared::wire;
 
-use crate::board::VirtualBoard;
 use crate::controller::{BoardConfig, TickReport};
 
 /// Version of this protocol; a `Hello` of another version is refused.
@@ -150,15 +154,15 @@ impl<'de> Deserialize<'de> for Frames {
 
 /// A short ASCII text of at most [`KEY_MAX`] bytes (a scenario key).
 #[derive(Clone, Default, PartialEq, Eq)]
-pub struct Key(pub heapless::Vec<u8, KEY_MAX>);
+pub struct KeyName(pub heapless::Vec<u8, KEY_MAX>);
 
-impl fmt::Debug for Key {
+impl fmt::Debug for KeyName {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{:?}", self.as_str())
     }
 }
 
-impl Key {
+impl KeyName {
     /// The first [`KEY_MAX`] bytes of `s`.
     pub fn new(s: &str) -> Self {
         let n = s.len().min(KEY_MAX);
@@ -173,24 +177,24 @@ impl Key {
     }
 }
 
-impl Serialize for Key {
+impl Serialize for KeyName {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_bytes(&self.0)
     }
 }
 
-impl<'de> Deserialize<'de> for Key {
+impl<'de> Deserialize<'de> for KeyName {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V;
         impl<'de> Visitor<'de> for V {
-            type Value = Key;
+            type Value = KeyName;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
                 write!(f, "at most {KEY_MAX} bytes")
             }
-            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<Key, E> {
+            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<KeyName, E> {
                 let mut k = heapless::Vec::new();
                 k.extend_from_slice(v).map_err(|_| E::invalid_length(v.len(), &self))?;
-                Ok(Key(k))
+                Ok(KeyName(k))
             }
         }
         d.deserialize_bytes(V)
@@ -241,7 +245,7 @@ pub enum Refusal {
     /// The law refuses the configuration ([`shared::control::ConfigError`]).
     Config {
         /// Scenario key of the refused field.
-        key: Key,
+        key: KeyName,
     },
     /// A `Tick` before any accepted `Hello`.
     NoSession,
@@ -384,110 +388,6 @@ pub fn decode_host(bytes: &mut [u8]) -> Result<HostRecord, Refusal> {
     postcard::from_bytes::<HostRecord>(body).map_err(|_| Refusal::Malformed)
 }
 
-/// What the board does after a record.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Reply {
-    /// Send these many bytes of the output buffer (one record).
-    Send(usize),
-    /// The host said stop: the session is over (nothing to send).
-    Stop,
-}
-
-/// The board's end of the protocol: a [`VirtualBoard`] per session, one
-/// reply per record. The image runs it over its byte link; a host can run
-/// it natively as the reference of the protocol.
-///
-/// `clock` reads a free-running counter of executed instructions (or any
-/// unit; 0 if none); `overhead` is what two back-to-back reads differ by, so
-/// that a count is `after − before − overhead`.
-pub struct Session<C: FnMut() -> u32> {
-    board: Option<VirtualBoard>,
-    clock: C,
-    overhead: u32,
-    build: [u8; BUILD_ID_LEN],
-}
-
-impl<C: FnMut() -> u32> Session<C> {
-    /// No session yet; `build` is the id sent in [`BoardRecord::Ready`].
-    pub fn new(clock: C, overhead: u32, build: [u8; BUILD_ID_LEN]) -> Self {
-        Self { board: None, clock, overhead, build }
-    }
-
-    /// Whether a `Hello` was accepted.
-    pub fn running(&self) -> bool {
-        self.board.is_some()
-    }
-
-    /// Handles one record as the [`Deframer`] framed it; writes the reply
-    /// record into `out`.
-    pub fn handle(&mut self, framed: Framed<'_>, out: &mut [u8; RECORD_MAX]) -> Reply {
-        let start = (self.clock)();
-        let bytes = match framed {
-            Framed::Record(bytes) => bytes,
-            Framed::TooLong => return self.send(&BoardRecord::Refused { reason: Refusal::TooLong }, out),
-        };
-        let record = match decode_host(bytes) {
-            Ok(r) => r,
-            Err(reason) => return self.send(&BoardRecord::Refused { reason }, out),
-        };
-        match record {
-            HostRecord::Hello { protocol, config, crc } => {
-                if protocol != PROTOCOL_VERSION {
-                    let reason = Refusal::Protocol { board: PROTOCOL_VERSION, host: protocol };
-                    return self.send(&BoardRecord::Refused { reason }, out);
-                }
-                if crc != config_crc(&config) {
-                    return self.send(&BoardRecord::Refused { reason: Refusal::Malformed }, out);
-                }
-                // A new session starts on a fresh board, whatever ran before.
-                self.board = None;
-                match VirtualBoard::new(config) {
-                    Ok(board) => {
-                        self.board = Some(board);
-                        self.send(&BoardRecord::Ready { protocol: PROTOCOL_VERSION, build: self.build, crc }, out)
-                    }
-                    Err(e) => {
-                        self.send(&BoardRecord::Refused { reason: Refusal::Config { key: Key::new(e.key) } }, out)
-                    }
-                }
-            }
-            HostRecord::Tick { tick, frames } => {
-                let Some(board) = self.board.as_mut() else {
-                    return self.send(&BoardRecord::Refused { reason: Refusal::NoSession }, out);
-                };
-                compiler_fence(Ordering::SeqCst);
-                let t0 = (self.clock)();
-                compiler_fence(Ordering::SeqCst);
-                let (frame, report) = board.tick(tick, decode_all(frames.as_slice()));
-                compiler_fence(Ordering::SeqCst);
-                let t1 = (self.clock)();
-                compiler_fence(Ordering::SeqCst);
-                let mut buf = [0u8; WIRE_MAX];
-                // An actuator frame fits WIRE_MAX: a compile-time check in
-                // `encode_frame`, never an empty frame at run time.
-                let n = wire::encode_frame(&frame, &mut buf);
-                let instructions = t1.wrapping_sub(t0).saturating_sub(self.overhead);
-                let handling = (self.clock)().wrapping_sub(start).saturating_sub(self.overhead);
-                let frame = WireFrame(Frame::new(&buf[..n]));
-                let digest = digest(&report);
-                self.send(&BoardRecord::Answer { tick, frame, instructions, handling, digest }, out)
-            }
-            HostRecord::Stop => {
-                self.board = None;
-                Reply::Stop
-            }
-        }
-    }
-
-    fn send(&mut self, record: &BoardRecord, out: &mut [u8; RECORD_MAX]) -> Reply {
-        // Every board record fits RECORD_MAX (tested).
-        Reply::Send(encode(record, out).unwrap_or(0))
-    }
-}
-
-/// Splits a byte stream into records: bytes go in, at each delimiter a
-/// record (or why not) comes out. A record longer than [`RECORD_MAX`] is
-/// dropped up to the next delimiter and reported once as
 /// [`StreamError::TooLong`].
 pub struct Deframer {
     buf: [u8; RECORD_MAX],
@@ -503,7 +403,7 @@ impl Default for Deframer {
 
 /// What a delimiter ended.
 #[derive(Debug)]
-pub enum Framed<'a> {
+pub enum Deframed<'a> {
     /// A record's COBS bytes (without the delimiter), to [`decode`] in place.
     Record(&'a mut [u8]),
     /// A record that did not fit, dropped.
@@ -519,17 +419,17 @@ impl Deframer {
     /// Takes bytes up to and including the next delimiter that ends a
     /// non-empty record; returns how many bytes it took and, if a delimiter
     /// ended a record, that record. Call again with the rest.
-    pub fn feed<'s>(&'s mut self, bytes: &[u8]) -> (usize, Option<Framed<'s>>) {
+    pub fn feed<'s>(&'s mut self, bytes: &[u8]) -> (usize, Option<Deframed<'s>>) {
         for (i, &b) in bytes.iter().enumerate() {
             if b == 0 {
                 let (len, overflow) = (self.len, self.overflow);
                 self.len = 0;
                 self.overflow = false;
                 if overflow {
-                    return (i + 1, Some(Framed::TooLong));
+                    return (i + 1, Some(Deframed::TooLong));
                 }
                 if len > 0 {
-                    return (i + 1, Some(Framed::Record(&mut self.buf[..len])));
+                    return (i + 1, Some(Deframed::Record(&mut self.buf[..len])));
                 }
                 continue;
             }
@@ -555,7 +455,7 @@ mod tests {
     use crate::fixture::{board_config, link_frame, sensor_frame};
     use shared::control::LawKind;
 
-    fn tick_record(tick: u64, n: usize) -> HostRecord {
+    pub(super) fn tick_record(tick: u64, n: usize) -> HostRecord {
         let frames: heapless::Vec<Frame, BUNDLE_MAX> =
             (0..n as u64).map(|i| link_frame(&sensor_frame(tick + i, 1e-4))).collect();
         HostRecord::Tick { tick, frames: Frames(frames) }
@@ -570,8 +470,8 @@ mod tests {
             let (used, got) = d.feed(rest);
             rest = &rest[used..];
             match got {
-                Some(Framed::Record(bytes)) => out.push(decode::<HostRecord>(bytes)).unwrap(),
-                Some(Framed::TooLong) => out.push(Err(StreamError::TooLong)).unwrap(),
+                Some(Deframed::Record(bytes)) => out.push(decode::<HostRecord>(bytes)).unwrap(),
+                Some(Deframed::TooLong) => out.push(Err(StreamError::TooLong)).unwrap(),
                 None => {}
             }
         }
@@ -623,7 +523,7 @@ mod tests {
         };
         assert!(encode(&answer, &mut buf).unwrap() < RECORD_MAX);
         let refused = BoardRecord::Refused {
-            reason: Refusal::Config { key: Key::new(core::str::from_utf8(&[b'k'; 99]).unwrap()) },
+            reason: Refusal::Config { key: KeyName::new(core::str::from_utf8(&[b'k'; 99]).unwrap()) },
         };
         let n = encode(&refused, &mut buf).unwrap();
         let back: BoardRecord = decode(&mut buf[..n]).unwrap();
@@ -729,96 +629,5 @@ mod tests {
         let n = encode(&HostRecord::Stop, &mut stop).unwrap();
         assert_eq!(decode_host(&mut stop[..n]), Ok(HostRecord::Stop));
         assert_eq!(hello_version(&[2]), None);
-    }
-
-    fn session() -> Session<impl FnMut() -> u32> {
-        let mut t = 0u32;
-        Session::new(
-            move || {
-                t += 10;
-                t
-            },
-            3,
-            *b"test            ",
-        )
-    }
-
-    /// The session's reply to `record`.
-    fn reply<C: FnMut() -> u32>(s: &mut Session<C>, record: &HostRecord) -> Option<BoardRecord> {
-        let mut buf = [0u8; RECORD_MAX];
-        let n = encode(record, &mut buf).unwrap();
-        let mut d = Deframer::new();
-        let (_, framed) = d.feed(&buf[..n]);
-        let mut out = [0u8; RECORD_MAX];
-        match s.handle(framed.unwrap(), &mut out) {
-            Reply::Send(n) => Some(decode(&mut out[..n]).unwrap()),
-            Reply::Stop => None,
-        }
-    }
-
-    #[test]
-    fn a_session_answers_every_tick_as_the_board_does() {
-        let config = board_config(LawKind::Velocity);
-        let mut s = session();
-        assert_eq!(reply(&mut s, &tick_record(0, 1)), Some(BoardRecord::Refused { reason: Refusal::NoSession }));
-        let hello = HostRecord::hello(config);
-        assert_eq!(
-            reply(&mut s, &hello),
-            Some(BoardRecord::Ready {
-                protocol: PROTOCOL_VERSION,
-                build: *b"test            ",
-                crc: config_crc(&config)
-            })
-        );
-        let mut board = VirtualBoard::new(config).unwrap();
-        for k in 0..200u64 {
-            // Every fifth tick brings nothing.
-            let rec = tick_record(k, usize::from(k % 5 != 0));
-            let HostRecord::Tick { frames, .. } = &rec else { unreachable!() };
-            let (want, report) = board.tick(k, decode_all(frames.as_slice()));
-            let Some(BoardRecord::Answer { tick, frame, instructions, handling, digest: d }) = reply(&mut s, &rec)
-            else {
-                panic!("no answer")
-            };
-            assert_eq!(d, digest(&report));
-            // Reads at the start, around the tick, at the end: 10 apart.
-            assert_eq!((tick, instructions, handling), (k, 7, 27));
-            assert_eq!(wire::decode::<shared::wire::ActuatorFrame>(frame.0.bytes()), Ok(want));
-        }
-        assert_eq!(reply(&mut s, &HostRecord::Stop), None);
-        assert!(!s.running());
-    }
-
-    #[test]
-    fn bad_handshakes_are_refused() {
-        let mut s = session();
-        let config = board_config(LawKind::Velocity);
-        let old = HostRecord::Hello { protocol: PROTOCOL_VERSION + 1, crc: config_crc(&config), config };
-        assert_eq!(
-            reply(&mut s, &old),
-            Some(BoardRecord::Refused {
-                reason: Refusal::Protocol { board: PROTOCOL_VERSION, host: PROTOCOL_VERSION + 1 }
-            })
-        );
-        let mut bad = config;
-        bad.law.period_s = -1.0;
-        let r = reply(&mut s, &HostRecord::hello(bad));
-        assert_eq!(r, Some(BoardRecord::Refused { reason: Refusal::Config { key: Key::new("sim.control_rate_hz") } }));
-        assert!(!s.running());
-        // A configuration damaged on the line that still decodes: its CRC
-        // no longer matches, and the board does not run it.
-        let mut damaged = config;
-        damaged.law.velocity_gain_n_s_m *= 2.0;
-        let r =
-            reply(&mut s, &HostRecord::Hello { protocol: PROTOCOL_VERSION, crc: config_crc(&config), config: damaged });
-        assert_eq!(r, Some(BoardRecord::Refused { reason: Refusal::Malformed }));
-        assert!(!s.running());
-        // Garbage between delimiters.
-        let mut d = Deframer::new();
-        let junk = [0x31u8, 0x99, 0x12, 0x00];
-        let (_, framed) = d.feed(&junk);
-        let mut out = [0u8; RECORD_MAX];
-        let Reply::Send(n) = s.handle(framed.unwrap(), &mut out) else { panic!() };
-        assert_eq!(decode::<BoardRecord>(&mut out[..n]), Ok(BoardRecord::Refused { reason: Refusal::Malformed }));
     }
 }

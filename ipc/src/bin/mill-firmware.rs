@@ -34,7 +34,7 @@ use shared::wire::{self, ActuatorFrame, WIRE_MAX};
 
 struct Args {
     /// iceoryx2 prefix and run id, or the socket path.
-    transport: Transport,
+    endpoint: EndpointAddress,
     config: BoardConfig,
     wait: WaitMode,
     cpu: Option<usize>,
@@ -43,7 +43,8 @@ struct Args {
     echo: bool,
 }
 
-enum Transport {
+/// The endpoint the arguments name, with its address.
+enum EndpointAddress {
     Iceoryx2 { prefix: String, run_id: String },
     Uds(String),
 }
@@ -77,14 +78,14 @@ fn parse() -> Result<Args, String> {
             other => return Err(format!("unknown argument {other}")),
         }
     }
-    let transport = match uds {
-        Some(path) => Transport::Uds(path),
-        None => Transport::Iceoryx2 {
+    let endpoint = match uds {
+        Some(path) => EndpointAddress::Uds(path),
+        None => EndpointAddress::Iceoryx2 {
             prefix: prefix.ok_or("--prefix (or --uds) is required")?,
             run_id: run_id.ok_or("--run-id (or --uds) is required")?,
         },
     };
-    Ok(Args { transport, config: config.ok_or("--config is required")?, wait, cpu, host_timeout, tick_delay, echo })
+    Ok(Args { endpoint, config: config.ok_or("--config is required")?, wait, cpu, host_timeout, tick_delay, echo })
 }
 
 /// `--help`: what the module documentation says, in short.
@@ -141,13 +142,13 @@ fn send(port: &mut dyn Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
 
 /// This end of the link the arguments name.
 fn open(args: &Args) -> Result<Box<dyn Endpoint>, String> {
-    match &args.transport {
-        Transport::Iceoryx2 { prefix, run_id } => {
+    match &args.endpoint {
+        EndpointAddress::Iceoryx2 { prefix, run_id } => {
             let config = iceoryx::config(prefix)?;
             iceoryx::cleanup_dead_nodes(&config);
             Ok(Box::new(Iceoryx2Endpoint::open(&config, run_id, Role::Firmware, args.wait)?))
         }
-        Transport::Uds(path) => {
+        EndpointAddress::Uds(path) => {
             let stream = UnixStream::connect(path).map_err(|e| format!("cannot connect to {path}: {e}"))?;
             Ok(Box::new(UdsEndpoint::new(stream, args.wait)?))
         }

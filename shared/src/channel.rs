@@ -148,11 +148,6 @@ impl FaultChannel {
         }
     }
 
-    /// Injects nothing: every frame arrives once, unchanged, in its tick.
-    pub fn is_transparent(&self) -> bool {
-        !self.faults.any()
-    }
-
     /// What the channel did so far.
     pub fn injected(&self) -> Injected {
         self.injected

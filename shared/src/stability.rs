@@ -63,17 +63,6 @@ impl Modes {
         &self.list[..self.len]
     }
 
-    /// The least damped mode (largest growth rate).
-    pub fn least_damped(&self) -> Mode {
-        let mut best = self.list[0];
-        for m in self.as_slice() {
-            if m.growth_1_s > best.growth_1_s {
-                best = *m;
-            }
-        }
-        best
-    }
-
     /// Whether every mode decays.
     pub fn stable(&self) -> bool {
         self.as_slice().iter().all(Mode::stable)

@@ -182,7 +182,8 @@ impl Stand {
         self.start_time + self.run.as_ref().map_or(0.0, |r| r.plant.time_s())
     }
 
-    fn expect(&self, what: &str, allowed: &[Phase]) -> Result<()> {
+    /// Refuses `what` unless the stand is in one of the `allowed` phases.
+    fn require_phase(&self, what: &str, allowed: &[Phase]) -> Result<()> {
         if allowed.contains(&self.phase) {
             Ok(())
         } else {
@@ -193,7 +194,7 @@ impl Stand {
     /// fmi2SetupExperiment: the start time (the plant's t = 0). A tolerance
     /// has no use: the step is fixed.
     pub fn setup_experiment(&mut self, start_time: f64) -> Result<()> {
-        self.expect("fmi2SetupExperiment", &[Phase::Instantiated])?;
+        self.require_phase("fmi2SetupExperiment", &[Phase::Instantiated])?;
         if !start_time.is_finite() {
             return Err(Failure::error(format!("startTime = {start_time}: must be finite")));
         }
@@ -203,7 +204,7 @@ impl Stand {
 
     /// fmi2EnterInitializationMode.
     pub fn enter_initialization(&mut self) -> Result<()> {
-        self.expect("fmi2EnterInitializationMode", &[Phase::Instantiated])?;
+        self.require_phase("fmi2EnterInitializationMode", &[Phase::Instantiated])?;
         self.phase = Phase::Initialization;
         Ok(())
     }
@@ -211,7 +212,7 @@ impl Stand {
     /// fmi2ExitInitializationMode: builds the plant from the parameters
     /// (physical consistency is checked here, naming the key).
     pub fn exit_initialization(&mut self) -> Result<()> {
-        self.expect("fmi2ExitInitializationMode", &[Phase::Initialization])?;
+        self.require_phase("fmi2ExitInitializationMode", &[Phase::Initialization])?;
         self.ensure_run()?;
         self.phase = Phase::StepComplete;
         Ok(())
@@ -219,7 +220,7 @@ impl Stand {
 
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Result<()> {
-        self.expect("fmi2Terminate", &[Phase::StepComplete, Phase::Error])?;
+        self.require_phase("fmi2Terminate", &[Phase::StepComplete, Phase::Error])?;
         self.phase = Phase::Terminated;
         Ok(())
     }
@@ -265,7 +266,10 @@ impl Stand {
         let v = Self::var(vr)?;
         match (v.role, v.ty) {
             (Role::Input(i), _) => {
-                self.expect("setting an input", &[Phase::Instantiated, Phase::Initialization, Phase::StepComplete])?;
+                self.require_phase(
+                    "setting an input",
+                    &[Phase::Instantiated, Phase::Initialization, Phase::StepComplete],
+                )?;
                 if !value.is_finite() {
                     return Err(Failure::error(format!("{} = {value}: an input must be finite", v.name)));
                 }
@@ -299,7 +303,10 @@ impl Stand {
     }
 
     fn set_parameter(&mut self, v: &Variable, key: &Key, value: Value) -> Result<()> {
-        self.expect(&format!("setting the parameter {}", v.name), &[Phase::Instantiated, Phase::Initialization])?;
+        self.require_phase(
+            &format!("setting the parameter {}", v.name),
+            &[Phase::Instantiated, Phase::Initialization],
+        )?;
         // Through the key table: its range and its setter, as `--set` does.
         let mut sc = self.scenario.clone();
         sc.apply(key.name, &value.to_toml(key)).map_err(|e| Failure::error(e.0))?;
@@ -320,7 +327,7 @@ impl Stand {
                 _ => Err(Failure::error(format!("{} is not a Real", v.name))),
             },
             Role::Output(o) => {
-                self.expect(
+                self.require_phase(
                     "reading an output",
                     &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
                 )?;
@@ -347,7 +354,7 @@ impl Stand {
     /// fmi2DoStep: from `t` (the current communication point) over `h`, a
     /// whole number of control periods.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<()> {
-        self.expect("fmi2DoStep", &[Phase::StepComplete])?;
+        self.require_phase("fmi2DoStep", &[Phase::StepComplete])?;
         let period = self.period_s();
         let n = h / period;
         let ticks = n.round();

@@ -9,6 +9,7 @@
 //! paper is listed in `docs/model.md`.
 #![no_std]
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 // `!(x > 0.0)` is meant: it rejects NaN along with the non-positive.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

@@ -1,4 +1,4 @@
-//! `modelDescription.xml` from the variable table: FMI 2.0, co-simulation,
+//! `modelDescription.xml` from the variable table: FMI 2.0 or 3.0, co-simulation,
 //! structured names (the scenario keys), units from the keys' suffixes,
 //! ranges from the key table, start values from the scenario baked in.
 

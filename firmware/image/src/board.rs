@@ -13,92 +13,85 @@
 //! Enabling peripheral clocks and setting pins needs no wait: those writes
 //! run in both builds (QEMU ignores them).
 
-use core::ptr::{read_volatile, write_volatile};
+use cortex_m::peripheral::{NVIC, SCB};
+use stm32f4::stm32f405::{Interrupt, FLASH, GPIOA, RCC, USART1};
 
-const RCC: usize = 0x4002_3800;
-const RCC_CR: usize = RCC;
-const RCC_PLLCFGR: usize = RCC + 0x04;
-const RCC_CFGR: usize = RCC + 0x08;
-const RCC_AHB1ENR: usize = RCC + 0x30;
-const RCC_APB1ENR: usize = RCC + 0x40;
-const RCC_APB2ENR: usize = RCC + 0x44;
-const FLASH_ACR: usize = 0x4002_3C00;
-const GPIOA: usize = 0x4002_0000;
-
-/// USART1 (PA9 TX, PA10 RX, AF7): the USART QEMU connects to the first
-/// `-serial`.
-pub const USART1: usize = 0x4001_1000;
 /// APB2 clock (USART1's), Hz.
 pub const APB2_HZ: u32 = 84_000_000;
 /// Baud rate of the serial link.
 pub const BAUD: u32 = 115_200;
 
-fn wr(addr: usize, v: u32) {
-    // SAFETY: `addr` is a peripheral register of the STM32F405.
-    unsafe { write_volatile(addr as *mut u32, v) }
+// Registers are reached through the typed accessors of the `stm32f4`
+// peripheral-access crate (RM0090's names and fields), never by address.
+// The image is single-threaded and takes no interrupt (USART1's only ends a
+// masked `wfi`), so no two handles of a peripheral are used at once: each
+// function steals the ones it touches.
+
+fn rcc() -> RCC {
+    // SAFETY: single-threaded, see above; the RCC is touched at bring-up only.
+    unsafe { RCC::steal() }
 }
 
-fn rd(addr: usize) -> u32 {
-    // SAFETY: `addr` is a peripheral register of the STM32F405.
-    unsafe { read_volatile(addr as *const u32) }
-}
-
-fn modify(addr: usize, clear: u32, set: u32) {
-    wr(addr, (rd(addr) & !clear) | set);
+fn usart1() -> USART1 {
+    // SAFETY: single-threaded, see above; only the record loop uses USART1.
+    unsafe { USART1::steal() }
 }
 
 /// Clocks, then the peripherals' clock enables and pins.
 pub fn init() {
     clocks();
-    // GPIOA; TIM2; USART1.
-    modify(RCC_AHB1ENR, 0, 1 << 0);
-    modify(RCC_APB1ENR, 0, 1 << 0);
-    modify(RCC_APB2ENR, 0, 1 << 4);
+    let rcc = rcc();
+    rcc.ahb1enr().modify(|_, w| w.gpioaen().enabled());
+    rcc.apb1enr().modify(|_, w| w.tim2en().enabled());
+    rcc.apb2enr().modify(|_, w| w.usart1en().enabled());
     // PA9, PA10: alternate function 7 (USART1), PA10 pulled up.
-    modify(GPIOA, 0b1111 << 18, 0b1010 << 18); // MODER: AF
-    modify(GPIOA + 0x24, 0xFF << 4, 0x77 << 4); // AFRH: AF7 on 9 and 10
-    modify(GPIOA + 0x0C, 0b11 << 20, 0b01 << 20); // PUPDR: pull-up on PA10
+    // SAFETY: single-threaded, see above; GPIOA is set here only.
+    let gpioa = unsafe { GPIOA::steal() };
+    gpioa.moder().modify(|_, w| w.moder9().alternate().moder10().alternate());
+    gpioa.afrh().modify(|_, w| w.afrh9().af7().afrh10().af7());
+    gpioa.pupdr().modify(|_, w| w.pupdr10().pull_up());
 }
 
 /// The real board's clock tree (see the module docs).
 #[cfg(feature = "hardware")]
 fn clocks() {
-    // HSE on, wait for it.
-    modify(RCC_CR, 0, 1 << 16);
-    while rd(RCC_CR) & (1 << 17) == 0 {}
-    // PLL: source HSE, M = 25, N = 336, P = 2 (bits 00), Q = 7.
-    wr(RCC_PLLCFGR, 25 | (336 << 6) | (1 << 22) | (7 << 24));
-    modify(RCC_CR, 0, 1 << 24);
-    while rd(RCC_CR) & (1 << 25) == 0 {}
-    // Flash: 5 wait states, prefetch, instruction and data caches.
-    wr(FLASH_ACR, 5 | (1 << 8) | (1 << 9) | (1 << 10));
-    while rd(FLASH_ACR) & 0xF != 5 {}
+    let rcc = rcc();
+    rcc.cr().modify(|_, w| w.hseon().on());
+    while rcc.cr().read().hserdy().is_not_ready() {}
+    // PLL: source HSE, M = 25, N = 336, P = 2, Q = 7 (RM0090, RCC_PLLCFGR).
+    // SAFETY: M in 2..=63, N in 50..=432, Q in 2..=15, as the fields allow.
+    rcc.pllcfgr().write(|w| unsafe { w.pllm().bits(25).plln().bits(336).pllq().bits(7) }.pllp().div2().pllsrc().hse());
+    rcc.cr().modify(|_, w| w.pllon().on());
+    while rcc.cr().read().pllrdy().is_not_ready() {}
+    // SAFETY: single-threaded, see above; the flash interface is set here only.
+    let flash = unsafe { FLASH::steal() };
+    flash.acr().write(|w| w.latency().ws5().prften().enabled().icen().enabled().dcen().enabled());
+    while !flash.acr().read().latency().is_ws5() {}
     // AHB /1, APB1 /4, APB2 /2; then SYSCLK from the PLL.
-    modify(RCC_CFGR, (0xF << 4) | (0x7 << 10) | (0x7 << 13), (0b101 << 10) | (0b100 << 13));
-    modify(RCC_CFGR, 0b11, 0b10);
-    while (rd(RCC_CFGR) >> 2) & 0b11 != 0b10 {}
+    rcc.cfgr().modify(|_, w| w.hpre().div1().ppre1().div4().ppre2().div2());
+    rcc.cfgr().modify(|_, w| w.sw().pll());
+    while !rcc.cfgr().read().sws().is_pll() {}
 }
 
 /// QEMU: the model's clocks are fixed (168 MHz core); nothing to wait for.
 #[cfg(not(feature = "hardware"))]
 fn clocks() {
-    let _ = (RCC_CR, RCC_PLLCFGR, RCC_CFGR, FLASH_ACR);
+    let _ = (FLASH::ptr(), RCC::ptr());
 }
-
-/// USART1's interrupt (position 37 in the NVIC).
-const USART1_IRQ: usize = 37;
-const NVIC_ISER: usize = 0xE000_E100;
-const NVIC_ICPR: usize = 0xE000_E280;
 
 /// USART1 at [`BAUD`], 8N1, transmitter and receiver on, its receive
 /// interrupt enabled in the NVIC but masked (PRIMASK): it only wakes the
 /// core from `wfi` ([`usart1_wait`]).
 pub fn usart1_init() {
-    // SAFETY: masking interrupts has no memory effects.
-    unsafe { core::arch::asm!("cpsid i", options(nomem, nostack)) };
-    wr(USART1 + 0x08, (APB2_HZ + BAUD / 2) / BAUD); // BRR, oversampling by 16
-    wr(USART1 + 0x0C, (1 << 13) | (1 << 5) | (1 << 3) | (1 << 2)); // CR1: UE, RXNEIE, TE, RE
-    wr(NVIC_ISER + 4 * (USART1_IRQ / 32), 1 << (USART1_IRQ % 32));
+    cortex_m::interrupt::disable();
+    let usart1 = usart1();
+    // Oversampling by 16: USARTDIV = APB2 / (16 · baud) in 12.4 fixed point (RM0090, USART_BRR).
+    let div = (APB2_HZ + BAUD / 2) / BAUD;
+    usart1.brr().write(|w| w.div_mantissa().set((div >> 4) as u16).div_fraction().set((div & 0xF) as u8));
+    usart1.cr1().write(|w| w.ue().enabled().rxneie().enabled().te().enabled().re().enabled());
+    // SAFETY: interrupts are masked (PRIMASK), so unmasking USART1 in the
+    // NVIC takes no handler and breaks no critical section.
+    unsafe { NVIC::unmask(Interrupt::USART1) };
 }
 
 /// Sleeps until USART1 has a byte. A masked pending interrupt ends `wfi`
@@ -109,34 +102,36 @@ pub fn usart1_init() {
 /// (one byte per turn of QEMU's main loop) waits for it; asleep in `wfi`
 /// the core lets the main loop run at once.
 pub fn usart1_wait() {
-    while usart1_sr() & (1 << 5) == 0 {
-        wr(NVIC_ICPR + 4 * (USART1_IRQ / 32), 1 << (USART1_IRQ % 32));
-        if usart1_sr() & (1 << 5) != 0 {
+    let usart1 = usart1();
+    while usart1.sr().read().rxne().bit_is_clear() {
+        NVIC::unpend(Interrupt::USART1);
+        if usart1.sr().read().rxne().bit_is_set() {
             break;
         }
-        // SAFETY: `wfi` only waits.
-        unsafe { core::arch::asm!("wfi", options(nomem, nostack)) };
+        cortex_m::asm::wfi();
     }
 }
 
-/// The USART's status register.
-pub fn usart1_sr() -> u32 {
-    rd(USART1)
+/// Whether USART1 can take another byte (TXE).
+pub fn usart1_can_write() -> bool {
+    usart1().sr().read().txe().bit_is_set()
 }
 
 /// Reads the USART's data register.
 pub fn usart1_read() -> u8 {
-    rd(USART1 + 0x04) as u8
+    usart1().dr().read().dr().bits() as u8
 }
 
 /// Writes the USART's data register.
 pub fn usart1_write(b: u8) {
-    wr(USART1 + 0x04, u32::from(b));
+    usart1().dr().write(|w| w.dr().set(u16::from(b)));
 }
 
 /// CPACR: whether CP10/CP11 (the FPU) are enabled for privileged and user code.
 pub fn fpu_enabled() -> bool {
-    rd(0xE000_ED88) & (0xF << 20) == 0xF << 20
+    // SAFETY: a read of CPACR, which nothing writes after the runtime's start.
+    let cpacr = unsafe { (*SCB::PTR).cpacr.read() };
+    cpacr & (0xF << 20) == 0xF << 20
 }
 
 /// FPSCR (FZ is bit 24, DN bit 25, rounding bits 22–23).

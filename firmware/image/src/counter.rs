@@ -15,46 +15,36 @@
 //! The measured figures (README) were checked against a block of a known
 //! number of instructions ([`calibrate`]).
 
-use core::ptr::{read_volatile, write_volatile};
-
-const TIM2: usize = 0x4000_0000;
-const TIM2_CR1: usize = TIM2;
-const TIM2_EGR: usize = TIM2 + 0x14;
-const TIM2_CNT: usize = TIM2 + 0x24;
-const TIM2_PSC: usize = TIM2 + 0x28;
-const TIM2_ARR: usize = TIM2 + 0x2C;
-
-const SYST_CSR: usize = 0xE000_E010;
-const SYST_RVR: usize = 0xE000_E014;
-const SYST_CVR: usize = 0xE000_E018;
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::SYST;
+use stm32f4::stm32f405::TIM2;
 
 /// Starts TIM2 free-running (prescaler 1, full 32-bit range) and SysTick
 /// (core clock, full 24-bit range, no interrupt).
 pub fn init() {
-    // SAFETY: TIM2 and SysTick registers; nothing else uses them.
-    unsafe {
-        write_volatile(TIM2_PSC as *mut u32, 0);
-        write_volatile(TIM2_ARR as *mut u32, u32::MAX);
-        write_volatile(TIM2_EGR as *mut u32, 1); // UG: load PSC and ARR
-        write_volatile(TIM2_CR1 as *mut u32, 1); // CEN
-        write_volatile(SYST_RVR as *mut u32, 0x00FF_FFFF);
-        write_volatile(SYST_CVR as *mut u32, 0);
-        write_volatile(SYST_CSR as *mut u32, 0b101); // CLKSOURCE = core, ENABLE
-    }
+    // SAFETY: single-threaded (`crate::board`); nothing else uses TIM2 or SysTick.
+    let (tim2, mut syst) = unsafe { (TIM2::steal(), cortex_m::Peripherals::steal().SYST) };
+    tim2.psc().write(|w| w.psc().set(0));
+    tim2.arr().write(|w| w.arr().set(u32::MAX));
+    tim2.egr().write(|w| w.ug().update()); // load PSC and ARR
+    tim2.cr1().write(|w| w.cen().enabled());
+    syst.set_reload(0x00FF_FFFF);
+    syst.clear_current();
+    syst.set_clock_source(SystClkSource::Core);
+    syst.enable_counter();
 }
 
 /// TIM2's counter: instructions under `-icount shift=0`.
 #[inline(always)]
 pub fn tim2() -> u32 {
-    // SAFETY: reading TIM2's counter has no side effects.
-    unsafe { read_volatile(TIM2_CNT as *const u32) }
+    // SAFETY: a read of TIM2's counter, which has no side effects.
+    unsafe { TIM2::steal() }.cnt().read().cnt().bits()
 }
 
 /// SysTick's current value (counts down).
 #[inline(always)]
 pub fn systick() -> u32 {
-    // SAFETY: reading SYST_CVR has no side effects (COUNTFLAG is in CSR).
-    unsafe { read_volatile(SYST_CVR as *const u32) }
+    SYST::get_current()
 }
 
 /// Two back-to-back reads of TIM2: the overhead a count subtracts.

@@ -82,7 +82,7 @@ impl Link {
             Link::Fifo { tx, .. } => semi::write(*tx, bytes),
             Link::Serial => {
                 for &b in bytes {
-                    while board::usart1_sr() & (1 << 7) == 0 {} // TXE
+                    while !board::usart1_can_write() {}
                     board::usart1_write(b);
                 }
                 true

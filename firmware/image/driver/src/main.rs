@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use firmware::board::VirtualBoard;
 use firmware::fixture::{board_config, link_frame, sensor_frame};
 use firmware::stream::{
-    self, digest, BoardRecord, Deframer, Deframed, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
+    self, digest, BoardRecord, Deframed, Deframer, Frames, HostRecord, Refusal, PROTOCOL_VERSION, RECORD_MAX,
 };
 use firmware::BoardConfig;
 use shared::channel::{decode_all, Frame};
@@ -522,7 +522,11 @@ fn faults(args: &Args) -> Result<()> {
     let mut bad = config;
     bad.law.observer_gains = [3.0, 0.1];
     b.send(&hello(bad))?;
-    expect(b.recv(timeout)?, Refusal::Config { key: stream::KeyName::new("controller.observer_hz") }, "unstable observer")?;
+    expect(
+        b.recv(timeout)?,
+        Refusal::Config { key: stream::KeyName::new("controller.observer_hz") },
+        "unstable observer",
+    )?;
     // A good session, garbage in the middle, the session goes on.
     b.send(&hello(config))?;
     match b.recv(timeout)? {

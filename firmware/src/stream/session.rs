@@ -46,7 +46,7 @@ impl<C: FnMut() -> u32> Session<C> {
         self.board.is_some()
     }
 
-    /// Handles one record as the [`Deframer`] framed it; writes the reply
+    /// Handles one record as the [`Deframer`](super::Deframer) framed it; writes the reply
     /// record into `out`.
     pub fn handle(&mut self, framed: Deframed<'_>, out: &mut [u8; RECORD_MAX]) -> Reply {
         let start = (self.clock)();

@@ -23,9 +23,9 @@
 //! speed and every run decays.
 //!
 //! One file per job: the study (the grid, the runs, the result) here; the
-//! envelope of one run and its outcome in [`tracker`]; what the runs mean
-//! (bistability, the branch, the hysteresis) in [`verdict`]; the CSV, the
-//! chart and the terminal report in [`render`].
+//! envelope of one run and its outcome in `tracker.rs`; what the runs mean
+//! (bistability, the branch, the hysteresis) in `verdict.rs`; the CSV, the
+//! chart and the terminal report in `render.rs`.
 
 mod render;
 mod tracker;

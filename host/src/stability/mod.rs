@@ -8,7 +8,7 @@
 //! gains.
 //!
 //! The numerics here; the CSV, the charts and the terminal report in
-//! [`render`].
+//! `render.rs`.
 
 mod render;
 

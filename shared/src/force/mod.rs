@@ -46,7 +46,7 @@
 //! The model's face (its types, the setup, the steady state, the validity
 //! limit) is here; the slab equation in the bite (the kinematics, the
 //! neutral point, the zones' pressure moments and the forces they sum to)
-//! is in [`slab`].
+//! is in `slab.rs`.
 
 mod slab;
 

@@ -21,7 +21,7 @@
 //! period; the actuator force is held over the period (zero-order hold).
 //!
 //! The plant's setup and its right-hand side are here; the integrator
-//! (the ETDRK4 weights, the period's sub-steps) is in [`integrator`].
+//! (the ETDRK4 weights, the period's sub-steps) is in `integrator.rs`.
 
 mod integrator;
 

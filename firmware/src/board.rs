@@ -7,10 +7,10 @@ use core::convert::Infallible;
 use embedded_hal::digital::{ErrorType as PinErrorType, InputPin};
 use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
 
-use shared::channel::Receiver;
+use shared::channel::{Frame, Receiver};
 use shared::control::ConfigError;
 use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
-use shared::wire::{ActuatorFrame, SensorFrame, SensorStatus, WireError};
+use shared::wire::{self, ActuatorFrame, SensorFrame, SensorStatus, WireError, WIRE_MAX};
 
 use crate::controller::{BoardConfig, Controller, TickReport};
 
@@ -174,6 +174,43 @@ impl VirtualBoard {
         let out = ActuatorFrame { seq: self.seq, tick, status: report.status, dac, exec_ns: 0, rx: self.rx.counters() };
         self.seq = self.seq.wrapping_add(1);
         (out, report)
+    }
+
+    /// Serves tick `tick` as every host of the board does (the image's
+    /// [`Session`](crate::stream::Session), `mill-firmware`, the host's
+    /// in-process link), so that they cannot drift apart: [`Self::tick`] on
+    /// what arrived, then `exec_ns` is read once the controller has run and
+    /// stamped into the answer (the board's execution time; 0 where the
+    /// time travels beside the frame, as the image's instruction counts do).
+    pub fn serve(
+        &mut self,
+        tick: u64,
+        arrived: impl IntoIterator<Item = Result<SensorFrame, WireError>>,
+        exec_ns: impl FnOnce() -> u32,
+    ) -> Served {
+        let (mut frame, report) = self.tick(tick, arrived);
+        frame.exec_ns = exec_ns();
+        Served { frame, report }
+    }
+}
+
+/// One served tick: the answer and what the controller did.
+#[derive(Clone, Copy, Debug)]
+pub struct Served {
+    /// The actuator frame, its execution time stamped.
+    pub frame: ActuatorFrame,
+    /// What the controller did.
+    pub report: TickReport,
+}
+
+impl Served {
+    /// The answer's bytes on a link (postcard + CRC).
+    pub fn encode(&self) -> Frame {
+        let mut buf = [0u8; WIRE_MAX];
+        // An actuator frame fits WIRE_MAX: a compile-time check in
+        // `encode_frame`, never an empty frame at run time.
+        let n = wire::encode_frame(&self.frame, &mut buf);
+        Frame::new(&buf[..n])
     }
 }
 

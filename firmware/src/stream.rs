@@ -455,21 +455,22 @@ impl<C: FnMut() -> u32> Session<C> {
                 let Some(board) = self.board.as_mut() else {
                     return self.send(&BoardRecord::Refused { reason: Refusal::NoSession }, out);
                 };
+                let clock = &mut self.clock;
                 compiler_fence(Ordering::SeqCst);
-                let t0 = (self.clock)();
+                let t0 = clock();
                 compiler_fence(Ordering::SeqCst);
-                let (frame, report) = board.tick(tick, decode_all(frames.as_slice()));
-                compiler_fence(Ordering::SeqCst);
-                let t1 = (self.clock)();
-                compiler_fence(Ordering::SeqCst);
-                let mut buf = [0u8; WIRE_MAX];
-                // An actuator frame fits WIRE_MAX: a compile-time check in
-                // `encode_frame`, never an empty frame at run time.
-                let n = wire::encode_frame(&frame, &mut buf);
+                let mut t1 = t0;
+                // The instructions travel beside the frame: its exec_ns is 0.
+                let served = board.serve(tick, decode_all(frames.as_slice()), || {
+                    compiler_fence(Ordering::SeqCst);
+                    t1 = clock();
+                    compiler_fence(Ordering::SeqCst);
+                    0
+                });
+                let frame = WireFrame(served.encode());
                 let instructions = t1.wrapping_sub(t0).saturating_sub(self.overhead);
                 let handling = (self.clock)().wrapping_sub(start).saturating_sub(self.overhead);
-                let frame = WireFrame(Frame::new(&buf[..n]));
-                let digest = digest(&report);
+                let digest = digest(&served.report);
                 self.send(&BoardRecord::Answer { tick, frame, instructions, handling, digest }, out)
             }
             HostRecord::Stop => {

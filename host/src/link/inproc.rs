@@ -5,7 +5,7 @@
 
 use firmware::board::VirtualBoard;
 use shared::channel::{decode_all, Bundle, Frame};
-use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
+use shared::wire::{ActuatorFrame, SensorFrame};
 
 use super::{Framed, Link, LinkError, Transport};
 use crate::design::Design;
@@ -43,7 +43,7 @@ impl Link for Direct {
 
     fn receive(&mut self, tick: u64) -> Result<(), LinkError> {
         let frame = self.sent.take().filter(|f| f.tick == tick);
-        self.answer = Some(self.board.tick(tick, frame.map(Ok)).0);
+        self.answer = Some(self.board.serve(tick, frame.map(Ok), || 0).frame);
         Ok(())
     }
 
@@ -67,10 +67,7 @@ pub struct Loopback {
 impl Transport for Loopback {
     fn send(&mut self, tick: u64, frames: &[Frame]) -> Result<(), LinkError> {
         self.arrived = frames.iter().copied().collect();
-        let (out, _) = self.board.tick(tick, decode_all(&self.arrived));
-        let mut buf = [0u8; WIRE_MAX];
-        let n = wire::encode_frame(&out, &mut buf);
-        self.answer = Some((tick, Frame::new(&buf[..n])));
+        self.answer = Some((tick, self.board.serve(tick, decode_all(&self.arrived), || 0).encode()));
         Ok(())
     }
 

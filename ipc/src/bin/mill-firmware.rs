@@ -29,8 +29,7 @@ use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
-use shared::channel::{decode_all, Frame};
-use shared::wire::{self, ActuatorFrame, WIRE_MAX};
+use shared::channel::decode_all;
 
 struct Args {
     /// iceoryx2 prefix and run id, or the socket path.
@@ -133,12 +132,6 @@ fn main() -> ExitCode {
     }
 }
 
-fn send(port: &mut dyn Endpoint, frame: &ActuatorFrame) -> Result<(), String> {
-    let mut buf = [0u8; WIRE_MAX];
-    let n = wire::encode(frame, &mut buf).map_err(|e| e.to_string())?;
-    port.send(frame.tick, EnvelopeKind::Data, &[Frame::new(&buf[..n])])
-}
-
 /// This end of the link the arguments name.
 fn open(args: &Args) -> Result<Box<dyn Endpoint>, String> {
     match &args.transport {
@@ -221,12 +214,13 @@ fn serve(args: &Args) -> Result<u8, String> {
         // Every tick is answered, whatever arrived: the board's receiver
         // counts what was missing or refused, and the counts travel back in
         // the actuator frame.
-        let (mut out, _) = board.tick(got.tick, decode_all(&got.frames));
-        if !args.tick_delay.is_zero() {
-            // Fault injection (`fault.firmware_delay_us`): a board too slow for its rate.
-            std::thread::sleep(args.tick_delay);
-        }
-        out.exec_ns = started.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32;
-        send(ep, &out)?;
+        let served = board.serve(got.tick, decode_all(&got.frames), || {
+            if !args.tick_delay.is_zero() {
+                // Fault injection (`fault.firmware_delay_us`): a board too slow for its rate.
+                std::thread::sleep(args.tick_delay);
+            }
+            started.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32
+        });
+        ep.send(got.tick, EnvelopeKind::Data, &[served.encode()])?;
     }
 }

@@ -67,7 +67,7 @@ enum Start {
 
 /// The start value of the parameter `key` in `sc`, with its range.
 fn start(sc: &Scenario, key: &Key) -> Result<Start, InputError> {
-    let value = read(sc, key.name).ok_or_else(|| InputError(format!("{}: no value", key.name)))?;
+    let value = read(sc, key).ok_or_else(|| InputError(format!("{}: no value", key.name)))?;
     match (key.kind, value) {
         (Kind::Real { min, max, .. }, Value::Real(s)) => Ok(Start::Real { min, max, s }),
         (Kind::Integer { min, max, .. }, Value::Integer(s)) => {

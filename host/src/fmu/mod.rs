@@ -6,9 +6,9 @@
 //!
 //! One table of variables ([`variables`]): the inputs and outputs here, the
 //! parameters from the scenario key table ([`crate::scenario::KEYS`]) — the
-//! keys [`read`] can read back, values applied through
-//! [`Scenario::apply`], so an FMU parameter has the range, the unit and the
-//! validation of its `--set`.
+//! keys it marks [`Key::fmu`], read back through their getters ([`read`])
+//! and applied through [`Scenario::apply`], so an FMU parameter has the
+//! range, the unit and the validation of its `--set`.
 
 mod description;
 mod stand;
@@ -17,10 +17,6 @@ pub use description::{guid, model_description, model_description_3, unit_of, TIM
 pub use stand::{Failure, Phase, Saved, Stand};
 
 use std::sync::OnceLock;
-
-use shared::devices::ActuatorKind;
-use shared::plant::Fidelity;
-use shared::Words;
 
 use crate::scenario::{Key, Kind, Scenario, KEYS};
 
@@ -174,25 +170,6 @@ const OUTPUTS: [(Output, &str, &str); 15] = [
     ),
 ];
 
-/// Sections of the key table whose keys make sense when the plant is
-/// instantiated; every one of their keys must be readable by [`read`].
-pub const PARAMETER_SECTIONS: [&str; 4] = ["mill.", "lubrication.", "disturbance.", "sensor."];
-
-/// Keys of the `actuator.` section that are parameters: the actuator model
-/// behind `u_cmd_y_n` (not `actuator.hold_ticks`, the amplifier's policy
-/// for lost frames, which the FMU has none of).
-pub const ACTUATOR_PARAMETERS: [&str; 5] = [
-    "actuator.kind",
-    "actuator.force_limit_n",
-    "actuator.bandwidth_hz",
-    "actuator.damping_ratio",
-    "actuator.delay_samples",
-];
-
-/// Keys of the `sim.` section that are parameters too.
-pub const SIM_PARAMETERS: [&str; 5] =
-    ["sim.control_rate_hz", "sim.plant_substeps", "sim.model", "sim.initial_x_m", "sim.initial_y_m"];
-
 /// A parameter's value as the FMU holds it.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Value {
@@ -218,60 +195,27 @@ impl Value {
     }
 }
 
-/// The value of a parameter key in a scenario; `None` for a key that is not
-/// a parameter of the FMU. The one place that reads a key back: the table
-/// only stores. `read_is_the_inverse_of_the_setters` checks them together.
-pub fn read(sc: &Scenario, key: &str) -> Option<Value> {
-    use Value::{Integer as I, Real as R};
-    let (p, m, l, d, s) = (&sc.plant, &sc.plant.mill, &sc.plant.lubrication, &sc.plant.disturbance, &sc.sensor);
-    // The actuator keys as the model is built from them: the kind's
-    // defaults where a key is not set.
-    let a = sc.actuator.resolve();
-    Some(match key {
-        "mill.mass_kg" => R(m.mass_kg),
-        "mill.entry_thickness_m" => R(m.entry_thickness_m),
-        "mill.exit_thickness_m" => R(m.exit_thickness_m),
-        "mill.roll_radius_m" => R(m.roll_radius_m),
-        "mill.roll_speed_m_s" => R(m.roll_speed_m_s),
-        "mill.yield_stress_pa" => R(m.yield_stress_pa),
-        "mill.back_tension_pa" => R(m.back_tension_pa),
-        "mill.strip_width_m" => R(m.strip_width_m),
-        "mill.k1_n_m" => R(m.k1_n_m),
-        "mill.k2_n_m" => R(m.k2_n_m),
-        "mill.c1_n_s_m" => R(m.c1_n_s_m),
-        "mill.c2_n_s_m" => R(m.c2_n_s_m),
-        "lubrication.viscosity_pa_s" => R(l.viscosity_pa_s),
-        "lubrication.pressure_viscosity_1_pa" => R(l.pressure_viscosity_1_pa),
-        "lubrication.contact_ratio" => R(l.contact_ratio),
-        "disturbance.p1_n" => R(d.p1_n),
-        "disturbance.p2_n" => R(d.p2_n),
-        "disturbance.sigma1_rad_s" => R(d.sigma1_rad_s),
-        "disturbance.sigma2_rad_s" => R(d.sigma2_rad_s),
-        "sim.control_rate_hz" => R(p.control_rate_hz),
-        "sim.plant_substeps" => I(i64::from(p.substeps)),
-        "sim.model" => Value::Word(Fidelity::ALL.iter().position(|f| *f == p.fidelity).unwrap_or(0) as u32),
-        "sim.initial_x_m" => R(p.initial_m[0]),
-        "sim.initial_y_m" => R(p.initial_m[1]),
-        "sensor.probe_noise_m" => R(s.noise_rms[0]),
-        "sensor.accel_noise_m_s2" => R(s.noise_rms[1]),
-        "sensor.probe_range_m" => R(s.full_scale[0]),
-        "sensor.accel_range_m_s2" => R(s.full_scale[1]),
-        "sensor.adc_bits" => I(i64::from(s.bits)),
-        "sensor.seed" => I(s.seed as i64),
-        "actuator.kind" => Value::Word(ActuatorKind::ALL.iter().position(|k| *k == a.kind).unwrap_or(0) as u32),
-        "actuator.force_limit_n" => R(a.force_limit_n),
-        "actuator.bandwidth_hz" => R(a.bandwidth_hz),
-        "actuator.damping_ratio" => R(a.damping_ratio),
-        "actuator.delay_samples" => I(i64::from(a.delay_samples)),
-        _ => return None,
+/// The value of a parameter key in a scenario, read through the key
+/// table's getter; `None` for a key that is not a parameter of the FMU
+/// ([`Key::fmu`]) or that has no value.
+pub fn read(sc: &Scenario, key: &Key) -> Option<Value> {
+    if !key.fmu {
+        return None;
+    }
+    Some(match key.kind {
+        Kind::Real { get, .. } => Value::Real(get(sc)?),
+        Kind::Integer { get, .. } => Value::Integer(get(sc)?),
+        Kind::Choice { words, get, .. } => {
+            let word = get(sc)?;
+            Value::Word(words.iter().position(|w| *w == word)? as u32)
+        }
+        Kind::Range { .. } => return None,
     })
 }
 
-/// Whether a key of the table is a parameter of the FMU.
+/// Whether a key of the table is a parameter of the FMU ([`Key::fmu`]).
 pub fn is_parameter(key: &Key) -> bool {
-    SIM_PARAMETERS.contains(&key.name)
-        || ACTUATOR_PARAMETERS.contains(&key.name)
-        || PARAMETER_SECTIONS.iter().any(|s| key.name.starts_with(s))
+    key.fmu
 }
 
 /// Every variable, value references from 1: the inputs, the outputs, then
@@ -331,7 +275,7 @@ mod tests {
             };
             let mut sc = Scenario::default();
             sc.apply(key.name, &value.to_toml(key)).unwrap();
-            assert_eq!(read(&sc, key.name), Some(value), "{}", key.name);
+            assert_eq!(read(&sc, key), Some(value), "{}", key.name);
             n += 1;
         }
         assert_eq!(n, variables().iter().filter(|v| matches!(v.role, Role::Parameter(_))).count());

@@ -315,7 +315,7 @@ impl Stand {
         let v = Self::var(vr)?;
         match v.role {
             Role::Input(i) => Ok(self.inputs[i as usize]),
-            Role::Parameter(key) => match read(&self.scenario, key.name) {
+            Role::Parameter(key) => match read(&self.scenario, key) {
                 Some(Value::Real(x)) => Ok(x),
                 _ => Err(Failure::error(format!("{} is not a Real", v.name))),
             },
@@ -336,7 +336,7 @@ impl Stand {
         let Role::Parameter(key) = v.role else {
             return Err(Failure::error(format!("{} is not an Integer", v.name)));
         };
-        match read(&self.scenario, key.name) {
+        match read(&self.scenario, key) {
             // In range: the FMU refuses to be built with a larger one.
             Some(Value::Integer(i)) => i32::try_from(i).map_err(|_| Failure::error(format!("{}: {i}", v.name))),
             Some(Value::Word(w)) => Ok(w as i32 + 1),
@@ -409,7 +409,7 @@ impl Stand {
         super::variables()
             .iter()
             .filter_map(|v| match v.role {
-                Role::Parameter(k) => read(&self.scenario, k.name).map(|x| (v.vr, x)),
+                Role::Parameter(k) => read(&self.scenario, k).map(|x| (v.vr, x)),
                 _ => None,
             })
             .collect()

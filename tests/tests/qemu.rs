@@ -298,31 +298,7 @@ struct SerialQemu {
 impl SerialQemu {
     fn start() -> Self {
         let image = host::link::qemu::board_image().expect("board image");
-        let mut child = Command::new("qemu-system-arm")
-            .args(["-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "pty"])
-            .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
-            .arg(image)
-            .args(["-append", "serial quiet"])
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap();
-        // "char device redirected to /dev/pts/N (label serial0)"
-        let mut said = Vec::new();
-        let mut out = child.stdout.take().unwrap();
-        let pty = loop {
-            let mut b = [0u8; 256];
-            let n = out.read(&mut b).unwrap();
-            assert!(n > 0, "QEMU said: {}", String::from_utf8_lossy(&said));
-            said.extend_from_slice(&b[..n]);
-            let s = String::from_utf8_lossy(&said);
-            if let Some(i) = s.find("/dev/pts/") {
-                if let Some(end) = s[i..].find(char::is_whitespace) {
-                    break PathBuf::from(&s[i..i + end]);
-                }
-            }
-        };
+        let (child, pty) = host::link::qemu::spawn_usart(&image, "quiet").expect("QEMU on the USART");
         Self { child, pty }
     }
 

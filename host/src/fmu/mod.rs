@@ -261,7 +261,7 @@ pub fn by_name(name: &str) -> Option<&'static Variable> {
 mod tests {
     use super::*;
 
-    /// Every key of a parameter section is readable, and reading gives back
+    /// Every parameter key is readable, and reading gives back
     /// what the key's setter stored: the getter cannot drift from the table.
     #[test]
     fn read_is_the_inverse_of_the_setters() {

@@ -20,11 +20,13 @@
 //!   SIGTERM is not acted on while the image waits for a record, so the
 //!   host ends QEMU with `Stop`, by closing its stdin (exit 3), or SIGKILL.
 
+use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
-use std::os::fd::AsRawFd;
+use std::os::fd::{AsRawFd, OwnedFd};
+use std::os::unix::fs::OpenOptionsExt;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -179,35 +181,163 @@ fn check_elf(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// `qemu-system-arm` running the image, its `:tt` on our pipes.
+/// The one QEMU command line of the board image (every launch here and in
+/// the tests is this one): `netduinoplus2`, one instruction per virtual
+/// nanosecond (`-icount shift=0`: the image's instruction counts), native
+/// semihosting (the image's command line, console, files and exit status).
+/// `usart`: USART1 on a pty that QEMU names on its stdout (`-serial pty`)
+/// instead of none; `words`: the image's boot words (`-append`).
+pub fn command(image: &Path, usart: bool, words: &str) -> Command {
+    let mut cmd = Command::new(qemu_binary());
+    cmd.args(["-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", if usart { "pty" } else { "none" }])
+        .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
+        .arg(image)
+        .args(["-append", words]);
+    cmd
+}
+
+/// The image on USART1 (`command(image, true, "serial …")`): QEMU and the
+/// pty it named (`char device redirected to /dev/pts/N`), which a
+/// [`super::serial::Serial`] opens. The caller reaps the child.
+pub fn spawn_usart(image: &Path, words: &str) -> Result<(Child, PathBuf), LinkError> {
+    let mut child = command(image, true, &format!("serial {words}"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| spawn_error(&e))?;
+    let Some(mut out) = child.stdout.take() else {
+        let _ = child.kill();
+        let _ = child.wait();
+        return Err(LinkError::local("QEMU's stdout".into()));
+    };
+    let mut said = Vec::new();
+    loop {
+        let mut b = [0u8; 256];
+        let n = out.read(&mut b).unwrap_or(0);
+        if n == 0 {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(LinkError::peer(format!("{QEMU} named no pty; it said: {}", String::from_utf8_lossy(&said))));
+        }
+        said.extend_from_slice(&b[..n]);
+        let text = String::from_utf8_lossy(&said);
+        if let Some(i) = text.find("/dev/pts/") {
+            if let Some(end) = text[i..].find(char::is_whitespace) {
+                return Ok((child, PathBuf::from(&text[i..i + end])));
+            }
+        }
+    }
+}
+
+fn spawn_error(e: &std::io::Error) -> LinkError {
+    let qemu = qemu_binary();
+    match e.kind() {
+        std::io::ErrorKind::NotFound => LinkError::input(format!("{qemu} not found: {QEMU_HINT}")),
+        _ => LinkError::local(format!("cannot start {qemu}: {e}")),
+    }
+}
+
+/// Where the image's records travel under QEMU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Line {
+    /// The image's `:tt`: QEMU's stdin and stdout (`--link qemu`).
+    Tt,
+    /// Two FIFOs by semihosting, `to-board` and `from-board` in QEMU's
+    /// working directory (a temporary one, removed with the [`Qemu`]).
+    Fifos,
+}
+
+/// A temporary directory, removed on drop.
+struct FifoDir(PathBuf);
+
+impl FifoDir {
+    fn new() -> Result<Self, LinkError> {
+        let base = std::env::temp_dir();
+        for i in 0..1000 {
+            let p = base.join(format!("mill-board-{}-{i}", std::process::id()));
+            if std::fs::create_dir(&p).is_ok() {
+                return Ok(Self(p));
+            }
+        }
+        Err(LinkError::local("cannot make a temporary directory for the board's FIFOs".into()))
+    }
+
+    fn fifo(&self, name: &str) -> Result<PathBuf, LinkError> {
+        let p = self.0.join(name);
+        let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes())
+            .map_err(|_| LinkError::local(format!("{}: a NUL in the path", p.display())))?;
+        // SAFETY: a valid NUL-terminated path.
+        if unsafe { libc::mkfifo(c.as_ptr(), 0o600) } != 0 {
+            return Err(LinkError::local(format!("mkfifo {}: {}", p.display(), std::io::Error::last_os_error())));
+        }
+        Ok(p)
+    }
+}
+
+impl Drop for FifoDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Sets `O_NONBLOCK` on `fd`.
+fn nonblocking(fd: &impl AsRawFd) {
+    // SAFETY: fcntl on an open descriptor of ours.
+    unsafe {
+        let fl = libc::fcntl(fd.as_raw_fd(), libc::F_GETFL);
+        libc::fcntl(fd.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
+    }
+}
+
+/// `qemu-system-arm` running the image, its records on our pipes (`:tt`)
+/// or on two FIFOs.
 pub struct Qemu {
     child: Option<Child>,
-    stdin: Option<ChildStdin>,
-    stdout: ChildStdout,
+    tx: Option<File>,
+    rx: File,
     pid: u32,
     console: Arc<Mutex<Vec<u8>>>,
+    /// Whether the board's end of `rx` is known to be open: a FIFO's reader
+    /// sees ends until the image opens its write end.
+    heard: bool,
+    _dir: Option<FifoDir>,
 }
 
 impl Qemu {
     /// Starts QEMU on `image` (`-append "tt quiet"`, and the words of
     /// `MILL_BOARD_APPEND`, for tests: `panic`).
     pub fn spawn(image: &Path) -> Result<Self, LinkError> {
-        let qemu = qemu_binary();
-        let mut append = String::from("tt quiet");
+        let mut words = String::from("quiet");
         if let Ok(extra) = std::env::var("MILL_BOARD_APPEND") {
-            append.push(' ');
-            append.push_str(&extra);
+            words.push(' ');
+            words.push_str(&extra);
         }
-        let mut cmd = Command::new(&qemu);
-        cmd.args(["-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "none"])
-            .args(["-icount", "shift=0", "-semihosting-config", "enable=on,target=native", "-kernel"])
-            .arg(image)
-            .args(["-append", &append])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
+        Self::launch(image, Line::Tt, &words)
+    }
+
+    /// Starts QEMU on `image` with its records on `line` and the boot
+    /// `words` (`tt` is added for [`Line::Tt`]).
+    pub fn launch(image: &Path, line: Line, words: &str) -> Result<Self, LinkError> {
+        let (dir, words) = match line {
+            Line::Tt => (None, format!("tt {words}")),
+            Line::Fifos => (Some(FifoDir::new()?), words.to_owned()),
+        };
+        let mut cmd = command(image, false, &words);
+        cmd.stdout(Stdio::piped())
             .stderr(Stdio::piped())
             // Ctrl-C at the terminal is the host's to handle (it stops QEMU).
             .process_group(0);
+        let fifos = match &dir {
+            Some(d) => {
+                cmd.current_dir(&d.0).stdin(Stdio::null());
+                Some((d.fifo("to-board")?, d.fifo("from-board")?))
+            }
+            None => {
+                cmd.stdin(Stdio::piped());
+                None
+            }
+        };
         // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
         unsafe {
             cmd.pre_exec(|| {
@@ -216,41 +346,96 @@ impl Qemu {
                 Ok(())
             });
         }
-        let mut child = cmd.spawn().map_err(|e| match e.kind() {
-            std::io::ErrorKind::NotFound => LinkError::input(format!("{qemu} not found: {QEMU_HINT}")),
-            _ => LinkError::local(format!("cannot start {qemu}: {e}")),
-        })?;
+        let mut child = cmd.spawn().map_err(|e| spawn_error(&e))?;
         let pid = child.id();
-        let (Some(stdin), Some(stdout), Some(mut stderr)) =
-            (child.stdin.take(), child.stdout.take(), child.stderr.take())
-        else {
+        let (stdin, Some(stdout), Some(stderr)) = (child.stdin.take(), child.stdout.take(), child.stderr.take()) else {
             let _ = child.kill();
             let _ = child.wait();
             return Err(LinkError::local("QEMU's pipes".into()));
         };
-        // SAFETY: fcntl on an open descriptor of ours.
-        unsafe {
-            let fd = stdout.as_raw_fd();
-            let fl = libc::fcntl(fd, libc::F_GETFL);
-            libc::fcntl(fd, libc::F_SETFL, fl | libc::O_NONBLOCK);
-        }
         // The image's console and QEMU's messages: the last of them kept
         // for the error of a run that fails.
         let console = Arc::new(Mutex::new(Vec::new()));
-        let keep = Arc::clone(&console);
-        std::thread::spawn(move || {
-            let mut b = [0u8; 512];
-            while let Ok(n) = stderr.read(&mut b) {
-                if n == 0 {
-                    break;
-                }
-                let mut c = keep.lock().unwrap_or_else(|e| e.into_inner());
-                c.extend_from_slice(&b[..n]);
-                let cut = c.len().saturating_sub(CONSOLE_KEEP);
-                c.drain(..cut);
+        keep_console(stderr, &console);
+        let (mut qemu, to_board) = match fifos {
+            None => {
+                nonblocking(&stdout);
+                let tx = stdin.map(|s| File::from(OwnedFd::from(s)));
+                let rx = File::from(OwnedFd::from(stdout));
+                (Self { child: Some(child), tx, rx, pid, console, heard: true, _dir: dir }, None)
             }
-        });
-        Ok(Self { child: Some(child), stdin: Some(stdin), stdout, pid, console })
+            Some((to, from)) => {
+                // QEMU's own messages and the console come on its stdout here.
+                keep_console(stdout, &console);
+                // Our read end first (it opens at once), as the image opens
+                // its ends in that order (module documentation of the image).
+                let rx = OpenOptions::new()
+                    .read(true)
+                    .custom_flags(libc::O_NONBLOCK)
+                    .open(&from)
+                    .map_err(|e| LinkError::local(format!("open {}: {e}", from.display())))?;
+                (Self { child: Some(child), tx: None, rx, pid, console, heard: false, _dir: dir }, Some(to))
+            }
+        };
+        if let Some(to) = to_board {
+            qemu.tx = Some(qemu.open_to_board(&to)?);
+        }
+        Ok(qemu)
+    }
+
+    /// The write end of `to-board`, once the image has opened its read end
+    /// (within 10 s).
+    fn open_to_board(&mut self, to: &Path) -> Result<File, LinkError> {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            match OpenOptions::new().write(true).custom_flags(libc::O_NONBLOCK).open(to) {
+                Ok(f) => {
+                    // Writes block from here on, as a pipe's do.
+                    // SAFETY: fcntl on an open descriptor of ours.
+                    unsafe {
+                        let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
+                        libc::fcntl(f.as_raw_fd(), libc::F_SETFL, fl & !libc::O_NONBLOCK);
+                    }
+                    return Ok(f);
+                }
+                Err(e) if e.raw_os_error() == Some(libc::ENXIO) => {
+                    if let Some(e) = self.ended(Duration::ZERO) {
+                        return Err(e);
+                    }
+                    if Instant::now() > deadline {
+                        self.close(Duration::ZERO);
+                        return Err(LinkError::peer(format!(
+                            "{QEMU} (pid {}): the image did not open its FIFO within 10 s{}",
+                            self.pid,
+                            self.said()
+                        )));
+                    }
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                Err(e) => return Err(LinkError::local(format!("open {}: {e}", to.display()))),
+            }
+        }
+    }
+
+    /// Closes the image's input (`close_input`: it then exits 3 at its next
+    /// read, unless `Stop` ended it already) and waits for QEMU to end
+    /// within `timeout`: its exit status, or `None` if it did not end.
+    pub fn exit_status(&mut self, close_input: bool, timeout: Duration) -> Option<ExitStatus> {
+        if close_input {
+            self.tx = None;
+        }
+        let child = self.child.as_mut()?;
+        let until = Instant::now() + timeout;
+        loop {
+            match child.try_wait() {
+                Ok(Some(st)) => {
+                    self.child = None;
+                    return Some(st);
+                }
+                _ if Instant::now() >= until => return None,
+                _ => std::thread::sleep(Duration::from_millis(2)),
+            }
+        }
     }
 
     /// What QEMU and the image said last, one line (empty: nothing).
@@ -291,10 +476,27 @@ impl Qemu {
     }
 }
 
+/// Keeps the last [`CONSOLE_KEEP`] bytes of `from` (QEMU's messages, the
+/// image's console) in `console`, on a thread of its own.
+fn keep_console(mut from: impl Read + Send + 'static, console: &Arc<Mutex<Vec<u8>>>) {
+    let keep = Arc::clone(console);
+    std::thread::spawn(move || {
+        let mut b = [0u8; 512];
+        while let Ok(n) = from.read(&mut b) {
+            if n == 0 {
+                break;
+            }
+            let mut c = keep.lock().unwrap_or_else(|e| e.into_inner());
+            c.extend_from_slice(&b[..n]);
+            let cut = c.len().saturating_sub(CONSOLE_KEEP);
+            c.drain(..cut);
+        }
+    });
+}
 impl Port for Qemu {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
-        let Some(stdin) = self.stdin.as_mut() else { return Err(LinkError::local("QEMU's stdin is closed".into())) };
-        if let Err(e) = stdin.write_all(bytes) {
+        let Some(tx) = self.tx.as_mut() else { return Err(LinkError::local("the board's input is closed".into())) };
+        if let Err(e) = tx.write_all(bytes) {
             return Err(self
                 .ended(Duration::from_millis(200))
                 .unwrap_or_else(|| LinkError::peer(format!("{QEMU} (pid {}): writing to it failed: {e}", self.pid))));
@@ -304,14 +506,25 @@ impl Port for Qemu {
 
     fn read(&mut self, buf: &mut [u8], deadline: Instant) -> Result<usize, LinkError> {
         loop {
-            match self.stdout.read(buf) {
+            match self.rx.read(buf) {
+                // A FIFO without its writer yet: nothing has come.
+                Ok(0) if !self.heard => {
+                    if let Some(e) = self.ended(Duration::ZERO) {
+                        return Err(e);
+                    }
+                    // No writer: poll reports nothing until there is one.
+                    std::thread::sleep(Duration::from_micros(100));
+                }
                 Ok(0) => {
                     // Its stdout closed: QEMU is ending.
                     return Err(self.ended(Duration::from_secs(2)).unwrap_or_else(|| {
                         LinkError::peer(format!("{QEMU} (pid {}) closed its output{}", self.pid, self.said()))
                     }));
                 }
-                Ok(n) => return Ok(n),
+                Ok(n) => {
+                    self.heard = true;
+                    return Ok(n);
+                }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(e) => {
@@ -326,7 +539,7 @@ impl Port for Qemu {
             // Block until bytes come, 10 ms at most: the child's exit is
             // seen by its closed pipe, a hang by the deadline.
             let ms = (deadline - now).as_millis().clamp(1, 10) as i32;
-            let mut p = libc::pollfd { fd: self.stdout.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+            let mut p = libc::pollfd { fd: self.rx.as_raw_fd(), events: libc::POLLIN, revents: 0 };
             // SAFETY: one valid pollfd.
             unsafe { libc::poll(&mut p, 1, ms) };
         }
@@ -345,9 +558,9 @@ impl Port for Qemu {
     }
 
     fn close(&mut self, grace: Duration) {
-        // Its stdin closed, the image ends at its next read (exit 3), if
+        // Its input closed, the image ends at its next read (exit 3), if
         // `Stop` did not end it already (exit 0).
-        self.stdin = None;
+        self.tx = None;
         if let Some(mut child) = self.child.take() {
             let until = Instant::now() + grace;
             while Instant::now() < until {

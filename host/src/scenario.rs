@@ -436,7 +436,7 @@ impl Default for ActuatorSpec {
 }
 
 /// A time window of a fault: from `at_s`, for `for_s`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FaultWindow {
     /// Start.
     pub at_s: f64,

@@ -91,6 +91,7 @@ const BEFORE_INIT: u16 = {
 
 /// One decoded ADC conversion.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "snapshot", derive(Serialize, Deserialize))]
 pub struct AdcFrame {
     /// STATUS word.
     pub status: u16,

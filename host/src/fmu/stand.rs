@@ -1,6 +1,6 @@
 //! The co-simulation slave in safe Rust: the FMI 2.0 phases, parameters
-//! applied through the key table, one [`Plant`] and one [`SensorModel`],
-//! the state saved and restored. Every refusal is a [`Failure`] with the
+//! applied through the key table, one [`Plant`], the closed loop's own
+//! [`SensorChain`] and [`Amplifier`], the state saved and restored. Every refusal is a [`Failure`] with the
 //! reason; nothing here panics on bad use.
 //!
 //! A communication step of n control periods runs n [`Plant::step`]s with
@@ -9,23 +9,23 @@
 //! the acceleration with the last period's force (`sim::closed_loop`). With
 //! the step equal to the control period the noise stream is the host's.
 //!
-//! The commanded force `u_cmd_y_n` goes through the host's actuator model
-//! ([`ActuatorModel`], the one `sim::amplifier` drives: delay line of
+//! The commanded force `u_cmd_y_n` goes through the closed loop's
+//! [`Amplifier`] (its actuator model: delay line of
 //! `actuator.delay_samples`, dynamics, force limit, 8 sub-steps averaged),
-//! one [`ActuatorModel::step`] per control period, and its force is added
-//! to the direct input `u_y_n`.
+//! one demand and one force per control period, and its force is added to
+//! the direct input `u_y_n`.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use shared::devices::{
-    code_to_si, ActuatorModel, AdcFrame, SensorModel, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y,
-};
+use shared::devices::{code_to_si, AdcFrame, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y};
 use shared::force::GapState;
 use shared::plant::{Fidelity, Plant, Snapshot};
 
 use super::{read, variable, Input, Output, Role, Type, Value, Variable};
 use crate::scenario::{Key, Scenario};
+use crate::sim::amplifier::Amplifier;
+use crate::sim::sensor_chain::SensorChain;
 use crate::sim::setup_error;
 
 /// Where the slave is in FMI 2.0's state machine (co-simulation).
@@ -65,9 +65,10 @@ type Result<T> = std::result::Result<T, Failure>;
 struct Run {
     plant: Plant,
     fidelity: Fidelity,
-    sensor: SensorModel,
-    /// The actuator behind `u_cmd_y_n`.
-    actuator: ActuatorModel,
+    /// The sensors and the ADC, as the closed loop samples them.
+    sensors: SensorChain,
+    /// The amplifier and actuator behind `u_cmd_y_n`, as the closed loop's.
+    amplifier: Amplifier,
     /// The actuator's force, mean over the last communication step.
     actuator_n: f64,
     /// Force of the last period (direct input, actuator and disturbance).
@@ -93,8 +94,8 @@ pub struct Saved {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct SavedRun {
     plant: Snapshot,
-    sensor: SensorModel,
-    actuator: ActuatorModel,
+    sensors: SensorChain,
+    amplifier: Amplifier,
     actuator_n: f64,
     applied: [f64; 2],
     adc_status: u16,
@@ -102,8 +103,9 @@ struct SavedRun {
     accel: [f64; 2],
 }
 
-/// Version tag of the serialized state (2: the actuator model and its input).
-const SAVED_MAGIC: &[u8; 8] = b"MILLFMU2";
+/// Version tag of the serialized state (2: the actuator model and its
+/// input; 3: the closed loop's sensor chain and amplifier).
+const SAVED_MAGIC: &[u8; 8] = b"MILLFMU3";
 
 /// How many inputs there are ([`Input`] indexes them).
 const INPUTS: usize = super::INPUTS.len();
@@ -232,18 +234,19 @@ impl Stand {
     fn ensure_run(&mut self) -> Result<&mut Run> {
         if self.run.is_none() {
             let plant = Plant::new(&self.scenario.plant).map_err(|e| Failure::error(setup_error(e).0))?;
-            // As `sim::amplifier` builds it: the scenario's actuator at the
-            // plant's period.
-            let actuator = ActuatorModel::new(self.scenario.actuator.resolve(), plant.period_s()).ok_or_else(|| {
-                Failure::error(
-                    "actuator: the configuration is outside the model (actuator.damping_ratio must be in (0, 1))",
-                )
-            })?;
+            // The closed loop's amplifier, driving the scenario's actuator
+            // (the design's is the same: `design::design`) at the plant's period.
+            let amplifier = Amplifier::driving(&self.scenario, self.scenario.actuator.resolve(), plant.period_s())
+                .map_err(|_| {
+                    Failure::error(
+                        "actuator: the configuration is outside the model (actuator.damping_ratio must be in (0, 1))",
+                    )
+                })?;
             let mut run = Run {
                 plant,
                 fidelity: self.scenario.plant.fidelity,
-                sensor: SensorModel::new(self.scenario.sensor),
-                actuator,
+                sensors: SensorChain::new(&self.scenario),
+                amplifier,
                 actuator_n: 0.0,
                 applied: [0.0; 2],
                 adc: AdcFrame::default(),
@@ -387,7 +390,9 @@ impl Stand {
         for _ in 0..ticks as u64 {
             // The command of this period into the delay line, the force
             // over it out, as the closed loop's amplifier does each tick.
-            let force = run.actuator.step(command);
+            let failed = run.amplifier.failed(run.plant.tick());
+            run.amplifier.demand(command, failed);
+            let force = run.amplifier.force(failed);
             actuator_sum += force;
             let u = [direct[0], add(direct[1], force)];
             if let Err(e) = run.plant.step(u) {
@@ -425,8 +430,8 @@ impl Stand {
             start_time: self.start_time,
             run: self.run.as_ref().map(|r| SavedRun {
                 plant: r.plant.snapshot(),
-                sensor: r.sensor.clone(),
-                actuator: r.actuator.clone(),
+                sensors: r.sensors.clone(),
+                amplifier: r.amplifier.clone(),
                 actuator_n: r.actuator_n,
                 applied: r.applied,
                 adc_status: r.adc.status,
@@ -459,8 +464,8 @@ impl Stand {
             Some(r) => {
                 let run = self.ensure_run()?;
                 run.plant.restore(&r.plant);
-                run.sensor = r.sensor.clone();
-                run.actuator = r.actuator.clone();
+                run.sensors = r.sensors.clone();
+                run.amplifier = r.amplifier.clone();
                 run.actuator_n = r.actuator_n;
                 run.applied = r.applied;
                 run.adc = AdcFrame { status: r.adc_status, codes: r.adc_codes };
@@ -494,18 +499,18 @@ impl Saved {
 }
 
 impl Run {
-    /// The sensors at the current tick, as the host's sensor chain samples.
+    /// The sensors at the current tick, through the closed loop's sensor chain.
     fn sample(&mut self) -> std::result::Result<(), String> {
         let accel = self.plant.acceleration(self.applied).map_err(|e| e.to_string())?;
         let s = *self.plant.state();
-        self.adc = self.sensor.sample([s.y_m, accel[1], s.x_m, accel[0]]);
+        self.adc = self.sensors.convert(self.plant.time_s(), &s, accel);
         self.accel = accel;
         Ok(())
     }
 
     fn output(&self, o: Output) -> std::result::Result<f64, String> {
         let s = self.plant.state();
-        let fs = self.sensor.config().full_scale;
+        let fs = self.sensors.full_scale();
         // ADC codes back to SI as the board and the trace do (f32).
         let si = |ch: usize| f64::from(code_to_si(self.adc.codes[ch], fs[ch] as f32));
         let model = self.plant.model();
@@ -567,6 +572,7 @@ mod tests {
     use super::*;
     use crate::fmu::by_name;
     use crate::sim::inproc_loop;
+    use shared::devices::ActuatorModel;
 
     fn vr(name: &str) -> u32 {
         by_name(name).unwrap().vr

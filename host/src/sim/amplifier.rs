@@ -4,7 +4,8 @@
 //! plant-side actuator faults (saturation below the rating, a failed
 //! amplifier).
 
-use shared::devices::{dac_decode, ActuatorModel};
+use serde::{Deserialize, Serialize};
+use shared::devices::{dac_decode, ActuatorConfig, ActuatorModel};
 use shared::wire::{ActuatorFrame, BoardStatus};
 
 use crate::design::Design;
@@ -26,7 +27,7 @@ bitflags::bitflags! {
 }
 
 /// Ticks the amplifier's policies and the actuator faults acted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AmplifierTicks {
     /// Held the last command (no fresh frame).
     pub held: u64,
@@ -40,14 +41,16 @@ pub struct AmplifierTicks {
 
 /// What the amplifier holds: the last fresh command, the board status that
 /// came with it, and the ticks since.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct Held {
     command_n: f64,
     status: BoardStatus,
     ticks: u32,
 }
 
-/// The amplifier, the actuator's model and its faults.
+/// The amplifier, the actuator's model and its faults (serializable: the
+/// FMU's saved state holds it).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Amplifier {
     model: ActuatorModel,
     dac_full_scale_n: f64,
@@ -61,11 +64,17 @@ pub struct Amplifier {
 impl Amplifier {
     /// The amplifier of a scenario's design, at the plant's period.
     pub fn new(sc: &Scenario, design: &Design, period_s: f64) -> Result<Self, InputError> {
-        let model = ActuatorModel::new(design.actuator, period_s)
+        Self::driving(sc, design.actuator, period_s)
+    }
+
+    /// The amplifier of a scenario driving `actuator` (the design's, or the
+    /// scenario's resolved one where there is no design: the FMU).
+    pub fn driving(sc: &Scenario, actuator: ActuatorConfig, period_s: f64) -> Result<Self, InputError> {
+        let model = ActuatorModel::new(actuator, period_s)
             .ok_or_else(|| InputError("actuator: configuration outside the model".into()))?;
         Ok(Self {
             model,
-            dac_full_scale_n: design.actuator.dac_full_scale_n,
+            dac_full_scale_n: actuator.dac_full_scale_n,
             held: Held::default(),
             hold_ticks: sc.actuator.hold_ticks,
             limit_n: sc.fault.actuator_limit_n,
@@ -126,7 +135,14 @@ impl Amplifier {
                 }
             }
         };
-        self.model.push(if failed { 0.0 } else { command });
+        self.demand(command, failed);
         (command, board, host)
+    }
+
+    /// Queues `command_n` as the actuator's demand (zero when the
+    /// amplifier failed): what [`Self::command`] does with an answer's
+    /// command, and the FMU with its commanded force.
+    pub fn demand(&mut self, command_n: f64, failed: bool) {
+        self.model.push(if failed { 0.0 } else { command_n });
     }
 }

@@ -4,6 +4,7 @@
 //! supervisory enable, the interlock, the amplifier's fault contact), as
 //! one sensor frame per tick.
 
+use serde::{Deserialize, Serialize};
 use shared::devices::{AdcFrame, SensorModel, CH_PROBE_Y, CODE_MAX};
 use shared::plant::State;
 use shared::wire::{SensorFrame, SensorStatus};
@@ -11,7 +12,7 @@ use shared::wire::{SensorFrame, SensorStatus};
 use crate::scenario::{FaultWindow, Scenario};
 
 /// Ticks the plant-side sensor faults were active.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SensorFaultTicks {
     /// Ticks the probe was dropped out.
     pub dropout: u64,
@@ -19,7 +20,9 @@ pub struct SensorFaultTicks {
     pub stuck: u64,
 }
 
-/// The sensors, the ADC and the board's input lines.
+/// The sensors, the ADC and the board's input lines (serializable: the
+/// FMU's saved state holds it).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SensorChain {
     model: SensorModel,
     dropout: Option<FaultWindow>,
@@ -61,17 +64,11 @@ impl SensorChain {
         self.counts
     }
 
-    /// Tick `tick` at `t_s`: the conversion of the state (with the chock
-    /// accelerations `[ẍ, ÿ]`) and the sensor frame that carries it;
-    /// `failed` is the amplifier's fault contact.
-    pub fn sample(
-        &mut self,
-        tick: u64,
-        t_s: f64,
-        state: &State,
-        accel: [f64; 2],
-        failed: bool,
-    ) -> (AdcFrame, SensorFrame) {
+    /// The ADC's conversion at `t_s` of the state (with the chock
+    /// accelerations `[ẍ, ÿ]`), with the plant-side sensor faults: what
+    /// [`Self::sample`] puts in the frame, and what the FMU's sensor
+    /// outputs read.
+    pub fn convert(&mut self, t_s: f64, state: &State, accel: [f64; 2]) -> AdcFrame {
         let [xdd, ydd] = accel;
         let mut adc = self.model.sample([state.y_m, ydd, state.x_m, xdd]);
         // A frozen chain repeats its last live conversion, DRDY and all.
@@ -86,6 +83,21 @@ impl SensorChain {
             adc.codes[CH_PROBE_Y] = CODE_MAX;
             self.counts.dropout += 1;
         }
+        adc
+    }
+
+    /// Tick `tick` at `t_s`: the conversion of the state (with the chock
+    /// accelerations `[ẍ, ÿ]`) and the sensor frame that carries it;
+    /// `failed` is the amplifier's fault contact.
+    pub fn sample(
+        &mut self,
+        tick: u64,
+        t_s: f64,
+        state: &State,
+        accel: [f64; 2],
+        failed: bool,
+    ) -> (AdcFrame, SensorFrame) {
+        let adc = self.convert(t_s, state, accel);
         let mut status = SensorStatus::empty();
         if tick >= self.enable.0 && tick < self.enable.1 {
             status |= SensorStatus::ENABLE;

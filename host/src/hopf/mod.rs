@@ -47,9 +47,9 @@ use shared::plant::{Fidelity, Model, Plant, State};
 use shared::Axis;
 
 use crate::scenario::{InputError, Scenario};
-use crate::text::parse_range;
 use crate::sim::{self, RunError, INTERRUPTED, PROGRESS};
 use crate::stability::{self, SPEED_KEY};
+use crate::text::parse_range;
 
 /// The study's own defaults, applied before the user's file and `--set`s
 /// (which win): the literal closure that makes the stand self-excited

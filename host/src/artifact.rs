@@ -87,7 +87,7 @@ impl Artifact {
         let release = !exe.to_string_lossy().contains("/debug/");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let why = if found.is_some() { "sources changed" } else { "first use" };
-        eprintln!("mill-host: building {} ({why}) …", self.file);
+        ipc::errln!("mill-host: building {} ({why}) …", self.file);
         let mut cmd = Command::new(cargo);
         cmd.current_dir(&workspace).args(["build", "-q"]).args(self.cargo_args);
         if release {

@@ -1,5 +1,6 @@
 //! Process helpers of both ends: CPUs, pinning, the board configuration as
-//! hex on `mill-firmware`'s command line, and writing to standard output.
+//! hex on `mill-firmware`'s command line, and writing to standard output
+//! and standard error.
 
 /// Why standard output could not be written.
 #[derive(Debug, PartialEq, Eq)]
@@ -31,6 +32,35 @@ pub fn write_stdout(text: std::fmt::Arguments) -> Result<(), StdoutError> {
             StdoutError::Failed(format!("cannot write to standard output: {reason}"))
         }
     })
+}
+
+/// Writes to standard error and ignores a failure: `eprintln!` panics
+/// when stderr is `/dev/full` or a closed pipe (exit 101), and the exit
+/// codes are a contract that a lost message must not change. Use it
+/// through [`crate::errln`] and [`crate::err`].
+pub fn write_stderr(text: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut e = std::io::stderr().lock();
+    let _ = e.write_fmt(text).and_then(|()| e.flush());
+}
+
+/// `eprintln!` that never panics ([`write_stderr`]).
+#[macro_export]
+macro_rules! errln {
+    () => {
+        $crate::os::write_stderr(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::os::write_stderr(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `eprint!` that never panics ([`write_stderr`]).
+#[macro_export]
+macro_rules! err {
+    ($($arg:tt)*) => {
+        $crate::os::write_stderr(format_args!($($arg)*))
+    };
 }
 
 /// CPUs online on the machine (not the process's affinity mask, which

@@ -268,7 +268,7 @@ struct PlanSummary<'a> {
 fn plan(file: &Path, force: bool, cases: bool) -> Result<(), RunError> {
     let (c, per_case) = load(file, force)?;
     let cpu = per_case * c.cases.len() as f64;
-    eprintln!(
+    ipc::errln!(
         "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from two short runs of case 1), {} on 2 cores",
         c.name,
         c.id,
@@ -302,9 +302,9 @@ fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     move |done, of| {
         if tty {
-            eprint!("\r  {label}: {done} of {of} cases");
+            ipc::err!("\r  {label}: {done} of {of} cases");
             if done == of {
-                eprintln!();
+                ipc::errln!();
             }
         }
     }
@@ -322,7 +322,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     let label = format!("shard {}/{}", shard.index, shard.count);
     let w =
         worker::run(&c, &store, shard, threads, runner, &sim::INTERRUPTED, &progress(&label)).map_err(RunError::Io)?;
-    eprintln!(
+    ipc::errln!(
         "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {:.1} s; records in {}",
         c.name,
         shard.index,
@@ -339,7 +339,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
 
 fn report(s: &MergeSummary) -> Result<(), RunError> {
     print_json(s)?;
-    eprintln!(
+    ipc::errln!(
         "campaign {:?}: {} of {} cases done, {} failed, {} missing; {:.1} s CPU ({:.2} cases per core-second); table {}",
         s.campaign,
         s.done,
@@ -367,14 +367,14 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
     let job = slurm::submit(&c, &store, file, &exe, o).map_err(RunError::Io)?;
     let Some(job) = job else {
-        eprintln!("campaign {:?}: every case has its record; merging", c.name);
+        ipc::errln!("campaign {:?}: every case has its record; merging", c.name);
         return report(&merge::merge(out, None)?);
     };
     std::fs::write(out.join("logs").join("last-job"), format!("{job}\n"))
         .map_err(|e| super::common::write_error(out, e))?;
     if no_wait {
         outln!("{job}")?;
-        eprintln!(
+        ipc::errln!(
             "submitted job {job}: {} cases in {} array tasks; `mill-host campaign merge {}` when it ends",
             c.cases.len(),
             o.array_tasks,
@@ -382,7 +382,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         );
         return Ok(());
     }
-    eprintln!(
+    ipc::errln!(
         "submitted job {job}: {} cases in {} array tasks, at most {} at once",
         c.cases.len(),
         o.array_tasks,
@@ -394,19 +394,19 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let tick = |active: usize| {
         if tty {
             let done = c.cases.iter().filter(|case| store.done(&case.id)).count();
-            eprint!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
+            ipc::err!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
         }
     };
     slurm::wait(&job, Duration::from_secs(2), &tick, &|| sim::INTERRUPTED.load(Relaxed)).map_err(RunError::Io)?;
     if tty {
-        eprintln!();
+        ipc::errln!();
     }
     if sim::INTERRUPTED.load(Relaxed) {
-        eprintln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
+        ipc::errln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
         return sim::check_interrupt(0.0);
     }
     for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
-        eprintln!("  task {task}: {state}");
+        ipc::errln!("  task {task}: {state}");
     }
     report(&merge::merge(out, None)?)
 }

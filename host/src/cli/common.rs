@@ -243,7 +243,7 @@ pub(crate) use outln;
 pub fn terminal_table(rows: &[(String, String)]) {
     if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         for (k, v) in rows {
-            eprintln!("  {k:<18} {v}");
+            ipc::errln!("  {k:<18} {v}");
         }
     }
 }

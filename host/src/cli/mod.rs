@@ -110,7 +110,7 @@ pub fn main() -> i32 {
                 Ok(()) => 0,
                 Err(RunError::OutputClosed) => EXIT_OUTPUT_CLOSED,
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    ipc::errln!("error: {e}");
                     EXIT_RUN_FAILED
                 }
             };
@@ -123,7 +123,7 @@ pub fn main() -> i32 {
                 .map(str::trim)
                 .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
                 .collect();
-            eprintln!("{}", line.join(" "));
+            ipc::errln!("{}", line.join(" "));
             return EXIT_BAD_INPUT;
         }
     };
@@ -135,14 +135,14 @@ pub fn main() -> i32 {
         use std::sync::atomic::Ordering::SeqCst;
         sim::INTERRUPTED.store(true, SeqCst);
         if sim::ACTIVE.load(SeqCst) == 0 {
-            eprintln!("error: interrupted");
+            ipc::errln!("error: interrupted");
             std::process::exit(EXIT_INTERRUPTED);
         }
     });
     let result = dispatch(cli.command);
     if let Err(e) = &result {
         if !matches!(e, RunError::OutputClosed) {
-            eprintln!("error: {e}");
+            ipc::errln!("error: {e}");
         }
     }
     match result {

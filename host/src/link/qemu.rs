@@ -139,7 +139,7 @@ pub fn board_image() -> Result<PathBuf, LinkError> {
             false => Ok(image),
         };
     }
-    eprintln!(
+    ipc::errln!(
         "mill-host: building the board image mill-board ({}) …",
         if missing { "first use" } else { "sources changed" }
     );

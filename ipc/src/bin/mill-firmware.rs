@@ -112,7 +112,7 @@ fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(os::StdoutError::Closed) => ExitCode::from(os::EXIT_OUTPUT_CLOSED),
             Err(os::StdoutError::Failed(e)) => {
-                eprintln!("mill-firmware: {e}");
+                ipc::errln!("mill-firmware: {e}");
                 ExitCode::from(1)
             }
         };
@@ -120,14 +120,14 @@ fn main() -> ExitCode {
     let args = match parse() {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("mill-firmware: {e}");
+            ipc::errln!("mill-firmware: {e}");
             return ExitCode::from(2);
         }
     };
     match serve(&args) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("mill-firmware: {e}");
+            ipc::errln!("mill-firmware: {e}");
             ExitCode::from(1)
         }
     }
@@ -189,7 +189,7 @@ fn serve(args: &Args) -> Result<u8, String> {
             waiting_since = now;
             // Silence: is the host still there?
             if std::os::unix::process::parent_id() != parent {
-                eprintln!("mill-firmware: host process gone; safe state, exiting");
+                ipc::errln!("mill-firmware: host process gone; safe state, exiting");
                 return Ok(3);
             }
             // A host stopped alone (a debugger on it, SIGSTOP) is not gone:
@@ -201,7 +201,7 @@ fn serve(args: &Args) -> Result<u8, String> {
             if last_frame.elapsed() > args.host_timeout {
                 // A host that keeps a silent link open past the timeout is
                 // treated as gone: the board must not hold a command forever.
-                eprintln!("mill-firmware: no frame for {:?}; safe state, exiting", args.host_timeout);
+                ipc::errln!("mill-firmware: no frame for {:?}; safe state, exiting", args.host_timeout);
                 return Ok(3);
             }
             continue;

@@ -323,8 +323,23 @@ fn film_along(runs: &[(Trace, PathBuf)], gap: &RollGap, drive_rad_s: f64) -> Cha
     c
 }
 
+/// Every file [`Report::write`] may write: its charts (which depend on the
+/// run) and `index.html`. A run folder refuses a user's file of these names.
+pub const FILES: &[&str] = &[
+    "vertical.svg",
+    "horizontal.svg",
+    "film.svg",
+    "film-along.svg",
+    "phase.svg",
+    "poincare.svg",
+    "force.svg",
+    "afc.svg",
+    "latency.svg",
+    "index.html",
+];
+
 impl Report<'_> {
-    /// The charts, by file name, with a caption each.
+    /// The charts, by file name (each one of [`FILES`]), with a caption each.
     pub fn charts(&self) -> Vec<(&'static str, String, Chart)> {
         let runs = &self.runs;
         let beyond = self.limits.as_ref().map_or_else(String::new, |l| beyond_rows(runs, l.vertical.velocity_m_s));
@@ -434,6 +449,10 @@ impl Report<'_> {
         }
         html.push_str("</table>\n");
         for (file, caption, chart) in self.charts() {
+            // The run folder checked these names before the run (a user's file of another would be overwritten).
+            if !FILES.contains(&file) {
+                return Err(io::Error::other(format!("{file}: a chart missing from report::FILES")));
+            }
             let path = dir.join(file);
             chart.write(&path)?;
             written.push(path);
@@ -589,6 +608,7 @@ mod tests {
         };
         let charts = report.charts();
         let names: Vec<&str> = charts.iter().map(|(f, _, _)| *f).collect();
+        assert!(names.iter().all(|n| FILES.contains(n)), "{names:?}");
         assert_eq!(
             names,
             [

@@ -13,9 +13,21 @@
 //!   before). Only listed files are removed: the user's own files, even
 //!   ones named like a run's (`trace-notes.csv`, `my-diagram.svg`), are
 //!   never touched. [`finish_run_dir`] writes the final list at the end.
+//! - A file the run would write that the manifest does not list (a folder
+//!   without a manifest holding the user's `summary.json`, a symlink named
+//!   `index.html`) refuses the run before anything is touched, naming the
+//!   files: a run writes no file over the user's, and never follows a
+//!   symlink the user did not name as an output.
+//! - A live run holds its folder (an exclusive `flock` on the folder, let go
+//!   when the process ends, killed or not): a second run in it is refused,
+//!   naming the live run's pid (from `/proc/locks`), instead of removing the
+//!   files the first is writing.
 
+use std::fs::File;
 use std::io;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 /// Where runs without a folder go.
 pub const RUNS: &str = "runs";
@@ -67,19 +79,25 @@ fn sweep_siblings(root: &Path, mine: &Path) -> Vec<PathBuf> {
     removed
 }
 
+/// The files a run writes into its folder besides its traces.
+fn products() -> impl Iterator<Item = &'static str> {
+    ["summary.json", "afc.csv"].into_iter().chain(crate::report::FILES.iter().copied())
+}
+
 /// The folder of a run: `explicit` (created if missing; an earlier run in
 /// it is removed, see the module documentation), or a new
-/// `runs/run-YYYYMMDD-HHMMSS[-N]`. `names`: the files the run writes first
-/// (its traces, with their `*.incomplete.csv`), recorded before it starts
-/// so that even a killed run's files go with the next run.
-pub fn create_run_dir(explicit: Option<&Path>, names: &[&str]) -> Result<PathBuf, String> {
+/// `runs/run-YYYYMMDD-HHMMSS[-N]`. `names`: the traces the run writes
+/// (with their `*.incomplete.csv`), recorded with every other file it may
+/// write before it starts, so that even a killed run's files go with the
+/// next run. `named`: those of them the user named as an output (`--out`),
+/// which may replace a file of the user's.
+pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -> Result<PathBuf, String> {
     let dir = match explicit {
         Some(dir) => {
             if dir.exists() && !dir.is_dir() {
                 return Err(format!("{}: not a folder (the run's files go into a folder)", dir.display()));
             }
             std::fs::create_dir_all(dir).map_err(|e| failed(dir, &e))?;
-            remove_earlier_run(dir)?;
             dir.to_path_buf()
         }
         None => {
@@ -87,31 +105,112 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str]) -> Result<PathBuf
             create_unique_dir(Path::new(RUNS), &stamp(now))?
         }
     };
+    hold(&dir)?;
     let mut listed: Vec<String> = Vec::new();
-    for n in names {
+    for n in names.iter().chain(named) {
         listed.push(n.to_string());
         if let Some(stem) = n.strip_suffix(".csv") {
             listed.push(format!("{stem}.incomplete.csv"));
         }
     }
+    listed.extend(products().map(String::from));
+    if explicit.is_some() {
+        let earlier = earlier_run(&dir)?;
+        // Only a regular file the earlier run listed is its own; anything
+        // else under a name the run writes is the user's (a symlink too).
+        let own = |n: &str| {
+            earlier.iter().any(|e| e == n) && std::fs::symlink_metadata(dir.join(n)).is_ok_and(|m| m.is_file())
+        };
+        let theirs: Vec<&str> = listed
+            .iter()
+            .map(String::as_str)
+            .filter(|n| !named.contains(n) && std::fs::symlink_metadata(dir.join(n)).is_ok() && !own(n))
+            .collect();
+        if !theirs.is_empty() {
+            return Err(format!(
+                "{}: holds {} that no earlier run in it wrote ({MANIFEST} does not list them): the run would write over them; move them or choose another folder",
+                dir.display(),
+                theirs.join(", ")
+            ));
+        }
+        remove_earlier_run(&dir, &earlier)?;
+    }
     write_manifest(&dir, &listed)?;
     Ok(dir)
 }
 
-/// Removes the files an earlier run's manifest lists (plain names in `dir`,
-/// regular files only), then the manifest.
-fn remove_earlier_run(dir: &Path) -> Result<(), String> {
-    let manifest = dir.join(MANIFEST);
-    let text = match std::fs::read_to_string(&manifest) {
-        Ok(t) => t,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(format!("cannot read {}: {}", manifest.display(), crate::scenario::io_reason(&e))),
-    };
-    for name in text.lines().map(str::trim) {
-        // A name with a separator or a dot-dot is no file this module wrote.
-        if name.is_empty() || name.contains('/') || name == "." || name == ".." || name == MANIFEST {
-            continue;
+/// The folders this process holds: (device, inode) and the open folder
+/// whose `flock` holds it. Held until the process ends; a second claim of
+/// the same folder by this process (a test's runs) is granted.
+static HELD: Mutex<Vec<(u64, u64, File)>> = Mutex::new(Vec::new());
+
+/// Takes the folder's exclusive lock, or says which live run holds it.
+fn hold(dir: &Path) -> Result<(), String> {
+    use std::os::fd::AsRawFd;
+    let f = File::open(dir).map_err(|e| failed(dir, &e))?;
+    let m = f.metadata().map_err(|e| failed(dir, &e))?;
+    let mut held = HELD.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    if held.iter().any(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
+        return Ok(());
+    }
+    // SAFETY: `f` is an open descriptor for the duration of the call.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let e = io::Error::last_os_error();
+        if e.kind() != io::ErrorKind::WouldBlock {
+            return Err(format!("cannot lock the run folder {}: {}", dir.display(), crate::scenario::io_reason(&e)));
         }
+        let pid = holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
+        return Err(format!(
+            "{}: in use by a live run (pid {pid}); wait for it to end or choose another folder",
+            dir.display()
+        ));
+    }
+    held.push((m.dev(), m.ino(), f));
+    Ok(())
+}
+
+/// The pid holding a `flock` on inode `ino`, from `/proc/locks` (lines
+/// `N: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF`; `->` marks a waiter).
+fn holder(ino: u64) -> Option<u32> {
+    let text = std::fs::read_to_string("/proc/locks").ok()?;
+    text.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f.as_slice() {
+            [_, "FLOCK", _, _, pid, id, ..] if id.rsplit(':').next() == Some(&ino.to_string()) => pid.parse().ok(),
+            _ => None,
+        }
+    })
+}
+
+/// The names the folder's manifest lists (none without one). A manifest
+/// that is not a regular file is not this module's: refused, not followed.
+fn earlier_run(dir: &Path) -> Result<Vec<String>, String> {
+    let manifest = dir.join(MANIFEST);
+    match std::fs::symlink_metadata(&manifest) {
+        Ok(m) if !m.is_file() => {
+            return Err(format!(
+                "{}: not a manifest written by mill-host (not a regular file); move it or choose another folder",
+                manifest.display()
+            ))
+        }
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Vec::new()),
+        _ => {}
+    }
+    let text = std::fs::read_to_string(&manifest)
+        .map_err(|e| format!("cannot read {}: {}", manifest.display(), crate::scenario::io_reason(&e)))?;
+    // A name with a separator or a dot-dot is no file this module wrote.
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|n| !(n.is_empty() || n.contains('/') || *n == "." || *n == ".." || *n == MANIFEST))
+        .map(String::from)
+        .collect())
+}
+
+/// Removes the files an earlier run's manifest listed (`earlier`: plain
+/// names in `dir`, regular files only), then the manifest.
+fn remove_earlier_run(dir: &Path, earlier: &[String]) -> Result<(), String> {
+    for name in earlier {
         let p = dir.join(name);
         if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
             std::fs::remove_file(&p).map_err(|e| {
@@ -119,6 +218,7 @@ fn remove_earlier_run(dir: &Path) -> Result<(), String> {
             })?;
         }
     }
+    let manifest = dir.join(MANIFEST);
     std::fs::remove_file(&manifest)
         .or_else(|e| if e.kind() == io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
         .map_err(|e| format!("cannot remove {}: {}", manifest.display(), crate::scenario::io_reason(&e)))
@@ -134,6 +234,10 @@ fn write_manifest(dir: &Path, names: &[String]) -> Result<(), String> {
 /// At the end of a successful run: the manifest lists what it wrote
 /// (`written`, paths in `dir`).
 pub fn finish_run_dir(dir: &Path, written: &[PathBuf]) -> Result<(), String> {
+    // A run never reports a file that is not there (removed by hand during the run).
+    if let Some(gone) = written.iter().find(|p| std::fs::symlink_metadata(p).is_err()) {
+        return Err(format!("{}: written by this run but gone by its end (removed during the run)", gone.display()));
+    }
     // A trace written elsewhere (`simulate --out X --report DIR`) is not the folder's.
     let names: Vec<String> = written
         .iter()
@@ -201,7 +305,7 @@ mod tests {
     fn an_explicit_folder_holds_one_run_and_never_loses_a_users_file() {
         let dir = tempfile::tempdir().unwrap();
         let today = dir.path().join("today");
-        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"]).unwrap();
+        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"], &[]).unwrap();
         // The user's own files, two of them named like a run's.
         for f in ["notes.txt", "trace-notes.csv", "my-diagram.svg"] {
             std::fs::write(d.join(f), "mine").unwrap();
@@ -214,7 +318,7 @@ mod tests {
         }
         finish_run_dir(&d, &written).unwrap();
         // A second run starts and fails in its second trace.
-        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"]).unwrap();
+        let d = create_run_dir(Some(&today), &["trace-off.csv", "trace-on.csv"], &[]).unwrap();
         std::fs::write(d.join("trace-off.csv"), "second run").unwrap();
         std::fs::write(d.join("trace-on.incomplete.csv"), "second run, cut").unwrap();
         let names = |d: &Path| {
@@ -229,16 +333,16 @@ mod tests {
             [MANIFEST, "my-diagram.svg", "notes.txt", "trace-notes.csv", "trace-off.csv", "trace-on.incomplete.csv"]
         );
         // A third run removes the failed one's files too, the user's never.
-        let d = create_run_dir(Some(&today), &["trace.csv"]).unwrap();
+        let d = create_run_dir(Some(&today), &["trace.csv"], &[]).unwrap();
         assert_eq!(names(&d), [MANIFEST, "my-diagram.svg", "notes.txt", "trace-notes.csv"]);
         // A file is not a folder.
-        assert!(create_run_dir(Some(&d.join("notes.txt")), &[]).is_err());
+        assert!(create_run_dir(Some(&d.join("notes.txt")), &[], &[]).is_err());
     }
 
     #[test]
     fn a_stale_incomplete_trace_is_removed_when_the_trace_completes() {
         let dir = tempfile::tempdir().unwrap();
-        let d = create_run_dir(Some(dir.path()), &["trace-on.csv"]).unwrap();
+        let d = create_run_dir(Some(dir.path()), &["trace-on.csv"], &[]).unwrap();
         std::fs::write(d.join("trace-on.incomplete.csv"), "a failed run's rows").unwrap();
         let mut t = crate::output::TraceWriter::create(Some(&d.join("trace-on.csv")), &["a"]).unwrap();
         t.row(&[1.0]).unwrap();

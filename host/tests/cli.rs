@@ -6,6 +6,10 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+// The fault table's later rows, beside these (one test target).
+#[path = "cli/faults.rs"]
+mod faults;
+
 fn mill(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mill-host")).args(args).output().expect("mill-host runs")
 }

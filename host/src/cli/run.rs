@@ -96,8 +96,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
     // Both runs' inputs are checked before the first starts.
     sim::check_controller_timing(&on)?;
     // Only now, with the inputs checked, does an earlier run in the folder go.
-    let dir =
-        crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"]).map_err(InputError)?;
+    let dir = crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"], &[])
+        .map_err(InputError)?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = one_run(&off, &link, Some(&dir.join("trace-off.csv")))?;
@@ -267,7 +267,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: RunLink) -> R
         )?;
     }
     if !s_on.faults.board_reported || !s_off.faults.board_reported {
-        eprintln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
+        ipc::errln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
     }
     match &s_on.link {
         Some(l) => {

@@ -33,6 +33,8 @@ pub struct Args {
 pub fn main(a: Args) -> Result<(), RunError> {
     let sc = a.common.load()?;
     let opts = a.link.options(&sc)?;
+    // A trace the user named may replace a file of theirs; the default one may not.
+    let named = a.out.is_some();
     let out = match (&a.out, &a.report) {
         (None, Some(dir)) => Some(dir.join("trace.csv")),
         _ => a.out,
@@ -48,7 +50,8 @@ pub fn main(a: Args) -> Result<(), RunError> {
             let trace = out.as_deref().filter(|p| p.parent() == Some(dir.as_path())).and_then(|p| p.file_name());
             let trace = trace.map(|n| n.to_string_lossy().into_owned());
             let names: Vec<&str> = trace.as_deref().into_iter().collect();
-            Some(crate::run_dir::create_run_dir(Some(dir), &names).map_err(InputError)?)
+            let (names, user) = if named { (&[][..], &names[..]) } else { (&names[..], &[][..]) };
+            Some(crate::run_dir::create_run_dir(Some(dir), names, user).map_err(InputError)?)
         }
         None => None,
     };
@@ -64,10 +67,10 @@ pub fn main(a: Args) -> Result<(), RunError> {
     print_json(&doc)?;
     // Always, not only at a terminal: a script's log should say it too.
     if let Some(w) = summary.kinematics_warning() {
-        eprintln!("warning: {w}");
+        ipc::errln!("warning: {w}");
     }
     if !summary.faults.board_reported {
-        eprintln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
+        ipc::errln!("note: no actuator frame arrived: the board's fault and receiver counts are not reported (null)");
     }
     print_table(&summary);
     Ok(())
@@ -378,16 +381,16 @@ fn print_table(s: &sim::RunSummary) {
     // What the board reports rides on its actuator frames: with none
     // arrived, its counts are unknown, not 0.
     let reported = |n: u64| if f.board_reported { n.to_string() } else { "not reported".into() };
-    eprintln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
-    eprintln!("  peak |ẏ|           {:.3} m/s, slab kinematics' limit {:.3} m/s", s.peak_ydot_m_s, s.limit_ydot_m_s);
-    eprintln!(
+    ipc::errln!("  steady amplitude   y {:.4e} m, x {:.4e} m", s.y.amplitude(), s.x.amplitude());
+    ipc::errln!("  peak |ẏ|           {:.3} m/s, slab kinematics' limit {:.3} m/s", s.peak_ydot_m_s, s.limit_ydot_m_s);
+    ipc::errln!(
         "  actuator           peak {:.3e} N, limited {} ticks, fault {} ticks",
         s.peak_force_n,
         s.limited_ticks,
         reported(s.fault_ticks)
     );
     if let Some(l) = &s.link {
-        eprintln!(
+        ipc::errln!(
             "  link               {}: {} ticks, overruns {}, round trip p50 {:.2} µs, p99 {:.2} µs",
             s.link_name,
             l.ticks,
@@ -397,14 +400,14 @@ fn print_table(s: &sim::RunSummary) {
         );
     }
     if f.any() {
-        eprintln!(
+        ipc::errln!(
             "  faults             board found {} of the sensor link, host {} of the actuator link; held {} ticks",
             reported(u64::from(f.board_rx.total())),
             f.host_rx.total(),
             f.held_ticks
         );
     }
-    eprintln!("  digest             {}", s.digest);
+    ipc::errln!("  digest             {}", s.digest);
 }
 
 /// The report of the run: its plots and `index.html` in `dir`.

@@ -1,0 +1,106 @@
+//! The fault table's rows of issue 25: stderr that cannot be written, a
+//! folder shared by live runs, a user's files in a run folder.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use super::{bad_input, closed_pipe, libc_kill, mill};
+
+/// A campaign of two short cases (its `run` prints its progress on stderr).
+fn two_cases(dir: &Path) -> std::path::PathBuf {
+    let file = dir.join("c.toml");
+    std::fs::write(
+        &file,
+        "[campaign]\nname = \"m\"\nrun = \"simulate\"\nfields = [\"digest\"]\n\n[set]\n\"sim.duration_s\" = 0.005\n\n\
+         [[cases]]\ngrid = { \"controller.velocity_gain_n_s_m\" = [1e7, 2e7] }\n",
+    )
+    .unwrap();
+    file
+}
+
+/// The names in a folder, sorted.
+fn listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn stderr_that_cannot_be_written_changes_no_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = two_cases(dir.path());
+    let sinks: [fn() -> Stdio; 2] = [|| std::fs::File::create("/dev/full").unwrap().into(), || closed_pipe().into()];
+    for (i, sink) in sinks.iter().enumerate() {
+        let code = |args: &[&str]| {
+            let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+                .args(args)
+                .stdout(Stdio::null())
+                .stderr(sink())
+                .status()
+                .unwrap();
+            out.code()
+        };
+        assert_eq!(code(&["simulate", "--set", "no.such_key=1"]), Some(2), "bad input, sink {i}");
+        let camp = dir.path().join(format!("camp{i}"));
+        assert_eq!(code(&["campaign", "run", file.to_str().unwrap(), "--out", camp.to_str().unwrap()]), Some(0));
+        let t = dir.path().join(format!("t{i}.csv"));
+        let failing =
+            ["simulate", "--set", "sim.model=full", "--set", "sim.duration_s=1", "--out", t.to_str().unwrap()];
+        assert_eq!(code(&failing), Some(1), "a failed run, sink {i}");
+    }
+}
+
+#[test]
+fn a_live_runs_folder_is_refused_naming_its_pid_and_freed_when_it_ends() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("shared");
+    let d = dir.to_str().unwrap();
+    let mut live = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--report", d, "--set", "sim.duration_s=3600"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The manifest is written once the folder is held.
+    let t = std::time::Instant::now();
+    while !dir.join(".mill-run").exists() {
+        assert!(t.elapsed() < std::time::Duration::from_secs(30), "the live run never claimed its folder");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let pid = format!("pid {}", live.id());
+    bad_input(&["run", "--inproc", "--set", "sim.duration_s=0.02", "--out-dir", d], &pid);
+    bad_input(&["simulate", "--report", d, "--set", "sim.duration_s=0.02"], &pid);
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(live.id() as i32, 2) };
+    assert_eq!(live.wait().unwrap().code(), Some(130));
+    // Its death lets the folder go.
+    let out = mill(&["run", "--inproc", "--set", "sim.duration_s=0.02", "--out-dir", d]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(dir.join("trace-on.csv").is_file() && dir.join("index.html").is_file());
+}
+
+#[test]
+fn a_users_files_in_a_folder_without_a_manifest_are_refused_and_no_symlink_is_followed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("mine");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::write(dir.join("summary.json"), "my summary").unwrap();
+    let outside = tmp.path().join("elsewhere.html");
+    std::fs::write(&outside, "not the run's").unwrap();
+    std::os::unix::fs::symlink(&outside, dir.join("index.html")).unwrap();
+    let d = dir.to_str().unwrap();
+    bad_input(&["run", "--inproc", "--set", "sim.duration_s=0.02", "--out-dir", d], "summary.json, index.html");
+    bad_input(&["simulate", "--report", d, "--set", "sim.duration_s=0.02"], "summary.json, index.html");
+    assert_eq!(listing(&dir), ["index.html", "summary.json"], "nothing written");
+    assert_eq!(std::fs::read_to_string(dir.join("summary.json")).unwrap(), "my summary");
+    assert_eq!(std::fs::read_to_string(&outside).unwrap(), "not the run's");
+    // A trace the user names may go over their own file.
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    std::fs::remove_file(dir.join("index.html")).unwrap();
+    std::fs::write(dir.join("t.csv"), "old trace").unwrap();
+    let t = dir.join("t.csv");
+    let out = mill(&["simulate", "--out", t.to_str().unwrap(), "--report", d, "--set", "sim.duration_s=0.02"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(&t).unwrap().starts_with("t_s,"));
+}

@@ -1,0 +1,18 @@
+//! Output files: [`AtomicFile`] and the rules for the path an output goes
+//! to (`atomic.rs`), and the trace writer with its digest and fingerprint
+//! (`trace.rs`).
+
+mod atomic;
+mod trace;
+
+pub use atomic::{check_output, remove_dead_temporaries, remove_leftovers, AtomicFile};
+pub use trace::{incomplete_path, Fingerprint, TraceDigest, TraceWriter, BLOCK_ROWS};
+
+#[cfg(test)]
+/// The names in a folder.
+pub(crate) fn names(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}

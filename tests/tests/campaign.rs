@@ -357,3 +357,67 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     let script = std::fs::read_to_string(dir.join("campaign.sbatch")).unwrap();
     assert!(script.contains("--shard \"${SLURM_ARRAY_TASK_ID}/8\""), "{script}");
 }
+
+/// The `N` of `N <word>` in a worker's summary line.
+fn count(line: &str, word: &str) -> usize {
+    let at = line.find(word).unwrap_or_else(|| panic!("no {word:?} in {line}"));
+    line[..at].trim_end().rsplit(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn run_and_merge_judge_a_record_alike_and_every_refusal_names_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "judged", 0.01, 16);
+    let dir = tmp.path().join("c");
+    ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir)]));
+    let mut records: Vec<PathBuf> = std::fs::read_dir(dir.join("records"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+        .collect();
+    records.sort();
+    // One record of another campaign, one `ok` with no fields.
+    let edit = |p: &Path, f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(p, v.to_string()).unwrap();
+    };
+    edit(&records[0], &|v| v["campaign"] = "0123456789abcdef".into());
+    edit(&records[1], &|v| v["fields"] = serde_json::json!([]));
+    let merged = mill(&["campaign", "merge", s(&dir)]);
+    assert_eq!(merged.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&merged.stderr);
+    assert!(err.contains("2 cases have no record merge can take") && err.contains("2 refused"), "{err}");
+    let named = |p: &Path, why: &str| err.contains(&format!("{}: {why}", p.display()));
+    assert!(
+        named(&records[0], "a record of campaign id 0123456789abcdef") || named(&records[1], "ok with 0 fields"),
+        "{err}"
+    );
+    // What merge will not take, run runs again; then the campaign is whole.
+    let again = ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir)]));
+    assert!(again.contains("14 done before, 2 ok"), "{again}");
+    ok(&mill(&["campaign", "merge", s(&dir)]));
+}
+
+#[test]
+fn two_workers_on_one_folder_run_each_case_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "shared", 2.0, 32);
+    let dir = tmp.path().join("c");
+    let worker = || {
+        Command::new(binary("mill-host"))
+            .args(["campaign", "run", s(&file), "--out", s(&dir), "--threads", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (worker(), worker());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let (a, b) = (ok(&a), ok(&b));
+    let ran = count(&a, "ok,") + count(&a, "failed now") + count(&b, "ok,") + count(&b, "failed now");
+    assert_eq!(ran, 32, "each case run once:\n{a}\n{b}");
+    assert!(count(&a, "run by another") + count(&b, "run by another") > 0, "they overlapped:\n{a}\n{b}");
+    ok(&mill(&["campaign", "merge", s(&dir)]));
+}

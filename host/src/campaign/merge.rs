@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::store::{Store, StoredPlan};
+use super::store::{judge, Judged, Store, StoredPlan};
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
@@ -24,8 +24,10 @@ pub struct MergeSummary {
     pub done: usize,
     /// Recorded failed: id and error.
     pub failed: Vec<(String, String)>,
-    /// Without a record: their ids.
+    /// Without a record merge can take: their ids.
     pub missing: Vec<String>,
+    /// Of them, those whose record was refused: why, naming the file.
+    pub refused: Vec<String>,
     /// CPU time of the recorded cases, s.
     pub cpu_s: f64,
     /// Wall time of the recorded cases, added, s.
@@ -71,20 +73,29 @@ pub fn table(dir: &Path, plan: &StoredPlan) -> (String, MergeSummary) {
         done: 0,
         failed: Vec::new(),
         missing: Vec::new(),
+        refused: Vec::new(),
         cpu_s: 0.0,
         wall_s: 0.0,
         cases_per_core_s: 0.0,
         table: String::new(),
     };
     for case in &plan.cases {
-        let record = Store::record(dir, &case.id).filter(|r| r.campaign == plan.id);
+        let record = match judge(dir, &plan.id, plan.fields.len(), &case.id) {
+            Judged::Done(r) => Some(r),
+            Judged::Absent => None,
+            Judged::Refused(why) => {
+                s.refused.push(why);
+                None
+            }
+        };
         let (fields, status) = match &record {
-            Some(r) if r.status == "ok" && r.fields.len() == plan.fields.len() => {
+            Some(r) if r.status == "ok" => {
                 s.done += 1;
                 (r.fields.clone(), "ok")
             }
             Some(r) => {
-                s.failed.push((case.id.clone(), r.error.clone().unwrap_or_default()));
+                let error = r.error.clone().filter(|e| !e.is_empty()).unwrap_or_else(|| "no error recorded".into());
+                s.failed.push((case.id.clone(), error));
                 (vec![String::new(); plan.fields.len()], "failed")
             }
             None => {
@@ -116,6 +127,11 @@ pub fn table(dir: &Path, plan: &StoredPlan) -> (String, MergeSummary) {
 /// bad input, refused before the table; a failed write (a full disk) is a
 /// failed run.
 pub fn merge(dir: &Path, out: Option<&Path>) -> Result<MergeSummary, RunError> {
+    // The table never replaces the plan or goes among the records.
+    crate::output::protect_input(&dir.join("plan.json"));
+    for state in ["records", "logs"] {
+        crate::output::protect_state(&dir.join(state));
+    }
     if let Some(p) = out {
         crate::output::check_output(p).map_err(|e| InputError(format!("--out {e}")))?;
     }

@@ -73,6 +73,53 @@ impl StoredPlan {
 /// An open campaign folder.
 pub struct Store {
     dir: PathBuf,
+    /// The campaign's id and the number of fields a record collects (what [`judge`] checks).
+    campaign: String,
+    fields: usize,
+}
+
+/// A case's record as `run` and `merge` both see it ([`judge`]).
+#[derive(Debug, PartialEq)]
+pub enum Judged {
+    /// A whole record of this case of this campaign, ok or failed: done.
+    Done(Record),
+    /// No record: the case has not run.
+    Absent,
+    /// A record that merge cannot take, and why (naming the file): `run`
+    /// runs the case again and replaces it.
+    Refused(String),
+}
+
+/// The one judgement of a case's record, for `run` (what to run) and
+/// `merge` (what to take): a record is done only when it is whole, of case
+/// `id` of campaign `campaign`, `ok` with `fields` fields or `failed`.
+pub fn judge(dir: &Path, campaign: &str, fields: usize, id: &str) -> Judged {
+    let path = dir.join("records").join(format!("{id}.json"));
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Judged::Absent,
+        Err(e) => {
+            return Judged::Refused(format!("{}: unreadable ({})", path.display(), crate::scenario::io_reason(&e)))
+        }
+    };
+    let refused = |why: String| Judged::Refused(format!("{}: {why}", path.display()));
+    let r: Record = match serde_json::from_str(&text) {
+        Ok(r) => r,
+        Err(e) => return refused(format!("not a whole record ({e})")),
+    };
+    if r.id != id {
+        return refused(format!("the record of case {}, not of {id}", r.id));
+    }
+    if r.campaign != campaign {
+        return refused(format!("a record of campaign id {}, not of this campaign's {campaign}", r.campaign));
+    }
+    match r.status.as_str() {
+        "ok" if r.fields.len() != fields => {
+            refused(format!("ok with {} fields where the plan collects {fields}", r.fields.len()))
+        }
+        "ok" | "failed" => Judged::Done(r),
+        other => refused(format!("status {other:?}, neither \"ok\" nor \"failed\"")),
+    }
 }
 
 fn io(path: &Path, e: std::io::Error) -> InputError {
@@ -147,7 +194,7 @@ impl Store {
         // Only a folder found to be this campaign's gets its subfolders.
         std::fs::create_dir_all(dir.join("records")).map_err(|e| written(dir, e))?;
         std::fs::create_dir_all(dir.join("logs")).map_err(|e| written(dir, e))?;
-        Ok(Self { dir: dir.to_path_buf() })
+        Ok(Self { dir: dir.to_path_buf(), campaign: c.id.clone(), fields: c.fields.len() })
     }
 
     /// The plan a campaign folder holds.
@@ -159,15 +206,9 @@ impl Store {
         serde_json::from_str(&text).map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))
     }
 
-    /// The record of a case, if it finished (and the record is whole).
-    pub fn record(dir: &Path, id: &str) -> Option<Record> {
-        let text = std::fs::read_to_string(dir.join("records").join(format!("{id}.json"))).ok()?;
-        serde_json::from_str(&text).ok()
-    }
-
-    /// Whether the case has a record.
+    /// Whether the case has a record merge will take ([`judge`]).
     pub fn done(&self, id: &str) -> bool {
-        Self::record(&self.dir, id).is_some()
+        matches!(judge(&self.dir, &self.campaign, self.fields, id), Judged::Done(_))
     }
 
     /// Writes a case's record atomically: aside, then renamed into place.
@@ -186,6 +227,29 @@ impl Store {
         std::fs::rename(&tmp, &path).map_err(failed)
     }
 
+    /// Claims a case for this worker: `None` when another live worker has
+    /// it (or it got its record meanwhile). The claim is an exclusive
+    /// `flock` on `records/.ID.claim`, which the kernel lets go when its
+    /// holder dies, so a killed worker's case is free at once.
+    pub fn claim(&self, id: &str) -> Result<Option<Claim>, String> {
+        use std::os::fd::AsRawFd;
+        let path = self.dir.join("records").join(format!(".{id}.claim"));
+        let file =
+            std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(|e| {
+                format!("cannot claim case {id}: {}: {}", path.display(), crate::scenario::io_reason(&e))
+            })?;
+        // SAFETY: `file` is an open descriptor for the duration of the call.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            return Ok(None);
+        }
+        // Checked again under the claim: a worker that held it before may
+        // have written the record (its claim goes only after the record).
+        if self.done(id) {
+            return Ok(None);
+        }
+        Ok(Some(Claim { path, _file: file }))
+    }
+
     /// A worker's log, appended line by line.
     pub fn log(&self, name: &str) -> Result<Log, InputError> {
         let path = self.dir.join("logs").join(name);
@@ -196,6 +260,19 @@ impl Store {
     /// The folder.
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+}
+
+/// A worker's hold on one case ([`Store::claim`]): removed on drop, after
+/// the record (a waiting worker then finds the case done).
+pub struct Claim {
+    path: PathBuf,
+    _file: std::fs::File,
+}
+
+impl Drop for Claim {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 

@@ -27,6 +27,8 @@ pub struct Worked {
     pub ok: usize,
     /// Run now and recorded failed.
     pub failed: usize,
+    /// Left to another live worker that had claimed them.
+    pub claimed: usize,
 }
 
 /// The value at a dotted path of a summary as table text; `None` when the
@@ -113,6 +115,7 @@ pub fn run(
     let write_failed = AtomicBool::new(false);
     let finished = AtomicUsize::new(0);
     let results = Mutex::new((0usize, 0usize, None::<String>));
+    let claimed = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..threads.clamp(1, todo.len().max(1)) {
             s.spawn(|| loop {
@@ -120,6 +123,20 @@ pub fn run(
                     break;
                 }
                 let Some(case) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                // Another `campaign run` on the folder may be running it now.
+                let claim = match store.claim(&case.id) {
+                    Ok(Some(claim)) => claim,
+                    Ok(None) => {
+                        claimed.fetch_add(1, Ordering::Relaxed);
+                        progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
+                        continue;
+                    }
+                    Err(e) => {
+                        results.lock().unwrap_or_else(|e| e.into_inner()).2 = Some(e);
+                        write_failed.store(true, Ordering::Relaxed);
+                        break;
+                    }
+                };
                 let record = run_case(c, case, runner);
                 if stop.load(Ordering::Relaxed) && record.status != "ok" {
                     // Stopped mid-case (Ctrl-C): not the case's failure; the
@@ -127,6 +144,7 @@ pub fn run(
                     break;
                 }
                 let written = store.write(&record);
+                drop(claim);
                 let mut r = results.lock().unwrap_or_else(|e| e.into_inner());
                 match (&written, record.status.as_str()) {
                     (Err(e), _) => r.2 = Some(e.clone()),
@@ -152,9 +170,13 @@ pub fn run(
     let (ok, failed, write_error) = results.into_inner().unwrap_or_else(|e| e.into_inner());
     worked.ok = ok;
     worked.failed = failed;
+    worked.claimed = claimed.into_inner();
     if let Some(e) = write_error {
         return Err(e);
     }
-    line(format!("shard {}/{} ended: {ok} ok, {failed} failed", shard.index, shard.count));
+    line(format!(
+        "shard {}/{} ended: {ok} ok, {failed} failed, {} left to another live worker",
+        shard.index, shard.count, worked.claimed
+    ));
     Ok(worked)
 }

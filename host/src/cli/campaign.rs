@@ -323,7 +323,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     let w =
         worker::run(&c, &store, shard, threads, runner, &sim::INTERRUPTED, &progress(&label)).map_err(RunError::Io)?;
     ipc::errln!(
-        "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {:.1} s; records in {}",
+        "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {} run by another live worker, {:.1} s; records in {}",
         c.name,
         shard.index,
         shard.count,
@@ -331,6 +331,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
         w.skipped,
         w.ok,
         w.failed,
+        w.claimed,
         started.elapsed().as_secs_f64(),
         out.join("records").display()
     );
@@ -352,6 +353,13 @@ fn report(s: &MergeSummary) -> Result<(), RunError> {
     );
     if s.missing.is_empty() {
         Ok(())
+    } else if let Some(first) = s.refused.first() {
+        // The same judgement as `run`'s: running again replaces these records.
+        Err(RunError::Io(format!(
+            "{} cases have no record merge can take ({} refused, first {first}); run or submit the campaign again to run only them",
+            s.missing.len(),
+            s.refused.len()
+        )))
     } else {
         Err(RunError::Io(format!(
             "{} cases have no record yet (first {}); run or submit the campaign again to run only them",

@@ -30,6 +30,9 @@ impl Common {
     /// A plant that cannot be built is refused here, before any work,
     /// naming the `--set` that caused it ([`crate::scenario::explain_plant`]).
     pub fn load(&self) -> Result<Scenario, InputError> {
+        if let Some(p) = &self.scenario {
+            crate::output::protect_input(p);
+        }
         let sc = Scenario::load(self.scenario.as_deref(), &self.sets)?;
         crate::scenario::explain_plant(&sc, self.scenario.as_deref(), &self.sets)?;
         Ok(sc)

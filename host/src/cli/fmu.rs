@@ -125,18 +125,21 @@ pub fn main(a: Args) -> Result<(), RunError> {
 /// it for flame graphs; an FMU does not need 30 MB of it), when `strip` is
 /// there; otherwise as built.
 fn stripped(library: &Path) -> std::io::Result<Vec<u8>> {
-    let tmp = std::env::temp_dir().join(format!("mill-stand-{}.so", std::process::id()));
+    // Removed on drop, and on Ctrl-C (`output::remove_temporaries`).
+    let tmp = crate::output::Temporary::new(std::env::temp_dir().join(format!("mill-stand-{}.so", std::process::id())));
     let ok = Command::new("strip")
         .arg("--strip-debug")
         .arg("-o")
-        .arg(&tmp)
+        .arg(tmp.path())
         .arg(library)
         .stderr(std::process::Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    let bytes = if ok { std::fs::read(&tmp) } else { std::fs::read(library) };
-    let _ = std::fs::remove_file(&tmp);
-    bytes
+    if ok {
+        std::fs::read(tmp.path())
+    } else {
+        std::fs::read(library)
+    }
 }
 
 /// `libmill_stand.so`: beside mill-host, built with cargo on first use or

@@ -135,6 +135,8 @@ pub fn main() -> i32 {
         use std::sync::atomic::Ordering::SeqCst;
         sim::INTERRUPTED.store(true, SeqCst);
         if sim::ACTIVE.load(SeqCst) == 0 {
+            // No Drop runs on exit: the open temporaries go first.
+            crate::output::remove_temporaries();
             ipc::errln!("error: interrupted");
             std::process::exit(EXIT_INTERRUPTED);
         }

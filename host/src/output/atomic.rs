@@ -116,6 +116,57 @@ fn writable(path: &Path, what: &str) -> Result<(), String> {
     }
 }
 
+/// The command's own inputs, which no output may replace: the files
+/// (device, inode, as named) and the state folders (canonical; nothing
+/// inside them is an output).
+static OWN: std::sync::Mutex<(Vec<(u64, u64, PathBuf)>, Vec<PathBuf>)> =
+    std::sync::Mutex::new((Vec::new(), Vec::new()));
+
+fn own() -> std::sync::MutexGuard<'static, (Vec<(u64, u64, PathBuf)>, Vec<PathBuf>)> {
+    OWN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Marks `file` as one of the command's inputs (`--scenario`, a campaign's
+/// plan): an output that is the same file, by any path or link, is refused.
+pub fn protect_input(file: &Path) {
+    use std::os::unix::fs::MetadataExt;
+    if let Some(m) = std::fs::metadata(file).ok().filter(|m| m.is_file()) {
+        own().0.push((m.dev(), m.ino(), file.to_path_buf()));
+    }
+}
+
+/// Marks `dir` as the command's state (a campaign's records): no output goes inside it.
+pub fn protect_state(dir: &Path) {
+    if let Ok(d) = dir.canonicalize() {
+        own().1.push(d);
+    }
+}
+
+/// Refuses `file` (links followed; `meta` when it exists) when it is one
+/// of the command's own inputs or inside its state.
+fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    let own = own();
+    if let Some(m) = meta.filter(|m| m.is_file()) {
+        if let Some((_, _, input)) = own.0.iter().find(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
+            return Err(format!(
+                "{shown}: is {}, an input of this command; an output never replaces its own input",
+                input.display()
+            ));
+        }
+    }
+    let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Ok(dir) = dir.canonicalize() {
+        if let Some(state) = own.1.iter().find(|s| dir.starts_with(s)) {
+            return Err(format!(
+                "{shown}: is inside {}, this command's own state; an output never goes there",
+                state.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The plan for `path`, or one line on what is wrong and what is allowed.
 fn plan(path: &Path) -> Result<Plan, String> {
     if path.file_name().is_none() {
@@ -124,6 +175,7 @@ fn plan(path: &Path) -> Result<Plan, String> {
     let (file, meta) = follow_links(path)?;
     let shown =
         if file == path { path.display().to_string() } else { format!("{} (→ {})", path.display(), file.display()) };
+    not_own(&file, meta.as_ref(), &shown)?;
     let Some(meta) = meta else {
         let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
@@ -206,6 +258,46 @@ fn sweep(dir: &Path, name: Option<&str>) -> Vec<PathBuf> {
     removed
 }
 
+/// Every temporary of this process not yet renamed or removed: an exit on
+/// a signal runs no `Drop`, so [`remove_temporaries`] removes them first.
+static LIVE: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Removes every temporary this process has open (before it ends on
+/// Ctrl-C or SIGTERM with no run under way to stop at a tick); returns
+/// what was removed.
+pub fn remove_temporaries() -> Vec<PathBuf> {
+    let mut live = live();
+    live.drain(..).filter(|t| std::fs::remove_file(t).is_ok()).collect()
+}
+
+/// A scratch file of this process (`strip`'s output): removed on drop, and
+/// by [`remove_temporaries`] on a signal.
+pub struct Temporary(PathBuf);
+
+impl Temporary {
+    /// Claims `path` as a temporary (nothing is created).
+    pub fn new(path: PathBuf) -> Self {
+        live().push(path.clone());
+        Self(path)
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Temporary {
+    fn drop(&mut self) {
+        live().retain(|t| t != &self.0);
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// A file that appears under its name only on [`AtomicFile::commit`] (a
 /// device or FIFO is written in place: see the module documentation).
 pub struct AtomicFile {
@@ -245,6 +337,7 @@ impl AtomicFile {
         let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let tmp = file.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
         let f = File::create(&tmp)?;
+        live().push(tmp.clone());
         let me = Self { path: file, tmp: Some(tmp), out: Some(BufWriter::new(f)), committed: false };
         if exists {
             // The replacement keeps the old file's mode (a 0600 stays 0600).
@@ -303,8 +396,11 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if let (false, Some(tmp)) = (self.committed, &self.tmp) {
-            let _ = std::fs::remove_file(tmp);
+        if let Some(tmp) = &self.tmp {
+            live().retain(|t| t != tmp);
+            if !self.committed {
+                let _ = std::fs::remove_file(tmp);
+            }
         }
     }
 }

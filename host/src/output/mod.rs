@@ -5,7 +5,10 @@
 mod atomic;
 mod trace;
 
-pub use atomic::{check_output, remove_dead_temporaries, remove_leftovers, AtomicFile};
+pub use atomic::{
+    check_output, protect_input, protect_state, remove_dead_temporaries, remove_leftovers, remove_temporaries,
+    AtomicFile, Temporary,
+};
 pub use trace::{incomplete_path, Fingerprint, TraceDigest, TraceWriter, BLOCK_ROWS};
 
 #[cfg(test)]

@@ -104,3 +104,61 @@ fn a_users_files_in_a_folder_without_a_manifest_are_refused_and_no_symlink_is_fo
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read_to_string(&t).unwrap().starts_with("t_s,"));
 }
+
+#[test]
+fn an_output_that_is_one_of_the_commands_own_inputs_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = two_cases(dir.path());
+    let camp = dir.path().join("camp");
+    let out = mill(&["campaign", "run", file.to_str().unwrap(), "--out", camp.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = std::fs::read_to_string(camp.join("plan.json")).unwrap();
+    let c = camp.to_str().unwrap();
+    bad_input(&["campaign", "merge", c, "--out", camp.join("plan.json").to_str().unwrap()], "an input of this command");
+    let record = camp.join("records").join("new.csv");
+    bad_input(&["campaign", "merge", c, "--out", record.to_str().unwrap()], "this command's own state");
+    assert_eq!(std::fs::read_to_string(camp.join("plan.json")).unwrap(), plan);
+    // The scenario, by its name or through a link.
+    let sc = dir.path().join("s.toml");
+    std::fs::write(&sc, "[sim]\nduration_s = 0.01\n").unwrap();
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&sc, &link).unwrap();
+    for out in [&sc, &link] {
+        bad_input(
+            &["simulate", "--scenario", sc.to_str().unwrap(), "--out", out.to_str().unwrap()],
+            "s.toml, an input",
+        );
+    }
+    let afc = ["afc", "--axis", "vertical", "--sigma=0:1:2", "--scenario", sc.to_str().unwrap(), "--out"];
+    bad_input(&[&afc[..], &[sc.to_str().unwrap()]].concat(), "an input of this command");
+    assert_eq!(std::fs::read_to_string(&sc).unwrap(), "[sim]\nduration_s = 0.01\n");
+}
+
+#[test]
+fn an_interrupted_fmu_leaves_no_temporary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.fmu");
+    let scratch = dir.path().join("tmp");
+    std::fs::create_dir(&scratch).unwrap();
+    // A library of some megabytes (this binary): the archive takes a while to deflate.
+    let mut fmu = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["fmu", "--out", out.to_str().unwrap()])
+        .env("MILL_FMU_LIBRARY", env!("CARGO_BIN_EXE_mill-host"))
+        .env("TMPDIR", &scratch)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let tmp = dir.path().join(format!(".x.fmu.tmp-{}", fmu.id()));
+    let t = std::time::Instant::now();
+    while !tmp.exists() {
+        assert!(fmu.try_wait().unwrap().is_none(), "the archive was written before its temporary was seen");
+        assert!(t.elapsed() < std::time::Duration::from_secs(60));
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(fmu.id() as i32, 15) };
+    assert_eq!(fmu.wait().unwrap().code(), Some(130));
+    assert_eq!(listing(dir.path()), ["tmp"], "no temporary, no archive");
+    assert!(listing(&scratch).is_empty(), "strip's output removed too");
+}

@@ -1,6 +1,6 @@
 //! Process helpers of both ends: CPUs, pinning, the board configuration as
-//! hex on `mill-firmware`'s command line, and writing to standard output
-//! and standard error.
+//! hex on `mill-firmware`'s command line, writing to standard output and
+//! standard error, and the room in `/dev/shm`.
 
 /// Why standard output could not be written.
 #[derive(Debug, PartialEq, Eq)]
@@ -61,6 +61,40 @@ macro_rules! err {
     ($($arg:tt)*) => {
         $crate::os::write_stderr(format_args!($($arg)*))
     };
+}
+
+/// Where iceoryx2 keeps its shared memory.
+pub const SHM: &str = "/dev/shm";
+
+/// Bytes of `SHM` one run's iceoryx2 services take, both ends: measured
+/// as 57,344 allocated (14 pages of 4 KiB in 13 files) during a
+/// `simulate --link ipc` with its telemetry.
+pub const SHM_PER_RUN: u64 = 57_344;
+
+/// Whether the file system of `dir` has `need` bytes free for this
+/// process: a full `/dev/shm` otherwise kills the run with SIGBUS when the
+/// memory is first touched, in either process. `Err` is the one line.
+pub fn shm_room(dir: &str, need: u64) -> Result<(), String> {
+    let c = std::ffi::CString::new(dir).map_err(|_| format!("{dir}: a path with a NUL byte"))?;
+    // SAFETY: a zeroed statvfs is a valid buffer; statvfs writes it for a valid path.
+    let (rc, st) = unsafe {
+        let mut st: libc::statvfs = std::mem::zeroed();
+        (libc::statvfs(c.as_ptr(), &mut st), st)
+    };
+    if rc != 0 {
+        // No such file system: iceoryx2 says why when it tries.
+        return Ok(());
+    }
+    let free = st.f_bavail as u64 * st.f_frsize as u64;
+    if free >= need {
+        Ok(())
+    } else {
+        Err(format!(
+            "{dir} is full: {} KiB free, the iceoryx2 link needs {} KiB; free some room there or choose --link uds or inproc",
+            free / 1024,
+            need.div_ceil(1024)
+        ))
+    }
 }
 
 /// CPUs online on the machine (not the process's affinity mask, which

@@ -245,6 +245,8 @@ impl FirmwareProcess {
                         opts.prefix
                     )));
                 }
+                // Before any service: a full /dev/shm is a SIGBUS later, in either process.
+                os::shm_room(os::SHM, os::SHM_PER_RUN).map_err(LinkError::input)?;
                 let ep = Iceoryx2Endpoint::open(&config, &run_id, Role::Host, opts.wait).map_err(LinkError::local)?;
                 let telemetry = if opts.telemetry_every > 0 {
                     Some(TelemetryPublisher::open(&ep, &run_id).map_err(LinkError::local)?)

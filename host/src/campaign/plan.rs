@@ -317,6 +317,10 @@ impl Campaign {
         if h.fields.is_empty() {
             return Err(bad(origin, "fields: name at least one summary field".into()));
         }
+        // A field twice would be two identical columns of the table.
+        if let Some((i, f)) = h.fields.iter().enumerate().find(|(i, f)| h.fields[..*i].contains(f)) {
+            return Err(bad(origin, format!("fields: {f:?} is named twice (entry {}); name each field once", i + 1)));
+        }
         if h.name.is_empty() || h.name.len() > 64 {
             return Err(bad(origin, "name: 1 to 64 characters".into()));
         }
@@ -324,6 +328,10 @@ impl Campaign {
         let mut flat = Vec::new();
         flatten("", &toml::Value::Table(file.set), &mut flat);
         let sets: Vec<String> = flat.iter().map(|(k, v)| format!("{k}={}", text(v))).collect();
+        // A base that cannot be read is the base's fault, not [set]'s.
+        if let Some(b) = &base {
+            Scenario::load(Some(b), &[]).map_err(|e| bad(origin, format!("base: {e}")))?;
+        }
         let base_scenario = Scenario::load(base.as_deref(), &sets).map_err(|e| bad(origin, format!("[set]: {e}")))?;
         if file.cases.is_empty() {
             return Err(bad(origin, "no [[cases]]: give a grid, a zip, a list or scenarios".into()));

@@ -148,6 +148,16 @@ impl Store {
     /// holds another campaign or files that are not a campaign's.
     pub fn create(dir: &Path, c: &Campaign) -> Result<Self, RunError> {
         std::fs::create_dir_all(dir).map_err(|e| written(dir, e))?;
+        // Before the plan is written: a file where a subfolder goes.
+        for sub in ["records", "logs"] {
+            let p = dir.join(sub);
+            if std::fs::symlink_metadata(&p).is_ok() && !p.is_dir() {
+                return Err(RunError::Input(InputError(format!(
+                    "{}: not a folder (a campaign keeps its {sub} there); move it",
+                    p.display()
+                ))));
+            }
+        }
         let plan_path = dir.join("plan.json");
         let plan = StoredPlan::of(c);
         if !plan_path.exists() {
@@ -181,6 +191,16 @@ impl Store {
             }
         }
         let theirs = Self::read_plan(dir)?;
+        if theirs.id != plan.id && theirs.name == c.name {
+            // Same name, other cases: say what differs, not the name twice.
+            return Err(RunError::Input(InputError(format!(
+                "{}: holds the records of campaign {:?} as planned before (id {}); its cases have changed since (its base scenario, [set], cases or fields: id {} now); give another folder",
+                dir.display(),
+                c.name,
+                theirs.id,
+                c.id
+            ))));
+        }
         if theirs.id != plan.id {
             return Err(RunError::Input(InputError(format!(
                 "{}: holds the records of campaign {:?} (id {}), not of {:?} (id {}); give another folder",

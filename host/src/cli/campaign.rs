@@ -335,7 +335,7 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
         started.elapsed().as_secs_f64(),
         out.join("records").display()
     );
-    sim::check_interrupt(0.0)
+    sim::check_interrupt(f64::NAN)
 }
 
 fn report(s: &MergeSummary) -> Result<(), RunError> {
@@ -411,7 +411,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     }
     if sim::INTERRUPTED.load(Relaxed) {
         ipc::errln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
-        return sim::check_interrupt(0.0);
+        return sim::check_interrupt(f64::NAN);
     }
     for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
         ipc::errln!("  task {task}: {state}");

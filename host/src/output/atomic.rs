@@ -102,8 +102,9 @@ fn reason(e: &io::Error) -> String {
 }
 
 /// Whether this process may write `path` (effective ids: as root, only a
-/// read-only file system refuses).
-fn writable(path: &Path, what: &str) -> Result<(), String> {
+/// read-only file system refuses). `shown`: the output as named, which the
+/// message leads with (`x.csv: its folder is not writable (.: …)`).
+fn writable(path: &Path, what: &str, shown: &str) -> Result<(), String> {
     use std::os::unix::ffi::OsStrExt;
     let c = std::ffi::CString::new(path.as_os_str().as_bytes())
         .map_err(|_| format!("{}: a path with a NUL byte", path.display()))?;
@@ -112,7 +113,12 @@ fn writable(path: &Path, what: &str) -> Result<(), String> {
     if rc == 0 {
         Ok(())
     } else {
-        Err(format!("{}: {what} not writable ({}); {ALLOWED}", path.display(), reason(&io::Error::last_os_error())))
+        let why = reason(&io::Error::last_os_error());
+        if path.display().to_string() == shown {
+            Err(format!("{shown}: {what} not writable ({why}); {ALLOWED}"))
+        } else {
+            Err(format!("{shown}: {what} not writable ({}: {why}); {ALLOWED}", path.display()))
+        }
     }
 }
 
@@ -167,6 +173,19 @@ fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), Stri
     Ok(())
 }
 
+/// Whether the temporary `.NAME.tmp-PID` of `file` is a legal name (255
+/// bytes; a pid has at most 10 digits): a legal name near the limit would
+/// otherwise fail only when written, after the work.
+fn temporary_fits(file: &Path, shown: &str) -> Result<(), String> {
+    let len = file.file_name().map_or(0, |n| n.len()) + ".".len() + ".tmp-".len() + 10;
+    if len > 255 {
+        return Err(format!(
+            "{shown}: a name too long for its temporary (.NAME.tmp-PID past 255 bytes); an output's name has at most 239 bytes"
+        ));
+    }
+    Ok(())
+}
+
 /// The plan for `path`, or one line on what is wrong and what is allowed.
 fn plan(path: &Path) -> Result<Plan, String> {
     if path.file_name().is_none() {
@@ -181,7 +200,8 @@ fn plan(path: &Path) -> Result<Plan, String> {
         if !dir.is_dir() {
             return Err(format!("{shown}: folder {} does not exist; {ALLOWED}", dir.display()));
         }
-        writable(dir, "its folder is")?;
+        writable(dir, "its folder is", &shown)?;
+        temporary_fits(&file, &shown)?;
         return Ok(Plan::Replace { file, exists: false });
     };
     let t = meta.file_type();
@@ -199,10 +219,11 @@ fn plan(path: &Path) -> Result<Plan, String> {
     if t.is_socket() {
         return Err(format!("{shown}: is a socket, which cannot be opened as a file; {ALLOWED}"));
     }
-    writable(&file, "the file is")?;
+    writable(&file, "the file is", &shown)?;
     if t.is_file() {
         let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        writable(dir, "its folder is")?;
+        writable(dir, "its folder is", &shown)?;
+        temporary_fits(&file, &shown)?;
         return Ok(Plan::Replace { file, exists: true });
     }
     // Character devices and FIFOs.

@@ -162,3 +162,107 @@ fn an_interrupted_fmu_leaves_no_temporary() {
     assert_eq!(listing(dir.path()), ["tmp"], "no temporary, no archive");
     assert!(listing(&scratch).is_empty(), "strip's output removed too");
 }
+
+#[test]
+fn a_full_dev_shm_is_named_with_the_room_needed_and_the_firmware_not_blamed() {
+    // A small /dev/shm of its own: a mount namespace (root, or skipped).
+    if !Command::new("unshare").args(["-m", "true"]).status().is_ok_and(|s| s.success()) {
+        eprintln!("skipped: no mount namespace here (unshare -m needs root)");
+        return;
+    }
+    let exe = env!("CARGO_BIN_EXE_mill-host");
+    let run = |size: &str| {
+        let script = format!(
+            "mount -t tmpfs -o size={size} tmpfs /dev/shm && {exe} simulate --link ipc --set sim.duration_s=0.05 >/dev/null; \
+             code=$?; echo \"left $(ls /dev/shm | grep -vc global_mgmt)\"; exit $code"
+        );
+        let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
+    };
+    for size in ["32k", "48k"] {
+        let (code, err, left) = run(size);
+        assert_eq!(code, Some(2), "{size}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{size}: one line: {err}");
+        assert!(err.contains("/dev/shm is full") && err.contains("needs 56 KiB"), "{size}: {err}");
+        assert!(!err.contains("mill-firmware"), "{size}: the firmware is not blamed: {err}");
+        assert_eq!(left.trim(), "left 0", "{size}: nothing left behind");
+    }
+    // Room enough: the run goes.
+    let (code, err, _) = run("64k");
+    assert_eq!(code, Some(0), "{err}");
+}
+
+/// A campaign file of `body` after its header (name "m", run simulate).
+fn campaign(dir: &Path, fields: &str, body: &str) -> std::path::PathBuf {
+    let file = dir.join("m.toml");
+    let head = format!("[campaign]\nname = \"m\"\nrun = \"simulate\"\nfields = [{fields}]\n");
+    std::fs::write(&file, format!("{head}{body}")).unwrap();
+    file
+}
+
+#[test]
+fn messages_and_exits_point_at_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    // A legal name whose temporary would not be: refused before the run, exit 2.
+    let long = dir.path().join("t".repeat(250));
+    bad_input(
+        &["simulate", "--set", "sim.duration_s=0.01", "--out", long.to_str().unwrap()],
+        "too long for its temporary",
+    );
+    let grid = "\n[set]\n\"sim.duration_s\" = 0.005\n\n[[cases]]\ngrid = { \"controller.velocity_gain_n_s_m\" = [1e7, 2e7] }\n";
+    let f = campaign(dir.path(), "\"digest\", \"digest\"", grid);
+    bad_input(&["campaign", "plan", f.to_str().unwrap()], "\"digest\" is named twice");
+    let f = campaign(dir.path(), "\"digest\"", &format!("base = \"nope.toml\"\n{grid}"));
+    let out = mill(&["campaign", "plan", f.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("base: ") && !err.contains("[set]"), "{err}");
+    // A file where the records go: named, and no plan left behind.
+    let f = campaign(dir.path(), "\"digest\"", grid);
+    let camp = dir.path().join("camp");
+    std::fs::create_dir(&camp).unwrap();
+    std::fs::write(camp.join("records"), "").unwrap();
+    let c = camp.to_str().unwrap();
+    bad_input(&["campaign", "run", f.to_str().unwrap(), "--out", c], "records: not a folder");
+    assert!(!camp.join("plan.json").exists());
+    std::fs::remove_file(camp.join("records")).unwrap();
+    let out = mill(&["campaign", "run", f.to_str().unwrap(), "--out", c]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The same campaign with other cases: the cause, not the name twice.
+    let f = campaign(dir.path(), "\"digest\"", &grid.replace("0.005", "0.006"));
+    bad_input(&["campaign", "run", f.to_str().unwrap(), "--out", c], "its cases have changed since");
+}
+
+#[test]
+fn ctrl_c_in_a_campaign_names_no_simulated_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = "\n[set]\n\"sim.duration_s\" = 20\n\n[[cases]]\ngrid = { \"controller.velocity_gain_n_s_m\" = [1e7, 2e7, 3e7, 4e7, 5e7, 6e7, 7e7, 8e7] }\n";
+    let f = campaign(dir.path(), "\"digest\"", grid);
+    let camp = dir.path().join("camp");
+    let child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["campaign", "run", f.to_str().unwrap(), "--out", camp.to_str().unwrap(), "--threads", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Signalled once the first case has its record: the worker is under way.
+    let t = std::time::Instant::now();
+    let recorded = || {
+        std::fs::read_dir(camp.join("records"))
+            .map_or(0, |r| r.flatten().filter(|e| !e.file_name().to_string_lossy().starts_with('.')).count())
+    };
+    while recorded() == 0 {
+        assert!(t.elapsed() < std::time::Duration::from_secs(60), "no record");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("error: interrupted") && !err.contains("t = "), "{err}");
+}

@@ -85,7 +85,7 @@ pub fn shm_room(dir: &str, need: u64) -> Result<(), String> {
         // No such file system: iceoryx2 says why when it tries.
         return Ok(());
     }
-    let free = st.f_bavail as u64 * st.f_frsize as u64;
+    let free = st.f_bavail.saturating_mul(st.f_frsize);
     if free >= need {
         Ok(())
     } else {

@@ -122,13 +122,18 @@ fn writable(path: &Path, what: &str, shown: &str) -> Result<(), String> {
     }
 }
 
-/// The command's own inputs, which no output may replace: the files
-/// (device, inode, as named) and the state folders (canonical; nothing
-/// inside them is an output).
-static OWN: std::sync::Mutex<(Vec<(u64, u64, PathBuf)>, Vec<PathBuf>)> =
-    std::sync::Mutex::new((Vec::new(), Vec::new()));
+/// The command's own inputs, which no output may replace.
+#[derive(Default)]
+struct Own {
+    /// Files: device, inode, as named.
+    inputs: Vec<(u64, u64, PathBuf)>,
+    /// State folders, canonical: nothing inside them is an output.
+    state: Vec<PathBuf>,
+}
 
-fn own() -> std::sync::MutexGuard<'static, (Vec<(u64, u64, PathBuf)>, Vec<PathBuf>)> {
+static OWN: std::sync::Mutex<Own> = std::sync::Mutex::new(Own { inputs: Vec::new(), state: Vec::new() });
+
+fn own() -> std::sync::MutexGuard<'static, Own> {
     OWN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
@@ -137,14 +142,14 @@ fn own() -> std::sync::MutexGuard<'static, (Vec<(u64, u64, PathBuf)>, Vec<PathBu
 pub fn protect_input(file: &Path) {
     use std::os::unix::fs::MetadataExt;
     if let Some(m) = std::fs::metadata(file).ok().filter(|m| m.is_file()) {
-        own().0.push((m.dev(), m.ino(), file.to_path_buf()));
+        own().inputs.push((m.dev(), m.ino(), file.to_path_buf()));
     }
 }
 
 /// Marks `dir` as the command's state (a campaign's records): no output goes inside it.
 pub fn protect_state(dir: &Path) {
     if let Ok(d) = dir.canonicalize() {
-        own().1.push(d);
+        own().state.push(d);
     }
 }
 
@@ -154,7 +159,7 @@ fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), Stri
     use std::os::unix::fs::MetadataExt;
     let own = own();
     if let Some(m) = meta.filter(|m| m.is_file()) {
-        if let Some((_, _, input)) = own.0.iter().find(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
+        if let Some((_, _, input)) = own.inputs.iter().find(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
             return Err(format!(
                 "{shown}: is {}, an input of this command; an output never replaces its own input",
                 input.display()
@@ -163,7 +168,7 @@ fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), Stri
     }
     let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     if let Ok(dir) = dir.canonicalize() {
-        if let Some(state) = own.1.iter().find(|s| dir.starts_with(s)) {
+        if let Some(state) = own.state.iter().find(|s| dir.starts_with(s)) {
             return Err(format!(
                 "{shown}: is inside {}, this command's own state; an output never goes there",
                 state.display()

@@ -257,9 +257,21 @@ impl FirmwareProcess {
             }
             EndpointKind::Uds => {
                 let path = std::env::temp_dir().join(format!("mill-{run_id}.sock"));
+                socket_room(&path)?;
                 let _ = std::fs::remove_file(&path);
-                let l = UnixListener::bind(&path)
-                    .map_err(|e| LinkError::local(format!("cannot listen on {}: {e}", path.display())))?;
+                let l = UnixListener::bind(&path).map_err(|e| {
+                    // A missing or read-only TMPDIR is the user's environment (exit 2).
+                    let user = matches!(
+                        e.kind(),
+                        std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem
+                    );
+                    let text = format!("cannot listen on {}: {e} (TMPDIR names where the socket goes)", path.display());
+                    if user {
+                        LinkError::input(text)
+                    } else {
+                        LinkError::local(text)
+                    }
+                })?;
                 l.set_nonblocking(true).map_err(|e| LinkError::local(format!("socket: {e}")))?;
                 (None, None, Some((l, path)))
             }
@@ -546,4 +558,25 @@ impl Drop for FirmwareProcess {
     fn drop(&mut self) {
         self.reap(Duration::ZERO);
     }
+}
+
+/// Whether the socket of `--link uds` can be made at `path` (under
+/// `TMPDIR`): its folder exists and the path fits a socket address
+/// (`sun_path`, 108 bytes with its NUL). `Err` names `TMPDIR` (exit 2).
+fn socket_room(path: &std::path::Path) -> Result<(), LinkError> {
+    let dir = path.parent().unwrap_or(std::path::Path::new("/"));
+    if !dir.is_dir() {
+        return Err(LinkError::input(format!(
+            "TMPDIR={}: not a folder; --link uds makes its socket there: set TMPDIR to a writable folder",
+            dir.display()
+        )));
+    }
+    let len = path.as_os_str().len();
+    if len > 107 {
+        return Err(LinkError::input(format!(
+            "TMPDIR={}: too long for a socket path ({len} bytes with the socket's name, at most 107): set a shorter TMPDIR",
+            dir.display()
+        )));
+    }
+    Ok(())
 }

@@ -266,3 +266,21 @@ fn ctrl_c_in_a_campaign_names_no_simulated_time() {
     assert_eq!(out.status.code(), Some(130), "{err}");
     assert!(err.contains("error: interrupted") && !err.contains("t = "), "{err}");
 }
+
+#[test]
+fn a_tmpdir_that_cannot_hold_the_socket_is_named_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let deep = dir.path().join("d".repeat(100));
+    std::fs::create_dir(&deep).unwrap();
+    let missing = dir.path().join("gone");
+    for (tmpdir, needle) in [(&missing, "not a folder"), (&deep, "too long for a socket path")] {
+        let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+            .args(["simulate", "--link", "uds", "--set", "sim.duration_s=0.01"])
+            .env("TMPDIR", tmpdir)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("TMPDIR=") && err.contains(needle) && err.trim_end().lines().count() == 1, "{err}");
+    }
+}

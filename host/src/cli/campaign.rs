@@ -269,7 +269,7 @@ struct PlanSummary<'a> {
 fn plan(file: &Path, force: bool, cases: bool) -> Result<(), CliError> {
     let (c, per_case) = load(file, force)?;
     let cpu = per_case * c.cases.len() as f64;
-    eprintln!(
+    ipc::errln!(
         "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from two short runs of case 1), {} on 2 cores",
         c.name,
         c.id,
@@ -303,9 +303,9 @@ fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     move |done, of| {
         if tty {
-            eprint!("\r  {label}: {done} of {of} cases");
+            ipc::err!("\r  {label}: {done} of {of} cases");
             if done == of {
-                eprintln!();
+                ipc::errln!();
             }
         }
     }
@@ -323,8 +323,8 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     let label = format!("shard {}/{}", shard.index, shard.count);
     let w =
         worker::run(&c, &store, shard, threads, runner, &sim::INTERRUPTED, &progress(&label)).map_err(RunError::Io)?;
-    eprintln!(
-        "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {:.1} s; records in {}",
+    ipc::errln!(
+        "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {} run by another live worker, {:.1} s; records in {}",
         c.name,
         shard.index,
         shard.count,
@@ -332,15 +332,16 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
         w.skipped,
         w.ok,
         w.failed,
+        w.claimed,
         started.elapsed().as_secs_f64(),
         out.join("records").display()
     );
-    Ok(sim::check_interrupt(0.0)?)
+    Ok(sim::check_interrupt(f64::NAN)?)
 }
 
 fn report(s: &MergeSummary) -> Result<(), CliError> {
     print_json(s)?;
-    eprintln!(
+    ipc::errln!(
         "campaign {:?}: {} of {} cases done, {} failed, {} missing; {:.1} s CPU ({:.2} cases per core-second); table {}",
         s.campaign,
         s.done,
@@ -353,6 +354,14 @@ fn report(s: &MergeSummary) -> Result<(), CliError> {
     );
     if s.missing.is_empty() {
         Ok(())
+    } else if let Some(first) = s.refused.first() {
+        // The same judgement as `run`'s: running again replaces these records.
+        Err(RunError::Io(format!(
+            "{} cases have no record merge can take ({} refused, first {first}); run or submit the campaign again to run only them",
+            s.missing.len(),
+            s.refused.len()
+        ))
+        .into())
     } else {
         Err(RunError::Io(format!(
             "{} cases have no record yet (first {}); run or submit the campaign again to run only them",
@@ -369,14 +378,14 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
     let job = slurm::submit(&c, &store, file, &exe, o).map_err(RunError::Io)?;
     let Some(job) = job else {
-        eprintln!("campaign {:?}: every case has its record; merging", c.name);
+        ipc::errln!("campaign {:?}: every case has its record; merging", c.name);
         return report(&merge::merge(out, None)?);
     };
     std::fs::write(out.join("logs").join("last-job"), format!("{job}\n"))
         .map_err(|e| super::common::write_error(out, e))?;
     if no_wait {
         outln!("{job}")?;
-        eprintln!(
+        ipc::errln!(
             "submitted job {job}: {} cases in {} array tasks; `mill-host campaign merge {}` when it ends",
             c.cases.len(),
             o.array_tasks,
@@ -384,7 +393,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         );
         return Ok(());
     }
-    eprintln!(
+    ipc::errln!(
         "submitted job {job}: {} cases in {} array tasks, at most {} at once",
         c.cases.len(),
         o.array_tasks,
@@ -396,19 +405,19 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let tick = |active: usize| {
         if tty {
             let done = c.cases.iter().filter(|case| store.done(&case.id)).count();
-            eprint!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
+            ipc::err!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
         }
     };
     slurm::wait(&job, Duration::from_secs(2), &tick, &|| sim::INTERRUPTED.load(Relaxed)).map_err(RunError::Io)?;
     if tty {
-        eprintln!();
+        ipc::errln!();
     }
     if sim::INTERRUPTED.load(Relaxed) {
-        eprintln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
-        return Ok(sim::check_interrupt(0.0)?);
+        ipc::errln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
+        return Ok(sim::check_interrupt(f64::NAN)?);
     }
     for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
-        eprintln!("  task {task}: {state}");
+        ipc::errln!("  task {task}: {state}");
     }
     report(&merge::merge(out, None)?)
 }

@@ -29,6 +29,9 @@ impl Common {
     /// A plant that cannot be built is refused here, before any work,
     /// naming the `--set` that caused it ([`crate::scenario::explain_plant`]).
     pub fn load(&self) -> Result<Scenario, InputError> {
+        if let Some(p) = &self.scenario {
+            crate::output::protect_input(p);
+        }
         let sc = Scenario::load(self.scenario.as_deref(), &self.sets)?;
         crate::scenario::explain_plant(&sc, self.scenario.as_deref(), &self.sets)?;
         Ok(sc)
@@ -205,7 +208,7 @@ pub(crate) use outln;
 pub fn terminal_table(rows: &[(String, String)]) {
     if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         for (k, v) in rows {
-            eprintln!("  {k:<18} {v}");
+            ipc::errln!("  {k:<18} {v}");
         }
     }
 }

@@ -150,7 +150,7 @@ pub fn main() -> i32 {
                 Ok(()) => 0,
                 Err(e) => {
                     if !matches!(e, CliError::OutputClosed) {
-                        eprintln!("error: {e}");
+                        ipc::errln!("error: {e}");
                     }
                     e.exit_code()
                 }
@@ -164,7 +164,7 @@ pub fn main() -> i32 {
                 .map(str::trim)
                 .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
                 .collect();
-            eprintln!("{}", line.join(" "));
+            ipc::errln!("{}", line.join(" "));
             return EXIT_BAD_INPUT;
         }
     };
@@ -176,7 +176,9 @@ pub fn main() -> i32 {
         use std::sync::atomic::Ordering::SeqCst;
         sim::INTERRUPTED.store(true, SeqCst);
         if sim::ACTIVE.load(SeqCst) == 0 {
-            eprintln!("error: interrupted");
+            // No Drop runs on exit: the open temporaries go first.
+            crate::output::remove_temporaries();
+            ipc::errln!("error: interrupted");
             std::process::exit(EXIT_INTERRUPTED);
         }
     });
@@ -184,7 +186,7 @@ pub fn main() -> i32 {
         Ok(()) => 0,
         Err(e) => {
             if !matches!(e, CliError::OutputClosed) {
-                eprintln!("error: {e}");
+                ipc::errln!("error: {e}");
             }
             e.exit_code()
         }

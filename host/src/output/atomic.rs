@@ -1,4 +1,4 @@
-//! Output files, and the rules for the path they go to.
+//! Atomic files, and the rules for the path an output goes to.
 //!
 //! - **A new path or a regular file**: written under `.NAME.tmp-PID` beside
 //!   the file and renamed over it when complete, so that a failed run never
@@ -31,8 +31,6 @@ use std::fs::{File, Metadata, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
-
-use sha2::{Digest, Sha256};
 
 /// What may be given as an output, for the messages.
 const ALLOWED: &str =
@@ -104,8 +102,9 @@ fn reason(e: &io::Error) -> String {
 }
 
 /// Whether this process may write `path` (effective ids: as root, only a
-/// read-only file system refuses).
-fn writable(path: &Path, what: &str) -> Result<(), String> {
+/// read-only file system refuses). `shown`: the output as named, which the
+/// message leads with (`x.csv: its folder is not writable (.: …)`).
+fn writable(path: &Path, what: &str, shown: &str) -> Result<(), String> {
     use std::os::unix::ffi::OsStrExt;
     let c = std::ffi::CString::new(path.as_os_str().as_bytes())
         .map_err(|_| format!("{}: a path with a NUL byte", path.display()))?;
@@ -114,8 +113,82 @@ fn writable(path: &Path, what: &str) -> Result<(), String> {
     if rc == 0 {
         Ok(())
     } else {
-        Err(format!("{}: {what} not writable ({}); {ALLOWED}", path.display(), reason(&io::Error::last_os_error())))
+        let why = reason(&io::Error::last_os_error());
+        if path.display().to_string() == shown {
+            Err(format!("{shown}: {what} not writable ({why}); {ALLOWED}"))
+        } else {
+            Err(format!("{shown}: {what} not writable ({}: {why}); {ALLOWED}", path.display()))
+        }
     }
+}
+
+/// The command's own inputs, which no output may replace.
+#[derive(Default)]
+struct Own {
+    /// Files: device, inode, as named.
+    inputs: Vec<(u64, u64, PathBuf)>,
+    /// State folders, canonical: nothing inside them is an output.
+    state: Vec<PathBuf>,
+}
+
+static OWN: std::sync::Mutex<Own> = std::sync::Mutex::new(Own { inputs: Vec::new(), state: Vec::new() });
+
+fn own() -> std::sync::MutexGuard<'static, Own> {
+    OWN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Marks `file` as one of the command's inputs (`--scenario`, a campaign's
+/// plan): an output that is the same file, by any path or link, is refused.
+pub fn protect_input(file: &Path) {
+    use std::os::unix::fs::MetadataExt;
+    if let Some(m) = std::fs::metadata(file).ok().filter(|m| m.is_file()) {
+        own().inputs.push((m.dev(), m.ino(), file.to_path_buf()));
+    }
+}
+
+/// Marks `dir` as the command's state (a campaign's records): no output goes inside it.
+pub fn protect_state(dir: &Path) {
+    if let Ok(d) = dir.canonicalize() {
+        own().state.push(d);
+    }
+}
+
+/// Refuses `file` (links followed; `meta` when it exists) when it is one
+/// of the command's own inputs or inside its state.
+fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    let own = own();
+    if let Some(m) = meta.filter(|m| m.is_file()) {
+        if let Some((_, _, input)) = own.inputs.iter().find(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
+            return Err(format!(
+                "{shown}: is {}, an input of this command; an output never replaces its own input",
+                input.display()
+            ));
+        }
+    }
+    let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Ok(dir) = dir.canonicalize() {
+        if let Some(state) = own.state.iter().find(|s| dir.starts_with(s)) {
+            return Err(format!(
+                "{shown}: is inside {}, this command's own state; an output never goes there",
+                state.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether the temporary `.NAME.tmp-PID` of `file` is a legal name (255
+/// bytes; a pid has at most 10 digits): a legal name near the limit would
+/// otherwise fail only when written, after the work.
+fn temporary_fits(file: &Path, shown: &str) -> Result<(), String> {
+    let len = file.file_name().map_or(0, |n| n.len()) + ".".len() + ".tmp-".len() + 10;
+    if len > 255 {
+        return Err(format!(
+            "{shown}: a name too long for its temporary (.NAME.tmp-PID past 255 bytes); an output's name has at most 239 bytes"
+        ));
+    }
+    Ok(())
 }
 
 /// The plan for `path`, or one line on what is wrong and what is allowed.
@@ -126,12 +199,14 @@ fn plan(path: &Path) -> Result<Plan, String> {
     let (file, meta) = follow_links(path)?;
     let shown =
         if file == path { path.display().to_string() } else { format!("{} (→ {})", path.display(), file.display()) };
+    not_own(&file, meta.as_ref(), &shown)?;
     let Some(meta) = meta else {
         let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
             return Err(format!("{shown}: folder {} does not exist; {ALLOWED}", dir.display()));
         }
-        writable(dir, "its folder is")?;
+        writable(dir, "its folder is", &shown)?;
+        temporary_fits(&file, &shown)?;
         return Ok(Plan::Replace { file, exists: false });
     };
     let t = meta.file_type();
@@ -149,10 +224,11 @@ fn plan(path: &Path) -> Result<Plan, String> {
     if t.is_socket() {
         return Err(format!("{shown}: is a socket, which cannot be opened as a file; {ALLOWED}"));
     }
-    writable(&file, "the file is")?;
+    writable(&file, "the file is", &shown)?;
     if t.is_file() {
         let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        writable(dir, "its folder is")?;
+        writable(dir, "its folder is", &shown)?;
+        temporary_fits(&file, &shown)?;
         return Ok(Plan::Replace { file, exists: true });
     }
     // Character devices and FIFOs.
@@ -208,6 +284,46 @@ fn sweep(dir: &Path, name: Option<&str>) -> Vec<PathBuf> {
     removed
 }
 
+/// Every temporary of this process not yet renamed or removed: an exit on
+/// a signal runs no `Drop`, so [`remove_temporaries`] removes them first.
+static LIVE: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Removes every temporary this process has open (before it ends on
+/// Ctrl-C or SIGTERM with no run under way to stop at a tick); returns
+/// what was removed.
+pub fn remove_temporaries() -> Vec<PathBuf> {
+    let mut live = live();
+    live.drain(..).filter(|t| std::fs::remove_file(t).is_ok()).collect()
+}
+
+/// A scratch file of this process (`strip`'s output): removed on drop, and
+/// by [`remove_temporaries`] on a signal.
+pub struct Temporary(PathBuf);
+
+impl Temporary {
+    /// Claims `path` as a temporary (nothing is created).
+    pub fn new(path: PathBuf) -> Self {
+        live().push(path.clone());
+        Self(path)
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Temporary {
+    fn drop(&mut self) {
+        live().retain(|t| t != &self.0);
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// A file that appears under its name only on [`AtomicFile::commit`] (a
 /// device or FIFO is written in place: see the module documentation).
 pub struct AtomicFile {
@@ -247,6 +363,7 @@ impl AtomicFile {
         let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let tmp = file.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
         let f = File::create(&tmp)?;
+        live().push(tmp.clone());
         let me = Self { path: file, tmp: Some(tmp), out: Some(BufWriter::new(f)), committed: false };
         if exists {
             // The replacement keeps the old file's mode (a 0600 stays 0600).
@@ -305,209 +422,20 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if let (false, Some(tmp)) = (self.committed, &self.tmp) {
-            let _ = std::fs::remove_file(tmp);
-        }
-    }
-}
-
-/// `trace.csv` → `trace.incomplete.csv`: where a failed run's rows go.
-pub fn incomplete_path(path: &Path) -> PathBuf {
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
-    path.with_file_name(format!("{stem}.incomplete{ext}"))
-}
-
-/// The SHA-256 of a trace: its header, then every value's IEEE-754 bits in
-/// little-endian order. The text formatting does not enter, only the bits.
-#[derive(Clone)]
-pub struct TraceDigest(Sha256);
-
-impl TraceDigest {
-    /// Starts a digest for these columns.
-    pub fn new(columns: &[&str]) -> Self {
-        let mut h = Sha256::new();
-        h.update(columns.join(",").as_bytes());
-        Self(h)
-    }
-
-    /// Adds one row.
-    pub fn row(&mut self, values: &[f64]) {
-        for v in values {
-            self.0.update(v.to_le_bytes());
-        }
-    }
-
-    /// `sha256:` and the hex digest.
-    pub fn finish(self) -> String {
-        let bytes = self.0.finalize();
-        let mut s = String::from("sha256:");
-        for b in bytes {
-            s.push_str(&format!("{b:02x}"));
-        }
-        s
-    }
-}
-
-/// Rows per fingerprint block (10 ms at 10 kHz).
-pub const BLOCK_ROWS: usize = 100;
-
-/// Per-column FNV-1a hashes of consecutive blocks of rows: where two traces
-/// first differ (signal and time window) without keeping either trace.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Fingerprint {
-    /// Column names.
-    pub columns: Vec<String>,
-    /// Rows per block.
-    pub block_rows: usize,
-    /// One hash per column per block of `block_rows` rows.
-    pub blocks: Vec<Vec<u64>>,
-    /// First value of the first column (time) of each block.
-    pub block_start: Vec<f64>,
-}
-
-impl Fingerprint {
-    /// An empty fingerprint for about `rows` rows.
-    pub fn new(columns: &[&str], rows: usize, block_rows: usize) -> Self {
-        let block_rows = block_rows.max(1);
-        Self {
-            columns: columns.iter().map(|c| c.to_string()).collect(),
-            block_rows,
-            blocks: Vec::with_capacity(rows / block_rows + 1),
-            block_start: Vec::with_capacity(rows / block_rows + 1),
-        }
-    }
-
-    /// Adds row number `index`.
-    pub fn row(&mut self, index: u64, values: &[f64]) {
-        const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-        const PRIME: u64 = 0x0000_0100_0000_01b3;
-        if (index as usize).is_multiple_of(self.block_rows) {
-            self.blocks.push(vec![OFFSET; values.len()]);
-            self.block_start.push(values[0]);
-        }
-        if let Some(block) = self.blocks.last_mut() {
-            for (h, v) in block.iter_mut().zip(values) {
-                for b in v.to_le_bytes() {
-                    *h = (*h ^ u64::from(b)).wrapping_mul(PRIME);
-                }
+        if let Some(tmp) = &self.tmp {
+            live().retain(|t| t != tmp);
+            if !self.committed {
+                let _ = std::fs::remove_file(tmp);
             }
-        }
-    }
-
-    /// The first (block start time, column) where `self` and `other` differ.
-    pub fn first_difference(&self, other: &Fingerprint) -> Option<(f64, String)> {
-        if self.columns != other.columns {
-            return Some((0.0, format!("columns ({} vs {})", self.columns.join(","), other.columns.join(","))));
-        }
-        for (i, (a, b)) in self.blocks.iter().zip(&other.blocks).enumerate() {
-            if let Some(c) = a.iter().zip(b).position(|(x, y)| x != y) {
-                return Some((self.block_start[i], self.columns[c].clone()));
-            }
-        }
-        if self.blocks.len() != other.blocks.len() {
-            let n = self.blocks.len().min(other.blocks.len());
-            let t = self.block_start.get(n).or(other.block_start.get(n)).copied().unwrap_or(0.0);
-            return Some((t, "length".into()));
-        }
-        None
-    }
-}
-
-/// A CSV trace with its digest, written atomically when `path` is given.
-pub struct TraceWriter {
-    file: Option<AtomicFile>,
-    digest: TraceDigest,
-    fingerprint: Option<Fingerprint>,
-    rows: u64,
-    width: usize,
-}
-
-impl TraceWriter {
-    /// Writes the header; `path` `None` computes the digest only.
-    pub fn create(path: Option<&Path>, columns: &[&str]) -> io::Result<Self> {
-        let mut file = path.map(AtomicFile::create).transpose()?;
-        if let Some(f) = file.as_mut() {
-            writeln!(f.out(), "{}", columns.join(","))?;
-        }
-        Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })
-    }
-
-    /// Also keeps a [`Fingerprint`] of about `rows` rows (for `regress`).
-    pub fn with_fingerprint(mut self, columns: &[&str], rows: usize) -> Self {
-        self.fingerprint = Some(Fingerprint::new(columns, rows, BLOCK_ROWS));
-        self
-    }
-
-    /// The fingerprint so far, if kept.
-    pub fn take_fingerprint(&mut self) -> Option<Fingerprint> {
-        self.fingerprint.take()
-    }
-
-    /// Appends a row; every value must be finite (no NaN ever reaches a file).
-    pub fn row(&mut self, values: &[f64]) -> io::Result<()> {
-        debug_assert_eq!(values.len(), self.width);
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(io::Error::new(io::ErrorKind::InvalidData, format!("non-finite value in trace column {i}")));
-        }
-        self.digest.row(values);
-        if let Some(f) = self.fingerprint.as_mut() {
-            f.row(self.rows, values);
-        }
-        self.rows += 1;
-        if let Some(f) = self.file.as_mut() {
-            let out = f.out();
-            for (i, v) in values.iter().enumerate() {
-                if i > 0 {
-                    out.write_all(b",")?;
-                }
-                // Shortest round-trip form: the file holds the exact bits.
-                write!(out, "{v:?}")?;
-            }
-            out.write_all(b"\n")?;
-        }
-        Ok(())
-    }
-
-    /// Rows written.
-    pub fn rows(&self) -> u64 {
-        self.rows
-    }
-
-    /// Commits the file under its name, removes a failed run's
-    /// `NAME.incomplete.csv` beside it (this trace supersedes it); returns
-    /// the digest.
-    pub fn finish(self) -> io::Result<String> {
-        if let Some(f) = self.file {
-            let in_place = f.in_place();
-            let written = f.commit()?;
-            if !in_place {
-                match std::fs::remove_file(incomplete_path(&written)) {
-                    Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
-                    _ => {}
-                }
-            }
-        }
-        Ok(self.digest.finish())
-    }
-
-    /// Keeps what was written under the `.incomplete` name; returns that
-    /// path. Written in place (a device, a FIFO), nothing can be kept: `None`.
-    pub fn abandon(self) -> io::Result<Option<PathBuf>> {
-        match self.file {
-            Some(f) if f.in_place() => Ok(None),
-            Some(f) => {
-                let target = incomplete_path(f.path());
-                f.commit_as(&target).map(Some)
-            }
-            None => Ok(None),
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::names;
     use super::*;
+    use crate::output::TraceWriter;
 
     #[test]
     fn nothing_appears_before_commit_and_drop_cleans_up() {
@@ -519,29 +447,6 @@ mod tests {
             assert!(!p.exists());
         }
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
-    }
-
-    #[test]
-    fn digest_depends_on_bits_not_on_text() {
-        let mut a = TraceDigest::new(&["t"]);
-        a.row(&[0.1 + 0.2]);
-        let mut b = TraceDigest::new(&["t"]);
-        b.row(&[0.3]);
-        assert_ne!(a.finish(), b.finish());
-    }
-
-    #[test]
-    fn incomplete_name() {
-        assert_eq!(incomplete_path(Path::new("/x/trace.csv")), PathBuf::from("/x/trace.incomplete.csv"));
-        assert_eq!(incomplete_path(Path::new("t")), PathBuf::from("t.incomplete"));
-    }
-
-    /// The names in a folder.
-    fn names(dir: &Path) -> Vec<String> {
-        let mut v: Vec<String> =
-            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-        v.sort();
-        v
     }
 
     #[test]
@@ -705,30 +610,5 @@ mod tests {
         f.out().write_all(b"rows").unwrap();
         assert!(f.commit_as(&dir.path().join("gone/a.csv")).is_err());
         assert!(names(dir.path()).is_empty());
-    }
-
-    #[test]
-    fn a_complete_trace_removes_a_stale_incomplete_one_and_keeps_the_mode() {
-        use std::os::unix::fs::PermissionsExt;
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("t.csv");
-        let mut t = TraceWriter::create(Some(&p), &["a"]).unwrap();
-        t.row(&[1.0]).unwrap();
-        assert_eq!(t.abandon().unwrap(), Some(dir.path().join("t.incomplete.csv")));
-        std::fs::write(&p, "old").unwrap();
-        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
-        let mut t = TraceWriter::create(Some(&p), &["a"]).unwrap();
-        t.row(&[2.0]).unwrap();
-        t.finish().unwrap();
-        assert_eq!(names(dir.path()), ["t.csv"]);
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a\n2.0\n");
-        assert_eq!(std::fs::metadata(&p).unwrap().permissions().mode() & 0o777, 0o600);
-    }
-
-    #[test]
-    fn nan_is_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut t = TraceWriter::create(Some(&dir.path().join("t.csv")), &["a"]).unwrap();
-        assert!(t.row(&[f64::NAN]).is_err());
     }
 }

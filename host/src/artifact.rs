@@ -21,10 +21,15 @@ pub struct Artifact {
     pub env: &'static str,
 }
 
-/// `mill-firmware` (the `ipc` crate's binary).
+/// `mill-firmware` (the `ipc` crate's binary), built with `-p host` among
+/// the packages: cargo unifies features over the packages it is given, so
+/// `-p ipc` alone would build iceoryx2, serde and the workspace's crates a
+/// second time with the smaller set of the `ipc` crate's graph (`host`'s
+/// `shared/snapshot`, its `toml` and `clap` enable features `ipc` alone
+/// does not), and a first `mill-host run` would compile them twice.
 pub const FIRMWARE: Artifact = Artifact {
     file: "mill-firmware",
-    cargo_args: &["-p", "ipc", "--bin", "mill-firmware"],
+    cargo_args: &["-p", "host", "-p", "ipc", "--bin", "mill-firmware"],
     crates: &["shared", "firmware", "ipc"],
     env: "MILL_FIRMWARE",
 };

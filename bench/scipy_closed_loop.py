@@ -17,6 +17,12 @@ comparison favours SciPy.
 
 Prints the simulated seconds per wall second of both, their ratio, and the
 steady amplitudes (which agree to the observer's difference).
+
+    python3 bench/scipy_closed_loop.py --peer --seconds 0.05 --mill-host PATH
+
+prints only SciPy's simulated seconds per wall second (its period loop
+timed, Python's start and the set-up not): `mill-host bench` runs it in
+each round beside its in-process loop, for the ratio of the two.
 """
 import argparse
 import json
@@ -31,10 +37,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=0.2)
     ap.add_argument("--mill-host", default="target/release/mill-host")
+    ap.add_argument("--peer", action="store_true", help="print SciPy's simulated s per wall s only")
     a = ap.parse_args()
 
-    # The Rust run is longer (2 s at least), so that its start-up does not hide its speed.
-    rust_seconds = max(a.seconds, 2.0)
+    # The Rust run is longer (2 s at least), so that its start-up does not hide its speed;
+    # as a peer, only its controller's numbers are needed.
+    rust_seconds = 0.001 if a.peer else max(a.seconds, 2.0)
     sets = ["--set", "controller.law=velocity", "--set", f"sim.duration_s={rust_seconds}"]
     co = json.loads(subprocess.run([a.mill_host, "coefficients", "--json"], check=True, capture_output=True, text=True).stdout)
     t0 = time.perf_counter()
@@ -70,6 +78,9 @@ def main():
     wall = time.perf_counter() - t0
     tail = np.array(ys[-len(ys) // 4:])
     scipy_factor = a.seconds / wall
+    if a.peer:
+        print(f"{scipy_factor:.6g}")
+        return
     rust_factor = rust_seconds / rust_wall
     print(f"scipy  {scipy_factor:9.3f} x real time ({wall:.2f} s for {a.seconds} s), steady amplitude {0.5 * (tail.max() - tail.min()):.3e} m")
     print(f"rust   {rust_factor:9.3f} x real time ({rust_wall:.3f} s for {rust_seconds} s, whole process), steady amplitude {rust['y_amplitude_m']:.3e} m")

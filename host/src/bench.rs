@@ -4,11 +4,18 @@
 //!
 //! Every figure is the median of [`REPEATS`] runs, each a fresh firmware
 //! process (or loop) timed over many ticks by the wall clock, with the spread
-//! (least, most) of the runs; the runs of all figures take turns. A cycle is wall time / ticks: in lockstep, one
+//! of the runs (least, quartiles, most); the runs of all figures take turns,
+//! one of each per round. A cycle is wall time / ticks: in lockstep, one
 //! control period of plant sub-steps, sensor model, codec, transport both
 //! ways and the firmware's tick.
+//!
+//! The goals are ratios, each against a baseline measured in the same round
+//! (the machine's speed varies by 2x from day to day; a ratio of two runs a
+//! second apart does not): the median of the rounds' ratios and their
+//! spread. The absolute figures are for information.
 
-use std::time::Instant;
+use std::io::Write;
+use std::time::{Duration, Instant};
 
 use firmware::fixture::{link_frame, sensor_frame};
 use ipc::WaitMode;
@@ -35,6 +42,10 @@ pub struct Figure {
     pub median: f64,
     /// Least of the runs.
     pub min: f64,
+    /// First quartile of the runs.
+    pub q1: f64,
+    /// Third quartile of the runs.
+    pub q3: f64,
     /// Most of the runs.
     pub max: f64,
     /// Ticks per run.
@@ -43,20 +54,62 @@ pub struct Figure {
     pub what: &'static str,
 }
 
-fn figure(name: &'static str, what: &'static str, ticks: u64, mut runs: Vec<f64>) -> Figure {
-    runs.sort_by(f64::total_cmp);
-    Figure { name, median: runs[runs.len() / 2], min: runs[0], max: runs[runs.len() - 1], ticks, what }
+/// The runs' quantile `q` (0..1), linear between the two nearest.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let at = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (at - lo as f64)
 }
 
-/// A goal of issue 8 and whether this run met it.
+fn figure(name: &'static str, what: &'static str, ticks: u64, mut runs: Vec<f64>) -> Figure {
+    runs.sort_by(f64::total_cmp);
+    Figure {
+        name,
+        median: quantile(&runs, 0.5),
+        min: runs[0],
+        q1: quantile(&runs, 0.25),
+        q3: quantile(&runs, 0.75),
+        max: runs[runs.len() - 1],
+        ticks,
+        what,
+    }
+}
+
+/// A goal: a ratio of two figures of the same round, and whether this run
+/// met it.
 #[derive(Clone, Debug, Serialize)]
 pub struct Goal {
     /// The goal.
     pub goal: &'static str,
-    /// The measured ratio or factor.
-    pub value: f64,
-    /// Met.
-    pub met: bool,
+    /// The median of the rounds' ratios; `None`: not measured (a note says why).
+    pub value: Option<f64>,
+    /// The least and the most of the rounds' ratios.
+    pub min: Option<f64>,
+    /// See `min`.
+    pub max: Option<f64>,
+    /// Met by the median; `None`: not measured.
+    pub met: Option<bool>,
+}
+
+/// Which side of its bound a goal's ratio must be on.
+#[derive(Clone, Copy)]
+enum Bound {
+    AtMost(f64),
+    AtLeast(f64),
+}
+
+/// The goal `a / b` (per round) against `bound`; not measured when either
+/// figure was not.
+fn goal(goal: &'static str, a: Option<&[f64]>, b: Option<&[f64]>, bound: Bound) -> Goal {
+    let (Some(a), Some(b)) = (a, b) else { return Goal { goal, value: None, min: None, max: None, met: None } };
+    let mut r: Vec<f64> = a.iter().zip(b).map(|(a, b)| a / b).collect();
+    r.sort_by(f64::total_cmp);
+    let value = quantile(&r, 0.5);
+    let met = match bound {
+        Bound::AtMost(x) => value <= x,
+        Bound::AtLeast(x) => value >= x,
+    };
+    Goal { goal, value: Some(value), min: Some(r[0]), max: Some(r[r.len() - 1]), met: Some(met) }
 }
 
 /// A whole bench run.
@@ -68,7 +121,7 @@ pub struct Bench {
     pub pinning: String,
     /// The figures.
     pub figures: Vec<Figure>,
-    /// The goals, from the medians.
+    /// The goals, ratios within each round.
     pub goals: Vec<Goal>,
     /// What was skipped and why; where the time of a QEMU tick goes.
     pub notes: Vec<String>,
@@ -174,6 +227,128 @@ fn realtime_factor(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
     Ok(1e9 / (sc.plant.control_rate_hz * loop_ns(sim::inproc_loop(sc)?, ticks)?))
 }
 
+/// ns per round trip of `ticks` `Tick` records (the fixture's frame) that
+/// the board image under QEMU refuses, no session being open
+/// (`Refused { NoSession }`): the pipes both ways, QEMU's semihosting read
+/// and write, the record's deframing and decoding, without the board's tick.
+/// The floor of a QEMU tick.
+fn qemu_semihosting_floor_ns(ticks: u64) -> Result<f64, RunError> {
+    use crate::link::board::Port;
+    use firmware::stream::{self, BoardRecord, Deframer, Framed, Frames, HostRecord, Refusal};
+    let mut port = qemu::Qemu::spawn(&qemu::board_image()?)?;
+    let frames = Frames::from_slice(&[link_frame(&sensor_frame(0, 1e-4))]);
+    let (mut out, mut deframer) = ([0u8; stream::RECORD_MAX], Deframer::new());
+    let mut buf = vec![0u8; 4096];
+    let (mut pos, mut filled) = (0, 0);
+    let local = |what: &str| RunError::Link(format!("bench, QEMU floor: {what}"));
+    let ns = timed_ns(ticks, |k| -> Result<(), RunError> {
+        let n = stream::encode(&HostRecord::Tick { tick: k, frames: frames.clone() }, &mut out)
+            .map_err(|e| local(&e.to_string()))?;
+        port.write_all(&out[..n])?;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            while pos < filled {
+                let (used, framed) = deframer.feed(&buf[pos..filled]);
+                pos += used;
+                match framed {
+                    Some(Framed::Record(bytes)) => match stream::decode::<BoardRecord>(bytes) {
+                        Ok(BoardRecord::Refused { reason: Refusal::NoSession }) => return Ok(()),
+                        Ok(other) => return Err(local(&format!("the board answered {other:?}, not NoSession"))),
+                        Err(e) => return Err(local(&e.to_string())),
+                    },
+                    Some(Framed::TooLong) => return Err(local("an answer too long")),
+                    None => {}
+                }
+            }
+            (pos, filled) = (0, port.read(&mut buf, deadline)?);
+            if filled == 0 {
+                return Err(local(&format!("no answer from {} within 5 s", port.who())));
+            }
+        }
+    });
+    // Stop ends the image with or without a session.
+    if let Ok(n) = stream::encode(&HostRecord::Stop, &mut out) {
+        let _ = port.write_all(&out[..n]);
+    }
+    port.close(Duration::from_secs(2));
+    ns
+}
+
+/// ns per communication step of the FMU (`host::fmu::Stand`, the body of
+/// the shared library's C functions): the commanded force set, one control
+/// period stepped, the seven outputs of an importer's loop read.
+fn fmu_step_ns(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
+    use crate::fmu::{by_name, Stand};
+    let failed = |e: crate::fmu::Failure| RunError::Link(format!("bench, FMU: {}", e.message));
+    let vr = |name: &str| by_name(name).map(|v| v.vr).ok_or_else(|| RunError::Link(format!("bench: no FMU {name}")));
+    let input = vr("u_cmd_y_n")?;
+    let outputs = ["x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "y_meas_m", "ydd_meas_m_s2"]
+        .map(vr)
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut stand = Stand::new(sc.clone(), "bench");
+    stand.setup_experiment(0.0).map_err(failed)?;
+    stand.enter_initialization().map_err(failed)?;
+    stand.exit_initialization().map_err(failed)?;
+    let h = stand.period_s();
+    let mut sink = 0.0;
+    let ns = timed_ns(ticks, |k| -> Result<(), RunError> {
+        stand.set_real(input, 0.0).map_err(failed)?;
+        stand.do_step(k as f64 * h, h).map_err(failed)?;
+        for &o in &outputs {
+            sink += stand.get_real(o).map_err(failed)?;
+        }
+        Ok(())
+    })?;
+    std::hint::black_box(sink);
+    Ok(ns)
+}
+
+/// ns per control period of the scenario's plant alone (`Plant::step`, no
+/// force): the FMU step's baseline.
+fn plant_step_ns(sc: &Scenario, ticks: u64) -> Result<f64, RunError> {
+    let mut plant = shared::plant::Plant::new(&sc.plant)
+        .map_err(|e| RunError::Input(crate::scenario::InputError(format!("plant: {e}"))))?;
+    timed_ns(ticks, |_| plant.step(std::hint::black_box([0.0, 0.0])).map(drop))
+        .map_err(|e| RunError::Link(format!("bench, plant: {e}")))
+}
+
+/// The SciPy peer (`bench/scipy_closed_loop.py --peer`): the same reduced
+/// plant and velocity law integrated with `solve_ivp`, period by period;
+/// its simulated seconds per wall second, timed inside Python. Where it is
+/// (the workspace's `bench/`), or why it cannot run.
+fn scipy_peer() -> Result<std::path::PathBuf, String> {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench/scipy_closed_loop.py");
+    if !script.is_file() {
+        return Err(format!("{} not found (the workspace is not here)", script.display()));
+    }
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import numpy, scipy"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        return Err("python3 with numpy and scipy not found (pip install -r bench/requirements.txt)".into());
+    }
+    Ok(script)
+}
+
+fn scipy_realtime_factor(script: &std::path::Path, seconds: f64) -> Result<f64, RunError> {
+    let exe = std::env::current_exe().map_err(|e| RunError::Link(format!("bench: cannot locate mill-host: {e}")))?;
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .args(["--peer", "--seconds", &seconds.to_string(), "--mill-host"])
+        .arg(exe)
+        .output()
+        .map_err(|e| RunError::Link(format!("bench: python3 did not start: {e}")))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let factor = text.trim().parse::<f64>().ok().filter(|f| out.status.success() && f.is_finite() && *f > 0.0);
+    factor.ok_or_else(|| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        RunError::Link(format!("bench: the SciPy peer failed ({}): {}", out.status, err.lines().last().unwrap_or("")))
+    })
+}
+
 fn machine() -> String {
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     let model = cpuinfo
@@ -253,17 +428,37 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             slow,
             Box::new(|| realtime_factor(&full, slow)),
         ),
+        (
+            "fmu_step_ns",
+            "the FMU's communication step in-process (set the force, one period, get 7 outputs), reduced plant",
+            inproc_ticks,
+            Box::new(|| fmu_step_ns(&sc, inproc_ticks)),
+        ),
+        (
+            "plant_step_ns",
+            "one control period of the plant alone (Plant::step), reduced plant",
+            inproc_ticks,
+            Box::new(|| plant_step_ns(&sc, inproc_ticks)),
+        ),
     ];
     let mut plan = plan;
     let mut notes = Vec::new();
     let qemu_ok = match qemu::available().and_then(|()| qemu::board_image().map(drop).map_err(|e| e.message)) {
         Ok(()) => true,
         Err(why) => {
-            notes.push(format!("qemu_lockstep_cycle_ns and qemu_floor_round_trip_ns skipped: {why}"));
+            notes.push(format!(
+                "qemu_lockstep_cycle_ns, qemu_floor_round_trip_ns and qemu_semihosting_floor_ns skipped: {why}"
+            ));
             false
         }
     };
     if qemu_ok {
+        plan.push((
+            "qemu_semihosting_floor_ns",
+            "the board image under QEMU, a Tick record refused (no session): pipes, semihosting, no board tick",
+            slow,
+            Box::new(|| qemu_semihosting_floor_ns(slow)),
+        ));
         plan.push((
             "qemu_floor_round_trip_ns",
             "the board image under QEMU, lockstep, no plant: pipes both ways and the emulated record",
@@ -277,11 +472,26 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             Box::new(|| qemu_cycle_ns(&sc, fast, &host_ns)),
         ));
     }
+    // Long enough that its period loop, not Python's start, is timed.
+    let scipy_seconds = 0.02;
+    match scipy_peer() {
+        Ok(script) => plan.push((
+            "scipy_realtime_factor",
+            "simulated s per wall s of the SciPy peer (bench/scipy_closed_loop.py: solve_ivp per period)",
+            (scipy_seconds * sc.plant.control_rate_hz) as u64,
+            Box::new(move || scipy_realtime_factor(&script, scipy_seconds)),
+        )),
+        Err(why) => notes.push(format!("scipy_realtime_factor skipped: {why}")),
+    }
     // Round robin: every figure's runs spread over the whole bench, so that
-    // a stretch of a noisy VM (or a vCPU placement) weighs on all alike.
+    // a stretch of a noisy VM (or a vCPU placement) weighs on all alike,
+    // and each goal's two figures of a round are seconds apart.
     let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
     let _active = sim::Active::start();
-    for _ in 0..REPEATS {
+    for round in 1..=REPEATS {
+        // Progress (a bench takes a minute or more); a stderr that cannot
+        // be written changes nothing.
+        let _ = writeln!(std::io::stderr(), "mill-host bench: round {round}/{REPEATS}");
         for (r, (_, _, _, measure)) in runs.iter_mut().zip(&plan) {
             // Between measurements (each well under a second): Ctrl-C ends
             // the bench promptly, its children reaped.
@@ -293,57 +503,82 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
             })?);
         }
     }
-    let figures = plan.iter().zip(runs).map(|((name, what, ticks, _), r)| figure(name, what, *ticks, r)).collect();
+    let of = |name: &str| plan.iter().position(|p| p.0 == name).map(|i| runs[i].as_slice());
+    let goals = vec![
+        goal(
+            "lockstep cycle / iceoryx2 floor <= 1.25",
+            of("lockstep_cycle_ns"),
+            of("ipc_floor_round_trip_ns"),
+            Bound::AtMost(1.25),
+        ),
+        goal(
+            "socket cycle / iceoryx2 cycle >= 1.8 (busy-polling both)",
+            of("uds_cycle_ns"),
+            of("lockstep_cycle_ns"),
+            Bound::AtLeast(1.8),
+        ),
+        goal(
+            "event cycle / blocking-socket cycle <= 1",
+            of("event_lockstep_cycle_ns"),
+            of("uds_blocking_cycle_ns"),
+            Bound::AtMost(1.0),
+        ),
+        goal(
+            "hybrid cycle / blocking-socket cycle <= 1",
+            of("hybrid_lockstep_cycle_ns"),
+            of("uds_blocking_cycle_ns"),
+            Bound::AtMost(1.0),
+        ),
+        // Per simulated second: the in-process loop's real-time factor over SciPy's.
+        goal(
+            "in-process loop / SciPy peer >= 100 (per simulated s)",
+            of("inproc_realtime_factor"),
+            of("scipy_realtime_factor"),
+            Bound::AtLeast(100.0),
+        ),
+        goal("FMU step / plant step <= 2", of("fmu_step_ns"), of("plant_step_ns"), Bound::AtMost(2.0)),
+    ];
+    let mut goals = goals;
+    if qemu_ok {
+        goals.push(goal(
+            "qemu tick / qemu semihosting floor <= 1.25",
+            of("qemu_lockstep_cycle_ns"),
+            of("qemu_semihosting_floor_ns"),
+            Bound::AtMost(1.25),
+        ));
+    }
+    let figures = plan
+        .iter()
+        .zip(runs.iter().cloned())
+        .map(|((name, what, ticks, _), r)| figure(name, what, *ticks, r))
+        .collect();
     let mut b = Bench {
         machine: machine(),
         pinning: if ipc::os::online_cpus() >= 2 { "host on CPU 0, firmware on CPU 1" } else { "one CPU: not pinned" }
             .into(),
         figures,
-        goals: Vec::new(),
+        goals,
         notes,
     };
-    let m = |n| b.median(n);
-    let lockstep_over_floor = m("lockstep_cycle_ns") / m("ipc_floor_round_trip_ns");
-    let uds_over_ipc = m("uds_cycle_ns") / m("lockstep_cycle_ns");
-    let event_over_uds = m("event_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
-    let hybrid_over_uds = m("hybrid_lockstep_cycle_ns") / m("uds_blocking_cycle_ns");
-    let (inproc, full_factor) = (m("inproc_realtime_factor"), m("full_model_realtime_factor"));
-    let qemu_figures = qemu_ok.then(|| (m("qemu_lockstep_cycle_ns"), m("qemu_floor_round_trip_ns")));
-    b.goals = vec![
-        Goal {
-            goal: "lockstep cycle / iceoryx2 floor <= 1.25",
-            value: lockstep_over_floor,
-            met: lockstep_over_floor <= 1.25,
-        },
-        Goal {
-            goal: "socket cycle / iceoryx2 cycle >= 1.8 (busy-polling both)",
-            value: uds_over_ipc,
-            met: uds_over_ipc >= 1.8,
-        },
-        Goal { goal: "event cycle / blocking-socket cycle <= 1", value: event_over_uds, met: event_over_uds <= 1.0 },
-        Goal { goal: "hybrid cycle / blocking-socket cycle <= 1", value: hybrid_over_uds, met: hybrid_over_uds <= 1.0 },
-        Goal { goal: "in-process reduced plant >= 200x real time", value: inproc, met: inproc >= 200.0 },
-        Goal { goal: "in-process full plant >= 5x real time", value: full_factor, met: full_factor >= 5.0 },
-    ];
-    if let Some((cycle, floor)) = qemu_figures {
+    if qemu_ok {
+        let m = |n| b.median(n);
+        let (cycle, floor, semihosting) =
+            (m("qemu_lockstep_cycle_ns"), m("qemu_floor_round_trip_ns"), m("qemu_semihosting_floor_ns"));
         let mut h = handling.borrow().clone();
         h.sort_unstable();
         let record = h.get(h.len() / 2).copied().unwrap_or(0);
-        b.goals.push(Goal {
-            goal: "qemu lockstep cycle <= 50 µs (>= 2x real time at 10 kHz)",
-            value: cycle / 1000.0,
-            met: cycle <= 50_000.0,
-        });
         // The host's share as measured (not the cycle less the floor, which
         // two runs at different moments of a loaded machine can make negative).
         let mut hx = host_ns.borrow().clone();
         hx.sort_unstable_by(f64::total_cmp);
         let host = hx.get(hx.len() / 2).copied().unwrap_or(0.0).max(0.0);
         b.notes.push(format!(
-            "a QEMU tick: {:.1} µs; the bare round trip {:.1} µs (the pipes both ways, QEMU's semihosting \
-             read and write, and {record} emulated instructions per record at TCG speed); the host {:.1} µs a tick \
-             (plant, sensor model, codec, trace: its measured time from an answer to the next send, p50)",
+            "a QEMU tick: {:.1} µs; the semihosting floor {:.1} µs (the pipes both ways, QEMU's semihosting read and \
+             write, no board tick); the bare round trip {:.1} µs (the floor and {record} emulated instructions per \
+             record at TCG speed); the host {:.1} µs a tick (plant, sensor model, codec, trace: its measured time \
+             from an answer to the next send, p50)",
             cycle / 1000.0,
+            semihosting / 1000.0,
             floor / 1000.0,
             host / 1000.0
         ));
@@ -351,19 +586,39 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     Ok(b)
 }
 
+/// A figure with the digits it needs: ns to 0.1, a factor below 0.1 (the
+/// SciPy peer's) with three significant ones.
+fn short(x: f64) -> String {
+    if x.abs() >= 0.1 {
+        format!("{x:.1}")
+    } else {
+        format!("{x:.3}")
+    }
+}
+
 impl Bench {
     /// The table for a terminal.
     pub fn table(&self) -> String {
-        let mut out =
-            format!("mill-host bench: {}; {}; median of {REPEATS} runs (least .. most)\n", self.machine, self.pinning);
+        let mut out = format!(
+            "mill-host bench: {}; {}; median of {REPEATS} runs (least, quartiles, most)\n",
+            self.machine, self.pinning
+        );
         for f in &self.figures {
+            let [med, lo, q1, q3, hi] = [f.median, f.min, f.q1, f.q3, f.max].map(short);
             out.push_str(&format!(
-                "  {:<28} {:>11.1} ({:.1} .. {:.1})  {} ticks  {}\n",
-                f.name, f.median, f.min, f.max, f.ticks, f.what
+                "  {:<28} {med:>11} ({lo}, {q1} .. {q3}, {hi})  {} ticks  {}\n",
+                f.name, f.ticks, f.what
             ));
         }
+        out.push_str("  goals, each a ratio within a round: the median of the rounds (least .. most)\n");
         for g in &self.goals {
-            out.push_str(&format!("  {:<4} {:<58} {:.2}\n", if g.met { "met" } else { "MISS" }, g.goal, g.value));
+            let (word, value) = match (g.met, g.value, g.min, g.max) {
+                (Some(met), Some(v), Some(lo), Some(hi)) => {
+                    (if met { "met" } else { "MISS" }, format!("{v:.2} ({lo:.2} .. {hi:.2})"))
+                }
+                _ => ("skip", "not measured".to_string()),
+            };
+            out.push_str(&format!("  {word:<4} {:<58} {value}\n", g.goal));
         }
         for n in &self.notes {
             out.push_str(&format!("  note: {n}\n"));

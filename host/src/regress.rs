@@ -6,6 +6,7 @@
 //! the scenario, the first differing signal and where it first differs. Runs
 //! are in-process and lockstep: the same bits as over iceoryx2 (tested).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -177,8 +178,18 @@ pub const MAX_THREADS: usize = 256;
 
 /// Runs every case on `threads` workers (at most one a case); results in
 /// the order of `cases`. A case whose run panicked is a failure, never lost.
+/// Each case prints a progress line on stderr when it is done (`regress:
+/// NAME done (K/N)`): a long regression shows it is moving, and a test
+/// that interrupts it has a state to wait for.
 pub fn regress(cases: &[PathBuf], golden: &Path, bless: bool, threads: usize) -> Vec<Outcome> {
-    run_cases(cases, threads, |path| judge(path, golden, bless))
+    let done = AtomicUsize::new(0);
+    run_cases(cases, threads, |path| {
+        let o = judge(path, golden, bless);
+        let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+        // A stderr that cannot be written changes nothing (issue 25.3).
+        let _ = writeln!(std::io::stderr(), "regress: {} done ({k}/{})", o.name, cases.len());
+        o
+    })
 }
 
 /// The panic's message, when it has one.

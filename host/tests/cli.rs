@@ -384,16 +384,36 @@ fn counts_that_never_arrived_are_not_reported_as_zero() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("not reported"));
 }
 
-/// Sends SIGINT to a child once it has run `after`, and returns its exit code
-/// and how long it took to end after the signal.
-fn interrupted(mut cmd: Command, after: std::time::Duration) -> (Option<i32>, std::time::Duration) {
-    let child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
-    std::thread::sleep(after);
+/// Sends SIGINT to a child once `ready` has seen it reach the state under
+/// test (a line it printed, a file it opened: never a fixed time, which a
+/// fast or a loaded machine gets wrong), and returns its exit code and how
+/// long it took to end after the signal. The child's stderr is piped for
+/// `ready` to read.
+fn interrupted(mut cmd: Command, ready: impl FnOnce(&mut std::process::Child)) -> (Option<i32>, std::time::Duration) {
+    let mut child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    ready(&mut child);
     // SAFETY: kill(2) on our child; no memory involved.
     unsafe { libc_kill(child.id() as i32, 2) };
     let t = std::time::Instant::now();
     let out = child.wait_with_output().unwrap();
     (out.status.code(), t.elapsed())
+}
+
+/// Reads the child's stderr until a line contains `needle` (panics if it
+/// ends first), then keeps draining it on a thread so the child never
+/// blocks on a full pipe.
+fn wait_for_stderr(child: &mut std::process::Child, needle: &str) {
+    use std::io::BufRead;
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut seen = String::new();
+    loop {
+        match lines.next() {
+            Some(Ok(l)) if l.contains(needle) => break,
+            Some(Ok(l)) => seen.push_str(&(l + "\n")),
+            _ => panic!("stderr ended before {needle:?}: {seen}"),
+        }
+    }
+    std::thread::spawn(move || lines.for_each(drop));
 }
 
 extern "C" {
@@ -406,7 +426,8 @@ fn ctrl_c_gives_130_promptly_in_bench_and_while_reading_a_scenario_that_never_en
     let prefix = format!("milltest_clibench_{}_", std::process::id());
     let mut bench = Command::new(env!("CARGO_BIN_EXE_mill-host"));
     bench.args(["bench", "--ipc-prefix", &prefix]);
-    let (code, took) = interrupted(bench, std::time::Duration::from_millis(1500));
+    // Mid-measurement: the first round's firmware starts right after the line.
+    let (code, took) = interrupted(bench, |c| wait_for_stderr(c, "round 1/"));
     remove_prefix(&prefix);
     assert_eq!(code, Some(130));
     assert!(took < std::time::Duration::from_secs(5), "{took:?}");
@@ -416,7 +437,25 @@ fn ctrl_c_gives_130_promptly_in_bench_and_while_reading_a_scenario_that_never_en
     assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
     let mut c = Command::new(env!("CARGO_BIN_EXE_mill-host"));
     c.args(["simulate", "--scenario", fifo.to_str().unwrap()]);
-    let (code, took) = interrupted(c, std::time::Duration::from_millis(300));
+    // Once mill-host has opened the FIFO to read: opening it to write
+    // succeeds (without blocking) only then. It stays open and silent, so the
+    // read blocks.
+    let mut writer = None;
+    let (code, took) = interrupted(c, |child| {
+        let started = std::time::Instant::now();
+        while writer.is_none() {
+            use std::os::unix::fs::OpenOptionsExt;
+            match std::fs::OpenOptions::new().write(true).custom_flags(libc::O_NONBLOCK).open(&fifo) {
+                Ok(f) => writer = Some(f),
+                Err(_) if started.elapsed() < std::time::Duration::from_secs(20) => {
+                    assert!(child.try_wait().unwrap().is_none(), "mill-host ended before reading the FIFO");
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(e) => panic!("mill-host never opened the FIFO: {e}"),
+            }
+        }
+    });
+    drop(writer);
     assert_eq!(code, Some(130));
     assert!(took < std::time::Duration::from_secs(2), "{took:?}");
     // A source that never ends is refused at its size bound.
@@ -654,14 +693,16 @@ fn sweep_points_are_bounded_and_regress_names_its_clamped_workers() {
 #[test]
 fn ctrl_c_in_regress_says_not_run_and_exits_130() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
         .current_dir(root)
         .args(["regress", "--threads", "1"])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(400));
+    // One worker: once the first case is done the second is under way and
+    // five more wait, whatever the machine's speed.
+    wait_for_stderr(&mut child, "done (1/");
     // SAFETY: kill(2) on our child; no memory involved.
     unsafe { libc_kill(child.id() as i32, 2) };
     let out = child.wait_with_output().unwrap();

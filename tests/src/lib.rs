@@ -99,6 +99,24 @@ pub fn qemu_or_skip() -> bool {
     }
 }
 
+/// Waits until the run of process `pid` has written at least `bytes` of
+/// the trace it writes to `out` (its temporary `.NAME.tmp-PID` beside it,
+/// flushed as rows accumulate): a state a test can signal in, mid-run
+/// whatever the machine's speed. False if the process ended or `timeout`
+/// passed first.
+pub fn wait_for_trace(out: &std::path::Path, pid: u32, bytes: u64, timeout: std::time::Duration) -> bool {
+    let name = out.file_name().unwrap().to_string_lossy();
+    let tmp = out.with_file_name(format!(".{name}.tmp-{pid}"));
+    let started = std::time::Instant::now();
+    while started.elapsed() < timeout && alive(pid) {
+        if std::fs::metadata(&tmp).is_ok_and(|m| m.len() >= bytes) {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    false
+}
+
 /// Whether a process exists and is not a zombie.
 pub fn alive(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {

@@ -12,7 +12,7 @@ use host::link::{LinkOptions, Pacing};
 use host::scenario::Scenario;
 use host::sim::{simulate_inproc, simulate_process};
 use ipc::WaitMode;
-use tests::{alive, binary, pids_with, scenario, serial, signal, Prefix};
+use tests::{alive, binary, pids_with, scenario, serial, signal, wait_for_trace, Prefix};
 
 /// The scenario's link rules with this test's prefix, pacing and wait.
 fn opts_for(sc: &Scenario, prefix: &Prefix, pacing: Pacing, wait: WaitMode) -> LinkOptions {
@@ -165,7 +165,8 @@ fn start_host(prefix: &Prefix, run_id: &str, out: &std::path::Path, extra: &[&st
     let started = Instant::now();
     loop {
         if let Some(&pid) = pids_with(&["mill-firmware", run_id]).first() {
-            std::thread::sleep(Duration::from_millis(300)); // mid-run
+            // Mid-run: rows written (64 KiB, a few hundred of the 600,000).
+            assert!(wait_for_trace(out, child.id(), 64 << 10, Duration::from_secs(30)), "the run never wrote rows");
             return (child, pid);
         }
         if started.elapsed() > Duration::from_secs(20) {
@@ -290,7 +291,7 @@ fn a_stopped_and_continued_run_goes_on() {
         let mut cmd = Command::new(binary("mill-host"));
         let run_id = format!("stopped-{wait}-{whole_group}");
         cmd.args(["simulate", "--link", "ipc", "--ipc-prefix", &prefix.0, "--run-id", &run_id])
-            .args(["--out", out.to_str().unwrap(), "--wait", wait, "--set", "sim.duration_s=1"])
+            .args(["--out", out.to_str().unwrap(), "--wait", wait, "--set", "sim.duration_s=10"])
             .args(["--set", "link.timeout_s=1", "--no-pin"])
             .stdout(Stdio::null())
             .stderr(Stdio::piped());
@@ -298,7 +299,8 @@ fn a_stopped_and_continued_run_goes_on() {
         let child = cmd.spawn().unwrap();
         // The group (the host leads it), or the host alone.
         let target = if whole_group { -(child.id() as i32) } else { child.id() as i32 };
-        std::thread::sleep(Duration::from_millis(400));
+        // Stopped mid-run: once rows are written (16 KiB of 100,000 rows).
+        assert!(wait_for_trace(&out, child.id(), 16 << 10, Duration::from_secs(30)), "{run_id}: no rows written");
         // SAFETY: kill(2) on the process (group) we made; no memory involved.
         unsafe { libc::kill(target, libc::SIGSTOP) };
         // Longer than both timeouts (the firmware's is 2 s).

@@ -17,7 +17,7 @@ use host::link::board::BoardKind;
 use host::link::{Cause, LinkOptions};
 use host::scenario::Scenario;
 use host::sim::{simulate_board, simulate_inproc};
-use tests::{alive, binary, children_of, qemu_or_skip, scenario, serial, signal};
+use tests::{alive, binary, children_of, qemu_or_skip, scenario, serial, signal, wait_for_trace};
 
 fn qemu_opts(sc: &Scenario) -> LinkOptions {
     LinkOptions { telemetry_every: 0, ..sc.link.clone() }
@@ -99,7 +99,9 @@ fn start_host(extra: &[&str]) -> (Child, u32, tempfile::TempDir) {
     let started = Instant::now();
     loop {
         if let Some(&pid) = children_of(child.id(), "qemu-system-arm").first() {
-            std::thread::sleep(Duration::from_millis(300)); // mid-run
+            // Mid-run: rows written (64 KiB, a few hundred of the 600,000).
+            let out = dir.path().join("trace.csv");
+            assert!(wait_for_trace(&out, child.id(), 64 << 10, Duration::from_secs(60)), "the run never wrote rows");
             return (child, pid, dir);
         }
         if started.elapsed() > Duration::from_secs(60) {

@@ -1,0 +1,590 @@
+//! Scenarios: TOML files and `--set KEY=VALUE` overrides, checked against one
+//! table of keys ([`KEYS`]) for name, type and range. Physical consistency
+//! (y_d < y_e, a neutral point, a positive stiffness) is checked where the
+//! model is built, in `shared`, and reported with the key it concerns.
+
+use std::fmt;
+use std::path::Path;
+
+use shared::control::{Detection, EnableMode, Estimator, LawKind};
+use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
+
+use shared::plant::PlantSpec;
+use shared::{Axis, Words};
+
+use shared::channel::ChannelFaults;
+
+use crate::text::{clip, read_bounded, short_number};
+
+mod keys;
+
+use keys::check_and_set;
+pub use keys::{Key, Kind, KEYS};
+
+/// A bad input: one line, naming what is wrong and what is allowed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputError(pub String);
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InputError {}
+
+/// A run described completely: the plant and the run controls.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The plant.
+    pub plant: PlantSpec,
+    /// Simulated time of a run.
+    pub duration_s: f64,
+    /// Trace decimation.
+    pub record_every: u32,
+    /// Sweep: settling time per detuning.
+    pub settle_s: f64,
+    /// Sweep: measuring time per detuning.
+    pub measure_s: f64,
+    /// The firmware's law and its timing of enable and interlock.
+    pub controller: ControllerSpec,
+    /// The actuator: a kind and the overrides of its defaults.
+    pub actuator: ActuatorSpec,
+    /// The sensor chain (noise, ranges, resolution, seed).
+    pub sensor: SensorConfig,
+    /// The link's timing rules (`link.*`; the transport itself is chosen on
+    /// the command line).
+    pub link: LinkTiming,
+    /// Injected faults (`fault.*`).
+    pub fault: FaultSpec,
+    /// When set, the scenario is a detuning sweep: the axis and the detunings.
+    pub sweep: Option<(Axis, Vec<f64>)>,
+}
+
+/// The controller as the scenario describes it; the gains are designed from
+/// the model when not given ([`crate::design`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSpec {
+    /// Law.
+    pub law: LawKind,
+    /// Target ζ of the vertical mode for the gain design.
+    pub target_damping_ratio: Option<f64>,
+    /// c_a given directly.
+    pub velocity_gain_n_s_m: Option<f64>,
+    /// g given directly.
+    pub delay_gain_n_m: Option<f64>,
+    /// τ given directly.
+    pub delay_s: Option<f64>,
+    /// Velocity estimator.
+    pub estimator: Estimator,
+    /// Observer bandwidth without noise figures.
+    pub observer_hz: f64,
+    /// Differentiator bandwidth.
+    pub differentiator_hz: f64,
+    /// Washout of the delayed law.
+    pub washout_hz: f64,
+    /// DC rejection of the command.
+    pub dc_reject_hz: f64,
+    /// Command limit; default the actuator's.
+    pub force_limit_n: Option<f64>,
+    /// Command rate limit.
+    pub rate_limit_n_s: f64,
+    /// Enable/disable ramp.
+    pub ramp_s: f64,
+    /// Fault ramp.
+    pub fault_ramp_s: f64,
+    /// Enable from this time.
+    pub enable_at_s: f64,
+    /// Disable from this time.
+    pub disable_at_s: Option<f64>,
+    /// External interlock from this time.
+    pub interlock_at_s: Option<f64>,
+    /// Bad samples held before the fault latches.
+    pub bad_sample_tolerance: u16,
+    /// Unchanged samples that make a sensor stuck; `None`: the design's rule.
+    pub stuck_samples: Option<u16>,
+    /// Whether the board's chatter detector runs.
+    pub detect: Detection,
+    /// When the law may ramp in.
+    pub enable: EnableMode,
+    /// The detector's on threshold: rms displacement in the band.
+    pub detect_threshold_m: f64,
+    /// Its off threshold (rms); `None`: half the on threshold.
+    pub detect_release_m: Option<f64>,
+    /// Least time on before it may turn off.
+    pub detect_hold_s: f64,
+    /// Time constant of the band energy's average.
+    pub detect_time_constant_s: f64,
+    /// Bandwidth of the band-pass around ω2.
+    pub detect_bandwidth_hz: f64,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        Self {
+            law: LawKind::Off,
+            target_damping_ratio: None,
+            velocity_gain_n_s_m: None,
+            delay_gain_n_m: None,
+            delay_s: None,
+            estimator: Estimator::Observer,
+            observer_hz: 50.0,
+            differentiator_hz: 2000.0,
+            washout_hz: 5.0,
+            dc_reject_hz: 2.0,
+            force_limit_n: None,
+            rate_limit_n_s: 1e10,
+            ramp_s: 0.05,
+            fault_ramp_s: 0.01,
+            enable_at_s: 0.0,
+            disable_at_s: None,
+            interlock_at_s: None,
+            bad_sample_tolerance: 3,
+            stuck_samples: None,
+            detect: Detection::Off,
+            enable: EnableMode::Always,
+            detect_threshold_m: 5e-6,
+            detect_release_m: None,
+            detect_hold_s: 0.1,
+            detect_time_constant_s: 0.02,
+            detect_bandwidth_hz: 40.0,
+        }
+    }
+}
+
+/// The actuator: its kind gives the defaults, each field may override them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActuatorSpec {
+    /// Piezo-assisted damper or hydraulic gap cylinder: gives the defaults.
+    pub kind: ActuatorKind,
+    /// Stall force.
+    pub force_limit_n: Option<f64>,
+    /// Bandwidth.
+    pub bandwidth_hz: Option<f64>,
+    /// Hydraulic damping ratio.
+    pub damping_ratio: Option<f64>,
+    /// Transport delay.
+    pub delay_samples: Option<u16>,
+    /// Ticks the amplifier holds its last command when no fresh frame comes.
+    pub hold_ticks: u32,
+}
+
+impl Default for ActuatorSpec {
+    fn default() -> Self {
+        Self {
+            kind: ActuatorKind::Piezo,
+            force_limit_n: None,
+            bandwidth_hz: None,
+            damping_ratio: None,
+            delay_samples: None,
+            hold_ticks: 10,
+        }
+    }
+}
+
+/// The timing rules of a link to a board elsewhere (`link.*`): data, read
+/// by the link kinds that need them (`host::link`, whose module
+/// documentation says which rule is whose).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkTiming {
+    /// Lockstep answer timeout, and the start-up timeout.
+    pub timeout_s: f64,
+    /// A board on a serial line: an answer not in within this is missing
+    /// that tick (the run goes on).
+    pub serial_answer_timeout_s: f64,
+    /// Realtime: share of the period an answer may take.
+    pub response_budget: f64,
+    /// Realtime: start-up grace period.
+    pub grace_s: f64,
+    /// Realtime: overruns allowed after the grace period.
+    pub max_overruns: u64,
+    /// Realtime: consecutive overruns that make the firmware "silent".
+    pub watchdog_periods: u32,
+    /// Telemetry decimation (ticks per sample; 0: off).
+    pub telemetry_every: u32,
+}
+
+impl Default for LinkTiming {
+    fn default() -> Self {
+        Self {
+            timeout_s: 5.0,
+            serial_answer_timeout_s: 0.1,
+            response_budget: 0.5,
+            grace_s: 0.1,
+            max_overruns: 1000,
+            watchdog_periods: 500,
+            telemetry_every: 10,
+        }
+    }
+}
+
+/// A time window of a fault: from `at_s`, for `for_s`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FaultWindow {
+    /// Start.
+    pub at_s: f64,
+    /// Length (infinite: to the end of the run).
+    pub for_s: f64,
+}
+
+impl FaultWindow {
+    /// Whether `t_s` is inside.
+    pub fn contains(&self, t_s: f64) -> bool {
+        t_s >= self.at_s && t_s - self.at_s < self.for_s
+    }
+}
+
+/// Injected faults, all seeded or timed: a run with faults is as
+/// reproducible as one without.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultSpec {
+    /// Sensor frames, plant → board.
+    pub sensor: ChannelFaults,
+    /// Actuator frames, board → plant.
+    pub actuator: ChannelFaults,
+    /// The vertical probe reads full scale.
+    pub sensor_dropout: Option<FaultWindow>,
+    /// The ADC repeats its last conversion.
+    pub sensor_stuck: Option<FaultWindow>,
+    /// The actuator saturates here.
+    pub actuator_limit_n: Option<f64>,
+    /// The amplifier fails from here.
+    pub actuator_fail_at_s: Option<f64>,
+    /// The firmware sleeps this long in every tick (a process link).
+    pub firmware_delay_us: u32,
+}
+
+/// The actuator channel's seed from `fault.seed`: a different stream.
+const ACTUATOR_SEED_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        let c = ChannelFaults { delay_ticks: 2, seed: 1, ..ChannelFaults::default() };
+        Self {
+            sensor: c,
+            actuator: ChannelFaults { seed: 1 ^ ACTUATOR_SEED_SALT, ..c },
+            sensor_dropout: None,
+            sensor_stuck: None,
+            actuator_limit_n: None,
+            actuator_fail_at_s: None,
+            firmware_delay_us: 0,
+        }
+    }
+}
+
+impl ActuatorSpec {
+    /// The actuator configuration (the DAC spans the force limit).
+    pub fn resolve(&self) -> ActuatorConfig {
+        let mut c = match self.kind {
+            ActuatorKind::Piezo => ActuatorConfig::piezo(),
+            ActuatorKind::Hydraulic => ActuatorConfig::hydraulic(),
+        };
+        if let Some(v) = self.force_limit_n {
+            c.force_limit_n = v;
+        }
+        c.dac_full_scale_n = c.force_limit_n;
+        if let Some(v) = self.bandwidth_hz {
+            c.bandwidth_hz = v;
+        }
+        if let Some(v) = self.damping_ratio {
+            c.damping_ratio = v;
+        }
+        if let Some(v) = self.delay_samples {
+            c.delay_samples = v;
+        }
+        c
+    }
+}
+
+/// Default sensor chain: an eddy-current probe of 0.2 µm rms noise and a
+/// chock accelerometer of 0.05 m/s² rms (`docs/control.md`).
+pub fn default_sensor() -> SensorConfig {
+    SensorConfig { noise_rms: [0.2e-6, 0.05, 0.2e-6, 0.05], ..SensorConfig::default() }
+}
+
+impl Default for Scenario {
+    /// The built-in scenario: the 1780 mill at the vertical primary resonance,
+    /// P2 = 7.7e5 N (the force that gives Fig. 11 its 0.8 mm peak).
+    fn default() -> Self {
+        let mut plant = PlantSpec::default();
+        plant.disturbance.p2_n = 7.7e5;
+        Self {
+            plant,
+            duration_s: 2.0,
+            record_every: 1,
+            settle_s: 1.5,
+            measure_s: 0.2,
+            controller: ControllerSpec::default(),
+            actuator: ActuatorSpec::default(),
+            sensor: default_sensor(),
+            link: LinkTiming::default(),
+            fault: FaultSpec::default(),
+            sweep: None,
+        }
+    }
+}
+
+impl Scenario {
+    /// The default scenario, then the file (if any), then each `--set` in order.
+    pub fn load(file: Option<&Path>, sets: &[String]) -> Result<Self, InputError> {
+        Self::load_on(Self::default(), file, sets)
+    }
+
+    /// [`Scenario::load`] on top of `base` instead of the default: a command
+    /// whose own defaults sit under the user's file and `--set`s
+    /// (`study hopf`).
+    pub fn load_on(base: Self, file: Option<&Path>, sets: &[String]) -> Result<Self, InputError> {
+        let mut s = base;
+        if let Some(path) = file {
+            let text = read_bounded(path)?;
+            s.apply_toml(&text, &path.display().to_string())?;
+        }
+        for set in sets {
+            s.apply_set(set)?;
+        }
+        Ok(s)
+    }
+
+    /// Applies a whole TOML document; `origin` names it in errors.
+    pub fn apply_toml(&mut self, text: &str, origin: &str) -> Result<(), InputError> {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let (line, col) = e.span().map(|r| line_col(text, r.start)).unwrap_or((1, 1));
+            InputError(format!("{origin}:{line}:{col}: invalid TOML: {}", e.message().replace('\n', " ")))
+        })?;
+        let mut flat = Vec::new();
+        flatten("", &toml::Value::Table(table), &mut flat);
+        for (key, value) in flat {
+            self.apply(&key, &value).map_err(|e| InputError(format!("{origin}: {}", e.0)))?;
+        }
+        Ok(())
+    }
+
+    /// Applies one `KEY=VALUE`; VALUE is a TOML value, or a bare word.
+    pub fn apply_set(&mut self, set: &str) -> Result<(), InputError> {
+        let Some((key, raw)) = set.split_once('=') else {
+            return Err(InputError(format!(
+                "--set {}: expected KEY=VALUE, e.g. --set force.b7=1.87e16",
+                clip(&format!("{set:?}"))
+            )));
+        };
+        let (key, raw) = (key.trim(), raw.trim());
+        let value = match format!("v = {raw}").parse::<toml::Table>() {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
+            Err(_) => toml::Value::String(raw.to_owned()),
+        };
+        self.apply(key, &value).map_err(|e| InputError(format!("--set {}", e.0)))
+    }
+
+    /// Applies one key's value through the key table (range and setter):
+    /// what a file, a `--set` and an FMU's parameter all pass.
+    pub fn apply(&mut self, key: &str, value: &toml::Value) -> Result<(), InputError> {
+        let Some(spec) = KEYS.iter().find(|k| k.name == key) else {
+            return Err(InputError(format!("unknown key `{}`{}", clip(key), suggestion(key))));
+        };
+        check_and_set(self, spec, value)
+    }
+
+    /// Control periods in a run of `duration_s`.
+    pub fn periods(&self, duration_s: f64) -> u64 {
+        (duration_s * self.plant.control_rate_hz).round().max(1.0) as u64
+    }
+}
+
+/// Why the plant of a scenario cannot be built, naming the `--set` that
+/// caused it when the message names another key (a sub-step count, a
+/// roll radius, a derived coefficient): each `--set` is left out in turn,
+/// and the ones without which the plant builds are the cause. `Ok` when
+/// the plant builds.
+pub fn explain_plant(sc: &Scenario, file: Option<&Path>, sets: &[String]) -> Result<(), InputError> {
+    let Err(e) = shared::plant::Plant::new(&sc.plant) else { return Ok(()) };
+    let builds =
+        |rest: &[String]| Scenario::load(file, rest).is_ok_and(|s| shared::plant::Plant::new(&s.plant).is_ok());
+    let causes: Vec<(String, String)> = (0..sets.len())
+        .filter(|&i| {
+            let rest: Vec<String> = sets.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, s)| s.clone()).collect();
+            builds(&rest)
+        })
+        .filter_map(|i| sets[i].split_once('=').map(|(k, v)| (k.trim().to_owned(), clip(v.trim()))))
+        .collect();
+    let named = causes.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ");
+    if let shared::plant::SetupError::StepTooLong { substeps, omega_h, needed } = &e {
+        let max = KEYS
+            .iter()
+            .find(|k| k.name == "sim.plant_substeps")
+            .and_then(|k| match k.kind {
+                Kind::Integer { max, .. } => u32::try_from(max).ok(),
+                _ => None,
+            })
+            .unwrap_or(u32::MAX);
+        if *needed > max {
+            let cause = if named.is_empty() { "the scenario".to_owned() } else { named.clone() };
+            let fix = if causes.is_empty() {
+                "a less stiff plant".to_owned()
+            } else {
+                format!("another {}", causes.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(" or "))
+            };
+            return Err(InputError(format!(
+                "scenario: {cause}: makes the fastest mode too fast for the integrator (ω·h = {} at sim.plant_substeps = {substeps}, stable only up to {}); it would take {needed} sub-steps, past that key's maximum {max}: use {fix}",
+                short_number(*omega_h),
+                shared::plant::OMEGA_H_MAX
+            )));
+        }
+    }
+    let text = e.to_string();
+    if causes.is_empty() || causes.iter().any(|(k, _)| text.starts_with(k.as_str())) {
+        return Err(InputError(format!("scenario: {text}")));
+    }
+    Err(InputError(format!("scenario: {named}: with it, {text}")))
+}
+
+/// The value of a word that `check_and_set` found in the same table.
+fn word<E: Words>(w: &str) -> E {
+    E::from_word(w).unwrap_or(E::ALL[0])
+}
+
+/// The dotted `KEY`, value pairs of a (possibly nested) TOML table.
+pub fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&key, v, out);
+            }
+        }
+        _ => out.push((prefix.to_owned(), v.clone())),
+    }
+}
+
+/// ", did you mean `x`?" for the nearest known key, if it is close enough.
+fn suggestion(key: &str) -> String {
+    let best = KEYS.iter().map(|k| (strsim::jaro_winkler(key, k.name), k.name)).max_by(|a, b| a.0.total_cmp(&b.0));
+    match best {
+        Some((score, name)) if score > 0.7 => format!(", did you mean `{name}`?"),
+        _ => String::from("; see `mill-host keys` for the list"),
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_key_is_stored() {
+        for key in KEYS {
+            let mut s = Scenario::default();
+            let value = match key.kind {
+                Kind::Real { min, max, .. } => toml::Value::Float(min + 0.3141 * (max - min)),
+                // Off the defaults (sub-steps 3, delay ticks 2, seeds 1).
+                Kind::Integer { min, .. } => toml::Value::Integer(min + 4),
+                Kind::Choice { words, .. } => toml::Value::String(words[words.len() - 1].to_owned()),
+                Kind::Range { .. } => toml::Value::String("0:1:3".into()),
+            };
+            let before = s.clone();
+            s.apply(key.name, &value).unwrap();
+            assert_ne!(s, before, "{} has no field", key.name);
+        }
+    }
+
+    /// Every key reads back what its setter stored, as the value it was
+    /// given: the getter beside the setter cannot drift from it. A second
+    /// value catches a getter that reads another key's field.
+    #[test]
+    fn every_key_reads_back_what_it_stored() {
+        for key in KEYS {
+            for share in [0.3141, 0.7] {
+                let value = match key.kind {
+                    Kind::Real { min, max, .. } => toml::Value::Float(min + share * (max - min)),
+                    Kind::Integer { min, max, .. } => {
+                        toml::Value::Integer(min + (share * 10.0) as i64 % (max - min + 1))
+                    }
+                    Kind::Choice { words, .. } => {
+                        toml::Value::String(words[(share * 10.0) as usize % words.len()].to_owned())
+                    }
+                    Kind::Range { .. } => toml::Value::String(format!("0:{share}:3")),
+                };
+                let mut s = Scenario::default();
+                s.apply(key.name, &value).unwrap();
+                assert_eq!(key.get(&s), Some(value), "{}", key.name);
+            }
+        }
+    }
+
+    /// Each end of a real key's range, as `mill-host keys` prints it, is what
+    /// `apply` accepts: `[` and `]` take the end, `(` and `)` refuse it, and
+    /// just beyond either end is refused.
+    #[test]
+    fn printed_ends_are_the_validated_ends() {
+        for key in KEYS {
+            let Kind::Real { min, max, .. } = key.kind else { continue };
+            let printed = key.kind.range();
+            let takes = |x: f64| Scenario::default().apply(key.name, &toml::Value::Float(x)).is_ok();
+            assert_eq!(takes(min), printed.starts_with('['), "{} at {min}: {printed}", key.name);
+            assert_eq!(takes(max), printed.ends_with(']'), "{} at {max}: {printed}", key.name);
+            assert!(!takes(min - min.abs().max(1.0) * 1e-9), "{} below {printed}", key.name);
+            assert!(!takes(max + max.abs().max(1.0) * 1e-9), "{} above {printed}", key.name);
+            assert_eq!(printed, format!("{}{min:e}, {max:e}{}", &printed[..1], &printed[printed.len() - 1..]));
+        }
+    }
+
+    /// The model refuses a hydraulic damping ratio of 1 (no second-order
+    /// resonance): the key refuses it too, and takes a value just below.
+    #[test]
+    fn damping_ratio_of_one_is_refused_where_it_is_set() {
+        let e = Scenario::load(None, &["actuator.damping_ratio=1".into()]).unwrap_err();
+        assert_eq!(e.0, "--set actuator.damping_ratio = 1: must be in (0e0, 1e0)");
+        assert!(Scenario::load(None, &["actuator.damping_ratio=0.999".into()]).is_ok());
+    }
+
+    #[test]
+    fn long_values_are_cut_in_errors() {
+        let long = "x".repeat(200);
+        for set in
+            [format!("mill.mass_kg={long}"), format!("{long}=1"), long.clone(), format!("sweep.sigma_rad_s={long}")]
+        {
+            let e = Scenario::load(None, &[set]).unwrap_err();
+            assert!(e.0.contains('…') && e.0.len() < 200, "{e}");
+        }
+        assert_eq!(clip("short"), "short");
+        assert_eq!(clip(&"é".repeat(41)), format!("{}…", "é".repeat(40)));
+    }
+
+    #[test]
+    fn unknown_key_names_the_nearest() {
+        let e = Scenario::load(None, &["mill.mas_kg=1".into()]).unwrap_err();
+        assert!(e.0.contains("did you mean `mill.mass_kg`"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_names_key_value_and_range() {
+        let e = Scenario::load(None, &["lubrication.contact_ratio=1.5".into()]).unwrap_err();
+        assert_eq!(e.0, "--set lubrication.contact_ratio = 1.5: must be in [0e0, 1e0]");
+        let e = Scenario::load(None, &["sim.model=fast".into()]).unwrap_err();
+        assert!(e.0.contains("must be one of reduced, full"), "{e}");
+        let e = Scenario::load(None, &["disturbance.p2_n=nan".into()]).unwrap_err();
+        assert!(e.0.contains("disturbance.p2_n = nan"), "{e}");
+    }
+
+    #[test]
+    fn toml_errors_have_line_and_column() {
+        let mut s = Scenario::default();
+        let e = s.apply_toml("[mill]\nmass_kg = = 3\n", "x.toml").unwrap_err();
+        assert!(e.0.starts_with("x.toml:2:"), "{e}");
+        assert!(!e.0.contains('\n'));
+    }
+
+    #[test]
+    fn file_then_sets_in_order() {
+        let mut s = Scenario::default();
+        s.apply_toml("[force]\nb7 = 1.87e16\n[sim]\nmodel = \"reduced\"\nplant_substeps = 4\n", "f").unwrap();
+        s.apply_set("force.b7=-1.87e16").unwrap();
+        assert_eq!(s.plant.overrides.b[6], Some(-1.87e16));
+        assert_eq!(s.plant.substeps, 4);
+    }
+}

@@ -25,7 +25,7 @@ pub fn short_number(x: f64) -> String {
     }
 }
 
-/// A value as an error message shows it: cut after [`SHOWN_MAX`] characters.
+/// A value as an error message shows it: cut after `SHOWN_MAX` characters.
 pub fn clip(text: &str) -> String {
     let mut shown = one_line(&text.chars().take(SHOWN_MAX).collect::<String>());
     if text.chars().nth(SHOWN_MAX).is_some() {

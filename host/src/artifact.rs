@@ -7,6 +7,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::SystemTime;
 
 /// A binary or library of the workspace that mill-host runs or packs.
@@ -66,8 +67,9 @@ pub fn stale(built: &Path, sources: &[PathBuf]) -> bool {
 impl Artifact {
     /// The file: the environment's, or the one beside mill-host, built with
     /// cargo when missing or older than its sources (when the workspace it
-    /// was built from is still there).
-    pub fn locate(&self) -> Result<PathBuf, String> {
+    /// was built from is still there). `stop` set while cargo builds stops
+    /// the build (the process's Ctrl-C, `crate::stop::INTERRUPTED`).
+    pub fn locate(&self, stop: &AtomicBool) -> Result<PathBuf, String> {
         if let Some(p) = std::env::var_os(self.env) {
             return Ok(PathBuf::from(p));
         }
@@ -106,7 +108,7 @@ impl Artifact {
         let status = loop {
             match child.try_wait() {
                 Ok(Some(status)) => break status,
-                Ok(None) if crate::sim::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) => {
+                Ok(None) if stop.load(Ordering::Relaxed) => {
                     let _ = child.kill();
                     let _ = child.wait();
                     return Err(format!("interrupted while building {}", self.file));

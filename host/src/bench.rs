@@ -484,7 +484,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     // a stretch of a noisy VM (or a vCPU placement) weighs on all alike,
     // and each goal's two figures of a round are seconds apart.
     let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
-    let _active = sim::Active::start();
+    let _active = crate::stop::Active::start();
     for round in 1..=REPEATS {
         // Progress (a bench takes a minute or more); a stderr that cannot
         // be written changes nothing.

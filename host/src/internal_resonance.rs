@@ -203,7 +203,7 @@ pub fn run(sc: &Scenario) -> Result<InternalResonance, RunError> {
         spec.disturbance.p1_n = LEVELS_N[0];
         sim::build_plant(&spec)?;
     }
-    let _active = sim::Active::start();
+    let _active = crate::stop::Active::start();
     let jobs: Vec<(Variant, f64, f64)> = Variant::ALL
         .iter()
         .flat_map(|&v| sigmas.iter().flat_map(move |&s| LEVELS_N.iter().map(move |&p| (v, s, p))))
@@ -218,7 +218,7 @@ pub fn run(sc: &Scenario) -> Result<InternalResonance, RunError> {
                     chunk
                         .iter()
                         .map(|&(variant, sigma1_rad_s, p1_n)| {
-                            if sim::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
+                            if crate::stop::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed) {
                                 return Err(RunError::Interrupted { t_s: 0.0, partial: None });
                             }
                             let result = measure(sc, variant, sigma1_rad_s, p1_n, SETTLE_S, MEASURE_S)?;

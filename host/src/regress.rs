@@ -123,7 +123,7 @@ fn judge(path: &Path, golden_dir: &Path, bless: bool) -> Outcome {
         digest,
         seconds: started.elapsed().as_secs_f64(),
     };
-    let stopped = || crate::sim::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed);
+    let stopped = || crate::stop::INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed);
     if stopped() {
         return outcome(Verdict::NotRun, String::new());
     }

@@ -10,10 +10,12 @@
 //!   atomically; a case with a record is done), the logs;
 //! - [`merge`]: the records → the result table, byte-identical whatever the
 //!   sharding, and the summary (done, failed, missing, CPU and wall time);
-//! - [`slurm`]: the sbatch script, the submission, the wait.
+//! - [`slurm`]: the sbatch script, the submission, the wait;
+//! - [`case`]: one case's run and its time estimate.
 //!
 //! The format and the contracts are in `docs/campaigns.md`.
 
+pub mod case;
 pub mod merge;
 pub mod plan;
 pub mod shard;

@@ -8,15 +8,14 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use serde_json::Value;
 
 use super::common::print_json;
 use crate::campaign::merge::{self, MergeSummary};
 use crate::campaign::slurm::{self, SubmitOptions};
 use crate::campaign::store::Store;
 use crate::campaign::worker::{self, Runner};
-use crate::campaign::{Campaign, Case, RunKind, Shard};
-use crate::scenario::{InputError, Scenario};
+use crate::campaign::{case, Campaign, Case, Shard};
+use crate::scenario::InputError;
 use crate::sim::{self, RunError};
 
 /// Threads a worker may run.
@@ -143,7 +142,7 @@ fn threads_of(threads: Option<usize>) -> Result<usize, InputError> {
 fn load(file: &Path, force: bool) -> Result<(Campaign, f64), CliError> {
     let c = Campaign::load(file, force)?;
     let first = c.cases.first().ok_or_else(|| InputError(format!("{}: no cases", file.display())))?;
-    let (summary, seconds) = probe(&c, first)?;
+    let (summary, seconds) = case::probe(&c, first)?;
     let missing: Vec<&String> = c.fields.iter().filter(|f| worker::field(&summary, f).is_none()).collect();
     if let Some(f) = missing.first() {
         let top: Vec<String> = summary.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
@@ -156,90 +155,6 @@ fn load(file: &Path, force: bool) -> Result<(Campaign, f64), CliError> {
         .into());
     }
     Ok((c, seconds))
-}
-
-/// Runs two shortened copies of a case: its summary (to check the fields)
-/// and the seconds the whole case is expected to take, from a line through
-/// the two times (a fixed cost, the design and set-up, plus a cost per
-/// simulated second; one short run scaled up would count the fixed cost
-/// once per hundredth of a second).
-fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), CliError> {
-    let sc = c.scenario(case)?;
-    // A copy of the case whose simulated time is at most `cap` (per sweep
-    // point: settling and measuring), with that simulated time.
-    let shortened = |cap: f64| -> (Scenario, f64) {
-        let mut s = sc.clone();
-        match c.kind {
-            RunKind::Simulate => {
-                s.duration_s = sc.duration_s.min(cap);
-                let d = s.duration_s;
-                (s, d)
-            }
-            RunKind::Sweep { .. } => {
-                s.settle_s = sc.settle_s.min(cap / 2.0);
-                s.measure_s = sc.measure_s.min(cap / 2.0);
-                let d = s.settle_s + s.measure_s;
-                (s, d)
-            }
-            RunKind::Afc { .. } | RunKind::Regress { .. } => (s, 1.0),
-        }
-    };
-    let timed = |s: &Scenario| -> Result<(Value, f64), CliError> {
-        let started = Instant::now();
-        let summary = run_one(&c.kind, s, case).map_err(|e| InputError(format!("case 1: {e}")))?;
-        Ok((summary, started.elapsed().as_secs_f64()))
-    };
-    let full = match c.kind {
-        RunKind::Simulate => sc.duration_s,
-        RunKind::Sweep { .. } => sc.settle_s + sc.measure_s,
-        RunKind::Afc { .. } | RunKind::Regress { .. } => 1.0,
-    };
-    let (short, d1) = shortened(0.01);
-    let (summary, t0) = timed(&short)?;
-    if matches!(c.kind, RunKind::Afc { .. } | RunKind::Regress { .. }) {
-        return Ok((summary, t0));
-    }
-    // The first run paid what a process pays once (pages, caches): timed again.
-    let (_, t1) = timed(&short)?;
-    if d1 >= full {
-        return Ok((summary, t1));
-    }
-    let (longer, d2) = shortened(0.05);
-    let (_, t2) = timed(&longer)?;
-    let per_second = if d2 > d1 { ((t2 - t1) / (d2 - d1)).max(0.0) } else { 0.0 };
-    Ok((summary, t2 + per_second * (full - d2)))
-}
-
-/// One case's summary as JSON.
-fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, String> {
-    let value = |v: Result<Value, serde_json::Error>| v.map_err(|e| e.to_string());
-    match kind {
-        RunKind::Simulate => {
-            let s = sim::simulate_inproc(sc, None).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(super::simulate::Summary::new(sc, &s, None)))
-        }
-        RunKind::Afc { axis, sigma } => {
-            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
-            let (_, s) = super::afc::curve(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(s))
-        }
-        RunKind::Sweep { axis, sigma } => {
-            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
-            let (_, _, s) = super::sweep::sweep(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(s))
-        }
-        RunKind::Regress { golden } => {
-            let name = case.overrides.first().map(|(_, v)| v.clone()).unwrap_or_default();
-            let (digest, _) = crate::regress::fingerprint(sc).map_err(|e| e.to_string())?;
-            let want = crate::regress::golden_digest(&golden.join(format!("{name}.json")));
-            let verdict = match &want {
-                Some(w) if *w == digest => "pass",
-                Some(_) => "fail",
-                None => "no golden",
-            };
-            Ok(serde_json::json!({ "scenario": name, "digest": digest, "golden": want, "verdict": verdict }))
-        }
-    }
 }
 
 /// Seconds as `1 h 02 min`, `3 min 05 s` or `12.3 s`.
@@ -316,13 +231,13 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     let store = Store::create(out, &c)?;
     let runner: &Runner = &|c: &Campaign, case: &Case| {
         let sc = c.scenario(case).map_err(|e| e.0)?;
-        run_one(&c.kind, &sc, case)
+        crate::campaign::case::run_one(&c.kind, &sc, case)
     };
-    let _active = sim::Active::start();
+    let _active = crate::stop::Active::start();
     let started = Instant::now();
     let label = format!("shard {}/{}", shard.index, shard.count);
-    let w =
-        worker::run(&c, &store, shard, threads, runner, &sim::INTERRUPTED, &progress(&label)).map_err(RunError::Io)?;
+    let w = worker::run(&c, &store, shard, threads, runner, &crate::stop::INTERRUPTED, &progress(&label))
+        .map_err(RunError::Io)?;
     ipc::errln!(
         "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {} run by another live worker, {:.1} s; records in {}",
         c.name,
@@ -399,7 +314,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         o.array_tasks,
         o.max_parallel
     );
-    let _active = sim::Active::start();
+    let _active = crate::stop::Active::start();
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let total = c.cases.len();
     let tick = |active: usize| {
@@ -408,11 +323,12 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
             ipc::err!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
         }
     };
-    slurm::wait(&job, Duration::from_secs(2), &tick, &|| sim::INTERRUPTED.load(Relaxed)).map_err(RunError::Io)?;
+    slurm::wait(&job, Duration::from_secs(2), &tick, &|| crate::stop::INTERRUPTED.load(Relaxed))
+        .map_err(RunError::Io)?;
     if tty {
         ipc::errln!();
     }
-    if sim::INTERRUPTED.load(Relaxed) {
+    if crate::stop::INTERRUPTED.load(Relaxed) {
         ipc::errln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
         return Ok(sim::check_interrupt(f64::NAN)?);
     }

@@ -145,5 +145,5 @@ fn stripped(library: &Path) -> std::io::Result<Vec<u8>> {
 /// when its sources changed ([`crate::artifact`]; `MILL_FMU_LIBRARY` names
 /// another).
 pub fn library() -> Result<PathBuf, String> {
-    crate::artifact::FMU_LIBRARY.locate()
+    crate::artifact::FMU_LIBRARY.locate(&crate::stop::INTERRUPTED)
 }

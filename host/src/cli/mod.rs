@@ -11,7 +11,7 @@
 use clap::{Parser, Subcommand};
 
 use crate::scenario::InputError;
-use crate::sim::{self, RunError};
+use crate::sim::RunError;
 
 mod afc;
 mod bench;
@@ -70,7 +70,7 @@ impl CliError {
             Self::Run(RunError::Interrupted { .. }) => EXIT_INTERRUPTED,
             // Whatever failed after Ctrl-C (a build or a child it also
             // reached) failed because of it.
-            _ if sim::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => EXIT_INTERRUPTED,
+            _ if crate::stop::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => EXIT_INTERRUPTED,
             Self::Run(RunError::Input(_)) => EXIT_BAD_INPUT,
             Self::Run(RunError::Peer { .. }) => EXIT_PEER_FAILED,
             Self::Run(_) | Self::Mismatch(_) => EXIT_RUN_FAILED,
@@ -174,8 +174,8 @@ pub fn main() -> i32 {
     // they end the process at once.
     let _ = ctrlc::set_handler(|| {
         use std::sync::atomic::Ordering::SeqCst;
-        sim::INTERRUPTED.store(true, SeqCst);
-        if sim::ACTIVE.load(SeqCst) == 0 {
+        crate::stop::INTERRUPTED.store(true, SeqCst);
+        if crate::stop::ACTIVE.load(SeqCst) == 0 {
             // No Drop runs on exit: the open temporaries go first.
             crate::output::remove_temporaries();
             ipc::errln!("error: interrupted");

@@ -12,8 +12,8 @@ use serde::Serialize;
 use shared::control::LawKind;
 use shared::{Axis, Words};
 
+use super::coefficients;
 use super::common::{json_text, with_progress, write_error, Common, IpcPrefix};
-use super::{coefficients, simulate};
 use crate::link::{self, percentile_us, sorted, LinkChoice, LinkRequest};
 use crate::output::AtomicFile;
 use crate::report::{AfcPanel, Report, Trace};
@@ -74,8 +74,8 @@ struct Summary {
     scenario: String,
     link: &'static str,
     coefficients: coefficients::Summary,
-    off: simulate::Summary,
-    on: simulate::Summary,
+    off: crate::summary::Summary,
+    on: crate::summary::Summary,
     analytic_stable_amplitudes_m: Vec<f64>,
     /// Both runs within the slab kinematics (each run's own `valid`).
     valid: bool,
@@ -125,8 +125,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
         scenario: title.to_string(),
         link: s_on.link_name,
         coefficients: coefficients::Summary::new(sc, &model),
-        off: simulate::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
-        on: simulate::Summary::new(&on, &s_on, Some(&dir.join("trace-on.csv"))),
+        off: crate::summary::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
+        on: crate::summary::Summary::new(&on, &s_on, Some(&dir.join("trace-on.csv"))),
         analytic_stable_amplitudes_m: analytic.clone(),
         valid: s_off.kinematics_valid() && s_on.kinematics_valid(),
         suppression_db,

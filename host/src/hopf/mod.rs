@@ -47,8 +47,9 @@ use shared::plant::{Fidelity, Model, Plant, State};
 use shared::Axis;
 
 use crate::scenario::{InputError, Scenario};
-use crate::sim::{self, RunError, INTERRUPTED, PROGRESS};
+use crate::sim::{self, RunError, PROGRESS};
 use crate::stability::{self, SPEED_KEY};
+use crate::stop::INTERRUPTED;
 use crate::text::parse_range;
 
 /// The study's own defaults, applied before the user's file and `--set`s
@@ -387,7 +388,7 @@ pub fn total_ticks(sc: &Scenario, points: &[Point]) -> u64 {
 /// Runs the study: the small starts on one thread, each continuation on
 /// its own (deterministic: every run depends only on its inputs).
 pub fn run(sc: &Scenario, points: Vec<Point>) -> Result<HopfResult, RunError> {
-    let _active = sim::Active::start();
+    let _active = crate::stop::Active::start();
     let speeds: Vec<f64> = points.iter().map(|p| p.speed_m_s).collect();
     let lambda = sc.plant.lubrication.contact_ratio;
     let closure = sc.plant.lubrication.neutral_point;

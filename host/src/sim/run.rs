@@ -14,11 +14,12 @@ use shared::wire::BoardStatus;
 use shared::Axis;
 
 use super::closed_loop::{ClosedLoop, TraceRow};
-use super::{io, RunError, INTERRUPTED, PROGRESS};
+use super::{io, RunError, PROGRESS};
 use crate::design::Design;
 use crate::link::LinkStats;
 use crate::output::{Fingerprint, TraceWriter};
 use crate::scenario::Scenario;
+use crate::stop::INTERRUPTED;
 
 /// Half the peak-to-peak of a signal, and its stroboscopic (Poincaré) samples.
 #[derive(Clone, Copy, Debug, Default)]
@@ -371,7 +372,7 @@ pub fn run_loop_with(
 ) -> Result<RunSummary, RunError> {
     let periods = sc.periods(sc.duration_s);
     let mut stats = RunStats::new(sc, &lp, periods);
-    let _active = super::Active::start();
+    let _active = crate::stop::Active::start();
     let started = Instant::now();
     for k in 0..periods {
         PROGRESS.fetch_add(1, Relaxed);

@@ -8,10 +8,11 @@ use shared::resonance::PrimaryResonance;
 use shared::{Axis, Words};
 
 use super::run::Window;
-use super::{build_model, ClosedLoop, RunError, INTERRUPTED, PROGRESS};
+use super::{build_model, ClosedLoop, RunError, PROGRESS};
 use crate::design::design;
 use crate::link::inproc;
 use crate::scenario::{InputError, Scenario};
+use crate::stop::INTERRUPTED;
 
 /// The slab model's kinematic validity limit on one axis, as an amplitude:
 /// a harmonic motion of amplitude a at the drive frequency ω + σ reaches the
@@ -179,7 +180,7 @@ pub fn sweep(sc: &Scenario, axis: Axis, sigmas: &[f64]) -> Result<Vec<SweepPoint
     check_points(sigmas.len())?;
     let model = build_model(&sc.plant)?;
     let d = design(sc, &model)?;
-    let _active = super::Active::start();
+    let _active = crate::stop::Active::start();
     let settle = sc.periods(sc.settle_s);
     let measure = sc.periods(sc.measure_s);
     let one = |dir: Direction| -> Result<Vec<SweepPoint>, RunError> {

@@ -201,32 +201,3 @@ pub fn design_detector(sc: &Scenario, omega2_rad_s: f64, t: f64) -> Result<Detec
         hold_ticks: (c.detect_hold_s / t).round() as u32,
     })
 }
-
-/// Stability margins of the vertical loop, from its frequency response.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Margins {
-    /// Factor by which the gain may grow before the loop is unstable
-    /// (infinite when the phase never crosses −180°).
-    pub gain_margin: f64,
-    /// Frequency of that phase crossing.
-    pub gain_margin_hz: f64,
-    /// Smallest phase margin over the gain crossovers (180° if none).
-    pub phase_margin_deg: f64,
-    /// Frequency of that crossover.
-    pub crossover_hz: f64,
-    /// Extra delay the loop tolerates: phase margin / crossover frequency.
-    pub delay_margin_s: f64,
-}
-
-impl Margins {
-    /// Gain margin in dB.
-    pub fn gain_margin_db(&self) -> f64 {
-        20.0 * self.gain_margin.log10()
-    }
-}
-
-/// Gain and phase margins of the loop that runs: from the sampled loop's
-/// frequency response ([`crate::sampled_loop::SampledLoop`]).
-pub fn margins(d: &Design, model: &Model) -> Margins {
-    crate::sampled_loop::SampledLoop::new(d, model).margins()
-}

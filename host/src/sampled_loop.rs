@@ -21,7 +21,7 @@ use shared::devices::{ActuatorKind, ACTUATOR_SUBSTEPS};
 use shared::plant::Model;
 use shared::stability::{self, Mode, N as PLANT};
 
-use crate::design::{Design, Margins};
+use crate::design::Design;
 
 /// The open loop from the amplifier's command u_k to the board's command c_k:
 /// s_{k+1} = Φ s_k + Γ u_k, c_k = C s_k (no feedthrough: c_k depends on the
@@ -387,4 +387,33 @@ fn eigenvalues(mut m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     }
     let schur = nalgebra::Schur::try_new(m, f64::EPSILON, 10_000)?;
     Some(schur.complex_eigenvalues().iter().copied().collect())
+}
+
+/// Stability margins of the vertical loop, from its frequency response.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Margins {
+    /// Factor by which the gain may grow before the loop is unstable
+    /// (infinite when the phase never crosses −180°).
+    pub gain_margin: f64,
+    /// Frequency of that phase crossing.
+    pub gain_margin_hz: f64,
+    /// Smallest phase margin over the gain crossovers (180° if none).
+    pub phase_margin_deg: f64,
+    /// Frequency of that crossover.
+    pub crossover_hz: f64,
+    /// Extra delay the loop tolerates: phase margin / crossover frequency.
+    pub delay_margin_s: f64,
+}
+
+impl Margins {
+    /// Gain margin in dB.
+    pub fn gain_margin_db(&self) -> f64 {
+        20.0 * self.gain_margin.log10()
+    }
+}
+
+/// Gain and phase margins of the loop that runs: from the sampled loop's
+/// frequency response ([`SampledLoop`]).
+pub fn margins(d: &Design, model: &Model) -> Margins {
+    SampledLoop::new(d, model).margins()
 }

@@ -250,7 +250,7 @@ impl Summary {
         let margins = match law.kind {
             LawKind::Off => None,
             _ => sim::build_model(&sc.plant).ok().map(|m| {
-                let g = crate::design::margins(&s.design, &m);
+                let g = crate::sampled_loop::margins(&s.design, &m);
                 Margins {
                     gain_margin_db: g.gain_margin_db(),
                     gain_margin_hz: g.gain_margin_hz,

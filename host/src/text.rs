@@ -2,9 +2,20 @@
 //! (short, clipped, on one line), `MIN:MAX:N` ranges, files read with a
 //! bound, and I/O errors as one-line reasons.
 
+use std::fmt;
 use std::path::Path;
 
-use crate::scenario::InputError;
+/// A bad input: one line, naming what is wrong and what is allowed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputError(pub String);
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InputError {}
 
 /// A number as a message shows it: four significant digits, in exponent
 /// form outside [1e-3, 1e6) (a damping ratio of 2.6e150, not 150 digits).

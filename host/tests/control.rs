@@ -1,7 +1,8 @@
 //! The damping laws in the closed loop (plant, sensors, frames, firmware,
 //! actuator), in-process.
 
-use host::design::{design, margins};
+use host::design::design;
+use host::sampled_loop::margins;
 use host::scenario::Scenario;
 use host::sim::{self, build_model, inproc_loop, largest_step, simulate_inproc, Direction, RunSummary};
 use shared::Axis;

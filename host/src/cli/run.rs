@@ -119,7 +119,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     AtomicFile::write_all(&dir.join("afc.csv"), &afc).map_err(|e| write_error(&dir, e))?;
     let analytic: Vec<f64> = r.roots(sigma).iter().filter(|b| b.stable).map(|b| b.amplitude_m).collect();
     let suppression_db = 20.0 * (s_on.y.amplitude() / s_off.y.amplitude()).log10();
-    let g = crate::design::margins(&s_on.design, &model);
+    let g = crate::sampled_loop::margins(&s_on.design, &model);
     let ticks = (s_off.samples + s_on.samples) as f64;
     let doc = Summary {
         scenario: title.to_string(),

@@ -10,7 +10,8 @@ use shared::force::NeutralPoint;
 use shared::plant::Fidelity;
 use shared::{Axis, Words};
 
-use super::{word, FaultWindow, InputError, Scenario, ACTUATOR_SEED_SALT};
+use super::spec::{FaultWindow, Scenario, ACTUATOR_SEED_SALT};
+use crate::text::InputError;
 use crate::text::{clip, parse_range};
 
 /// What a key accepts, where it stores it and where it reads it back: a key
@@ -309,4 +310,9 @@ pub(super) fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) 
         },
     }
     Ok(())
+}
+
+/// The value of a word that `check_and_set` found in the same table.
+fn word<E: Words>(w: &str) -> E {
+    E::from_word(w).unwrap_or(E::ALL[0])
 }

@@ -129,7 +129,7 @@ enum Command {
     /// Many cases of one run over grids of scenario keys: plan, run (sharded, resumable), merge, submit to Slurm.
     #[command(subcommand)]
     Campaign(campaign::Args),
-    /// The plant as an FMI 2.0 co-simulation FMU (Linux x86_64) for FMPy, OpenModelica, Simulink: inputs the actuator forces, outputs the state and the sensors, parameters the scenario keys.
+    /// The plant as an FMI 2.0 (or, --fmi 3, 3.0) co-simulation FMU (Linux x86_64) for FMPy, OpenModelica, Simulink: inputs the actuator forces, outputs the state and the sensors, parameters the scenario keys.
     #[command(
         after_help = "Examples:\n  mill-host fmu --out mill-stand.fmu\n  mill-host fmu --out b7.fmu --set force.b7=1.87e16   # the paper's jump case (reduced model)\n  mill-host fmu --out full.fmu --set sim.model=full\n\nThe scenario (--scenario, --set) is baked in; its plant keys are the FMU's parameters (start values from it). See docs/fmu.md."
     )]

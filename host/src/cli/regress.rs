@@ -48,6 +48,10 @@ pub fn main(a: Args) -> Result<(), CliError> {
     }
     let n = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let started = std::time::Instant::now();
+    // Work under way from the first case to the table: Ctrl-C between two
+    // cases' runs stops the rest ("not run") instead of ending the process
+    // before the table.
+    let _active = crate::stop::Active::start();
     let outcomes = regress::regress(&cases, golden, a.bless, n);
     let mut failed = Vec::new();
     let mut not_run = 0;

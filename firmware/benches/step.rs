@@ -16,7 +16,9 @@ use shared::control::{Law, LawKind, Measurement};
 fn step(c: &mut Criterion) {
     let f: Vec<_> = (0..PERIOD_SAMPLES as u64).map(|k| link_frame(&sensor_frame(k, 1e-4))).collect();
     let mut g = c.benchmark_group("controller_tick");
-    for (name, kind) in [("velocity", LawKind::Velocity), ("delayed", LawKind::DelayedDisplacement)] {
+    for (name, kind) in
+        [("velocity", LawKind::Velocity), ("delayed", LawKind::DelayedDisplacement), ("lti_max", LawKind::Lti)]
+    {
         let mut board = VirtualBoard::new(board_config(kind)).unwrap();
         let mut i = 0;
         g.bench_function(format!("board_tick_{name}"), |b| {
@@ -29,7 +31,7 @@ fn step(c: &mut Criterion) {
         let m: Vec<Measurement> = (0..56)
             .map(|k| {
                 let ph = k as f32 / 56.0 * std::f32::consts::TAU;
-                Measurement { y_m: 1e-4 * ph.sin(), ydd_m_s2: -127.0 * ph.sin() }
+                Measurement { y_m: 1e-4 * ph.sin(), ydd_m_s2: -127.0 * ph.sin(), ..Measurement::default() }
             })
             .collect();
         let mut j = 0;

@@ -12,8 +12,10 @@ use embedded_hal::digital::InputPin;
 use embedded_hal::spi::SpiDevice;
 use serde::{Deserialize, Serialize};
 
-use shared::control::{ConfigError, EnableMode, Law, LawConfig, LawOutput, Measurement};
-use shared::devices::{code_to_si, ADC_CHANNELS, CH_ACCEL_Y, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY};
+use shared::control::{ConfigError, EnableMode, Law, LawConfig, LawOutput, LawParams, Measurement};
+use shared::devices::{
+    code_to_si, ADC_CHANNELS, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y, CODE_MAX, CODE_MIN, STATUS_DRDY,
+};
 use shared::wire::BoardStatus;
 
 use crate::detector::{Detector, DetectorConfig};
@@ -41,6 +43,21 @@ pub struct BoardConfig {
     pub enable: EnableMode,
 }
 
+impl BoardConfig {
+    /// The ADC channels whose samples the board checks (range, stuck): the
+    /// probe and accelerometer of the vertical axis for a built-in law (the
+    /// detector reads the probe too), a law as data's inputs and the probe.
+    pub fn used_channels(&self) -> [bool; ADC_CHANNELS] {
+        let mut used = [false; ADC_CHANNELS];
+        used[CH_PROBE_Y] = true;
+        match &self.law.law {
+            LawParams::Lti(l) => l.inputs.as_slice().iter().for_each(|s| used[s.channel()] = true),
+            _ => used[CH_ACCEL_Y] = true,
+        }
+        used
+    }
+}
+
 /// What one tick did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TickReport {
@@ -63,7 +80,8 @@ pub struct Controller<ADC, DAC, EN, IL> {
     config: BoardConfig,
     last_good: Measurement,
     bad_run: u16,
-    last_codes: [i32; 2],
+    used: [bool; ADC_CHANNELS],
+    last_codes: [i32; ADC_CHANNELS],
     same_run: u16,
     latched: bool,
 }
@@ -87,7 +105,8 @@ where
             config,
             last_good: Measurement::default(),
             bad_run: 0,
-            last_codes: [i32::MIN; 2],
+            used: config.used_channels(),
+            last_codes: [i32::MIN; ADC_CHANNELS],
             same_run: 0,
             latched: false,
         })
@@ -99,15 +118,17 @@ where
         let fs = self.config.adc_full_scale;
         let sample = match self.adc.read() {
             Ok(frame) => {
-                let used = [CH_PROBE_Y, CH_ACCEL_Y];
+                let used = self.used;
                 if frame.status & STATUS_DRDY != STATUS_DRDY {
                     status |= BoardStatus::ADC_STALE;
                 }
-                if used.iter().any(|&c| frame.codes[c] >= CODE_MAX || frame.codes[c] <= CODE_MIN) {
+                let clipped = |c: usize| used[c] && (frame.codes[c] >= CODE_MAX || frame.codes[c] <= CODE_MIN);
+                if (0..ADC_CHANNELS).any(clipped) {
                     status |= BoardStatus::ADC_RANGE;
                 }
                 if !status.intersects(BoardStatus::ADC_STALE) {
-                    let codes = used.map(|c| frame.codes[c]);
+                    // Unused channels count as always the same (zero).
+                    let codes: [i32; ADC_CHANNELS] = core::array::from_fn(|c| if used[c] { frame.codes[c] } else { 0 });
                     self.same_run = if codes == self.last_codes { self.same_run.saturating_add(1) } else { 0 };
                     self.last_codes = codes;
                     let limit = self.config.stuck_samples;
@@ -118,6 +139,8 @@ where
                 Some(Measurement {
                     y_m: code_to_si(frame.codes[CH_PROBE_Y], fs[CH_PROBE_Y]),
                     ydd_m_s2: code_to_si(frame.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y]),
+                    x_m: code_to_si(frame.codes[CH_PROBE_X], fs[CH_PROBE_X]),
+                    xdd_m_s2: code_to_si(frame.codes[CH_ACCEL_X], fs[CH_ACCEL_X]),
                 })
             }
             Err(AdcReadError::Crc) | Err(AdcReadError::Bus(_)) => {
@@ -161,6 +184,12 @@ where
             EnableMode::OnDetect => self.detector.fired(),
         };
         let out = self.law.step(&measurement, enabled && armed, self.latched);
+        // A law whose output diverged is a fault like any other: latched
+        // until the operator disarms, the force ramped to zero.
+        if out.diverged {
+            status |= BoardStatus::LAW_DIVERGED;
+            self.latched = true;
+        }
         if self.dac.write_force(out.force_n).is_err() {
             self.latched = true;
         }

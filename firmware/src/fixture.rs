@@ -3,7 +3,8 @@
 //! 180 Hz vertical vibration (56 samples per period at 10 kHz).
 
 use shared::channel::Frame;
-use shared::control::{LawConfig, LawKind};
+use shared::control::lti::{Entries, LtiConfig, LtiForm, Signal, INPUTS_MAX, STATES_MAX};
+use shared::control::{DelayConfig, LawConfig, LawKind, LawParams, VelocityConfig};
 use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
 use shared::wire::{self, SensorFrame, SensorStatus, WIRE_MAX};
 
@@ -12,22 +13,51 @@ use crate::BoardConfig;
 /// Samples per period of the vibration.
 pub const PERIOD_SAMPLES: usize = 56;
 
-/// The board with the designed gains of the jump case (`docs/control.md`).
+/// The board with the designed gains of the jump case (`docs/control.md`);
+/// for a law as data, [`lti_at_capacity`].
 pub fn board_config(kind: LawKind) -> BoardConfig {
+    let law = match kind {
+        LawKind::Off => LawParams::Off,
+        LawKind::Velocity => LawParams::Velocity(VelocityConfig { gain_n_s_m: 2.5e7, ..VelocityConfig::default() }),
+        LawKind::DelayedDisplacement => {
+            LawParams::DelayedDisplacement(DelayConfig { gain_n_m: 3.3e9, delay_samples: 11, ..DelayConfig::default() })
+        }
+        LawKind::Lti => LawParams::Lti(lti_at_capacity()),
+    };
     BoardConfig {
-        law: LawConfig {
-            kind,
-            velocity_gain_n_s_m: 2.5e7,
-            delay_gain_n_m: 3.3e9,
-            delay_samples: 11,
-            ..LawConfig::default()
-        },
+        law: LawConfig { law, ..LawConfig::default() },
         adc_full_scale: [2.5e-3, 1000.0, 1e-3, 500.0],
         dac_full_scale_n: 1.5e6,
         bad_sample_tolerance: 0,
         stuck_samples: 0,
         detector: crate::DetectorConfig::default(),
         enable: shared::control::EnableMode::Always,
+    }
+}
+
+/// A state-space law at full capacity ([`STATES_MAX`] states, all
+/// [`INPUTS_MAX`] measurements), dense, stable (every row of A sums below
+/// 0.8 in magnitude), its demand of the order of 10⁵ N on the vibration of
+/// [`sensor_frame`]: the worst case of a tick's cost.
+pub fn lti_at_capacity() -> LtiConfig {
+    let (n, m) = (STATES_MAX, INPUTS_MAX);
+    let entry = |i: usize, j: usize, scale: f64| (scale * libm::sin(1.0 + 7.0 * i as f64 + 3.0 * j as f64)) as f32;
+    let a: [f32; STATES_MAX * STATES_MAX] = core::array::from_fn(|k| entry(k / n, k % n, 0.045));
+    // Inputs scaled to their full scales (2.5 mm, 1000 m/s², 1 mm, 500 m/s²).
+    let full = [2.5e-3, 1000.0, 1e-3, 500.0];
+    let b: [f32; STATES_MAX * INPUTS_MAX] = core::array::from_fn(|k| entry(k / m, k % m, 0.1 / full[k % m]));
+    let c: [f32; STATES_MAX] = core::array::from_fn(|i| entry(i, 17, 1.0));
+    let d: [f32; INPUTS_MAX] = core::array::from_fn(|j| entry(23, j, 0.01 / full[j]));
+    LtiConfig {
+        inputs: Entries::from_slice(&[Signal::ProbeY, Signal::AccelY, Signal::ProbeX, Signal::AccelX])
+            .unwrap_or_default(),
+        gain: 4e5,
+        form: LtiForm::StateSpace {
+            a: Entries::from_slice(&a).unwrap_or_default(),
+            b: Entries::from_slice(&b).unwrap_or_default(),
+            c: Entries::from_slice(&c).unwrap_or_default(),
+            d: Entries::from_slice(&d).unwrap_or_default(),
+        },
     }
 }
 

@@ -8,7 +8,7 @@ use embedded_hal_mock::eh1::MockError;
 
 use firmware::drivers::ADC_READ_COMMAND;
 use firmware::{BoardConfig, Controller};
-use shared::control::{LawConfig, LawKind};
+use shared::control::{DelayConfig, LawConfig, LawKind, LawParams, OutputConfig, VelocityConfig};
 use shared::devices::{dac_encode, AdcFrame, CODE_MAX, STATUS_DRDY, STATUS_WLENGTH_24};
 use shared::wire::BoardStatus;
 
@@ -17,14 +17,17 @@ const FS: [f32; 4] = [2.5e-3, 1000.0, 1e-3, 500.0];
 fn config(kind: LawKind, tolerance: u16) -> BoardConfig {
     BoardConfig {
         law: LawConfig {
-            kind,
-            velocity_gain_n_s_m: 1e7,
-            delay_gain_n_m: 1e9,
-            delay_samples: 0,
-            washout_hz: 0.0,
-            dc_reject_hz: 0.0,
-            ramp_s: 0.0,
-            fault_ramp_s: 0.0,
+            law: match kind {
+                LawKind::Velocity => {
+                    LawParams::Velocity(VelocityConfig { gain_n_s_m: 1e7, ..VelocityConfig::default() })
+                }
+                LawKind::DelayedDisplacement => {
+                    LawParams::DelayedDisplacement(DelayConfig { gain_n_m: 1e9, delay_samples: 0, washout_hz: 0.0 })
+                }
+                LawKind::Off => LawParams::Off,
+                LawKind::Lti => LawParams::Lti(firmware::fixture::lti_at_capacity()),
+            },
+            output: OutputConfig { dc_reject_hz: 0.0, ramp_s: 0.0, fault_ramp_s: 0.0, ..OutputConfig::default() },
             ..LawConfig::default()
         },
         adc_full_scale: FS,
@@ -294,7 +297,7 @@ fn the_detector_raises_chatter_with_hysteresis_and_arms_the_law_on_detect() {
         hold_ticks: 1000,
     };
     let mut cfg = config(LawKind::Velocity, 0);
-    cfg.law.ramp_s = 0.01;
+    cfg.law.output.ramp_s = 0.01;
     cfg.detector = detector;
     cfg.enable = EnableMode::OnDetect;
     // 0.3 s at 1 µm (0.7 µm rms: below), 0.3 s at 20 µm (14 µm rms: above), 0.6 s of nothing.

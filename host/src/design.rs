@@ -3,7 +3,8 @@
 
 use firmware::{BoardConfig, DetectorConfig};
 use shared::control::{
-    design_delay_gain, design_observer, design_velocity_gain, Detection, EnableMode, LawConfig, LawKind,
+    design_delay_gain, design_observer, design_velocity_gain, DelayConfig, Detection, EnableMode, Field, LawConfig,
+    LawKind, LawParams, OutputConfig, VelocityConfig,
 };
 use shared::devices::{ActuatorConfig, ActuatorKind};
 use shared::plant::Model;
@@ -73,27 +74,20 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         }
         Ok(z)
     };
-    let mut law = LawConfig {
-        kind: c.law,
-        period_s: t as f32,
-        estimator: c.estimator,
-        differentiator_hz: c.differentiator_hz as f32,
-        washout_hz: c.washout_hz as f32,
+    let output = OutputConfig {
         dc_reject_hz: c.dc_reject_hz as f32,
         force_limit_n: c.force_limit_n.unwrap_or(actuator.force_limit_n) as f32,
         rate_limit_n_s: c.rate_limit_n_s as f32,
         ramp_s: c.ramp_s as f32,
         fault_ramp_s: c.fault_ramp_s as f32,
-        ..LawConfig::default()
     };
-    let noise = sc.sensor.noise_rms;
-    let [l1, l2] = design_observer(t, noise[0], noise[1], c.observer_hz);
-    law.observer_gains = [l1 as f32, l2 as f32];
     let mut used_target = None;
-    match c.law {
-        LawKind::Off => {}
+    let params = match c.law {
+        LawKind::Off => LawParams::Off,
         LawKind::Velocity => {
-            law.velocity_gain_n_s_m = match c.velocity_gain_n_s_m {
+            let noise = sc.sensor.noise_rms;
+            let [l1, l2] = design_observer(t, noise[0], noise[1], c.observer_hz);
+            let gain = match c.velocity_gain_n_s_m {
                 Some(g) => g,
                 None => {
                     let z = target(VELOCITY_TARGET_ZETA)?;
@@ -104,7 +98,13 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
                     // of lag, goes unstable at 1/cos(72°) = 3.2×).
                     design_velocity_gain(m, w, alpha, z)
                 }
-            } as f32;
+            };
+            LawParams::Velocity(VelocityConfig {
+                gain_n_s_m: gain as f32,
+                estimator: c.estimator,
+                observer_gains: [l1 as f32, l2 as f32],
+                differentiator_hz: c.differentiator_hz as f32,
+            })
         }
         LawKind::DelayedDisplacement => {
             // Best delay: the loop's total phase a quarter period (maximum damping).
@@ -117,8 +117,7 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
                     shared::control::MAX_DELAY_SAMPLES as f64 * t
                 )));
             }
-            law.delay_samples = samples as u16;
-            law.delay_gain_n_m = match c.delay_gain_n_m {
+            let gain = match c.delay_gain_n_m {
                 Some(g) => g,
                 None => {
                     let z = target(DELAY_TARGET_ZETA)?;
@@ -132,9 +131,16 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
                     }
                     g
                 }
-            } as f32;
+            };
+            LawParams::DelayedDisplacement(DelayConfig {
+                gain_n_m: gain as f32,
+                delay_samples: samples as u16,
+                washout_hz: c.washout_hz as f32,
+            })
         }
-    }
+        LawKind::Lti => LawParams::Lti(crate::lti::board_law(&c.lti, t)?),
+    };
+    let law = LawConfig { period_s: t as f32, law: params, output };
     let fs = sc.sensor.full_scale;
     let board = BoardConfig {
         law,
@@ -147,9 +153,9 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
     };
     shared::control::Law::new(board.law).map_err(|e| {
         // The command limit defaults to the actuator's: name the key that set it.
-        let key = match e.key {
-            "controller.force_limit_n" if c.force_limit_n.is_none() => "actuator.force_limit_n",
-            key => key,
+        let key = match e.field {
+            Field::ForceLimit if c.force_limit_n.is_none() => "actuator.force_limit_n",
+            field => key(field),
         };
         InputError(format!("{key}: {}", e.allowed))
     })?;
@@ -159,6 +165,49 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
         ));
     }
     Ok(Design { board, actuator, loop_lag_rad: lag, target_damping_ratio: used_target })
+}
+
+/// The law's parameters in a few words (the run's controller line).
+pub fn describe(law: &LawConfig) -> String {
+    match &law.law {
+        LawParams::Off => String::new(),
+        LawParams::Velocity(v) => format!("c_a = {:.3e} N·s/m", v.gain_n_s_m),
+        LawParams::DelayedDisplacement(d) => format!(
+            "g = {:.3e} N/m, τ = {:.2} ms",
+            d.gain_n_m,
+            1e3 * f64::from(d.delay_samples) * f64::from(law.period_s)
+        ),
+        LawParams::Lti(l) => {
+            let form = match &l.form {
+                shared::control::LtiForm::StateSpace { .. } => format!("state space of order {}", l.order()),
+                shared::control::LtiForm::Sections(s) => format!("{} second-order sections", s.len()),
+            };
+            let inputs: Vec<&str> = l.inputs.as_slice().iter().map(|s| shared::Words::as_str(*s)).collect();
+            format!("{form} on {}, gain {:.4e}", inputs.join(", "), l.gain)
+        }
+    }
+}
+
+/// The scenario key of a configuration field the law refuses (the one
+/// place a board's [`Field`] is named for the user).
+pub fn key(field: Field) -> &'static str {
+    match field {
+        Field::ControlRate => "sim.control_rate_hz",
+        Field::ForceLimit => "controller.force_limit_n",
+        Field::RateLimit => "controller.rate_limit_n_s",
+        Field::DcReject => "controller.dc_reject_hz",
+        Field::Ramp => "controller.ramp_s",
+        Field::FaultRamp => "controller.fault_ramp_s",
+        Field::VelocityGain => "controller.velocity_gain_n_s_m",
+        Field::DifferentiatorBandwidth => "controller.differentiator_hz",
+        Field::ObserverGains => "controller.observer_hz",
+        Field::Delay => "controller.delay_s",
+        Field::DelayGain => "controller.delay_gain_n_m",
+        Field::Washout => "controller.washout_hz",
+        Field::LtiInputs => "controller.lti.inputs",
+        Field::LtiShape | Field::LtiEntry => "controller.lti",
+        Field::LtiGain => "controller.lti.gain",
+    }
 }
 
 /// The chatter detector (`firmware::detector`): a band-pass around the

@@ -15,6 +15,7 @@ pub mod fmu;
 pub mod hopf;
 pub mod internal_resonance;
 pub mod link;
+pub mod lti;
 pub mod output;
 pub mod plot;
 pub mod regress;

@@ -16,12 +16,13 @@
 
 use nalgebra::{Complex, DMatrix, DVector, RowDVector};
 
-use shared::control::{Estimator, LawKind};
+use shared::control::Signal;
 use shared::devices::{ActuatorKind, ACTUATOR_SUBSTEPS};
 use shared::plant::Model;
 use shared::stability::{self, Mode, N as PLANT};
 
 use crate::design::Design;
+use crate::lti::LinearLaw;
 
 /// The open loop from the amplifier's command u_k to the board's command c_k:
 /// s_{k+1} = Φ s_k + Γ u_k, c_k = C s_k (no feedthrough: c_k depends on the
@@ -89,12 +90,9 @@ impl SampledLoop {
         let (phi_a, gamma_a) = zoh(&a_act, &b_act, t / ACTUATOR_SUBSTEPS as f64);
         let na = a_act.nrows();
         let d = act.delay_samples as usize;
-        let law_states = match (law.kind, law.estimator) {
-            (LawKind::Off, _) => 0,
-            (LawKind::Velocity, Estimator::Observer) => 3,
-            (LawKind::Velocity, Estimator::Differentiator) => 2,
-            (LawKind::DelayedDisplacement, _) => 2 + law.delay_samples as usize,
-        };
+        // The law as one linear map on its inputs (crate::lti::LinearLaw).
+        let linear = LinearLaw::of(&law.law, t);
+        let law_states = linear.as_ref().map_or(0, LinearLaw::order);
         let last_force = PLANT;
         let l = Layout {
             last_force,
@@ -104,59 +102,35 @@ impl SampledLoop {
             dc: last_force + 1 + na + d + law_states,
             len: last_force + 1 + na + d + law_states + 1,
         };
-        let [l1, l2] = law.observer_gains.map(f64::from);
-        let dc_weight = std::f64::consts::TAU * f64::from(law.dc_reject_hz) * t;
+        let dc_weight = std::f64::consts::TAU * f64::from(law.output.dc_reject_hz) * t;
+        let horizontal_row: RowDVector<f64> = a.row(1).into_owned();
 
         // One tick from state s with command u: the next state and c_k. The
         // map is linear, so its matrices are its values on unit vectors.
         let tick = |s: &DVector<f64>, u: f64| -> (DVector<f64>, f64) {
             let mut n = DVector::zeros(l.len);
             let p = s.rows(0, PLANT);
-            // 1. The samples of tick k.
+            // 1. The samples of tick k: the probes see the state, the
+            // vertical accelerometer the force of the period that just ended.
             let y = p[2];
             let ydd = (&accel_row * p)[0] + s[l.last_force] / m;
-            // 2. The law (shared::control::Law::step, in f64).
-            let o = l.law;
-            let demand = match (law.kind, law.estimator) {
-                (LawKind::Off, _) => 0.0,
-                (LawKind::Velocity, Estimator::Observer) => {
-                    // Predict with the accelerometer (piecewise-linear
-                    // acceleration), correct with the probe.
-                    let (x, v, a0) = (s[o], s[o + 1], s[o + 2]);
-                    let xp = x + t * v + t * t * (2.0 * a0 + ydd) / 6.0;
-                    let vp = v + 0.5 * t * (a0 + ydd);
-                    let e = y - xp;
-                    n[o] = xp + l1 * e;
-                    n[o + 1] = vp + l2 * e / t;
-                    n[o + 2] = ydd;
-                    -f64::from(law.velocity_gain_n_s_m) * n[o + 1]
-                }
-                (LawKind::Velocity, Estimator::Differentiator) => {
-                    // Tustin s/(1 + s/ω_d).
-                    let (y0, v) = (s[o], s[o + 1]);
-                    let wd = std::f64::consts::TAU * f64::from(law.differentiator_hz);
-                    let k = 2.0 / t;
-                    n[o] = y;
-                    n[o + 1] = (wd * k * (y - y0) - (wd - k) * v) / (k + wd);
-                    -f64::from(law.velocity_gain_n_s_m) * n[o + 1]
-                }
-                (LawKind::DelayedDisplacement, _) => {
-                    // Tustin washout, then a line of D samples: y_w(k − D).
-                    let (x0, w) = (s[o], s[o + 1]);
-                    let half = std::f64::consts::PI * f64::from(law.washout_hz) * t;
-                    let yw = ((y - x0) + (1.0 - half) * w) / (1.0 + half);
-                    n[o] = y;
-                    n[o + 1] = yw;
-                    let depth = law.delay_samples as usize;
-                    let line = o + 2; // y_w(k − 1) … y_w(k − D)
-                    let delayed = if depth == 0 { yw } else { s[line + depth - 1] };
-                    if depth > 0 {
-                        n[line] = yw;
-                        for i in 1..depth {
-                            n[line + i] = s[line + i - 1];
-                        }
-                    }
-                    f64::from(law.delay_gain_n_m) * delayed
+            let (x, xdd) = (p[0], (&horizontal_row * p)[0]);
+            // 2. The law (shared::control::Law::step, as its linear map).
+            let demand = match &linear {
+                None => 0.0,
+                Some(lin) => {
+                    let u = DVector::from_iterator(
+                        lin.inputs.len(),
+                        lin.inputs.iter().map(|s| match s {
+                            Signal::ProbeY => y,
+                            Signal::AccelY => ydd,
+                            Signal::ProbeX => x,
+                            Signal::AccelX => xdd,
+                        }),
+                    );
+                    let xl = s.rows(l.law, law_states);
+                    n.rows_mut(l.law, law_states).copy_from(&(&lin.a * xl + &lin.b * &u));
+                    (&lin.c * xl + &lin.d * &u)[0]
                 }
             };
             // Output stage: the demand less its slow mean.
@@ -342,7 +316,7 @@ impl SampledLoop {
 /// Eigenvalues of a real square matrix: diagonal balancing by powers of two
 /// (exact; the state mixes metres and meganewtons), then nalgebra's real Schur
 /// form.
-fn eigenvalues(mut m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+pub(crate) fn eigenvalues(mut m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let n = m.nrows();
     if m.iter().any(|v| !v.is_finite()) {
         return None;

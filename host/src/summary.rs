@@ -8,7 +8,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use shared::channel::{Injected, RxCounters};
-use shared::control::LawKind;
+use shared::control::{LawParams, LtiForm};
 use shared::Words;
 
 use crate::link::{percentile_us, sorted, LinkStats, Samples};
@@ -64,11 +64,16 @@ struct KinematicValidity {
 #[derive(Serialize)]
 struct Controller {
     law: &'static str,
-    velocity_gain_n_s_m: f32,
-    delay_gain_n_m: f32,
+    /// c_a of the velocity law; `null` for the others.
+    velocity_gain_n_s_m: Option<f32>,
+    /// The velocity law's observer gains; `null` for the others.
+    observer_gains: Option<[f32; 2]>,
+    /// g of the delayed law; `null` for the others.
+    delay_gain_n_m: Option<f32>,
     /// τ of the delayed law; `null` for the others.
     delay_s: Option<f64>,
-    observer_gains: [f32; 2],
+    /// A law as data; `null` for the built-ins.
+    lti: Option<LtiLaw>,
     target_damping_ratio: Option<f64>,
     loop_lag_deg: f64,
     force_limit_n: f32,
@@ -78,7 +83,21 @@ struct Controller {
     margins: Option<Margins>,
 }
 
-/// Stability margins; the infinite ones (no crossing) are `null`.
+/// A law as data, as the board runs it.
+#[derive(Serialize)]
+struct LtiLaw {
+    /// `state-space` or `sections`.
+    form: &'static str,
+    order: usize,
+    inputs: Vec<&'static str>,
+    gain: f32,
+    /// `controller.law_file`, if the law came from one.
+    file: Option<String>,
+}
+
+/// Stability margins of the sampled loop; the infinite ones (no crossing)
+/// are `null`. The closed loop's poles as continuous rates, least damped
+/// first (the delay lines' zero poles left out).
 #[derive(Serialize)]
 struct Margins {
     gain_margin_db: f64,
@@ -86,6 +105,15 @@ struct Margins {
     phase_margin_deg: f64,
     crossover_hz: f64,
     delay_margin_s: f64,
+    /// Every closed-loop pole inside the unit circle.
+    closed_loop_stable: Option<bool>,
+    closed_loop_poles: Vec<Pole>,
+}
+
+#[derive(Serialize)]
+struct Pole {
+    growth_1_s: f64,
+    frequency_hz: f64,
 }
 
 #[derive(Serialize)]
@@ -247,18 +275,32 @@ impl Faults {
 impl Summary {
     pub fn new(sc: &Scenario, s: &sim::RunSummary, out: Option<&Path>) -> Self {
         let law = &s.design.board.law;
-        let margins = match law.kind {
-            LawKind::Off => None,
+        let margins = match law.law {
+            LawParams::Off => None,
             _ => sim::build_model(&sc.plant).ok().map(|m| {
-                let g = crate::sampled_loop::margins(&s.design, &m);
+                let sampled = crate::sampled_loop::SampledLoop::new(&s.design, &m);
+                let g = sampled.margins();
+                let mut poles = sampled.modes(1.0).unwrap_or_default();
+                poles.sort_by(|a, b| b.growth_1_s.total_cmp(&a.growth_1_s));
                 Margins {
                     gain_margin_db: g.gain_margin_db(),
                     gain_margin_hz: g.gain_margin_hz,
                     phase_margin_deg: g.phase_margin_deg,
                     crossover_hz: g.crossover_hz,
                     delay_margin_s: g.delay_margin_s,
+                    closed_loop_stable: sampled.dominant(1.0).map(|d| d.growth_1_s < 0.0),
+                    closed_loop_poles: poles
+                        .into_iter()
+                        .map(|p| Pole { growth_1_s: p.growth_1_s, frequency_hz: p.frequency_hz })
+                        .collect(),
                 }
             }),
+        };
+        let (velocity, delayed, lti) = match &law.law {
+            LawParams::Velocity(v) => (Some(v), None, None),
+            LawParams::DelayedDisplacement(d) => (None, Some(d), None),
+            LawParams::Lti(l) => (None, None, Some(l)),
+            LawParams::Off => (None, None, None),
         };
         Self {
             digest: s.digest.clone(),
@@ -280,15 +322,24 @@ impl Summary {
             valid: s.kinematics_valid(),
             validity: KinematicValidity { limit_velocity_m_s: s.limit_ydot_m_s, peak_velocity_m_s: s.peak_ydot_m_s },
             controller: Controller {
-                law: law.kind.as_str(),
-                velocity_gain_n_s_m: law.velocity_gain_n_s_m,
-                delay_gain_n_m: law.delay_gain_n_m,
-                delay_s: (law.kind == LawKind::DelayedDisplacement)
-                    .then(|| f64::from(law.delay_samples) * f64::from(law.period_s)),
-                observer_gains: law.observer_gains,
+                law: law.law.kind().as_str(),
+                velocity_gain_n_s_m: velocity.map(|v| v.gain_n_s_m),
+                observer_gains: velocity.map(|v| v.observer_gains),
+                delay_gain_n_m: delayed.map(|d| d.gain_n_m),
+                delay_s: delayed.map(|d| f64::from(d.delay_samples) * f64::from(law.period_s)),
+                lti: lti.map(|l| LtiLaw {
+                    form: match l.form {
+                        LtiForm::StateSpace { .. } => "state-space",
+                        LtiForm::Sections(_) => "sections",
+                    },
+                    order: l.order(),
+                    inputs: l.inputs.as_slice().iter().map(|s| s.as_str()).collect(),
+                    gain: l.gain,
+                    file: sc.controller.lti.file.clone(),
+                }),
                 target_damping_ratio: s.design.target_damping_ratio,
                 loop_lag_deg: s.design.loop_lag_rad.to_degrees(),
-                force_limit_n: law.force_limit_n,
+                force_limit_n: law.output.force_limit_n,
                 bad_sample_tolerance: s.design.board.bad_sample_tolerance,
                 stuck_samples: s.design.board.stuck_samples,
                 margins,

@@ -50,7 +50,7 @@ fn velocity_feedback_suppresses_the_jump_case_by_20_db() {
 fn delayed_displacement_gains_6_db_at_its_best_delay() {
     let off = run(&[]);
     let designed = run(&["controller.law=delayed-displacement"]);
-    let g = designed.design.board.law.delay_gain_n_m;
+    let g = designed.design.board.law.law.gain();
     let t = f64::from(designed.design.board.law.period_s);
     let mut best = (0.0, f64::INFINITY, 0.0);
     for samples in 4..=20 {
@@ -236,8 +236,8 @@ fn the_sampled_loop_predicts_the_time_domain_stability_limit_within_half_a_db() 
             let g = margins(&d, &model);
             let limit = host::sampled_loop::SampledLoop::new(&d, &model).gain_limit(1e4).unwrap();
             let gain = match law {
-                "velocity" => f64::from(d.board.law.velocity_gain_n_s_m),
-                _ => f64::from(d.board.law.delay_gain_n_m),
+                "velocity" => f64::from(d.board.law.law.gain()),
+                _ => f64::from(d.board.law.law.gain()),
             };
             // Start where the force is well inside the linear range of the
             // loop: far above the DAC's step, far below the limit.

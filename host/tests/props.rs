@@ -41,6 +41,28 @@ fn value_for(kind: Kind) -> BoxedStrategy<String> {
             words
         ]
         .boxed(),
+        Kind::Matrix { .. } => prop_oneof![
+            4 => proptest::collection::vec(proptest::collection::vec(-2.0f64..2.0, 1..4), 1..4).prop_map(|rows| {
+                let rows: Vec<String> = rows
+                    .iter()
+                    .map(|r| format!("[{}]", r.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")))
+                    .collect();
+                format!("[{}]", rows.join(", "))
+            }),
+            1 => any_number,
+            1 => words
+        ]
+        .boxed(),
+        Kind::Signals { .. } => prop_oneof![
+            4 => proptest::sample::subsequence(vec!["\"y_m\"", "\"ydd_m_s2\"", "\"x_m\"", "\"xdd_m_s2\""], 0..4)
+                .prop_map(|v| format!("[{}]", v.join(", "))),
+            1 => words
+        ]
+        .boxed(),
+        // A path: files that do not exist, or folders.
+        Kind::LawFile { .. } => {
+            prop_oneof![Just("\"/nonexistent/law.toml\"".to_string()), Just("\"/\"".to_string()), words].boxed()
+        }
     }
 }
 

@@ -72,6 +72,9 @@ bitflags::bitflags! {
         /// The chatter detector is on: the vertical mode's band energy is
         /// above its threshold (or has not yet fallen below the release).
         const CHATTER = 1 << 8;
+        /// The law's output or state went non-finite this tick (a law as
+        /// data): its state was reset and the fault latched.
+        const LAW_DIVERGED = 1 << 9;
     }
 }
 

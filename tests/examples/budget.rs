@@ -57,7 +57,7 @@ fn main() {
     match part {
         "controller" => {
             let mut config = board_config(LawKind::Velocity);
-            config.law.ramp_s = 0.0;
+            config.law.output.ramp_s = 0.0;
             // The chatter detector runs (its worst case: every tick filters);
             // `normal-no-detector` measures the tick without it.
             if case != "normal-no-detector" {
@@ -65,7 +65,7 @@ fn main() {
             }
             // Saturated: a small limit; the law's demand exceeds it every tick.
             if case == "saturated" {
-                config.law.force_limit_n = 1e3;
+                config.law.output.force_limit_n = 1e3;
             }
             let mut board = VirtualBoard::new(config).expect("valid");
             let f = frames(1e-4, case == "fault");

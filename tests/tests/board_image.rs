@@ -244,13 +244,15 @@ fn the_image_refuses_what_it_cannot_run_and_exits_as_documented() {
     refused(b.recv(t), Refusal::TooLong, "an overlong record");
     // A configuration damaged on the line that still decodes: its CRC is stale.
     let mut damaged = config;
-    damaged.law.velocity_gain_n_s_m *= 2.0;
+    damaged.law.output.force_limit_n *= 2.0;
     b.send(&HostRecord::Hello { protocol: PROTOCOL_VERSION, crc: stream::config_crc(&config), config: damaged });
     refused(b.recv(t), Refusal::Malformed, "a damaged configuration");
     let mut bad = config;
-    bad.law.observer_gains = [3.0, 0.1];
+    if let shared::control::LawParams::Velocity(v) = &mut bad.law.law {
+        v.observer_gains = [3.0, 0.1];
+    }
     b.send(&HostRecord::hello(bad));
-    refused(b.recv(t), Refusal::Config { key: stream::KeyName::new("controller.observer_hz") }, "unstable observer");
+    refused(b.recv(t), Refusal::Config { field: shared::control::Field::ObserverGains }, "unstable observer");
     // A good session, garbage in the middle, the session goes on.
     b.send(&HostRecord::hello(config));
     match b.recv(t) {

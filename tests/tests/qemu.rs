@@ -270,7 +270,9 @@ fn a_refused_handshake_names_the_key_and_is_the_users_to_fix() {
     // The host's design never sends a configuration the law refuses; a
     // configuration made by hand can be, and the board says which key.
     let mut config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
-    config.law.observer_gains = [3.0, 0.1];
+    if let shared::control::LawParams::Velocity(v) = &mut config.law.law {
+        v.observer_gains = [3.0, 0.1];
+    }
     let e = match host::link::qemu::start(&config, 10, &LinkTiming::default()) {
         Ok(_) => panic!("the board accepted an unstable observer"),
         Err(e) => e,

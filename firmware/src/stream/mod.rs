@@ -43,6 +43,7 @@ use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use shared::channel::{Frame, BUNDLE_MAX};
+use shared::control::Field;
 use shared::wire::WIRE_MAX;
 
 use shared::wire;
@@ -50,18 +51,23 @@ use shared::wire;
 use crate::controller::{BoardConfig, TickReport};
 
 /// Version of this protocol; a `Hello` of another version is refused.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// Bytes of the board's build id in [`BoardRecord::Ready`] (zero-padded ASCII).
 pub const BUILD_ID_LEN: usize = 16;
 
-/// Bytes of a refused configuration key in [`Refusal::Config`].
-pub const KEY_MAX: usize = 40;
+/// Longest postcard body of a `Tick`: [`BUNDLE_MAX`] frames of [`WIRE_MAX`]
+/// bytes (variant 1, tick varint 10, count 1, each frame a length byte and
+/// its bytes).
+pub const TICK_BODY_MAX: usize = 1 + 10 + 1 + BUNDLE_MAX * (1 + WIRE_MAX);
 
-/// Longest postcard body of a record: a `Tick` with [`BUNDLE_MAX`] frames of
-/// [`WIRE_MAX`] bytes (variant 1, tick varint 10, count 1, each frame a
-/// length byte and its bytes). Every other record is shorter (tested).
-pub const BODY_MAX: usize = 1 + 10 + 1 + BUNDLE_MAX * (1 + WIRE_MAX);
+/// Longest postcard body of a `Hello`: variant 1, protocol varint 3, the
+/// configuration, CRC varint 5.
+pub const HELLO_BODY_MAX: usize = 1 + 3 + CONFIG_MAX + 5;
+
+/// Longest postcard body of a record: a `Hello` with a law as data at its
+/// largest, or a full `Tick`. Every other record is shorter (tested).
+pub const BODY_MAX: usize = if HELLO_BODY_MAX > TICK_BODY_MAX { HELLO_BODY_MAX } else { TICK_BODY_MAX };
 
 /// Longest record on the stream: [`BODY_MAX`] COBS-encoded (one overhead
 /// byte per 254 and one more) and its `0x00` delimiter.
@@ -152,55 +158,6 @@ impl<'de> Deserialize<'de> for Frames {
     }
 }
 
-/// A short ASCII text of at most [`KEY_MAX`] bytes (a scenario key).
-#[derive(Clone, Default, PartialEq, Eq)]
-pub struct KeyName(pub heapless::Vec<u8, KEY_MAX>);
-
-impl fmt::Debug for KeyName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:?}", self.as_str())
-    }
-}
-
-impl KeyName {
-    /// The first [`KEY_MAX`] bytes of `s`.
-    pub fn new(s: &str) -> Self {
-        let n = s.len().min(KEY_MAX);
-        let mut v = heapless::Vec::new();
-        let _ = v.extend_from_slice(&s.as_bytes()[..n]);
-        Self(v)
-    }
-
-    /// The text (empty if not UTF-8).
-    pub fn as_str(&self) -> &str {
-        core::str::from_utf8(&self.0).unwrap_or("")
-    }
-}
-
-impl Serialize for KeyName {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_bytes(&self.0)
-    }
-}
-
-impl<'de> Deserialize<'de> for KeyName {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        struct V;
-        impl<'de> Visitor<'de> for V {
-            type Value = KeyName;
-            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                write!(f, "at most {KEY_MAX} bytes")
-            }
-            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<KeyName, E> {
-                let mut k = heapless::Vec::new();
-                k.extend_from_slice(v).map_err(|_| E::invalid_length(v.len(), &self))?;
-                Ok(KeyName(k))
-            }
-        }
-        d.deserialize_bytes(V)
-    }
-}
-
 /// Host → board.
 // No heap on the board to box the large variant in, and one record lives at
 // a time.
@@ -244,8 +201,8 @@ pub enum Refusal {
     TooLong,
     /// The law refuses the configuration ([`shared::control::ConfigError`]).
     Config {
-        /// Scenario key of the refused field.
-        key: KeyName,
+        /// The refused field.
+        field: Field,
     },
     /// A `Tick` before any accepted `Hello`.
     NoSession,
@@ -310,8 +267,10 @@ pub fn digest(report: &TickReport) -> u32 {
     h
 }
 
-/// Longest postcard encoding of a [`BoardConfig`] (tested).
-pub const CONFIG_MAX: usize = 192;
+/// Longest postcard encoding of a [`BoardConfig`]: a state-space law at
+/// [`shared::control::lti::STATES_MAX`] states and
+/// [`shared::control::lti::INPUTS_MAX`] inputs is 1,380 bytes of it (tested).
+pub const CONFIG_MAX: usize = 1536;
 
 /// CRC-32 of the postcard bytes of `config` (postcard's encoding of a value
 /// is unique, so both ends compute it from the value).
@@ -453,7 +412,7 @@ impl Deframer {
 mod tests {
     use super::*;
     use crate::fixture::{board_config, link_frame, sensor_frame};
-    use shared::control::LawKind;
+    use shared::control::{LawKind, LawParams};
 
     pub(super) fn tick_record(tick: u64, n: usize) -> HostRecord {
         let frames: heapless::Vec<Frame, BUNDLE_MAX> =
@@ -510,10 +469,12 @@ mod tests {
         let big = [0xFFu8; WIRE_MAX];
         let frames = Frames((0..BUNDLE_MAX).map(|_| Frame::new(&big)).collect());
         let n = encode(&HostRecord::Tick { tick: u64::MAX, frames }, &mut buf).unwrap();
-        assert_eq!(n, RECORD_MAX, "BODY_MAX is the Tick's exact worst case");
-        let config = board_config(LawKind::DelayedDisplacement);
-        let hello = HostRecord::Hello { protocol: u16::MAX, crc: u32::MAX, config };
-        assert!(encode(&hello, &mut buf).unwrap() < RECORD_MAX);
+        assert_eq!(n, TICK_BODY_MAX + TICK_BODY_MAX / 254 + 2, "TICK_BODY_MAX is the Tick's exact worst case");
+        for law in [LawKind::DelayedDisplacement, LawKind::Lti] {
+            let config = board_config(law);
+            let hello = HostRecord::Hello { protocol: u16::MAX, crc: u32::MAX, config };
+            assert!(encode(&hello, &mut buf).unwrap() <= RECORD_MAX, "{law:?}");
+        }
         let answer = BoardRecord::Answer {
             tick: u64::MAX,
             frame: WireFrame(Frame::new(&big)),
@@ -522,9 +483,7 @@ mod tests {
             digest: u32::MAX,
         };
         assert!(encode(&answer, &mut buf).unwrap() < RECORD_MAX);
-        let refused = BoardRecord::Refused {
-            reason: Refusal::Config { key: KeyName::new(core::str::from_utf8(&[b'k'; 99]).unwrap()) },
-        };
+        let refused = BoardRecord::Refused { reason: Refusal::Config { field: Field::LtiGain } };
         let n = encode(&refused, &mut buf).unwrap();
         let back: BoardRecord = decode(&mut buf[..n]).unwrap();
         assert_eq!(back, refused);
@@ -606,14 +565,23 @@ mod tests {
     fn every_configuration_fits_its_crc_buffer() {
         // The longest encoding: every varint at its widest.
         let mut c = board_config(LawKind::DelayedDisplacement);
-        c.law.delay_samples = u16::MAX;
+        if let LawParams::DelayedDisplacement(d) = &mut c.law.law {
+            d.delay_samples = u16::MAX;
+        }
         c.bad_sample_tolerance = u16::MAX;
         c.stuck_samples = u16::MAX;
         c.detector.hold_ticks = u32::MAX;
-        let mut buf = [0u8; 1024];
+        let mut buf = [0u8; 2 * CONFIG_MAX];
         let n = postcard::to_slice(&c, &mut buf).unwrap().len();
         assert!(n <= CONFIG_MAX, "{n} bytes");
         assert_ne!(config_crc(&c), config_crc(&board_config(LawKind::DelayedDisplacement)));
+        // The largest law as data (the fixture is at full capacity).
+        let mut c = board_config(LawKind::Lti);
+        c.bad_sample_tolerance = u16::MAX;
+        c.stuck_samples = u16::MAX;
+        c.detector.hold_ticks = u32::MAX;
+        let n = postcard::to_slice(&c, &mut buf).unwrap().len();
+        assert!(n <= CONFIG_MAX, "{n} bytes");
     }
 
     #[test]

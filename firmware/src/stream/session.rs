@@ -6,8 +6,8 @@ use core::sync::atomic::{compiler_fence, Ordering};
 use shared::channel::decode_all;
 
 use super::{
-    config_crc, decode_host, digest, encode, BoardRecord, Deframed, HostRecord, KeyName, Refusal, WireFrame,
-    BUILD_ID_LEN, PROTOCOL_VERSION, RECORD_MAX,
+    config_crc, decode_host, digest, encode, BoardRecord, Deframed, HostRecord, Refusal, WireFrame, BUILD_ID_LEN,
+    PROTOCOL_VERSION, RECORD_MAX,
 };
 use crate::board::VirtualBoard;
 
@@ -73,9 +73,7 @@ impl<C: FnMut() -> u32> Session<C> {
                         self.board = Some(board);
                         self.send(&BoardRecord::Ready { protocol: PROTOCOL_VERSION, build: self.build, crc }, out)
                     }
-                    Err(e) => {
-                        self.send(&BoardRecord::Refused { reason: Refusal::Config { key: KeyName::new(e.key) } }, out)
-                    }
+                    Err(e) => self.send(&BoardRecord::Refused { reason: Refusal::Config { field: e.field } }, out),
                 }
             }
             HostRecord::Tick { tick, frames } => {
@@ -199,13 +197,13 @@ mod tests {
         let r = reply(&mut s, &HostRecord::hello(bad));
         assert_eq!(
             r,
-            Some(BoardRecord::Refused { reason: Refusal::Config { key: KeyName::new("sim.control_rate_hz") } })
+            Some(BoardRecord::Refused { reason: Refusal::Config { field: shared::control::Field::ControlRate } })
         );
         assert!(!s.running());
         // A configuration damaged on the line that still decodes: its CRC
         // no longer matches, and the board does not run it.
         let mut damaged = config;
-        damaged.law.velocity_gain_n_s_m *= 2.0;
+        damaged.law.output.force_limit_n *= 2.0;
         let r =
             reply(&mut s, &HostRecord::Hello { protocol: PROTOCOL_VERSION, crc: config_crc(&config), config: damaged });
         assert_eq!(r, Some(BoardRecord::Refused { reason: Refusal::Malformed }));

@@ -142,7 +142,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     let report = Report {
         title: format!("mill-host run: {title} (σ2 = {sigma} rad/s)"),
         summary: vec![
-            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law.kind.as_str())),
+            ("suppression".into(), format!("{suppression_db:.1} dB ({} law)", law.law.kind().as_str())),
             ("amplitude, control off".into(), format!("{:.4} mm", 1e3 * s_off.y.amplitude())),
             ("amplitude, control on".into(), format!("{:.4} mm", 1e3 * s_on.y.amplitude())),
             (
@@ -198,16 +198,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     };
     outln!(
         "  controller         {} law ({}), {} actuator, {transport}",
-        law.kind.as_str(),
-        match law.kind {
-            LawKind::Velocity => format!("c_a = {:.3e} N·s/m", law.velocity_gain_n_s_m),
-            LawKind::DelayedDisplacement => format!(
-                "g = {:.3e} N/m, τ = {:.2} ms",
-                law.delay_gain_n_m,
-                1e3 * f64::from(law.delay_samples) * f64::from(law.period_s)
-            ),
-            LawKind::Off => String::new(),
-        },
+        law.law.kind().as_str(),
+        crate::design::describe(law),
         on.actuator.kind.as_str()
     )?;
     outln!("                     control off        control on")?;

@@ -128,7 +128,7 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
     } else {
         None
     };
-    let law = match s.design.board.law.kind {
+    let law = match s.design.board.law.law.kind() {
         shared::control::LawKind::Off => "control off".to_owned(),
         kind => format!("{} law", kind.as_str()),
     };

@@ -209,7 +209,7 @@ pub fn read(sc: &Scenario, key: &Key) -> Option<Value> {
             let word = get(sc)?;
             Value::Word(words.iter().position(|w| *w == word)? as u32)
         }
-        Kind::Range { .. } => return None,
+        Kind::Range { .. } | Kind::Matrix { .. } | Kind::Signals { .. } | Kind::LawFile { .. } => return None,
     })
 }
 
@@ -271,7 +271,9 @@ mod tests {
                 Kind::Real { min, max, .. } => Value::Real(min + 0.3141 * (max - min)),
                 Kind::Integer { min, max, .. } => Value::Integer((min + 5).min(max)),
                 Kind::Choice { words, .. } => Value::Word(words.len() as u32 - 1),
-                Kind::Range { .. } => panic!("{}: a range is not a parameter", key.name),
+                Kind::Range { .. } | Kind::Matrix { .. } | Kind::Signals { .. } | Kind::LawFile { .. } => {
+                    panic!("{}: not a parameter", key.name)
+                }
             };
             let mut sc = Scenario::default();
             sc.apply(key.name, &value.to_toml(key)).unwrap();

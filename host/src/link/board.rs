@@ -255,13 +255,13 @@ impl<P: Port> BoardLink<P> {
     fn refused(&self, config: &BoardConfig, reason: Refusal) -> LinkError {
         let who = self.port.who();
         match reason {
-            Refusal::Config { key } => {
-                // The board sends the key; the host knows what the law allows.
+            Refusal::Config { field } => {
+                // The board names the field; the host knows what the law allows.
                 let allowed = firmware::board::VirtualBoard::new(*config)
                     .err()
-                    .filter(|e| e.key == key.as_str())
+                    .filter(|e| e.field == field)
                     .map_or(String::new(), |e| format!(": {}", e.allowed));
-                LinkError::input(format!("{who} refused the configuration: {}{allowed}", key.as_str()))
+                LinkError::input(format!("{who} refused the configuration: {}{allowed}", crate::design::key(field)))
             }
             Refusal::Protocol { board, host } => LinkError::peer(format!(
                 "{who} refused the handshake: it speaks protocol {board}, the host {host} (rebuild the image)"

@@ -12,7 +12,8 @@ use crate::design::Design;
 use crate::scenario::FaultSpec;
 
 fn board(design: &Design) -> Result<VirtualBoard, LinkError> {
-    VirtualBoard::new(design.board).map_err(|e| LinkError::input(format!("{}: {}", e.key, e.allowed)))
+    VirtualBoard::new(design.board)
+        .map_err(|e| LinkError::input(format!("{}: {}", crate::design::key(e.field), e.allowed)))
 }
 
 /// The in-process link of a scenario: values when its frame faults are

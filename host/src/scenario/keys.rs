@@ -4,15 +4,15 @@
 
 use shared::channel::DELAY_TICKS_MAX;
 use shared::coefficients::MixedTerms;
-use shared::control::{Detection, EnableMode, Estimator, LawKind};
+use shared::control::{Detection, EnableMode, Estimator, LawKind, Signal};
 use shared::devices::ActuatorKind;
 use shared::force::NeutralPoint;
 use shared::plant::Fidelity;
 use shared::{Axis, Words};
 
-use super::spec::{FaultWindow, Scenario, ACTUATOR_SEED_SALT};
+use super::spec::{FaultWindow, LtiSpec, Scenario, ACTUATOR_SEED_SALT};
 use crate::text::InputError;
-use crate::text::{clip, parse_range};
+use crate::text::{clip, parse_range, read_bounded};
 
 /// What a key accepts, where it stores it and where it reads it back: a key
 /// is one entry of [`KEYS`], so that its range, its help, its field and its
@@ -62,6 +62,27 @@ pub enum Kind {
         /// Reads them back.
         get: fn(&Scenario) -> Option<Vec<f64>>,
     },
+    /// A matrix of finite reals: an array of rows (a flat array is one row).
+    Matrix {
+        /// Stores the rows.
+        set: fn(&mut Scenario, Vec<Vec<f64>>),
+        /// Reads them back.
+        get: fn(&Scenario) -> Option<Vec<Vec<f64>>>,
+    },
+    /// A list of the board's measurements, each once.
+    Signals {
+        /// Stores them.
+        set: fn(&mut Scenario, Vec<Signal>),
+        /// Reads them back.
+        get: fn(&Scenario) -> Option<Vec<Signal>>,
+    },
+    /// A law file: a TOML file of the `controller.lti` keys (a string path,
+    /// relative to the scenario file that names it, else to the current
+    /// folder); setting it loads the law and chooses `controller.law = lti`.
+    LawFile {
+        /// Reads the path back.
+        get: fn(&Scenario) -> Option<String>,
+    },
 }
 
 impl Kind {
@@ -74,6 +95,9 @@ impl Kind {
             Kind::Integer { min, max, .. } => format!("[{min}, {max}]"),
             Kind::Choice { words, .. } => words.join("|"),
             Kind::Range { .. } => "\"MIN:MAX:N\"".into(),
+            Kind::Matrix { .. } => "[[REAL, …], …]".into(),
+            Kind::Signals { .. } => format!("[{}, …]", Signal::WORDS.join("|")),
+            Kind::LawFile { .. } => "\"PATH\" (a TOML file of the controller.lti keys)".into(),
         }
     }
 }
@@ -105,6 +129,16 @@ impl Key {
                 let v = get(sc)?;
                 toml::Value::String(format!("{}:{}:{}", v.first()?, v.last()?, v.len()))
             }
+            Kind::Matrix { get, .. } => toml::Value::Array(
+                get(sc)?
+                    .into_iter()
+                    .map(|row| toml::Value::Array(row.into_iter().map(toml::Value::Float).collect()))
+                    .collect(),
+            ),
+            Kind::Signals { get, .. } => {
+                toml::Value::Array(get(sc)?.into_iter().map(|s| toml::Value::String(s.as_str().to_owned())).collect())
+            }
+            Kind::LawFile { get } => toml::Value::String(get(sc)?),
         })
     }
 }
@@ -208,6 +242,15 @@ pub const KEYS: &[Key] = &[
     Key { name: "controller.detect_hold_s", help: "least time the detector stays on (default 0.1)", fmu: false, kind: nonneg(100.0, |s, x| s.controller.detect_hold_s = x, |s| Some(s.controller.detect_hold_s)) },
     Key { name: "controller.detect_time_constant_s", help: "time constant of the band energy's average (default 0.02)", fmu: false, kind: real(1e-4, 10.0, |s, x| s.controller.detect_time_constant_s = x, |s| Some(s.controller.detect_time_constant_s)) },
     Key { name: "controller.detect_bandwidth_hz", help: "bandwidth of the detector's band-pass around ω2 (default 40)", fmu: false, kind: real(1.0, 1000.0, |s, x| s.controller.detect_bandwidth_hz = x, |s| Some(s.controller.detect_bandwidth_hz)) },
+    Key { name: "controller.law_file", help: "a law as data from a TOML file of the controller.lti keys (chooses controller.law = lti)", fmu: false, kind: Kind::LawFile { get: |s| s.controller.lti.file.clone() } },
+    Key { name: "controller.lti.inputs", help: "a law as data: the measurements it reads, in order (y_m, ydd_m_s2, x_m, xdd_m_s2)", fmu: false, kind: Kind::Signals { set: |s, v| s.controller.lti.inputs = v, get: |s| Some(s.controller.lti.inputs.clone()).filter(|v| !v.is_empty()) } },
+    Key { name: "controller.lti.a", help: "a law as data: A (n × n), discrete, at sim.control_rate_hz", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.a = Some(m), get: |s| s.controller.lti.a.clone() } },
+    Key { name: "controller.lti.b", help: "a law as data: B (n × len(inputs))", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.b = Some(m), get: |s| s.controller.lti.b.clone() } },
+    Key { name: "controller.lti.c", help: "a law as data: C (1 × n)", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.c = Some(m), get: |s| s.controller.lti.c.clone() } },
+    Key { name: "controller.lti.d", help: "a law as data: D (1 × len(inputs); default zero)", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.d = Some(m), get: |s| s.controller.lti.d.clone() } },
+    Key { name: "controller.lti.sos", help: "a law as data: second-order sections [[b0, b1, b2, a0, a1, a2], …] (scipy's layout, one input), instead of a, b, c, d", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.sos = Some(m), get: |s| s.controller.lti.sos.clone() } },
+    Key { name: "controller.lti.gain", help: "a law as data: scales its output (the force demand is gain · y, N)", fmu: false, kind: real(-1e15, 1e15, |s, x| s.controller.lti.gain = x, |s| Some(s.controller.lti.gain)) },
+    Key { name: "controller.lti.dt", help: "a law as data: its sample time, which must be 1 / sim.control_rate_hz", fmu: false, kind: pos(1.0, |s, x| s.controller.lti.dt = Some(x), |s| s.controller.lti.dt) },
     Key { name: "actuator.kind", help: "piezo-assisted damper or hydraulic gap cylinder (sets the defaults below)", fmu: true, kind: Kind::Choice { words: ActuatorKind::WORDS, set: |s, w| s.actuator.kind = word(w), get: |s| Some(s.actuator.kind.as_str()) } },
     Key { name: "actuator.force_limit_n", help: "stall force (piezo 1.5e6, hydraulic 4.8e6)", fmu: true, kind: pos(1e8, |s, x| s.actuator.force_limit_n = Some(x), |s| Some(s.actuator.resolve().force_limit_n)) },
     Key { name: "actuator.bandwidth_hz", help: "corner (piezo 1000) or natural frequency (hydraulic 250)", fmu: true, kind: pos(1e5, |s, x| s.actuator.bandwidth_hz = Some(x), |s| Some(s.actuator.resolve().bandwidth_hz)) },
@@ -308,6 +351,106 @@ pub(super) fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) 
             toml::Value::String(w) => set(sc, parse_range(w).map_err(|e| InputError(format!("{name}: {e}")))?),
             _ => return Err(InputError(format!("{name} = {shown}: must be a string \"MIN:MAX:N\""))),
         },
+        Kind::Matrix { set, .. } => set(sc, matrix(name, value)?),
+        Kind::Signals { set, .. } => set(sc, signals(name, value)?),
+        Kind::LawFile { .. } => match value {
+            toml::Value::String(path) => load_law_file(sc, path)?,
+            _ => return Err(InputError(format!("{name} = {shown}: must be a string (a file's path)"))),
+        },
+    }
+    Ok(())
+}
+
+/// Rows of finite reals (integers taken as reals; a flat array is one row),
+/// naming the first bad entry as `KEY[i][j]`.
+fn matrix(name: &str, value: &toml::Value) -> Result<Vec<Vec<f64>>, InputError> {
+    let expected = || {
+        InputError(format!(
+            "{name} = {}: must be an array of rows of numbers, e.g. [[1.0, 0.0], [0.0, 1.0]]",
+            clip(&value.to_string())
+        ))
+    };
+    let toml::Value::Array(rows) = value else { return Err(expected()) };
+    let number = |v: &toml::Value| match v {
+        toml::Value::Float(f) => Some(*f),
+        toml::Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    };
+    // A flat array of numbers is one row (C or D as [c1, c2, …]).
+    if !rows.is_empty() && rows.iter().all(|v| number(v).is_some()) {
+        let row: Vec<f64> = rows.iter().filter_map(number).collect();
+        if let Some(j) = row.iter().position(|x| !x.is_finite()) {
+            return Err(InputError(format!("{name}[{j}] = {}: must be finite", row[j])));
+        }
+        return Ok(vec![row]);
+    }
+    let mut out = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let toml::Value::Array(r) = r else { return Err(expected()) };
+        let mut row = Vec::with_capacity(r.len());
+        for (j, v) in r.iter().enumerate() {
+            match number(v) {
+                Some(x) if x.is_finite() => row.push(x),
+                Some(x) => return Err(InputError(format!("{name}[{i}][{j}] = {x}: must be finite"))),
+                None => {
+                    return Err(InputError(format!("{name}[{i}][{j}] = {}: must be a number", clip(&v.to_string()))))
+                }
+            }
+        }
+        out.push(row);
+    }
+    if out.is_empty() {
+        return Err(InputError(format!("{name} = []: must hold at least one row")));
+    }
+    Ok(out)
+}
+
+/// A list of measurement words, each at most once.
+fn signals(name: &str, value: &toml::Value) -> Result<Vec<Signal>, InputError> {
+    let allowed = Signal::WORDS.join(", ");
+    let toml::Value::Array(words) = value else {
+        return Err(InputError(format!("{name} = {}: must be a list of {allowed}", clip(&value.to_string()))));
+    };
+    let mut out: Vec<Signal> = Vec::new();
+    for w in words {
+        let s = w.as_str().and_then(Signal::from_word).ok_or_else(|| {
+            InputError(format!("{name}: {} is not a measurement: must be one of {allowed}", clip(&w.to_string())))
+        })?;
+        if out.contains(&s) {
+            return Err(InputError(format!("{name}: {} is named twice", s.as_str())));
+        }
+        out.push(s);
+    }
+    if out.is_empty() {
+        return Err(InputError(format!("{name} = []: must name at least one of {allowed}")));
+    }
+    Ok(out)
+}
+
+/// The keys a law file may hold: those of `controller.lti`.
+const LAW_FILE_KEYS: [&str; 8] = ["inputs", "a", "b", "c", "d", "sos", "gain", "dt"];
+
+/// Reads a law file and makes it the scenario's law: its keys replace
+/// every `controller.lti` value set before, and `controller.law` is `lti`.
+fn load_law_file(sc: &mut Scenario, path: &str) -> Result<(), InputError> {
+    let text = read_bounded(std::path::Path::new(path))?;
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        InputError(format!("controller.law_file = {}: invalid TOML: {}", clip(path), e.message().replace('\n', " ")))
+    })?;
+    sc.controller.lti = LtiSpec { file: Some(path.to_owned()), ..LtiSpec::default() };
+    sc.controller.law = LawKind::Lti;
+    for (k, v) in &table {
+        if !LAW_FILE_KEYS.contains(&k.as_str()) {
+            return Err(InputError(format!(
+                "{}: unknown key `{}` in a law file (allowed: {})",
+                clip(path),
+                clip(k),
+                LAW_FILE_KEYS.join(", ")
+            )));
+        }
+        let key = format!("controller.lti.{k}");
+        let spec = KEYS.iter().find(|x| x.name == key).ok_or_else(|| InputError(format!("{key}: not a key")))?;
+        check_and_set(sc, spec, v).map_err(|e| InputError(format!("{}: {}", clip(path), e.0)))?;
     }
     Ok(())
 }

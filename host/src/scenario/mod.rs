@@ -13,7 +13,7 @@ mod spec;
 pub use crate::text::InputError;
 use keys::check_and_set;
 pub use keys::{Key, Kind, KEYS};
-pub use spec::{default_sensor, ActuatorSpec, ControllerSpec, FaultSpec, FaultWindow, LinkTiming, Scenario};
+pub use spec::{default_sensor, ActuatorSpec, ControllerSpec, FaultSpec, FaultWindow, LinkTiming, LtiSpec, Scenario};
 
 impl Scenario {
     /// The default scenario, then the file (if any), then each `--set` in order.
@@ -161,6 +161,15 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 mod tests {
     use super::*;
 
+    /// A law file of one state (in a folder of this test process's own).
+    fn law_file() -> String {
+        let dir = std::env::temp_dir().join(format!("mill-scenario-law-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("law.toml");
+        std::fs::write(&path, "inputs = [\"y_m\"]\na = [[0.5]]\nb = [[1.0]]\nc = [[2.0]]\n").unwrap();
+        path.display().to_string()
+    }
+
     #[test]
     fn every_key_is_stored() {
         for key in KEYS {
@@ -171,6 +180,9 @@ mod tests {
                 Kind::Integer { min, .. } => toml::Value::Integer(min + 4),
                 Kind::Choice { words, .. } => toml::Value::String(words[words.len() - 1].to_owned()),
                 Kind::Range { .. } => toml::Value::String("0:1:3".into()),
+                Kind::Matrix { .. } => toml::Value::try_from(vec![vec![0.25, 0.5]]).unwrap(),
+                Kind::Signals { .. } => toml::Value::try_from(vec!["x_m"]).unwrap(),
+                Kind::LawFile { .. } => toml::Value::String(law_file()),
             };
             let before = s.clone();
             s.apply(key.name, &value).unwrap();
@@ -194,6 +206,12 @@ mod tests {
                         toml::Value::String(words[(share * 10.0) as usize % words.len()].to_owned())
                     }
                     Kind::Range { .. } => toml::Value::String(format!("0:{share}:3")),
+                    Kind::Matrix { .. } => toml::Value::try_from(vec![vec![share, 1.0], vec![-share, 2.0]]).unwrap(),
+                    Kind::Signals { .. } => {
+                        let all = <shared::control::Signal as shared::Words>::WORDS;
+                        toml::Value::try_from(vec![all[(share * 10.0) as usize % all.len()], all[0]]).unwrap()
+                    }
+                    Kind::LawFile { .. } => toml::Value::String(law_file()),
                 };
                 let mut s = Scenario::default();
                 s.apply(key.name, &value).unwrap();

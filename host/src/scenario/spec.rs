@@ -4,7 +4,7 @@
 //! reads it; nothing here depends on what runs it.
 
 use shared::channel::ChannelFaults;
-use shared::control::{Detection, EnableMode, Estimator, LawKind};
+use shared::control::{Detection, EnableMode, Estimator, LawKind, Signal};
 use shared::devices::{ActuatorConfig, ActuatorKind, SensorConfig};
 use shared::plant::PlantSpec;
 use shared::Axis;
@@ -93,6 +93,38 @@ pub struct ControllerSpec {
     pub detect_time_constant_s: f64,
     /// Bandwidth of the band-pass around ω2.
     pub detect_bandwidth_hz: f64,
+    /// A law as data (`controller.lti.*`, `controller.law_file`).
+    pub lti: LtiSpec,
+}
+
+/// A law as data as the scenario gives it (f64, as written; the design
+/// checks it and rounds it to the board's f32, `docs/control.md`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LtiSpec {
+    /// The measurements it reads, in order.
+    pub inputs: Vec<Signal>,
+    /// State space: A (n × n).
+    pub a: Option<Vec<Vec<f64>>>,
+    /// State space: B (n × m).
+    pub b: Option<Vec<Vec<f64>>>,
+    /// State space: C (1 × n).
+    pub c: Option<Vec<Vec<f64>>>,
+    /// State space: D (1 × m); zero when not given.
+    pub d: Option<Vec<Vec<f64>>>,
+    /// Second-order sections, scipy's layout [b0, b1, b2, a0, a1, a2].
+    pub sos: Option<Vec<Vec<f64>>>,
+    /// Scales the output.
+    pub gain: f64,
+    /// The law's sample time, if given (it must be the control period).
+    pub dt: Option<f64>,
+    /// The file it was read from, as given (`controller.law_file`).
+    pub file: Option<String>,
+}
+
+impl Default for LtiSpec {
+    fn default() -> Self {
+        Self { inputs: Vec::new(), a: None, b: None, c: None, d: None, sos: None, gain: 1.0, dt: None, file: None }
+    }
 }
 
 impl Default for ControllerSpec {
@@ -124,6 +156,7 @@ impl Default for ControllerSpec {
             detect_hold_s: 0.1,
             detect_time_constant_s: 0.02,
             detect_bandwidth_hz: 40.0,
+            lti: LtiSpec::default(),
         }
     }
 }

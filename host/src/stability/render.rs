@@ -4,7 +4,6 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use shared::control::LawKind;
 use shared::force::NeutralPoint;
 use shared::stability::Mode;
 use shared::{Axis, Words};
@@ -215,14 +214,11 @@ impl StabilityResult {
         );
         if let Some(d) = &self.design {
             let law = &d.board.law;
-            let gain = match law.kind {
-                LawKind::Velocity => format!("c_a = {:.4e} N·s/m", law.velocity_gain_n_s_m),
-                _ => format!("g = {:.4e} N/m, τ = {} samples", law.delay_gain_n_m, law.delay_samples),
-            };
+            let gain = crate::design::describe(law);
             let _ = writeln!(
                 out,
                 "  with the law: {} ({gain}), {} actuator, designed once at the scenario's operating point, closed around each point's plant (sampled loop)",
-                law.kind, d.actuator.kind
+                law.law.kind(), d.actuator.kind
             );
         }
         for &closure in NeutralPoint::ALL {

@@ -162,7 +162,8 @@ fn serve(args: &Args) -> Result<u8, String> {
     let parent = std::os::unix::process::parent_id();
     let mut port = open(args)?;
     let ep = port.as_mut();
-    let mut board = VirtualBoard::new(args.config).map_err(|e| format!("{}: {}", e.key, e.allowed))?;
+    let mut board =
+        VirtualBoard::new(args.config).map_err(|e| format!("configuration field {:?}: {}", e.field, e.allowed))?;
     // Tell the host we are up.
     ep.send(0, EnvelopeKind::Ready, &[])?;
     let mut got = Delivery::default();

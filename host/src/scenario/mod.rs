@@ -28,7 +28,7 @@ impl Scenario {
         let mut s = base;
         if let Some(path) = file {
             let text = read_bounded(path)?;
-            s.apply_toml(&text, &path.display().to_string())?;
+            s.apply_toml_in(&text, &path.display().to_string(), path.parent())?;
         }
         for set in sets {
             s.apply_set(set)?;
@@ -38,13 +38,25 @@ impl Scenario {
 
     /// Applies a whole TOML document; `origin` names it in errors.
     pub fn apply_toml(&mut self, text: &str, origin: &str) -> Result<(), InputError> {
+        self.apply_toml_in(text, origin, None)
+    }
+
+    /// [`Scenario::apply_toml`] of a file in folder `dir`: a relative
+    /// `controller.law_file` is relative to it (as a user who keeps a law
+    /// beside the scenario expects), not to the current folder.
+    fn apply_toml_in(&mut self, text: &str, origin: &str, dir: Option<&Path>) -> Result<(), InputError> {
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
             let (line, col) = e.span().map(|r| line_col(text, r.start)).unwrap_or((1, 1));
             InputError(format!("{origin}:{line}:{col}: invalid TOML: {}", e.message().replace('\n', " ")))
         })?;
         let mut flat = Vec::new();
         flatten("", &toml::Value::Table(table), &mut flat);
-        for (key, value) in flat {
+        for (key, mut value) in flat {
+            if let (Some(dir), "controller.law_file", toml::Value::String(file)) = (dir, key.as_str(), &value) {
+                if Path::new(file).is_relative() && !dir.as_os_str().is_empty() {
+                    value = toml::Value::String(dir.join(file).display().to_string());
+                }
+            }
             self.apply(&key, &value).map_err(|e| InputError(format!("{origin}: {}", e.0)))?;
         }
         Ok(())

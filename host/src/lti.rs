@@ -219,11 +219,13 @@ fn complex(p: Complex<f64>) -> String {
 }
 
 /// A law the board runs, as one f64 state space on its inputs:
-/// x_{k+1} = A x_k + B u_k, demand_k = C x_k + D u_k (the gain included).
+/// x_{k+1} = A x_k + B u_k, demand_k = gain · (C x_k + D u_k).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinearLaw {
     /// The measurements u, in order.
     pub inputs: Vec<Signal>,
+    /// The gain on the output (c_a, g, or a law as data's gain).
+    pub gain: f64,
     /// A, n × n.
     pub a: DMatrix<f64>,
     /// B, n × m.
@@ -260,10 +262,11 @@ impl LinearLaw {
                         let rows = [x1, v1, a1];
                         Self {
                             inputs: vec![Signal::ProbeY, Signal::AccelY],
+                            gain: g,
                             a: DMatrix::from_fn(3, 3, |i, j| rows[i][j]),
                             b: DMatrix::from_fn(3, 2, |i, j| rows[i][3 + j]),
-                            c: DMatrix::from_fn(1, 3, |_, j| -g * v1[j]),
-                            d: DMatrix::from_fn(1, 2, |_, j| -g * v1[3 + j]),
+                            c: DMatrix::from_fn(1, 3, |_, j| -v1[j]),
+                            d: DMatrix::from_fn(1, 2, |_, j| -v1[3 + j]),
                         }
                     }
                     Estimator::Differentiator => {
@@ -274,10 +277,11 @@ impl LinearLaw {
                         // v_{k+1} = p (y − y_{k−1}) − q v.
                         Self {
                             inputs: vec![Signal::ProbeY],
+                            gain: g,
                             a: DMatrix::from_row_slice(2, 2, &[0.0, 0.0, -p, -q]),
                             b: DMatrix::from_row_slice(2, 1, &[1.0, p]),
-                            c: DMatrix::from_row_slice(1, 2, &[g * p, g * q]),
-                            d: DMatrix::from_row_slice(1, 1, &[-g * p]),
+                            c: DMatrix::from_row_slice(1, 2, &[p, q]),
+                            d: DMatrix::from_row_slice(1, 1, &[-p]),
                         }
                     }
                 })
@@ -300,9 +304,9 @@ impl LinearLaw {
                 let mut c = DMatrix::zeros(1, n);
                 let mut d = DMatrix::zeros(1, 1);
                 if depth == 0 {
-                    c[(0, 0)] = -g * p;
-                    c[(0, 1)] = g * q;
-                    d[(0, 0)] = g * p;
+                    c[(0, 0)] = -p;
+                    c[(0, 1)] = q;
+                    d[(0, 0)] = p;
                 } else {
                     // The line's head takes w_k; each slot the one before.
                     a[(2, 0)] = -p;
@@ -311,9 +315,9 @@ impl LinearLaw {
                     for i in 1..depth {
                         a[(2 + i, 1 + i)] = 1.0;
                     }
-                    c[(0, 1 + depth)] = g;
+                    c[(0, 1 + depth)] = 1.0;
                 }
-                Some(Self { inputs: vec![Signal::ProbeY], a, b, c, d })
+                Some(Self { inputs: vec![Signal::ProbeY], gain: g, a, b, c, d })
             }
             LawParams::Lti(l) => {
                 let gain = f64::from(l.gain);
@@ -325,10 +329,11 @@ impl LinearLaw {
                         let n = c.len();
                         Self {
                             inputs,
+                            gain,
                             a: DMatrix::from_row_slice(n, n, &wide(a.as_slice())),
                             b: DMatrix::from_row_slice(n, m, &wide(b.as_slice())),
-                            c: DMatrix::from_row_slice(1, n, &wide(c.as_slice())) * gain,
-                            d: DMatrix::from_row_slice(1, m, &wide(d.as_slice())) * gain,
+                            c: DMatrix::from_row_slice(1, n, &wide(c.as_slice())),
+                            d: DMatrix::from_row_slice(1, m, &wide(d.as_slice())),
                         }
                     }
                     LtiForm::Sections(s) => {
@@ -362,10 +367,11 @@ impl LinearLaw {
                         }
                         Self {
                             inputs,
+                            gain,
                             a,
                             b,
-                            c: DMatrix::from_fn(1, n, |_, j| gain * v_state[j]),
-                            d: DMatrix::from_element(1, 1, gain * v_in),
+                            c: DMatrix::from_fn(1, n, |_, j| v_state[j]),
+                            d: DMatrix::from_element(1, 1, v_in),
                         }
                     }
                 })
@@ -378,8 +384,9 @@ impl LinearLaw {
         self.a.nrows()
     }
 
-    /// The law as a law file (`controller.lti`'s keys, gain 1: the gain is
-    /// in C and D), headed by `comment` lines.
+    /// The law as a law file (`controller.lti`'s keys), headed by
+    /// `comment` lines. Every number is written to round-trip (f64's
+    /// shortest form).
     pub fn to_toml(&self, t: f64, comment: &str) -> String {
         let rows = |m: &DMatrix<f64>| -> String {
             let rows: Vec<String> = (0..m.nrows())
@@ -395,7 +402,7 @@ impl LinearLaw {
             out.push_str(&format!("# {line}\n"));
         }
         out.push_str(&format!("inputs = [{}]\n", names.join(", ")));
-        out.push_str(&format!("dt = {t:e}\ngain = 1.0\n"));
+        out.push_str(&format!("dt = {t:e}\ngain = {:e}\n", self.gain));
         for (k, m) in [("a", &self.a), ("b", &self.b), ("c", &self.c), ("d", &self.d)] {
             out.push_str(&format!("{k} = {}\n", rows(m)));
         }
@@ -481,7 +488,7 @@ mod tests {
             for k in first..400 {
                 let m = sample(k);
                 let got = f64::from(board.step(&m, true, false).demand_n);
-                let want = (&lin.c * &x + &lin.d * u(&m))[0];
+                let want = lin.gain * (&lin.c * &x + &lin.d * u(&m))[0];
                 x = &lin.a * &x + &lin.b * u(&m);
                 worst = worst.max((got - want).abs());
                 scale = scale.max(want.abs());

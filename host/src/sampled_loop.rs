@@ -130,7 +130,7 @@ impl SampledLoop {
                     );
                     let xl = s.rows(l.law, law_states);
                     n.rows_mut(l.law, law_states).copy_from(&(&lin.a * xl + &lin.b * &u));
-                    (&lin.c * xl + &lin.d * &u)[0]
+                    lin.gain * (&lin.c * xl + &lin.d * &u)[0]
                 }
             };
             // Output stage: the demand less its slow mean.

@@ -24,10 +24,10 @@ use shared::stability::{self, Mode, N as PLANT};
 use crate::design::Design;
 use crate::lti::LinearLaw;
 
-/// The open loop from the amplifier's command u_k to the board's command c_k:
-/// s_{k+1} = Φ s_k + Γ u_k, c_k = C s_k (no feedthrough: c_k depends on the
-/// samples of tick k, which u_k does not reach). Closing it (u_k = c_k) gives
-/// the loop that runs.
+/// The open loop from the law's demand u_k (into the output stage) to the
+/// demand c_k the law computes from the samples: s_{k+1} = Φ s_k + Γ u_k,
+/// c_k = C s_k (no feedthrough: c_k depends on the samples of tick k, which
+/// u_k does not reach). Closing it (u_k = c_k) gives the loop that runs.
 #[derive(Clone, Debug)]
 pub struct SampledLoop {
     phi: DMatrix<f64>,
@@ -47,7 +47,7 @@ fn zoh(a: &DMatrix<f64>, b: &DVector<f64>, t: f64) -> (DMatrix<f64>, DVector<f64
     (e.view((0, 0), (n, n)).into_owned(), e.view((0, n), (n, 1)).column(0).into_owned())
 }
 
-/// Where each part of the state sits.
+/// Where each part of the plant map's state sits.
 #[derive(Clone, Copy, Debug)]
 struct Layout {
     /// F_{k−1}, the force of the last period.
@@ -56,15 +56,39 @@ struct Layout {
     actuator: usize,
     /// Queued commands, oldest first: u_{k−d} … u_{k−1}.
     queue: usize,
-    /// The law's own state.
-    law: usize,
     /// The output stage's slow mean.
     dc: usize,
     len: usize,
 }
 
-impl SampledLoop {
-    /// The loop of `design` around the plant of `model`.
+/// The measurements in the order of [`PlantMap`]'s outputs.
+pub const MEASUREMENTS: [Signal; 4] = [Signal::ProbeY, Signal::AccelY, Signal::ProbeX, Signal::AccelX];
+
+/// The loop without its law, one tick at a time: from the law's demand d_k
+/// (N) to the board's measurements m_k ([`MEASUREMENTS`]):
+/// s_{k+1} = Φ s_k + Γ d_k, m_k = C s_k (no feedthrough: the samples of
+/// tick k are taken before its demand exists). The state holds the plant
+/// (Eq. 31 linearised, ZOH over the period), the force of the last period
+/// (what the accelerometer sees), the actuator, the amplifier's queue and
+/// the output stage's DC rejection. What `mill-host linearize` exports and
+/// what a law is designed against.
+#[derive(Clone, Debug)]
+pub struct PlantMap {
+    /// Φ.
+    pub phi: DMatrix<f64>,
+    /// Γ.
+    pub gamma: DVector<f64>,
+    /// C, one row per measurement.
+    pub c: DMatrix<f64>,
+    /// The control period.
+    pub period_s: f64,
+    /// Each state's name.
+    pub states: Vec<String>,
+}
+
+impl PlantMap {
+    /// The map of `design`'s actuator, delays and output stage around the
+    /// plant of `model`.
     pub fn new(design: &Design, model: &Model) -> Self {
         let law = &design.board.law;
         let act = &design.actuator;
@@ -77,6 +101,7 @@ impl SampledLoop {
         b[3] = 1.0 / m;
         let (phi_p, gamma_p) = zoh(&a, &b, t);
         let accel_row: RowDVector<f64> = a.row(3).into_owned();
+        let horizontal_row: RowDVector<f64> = a.row(1).into_owned();
         // Actuator: first order u → F at ω_c, or second order at ω_h, ζ_h
         // (docs/control.md), stepped exactly over its sub-steps.
         let wc = std::f64::consts::TAU * act.bandwidth_hz;
@@ -90,24 +115,20 @@ impl SampledLoop {
         let (phi_a, gamma_a) = zoh(&a_act, &b_act, t / ACTUATOR_SUBSTEPS as f64);
         let na = a_act.nrows();
         let d = act.delay_samples as usize;
-        // The law as one linear map on its inputs (crate::lti::LinearLaw).
-        let linear = LinearLaw::of(&law.law, t);
-        let law_states = linear.as_ref().map_or(0, LinearLaw::order);
         let last_force = PLANT;
         let l = Layout {
             last_force,
             actuator: last_force + 1,
             queue: last_force + 1 + na,
-            law: last_force + 1 + na + d,
-            dc: last_force + 1 + na + d + law_states,
-            len: last_force + 1 + na + d + law_states + 1,
+            dc: last_force + 1 + na + d,
+            len: last_force + 1 + na + d + 1,
         };
         let dc_weight = std::f64::consts::TAU * f64::from(law.output.dc_reject_hz) * t;
-        let horizontal_row: RowDVector<f64> = a.row(1).into_owned();
 
-        // One tick from state s with command u: the next state and c_k. The
-        // map is linear, so its matrices are its values on unit vectors.
-        let tick = |s: &DVector<f64>, u: f64| -> (DVector<f64>, f64) {
+        // One tick from state s with demand u: the next state and the
+        // samples of tick k. The map is linear, so its matrices are its
+        // values on unit vectors.
+        let tick = |s: &DVector<f64>, u: f64| -> (DVector<f64>, [f64; 4]) {
             let mut n = DVector::zeros(l.len);
             let p = s.rows(0, PLANT);
             // 1. The samples of tick k: the probes see the state, the
@@ -115,54 +136,72 @@ impl SampledLoop {
             let y = p[2];
             let ydd = (&accel_row * p)[0] + s[l.last_force] / m;
             let (x, xdd) = (p[0], (&horizontal_row * p)[0]);
-            // 2. The law (shared::control::Law::step, as its linear map).
-            let demand = match &linear {
-                None => 0.0,
-                Some(lin) => {
-                    let u = DVector::from_iterator(
-                        lin.inputs.len(),
-                        lin.inputs.iter().map(|s| match s {
-                            Signal::ProbeY => y,
-                            Signal::AccelY => ydd,
-                            Signal::ProbeX => x,
-                            Signal::AccelX => xdd,
-                        }),
-                    );
-                    let xl = s.rows(l.law, law_states);
-                    n.rows_mut(l.law, law_states).copy_from(&(&lin.a * xl + &lin.b * &u));
-                    lin.gain * (&lin.c * xl + &lin.d * &u)[0]
-                }
-            };
-            // Output stage: the demand less its slow mean.
-            let c = demand - s[l.dc];
+            // 2. The output stage: the demand less its slow mean.
+            let c = u - s[l.dc];
             n[l.dc] = s[l.dc] + dc_weight * c;
             // 3. The amplifier: the command of d ticks ago drives period k.
-            let drive = if d == 0 { u } else { s[l.queue] };
+            let drive = if d == 0 { c } else { s[l.queue] };
             for i in 0..d {
-                n[l.queue + i] = if i + 1 < d { s[l.queue + i + 1] } else { u };
+                n[l.queue + i] = if i + 1 < d { s[l.queue + i + 1] } else { c };
             }
-            let mut x = s.rows(l.actuator, na).into_owned();
-            let mut sum = 0.5 * x[0];
+            let mut xa = s.rows(l.actuator, na).into_owned();
+            let mut sum = 0.5 * xa[0];
             for j in 0..ACTUATOR_SUBSTEPS {
-                x = &phi_a * &x + &gamma_a * drive;
-                sum += if j + 1 == ACTUATOR_SUBSTEPS { 0.5 } else { 1.0 } * x[0];
+                xa = &phi_a * &xa + &gamma_a * drive;
+                sum += if j + 1 == ACTUATOR_SUBSTEPS { 0.5 } else { 1.0 } * xa[0];
             }
             let force = sum / ACTUATOR_SUBSTEPS as f64;
-            n.rows_mut(l.actuator, na).copy_from(&x);
+            n.rows_mut(l.actuator, na).copy_from(&xa);
             // 4. The plant over the period with that force held.
             n.rows_mut(0, PLANT).copy_from(&(&phi_p * p + &gamma_p * force));
             n[l.last_force] = force;
-            (n, c)
+            (n, [y, ydd, x, xdd])
         };
         let mut phi = DMatrix::zeros(l.len, l.len);
-        let mut c = RowDVector::zeros(l.len);
+        let mut c = DMatrix::zeros(MEASUREMENTS.len(), l.len);
         for j in 0..l.len {
             let (next, out) = tick(&DVector::from_fn(l.len, |i, _| f64::from(u8::from(i == j))), 0.0);
             phi.set_column(j, &next);
-            c[j] = out;
+            c.set_column(j, &DVector::from_column_slice(&out));
         }
         let (gamma, _) = tick(&DVector::zeros(l.len), 1.0);
-        Self { phi, gamma, c, period_s: t }
+        let mut states: Vec<String> = ["x_m", "xd_m_s", "y_m", "yd_m_s", "film_dz"].map(String::from).to_vec();
+        states.push("last_force_n".into());
+        states.push("actuator_force_n".into());
+        if na == 2 {
+            states.push("actuator_force_rate_n_s".into());
+        }
+        states.extend((0..d).map(|i| format!("queued_command_{}_n", d - i)));
+        states.push("dc_mean_n".into());
+        Self { phi, gamma, c, period_s: t, states }
+    }
+}
+
+impl SampledLoop {
+    /// The loop of `design` around the plant of `model`: the plant map and
+    /// the law as its linear map ([`LinearLaw`]), broken at the demand.
+    pub fn new(design: &Design, model: &Model) -> Self {
+        let plant = PlantMap::new(design, model);
+        let np = plant.phi.nrows();
+        let law = LinearLaw::of(&design.board.law.law, plant.period_s);
+        let nl = law.as_ref().map_or(0, LinearLaw::order);
+        let n = np + nl;
+        let mut phi = DMatrix::zeros(n, n);
+        phi.view_mut((0, 0), (np, np)).copy_from(&plant.phi);
+        let mut gamma = DVector::zeros(n);
+        gamma.rows_mut(0, np).copy_from(&plant.gamma);
+        let mut c = RowDVector::zeros(n);
+        if let Some(law) = &law {
+            // The law's inputs, as rows of the plant map's outputs.
+            let pick = DMatrix::from_fn(law.inputs.len(), np, |i, j| {
+                plant.c[(MEASUREMENTS.iter().position(|s| *s == law.inputs[i]).unwrap_or(0), j)]
+            });
+            phi.view_mut((np, 0), (nl, np)).copy_from(&(&law.b * &pick));
+            phi.view_mut((np, np), (nl, nl)).copy_from(&law.a);
+            c.columns_mut(0, np).copy_from(&((&law.d * &pick) * law.gain).row(0));
+            c.columns_mut(np, nl).copy_from(&(&law.c * law.gain).row(0));
+        }
+        Self { phi, gamma, c, period_s: plant.period_s }
     }
 
     /// The open loop's frequency response L(e^{jωT}) = −C (zI − Φ)⁻¹ Γ, the

@@ -33,6 +33,10 @@ impl Common {
             crate::output::protect_input(p);
         }
         let sc = Scenario::load(self.scenario.as_deref(), &self.sets)?;
+        // A law file is an input too: no output may replace it.
+        if let Some(f) = &sc.controller.lti.file {
+            crate::output::protect_input(Path::new(f));
+        }
         crate::scenario::explain_plant(&sc, self.scenario.as_deref(), &self.sets)?;
         Ok(sc)
     }

@@ -20,6 +20,8 @@ mod coefficients;
 mod common;
 mod fmu;
 mod keys;
+mod law;
+mod linearize;
 mod regress;
 mod run;
 mod simulate;
@@ -134,6 +136,14 @@ enum Command {
         after_help = "Examples:\n  mill-host fmu --out mill-stand.fmu\n  mill-host fmu --out b7.fmu --set force.b7=1.87e16   # the paper's jump case (reduced model)\n  mill-host fmu --out full.fmu --set sim.model=full\n\nThe scenario (--scenario, --set) is baked in; its plant keys are the FMU's parameters (start values from it). See docs/fmu.md."
     )]
     Fmu(fmu::Args),
+    /// The plant to design a law against: the sampled loop without its law (actuator, delays, sensors) as a discrete state space at the control rate, input the law's demand, outputs the board's measurements; and the continuous plant. JSON.
+    #[command(
+        after_help = "Examples:\n  mill-host linearize --out plant.json\n  mill-host linearize --out plant.json --set actuator.kind=hydraulic\n\nIn Python: p = json.load(open('plant.json'))['discrete']; G = control.ss(p['A'], p['B'], p['C'], p['D'], p['dt']). See docs/control.md."
+    )]
+    Linearize(linearize::Args),
+    /// Laws as data: export a built-in law as a law file (`controller.law = lti`).
+    #[command(subcommand)]
+    Law(law::Args),
     /// Lists every scenario key with its range.
     #[command(after_help = "Examples:\n  mill-host keys\n  mill-host keys | grep fault.")]
     Keys,
@@ -205,6 +215,8 @@ fn dispatch(cmd: Command) -> Result<(), CliError> {
         Command::Bench(a) => bench::main(a),
         Command::Campaign(a) => campaign::main(a),
         Command::Fmu(a) => fmu::main(a),
+        Command::Linearize(a) => linearize::main(a),
+        Command::Law(a) => law::main(a),
         Command::Keys => keys::main(),
     }
 }

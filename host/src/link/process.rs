@@ -271,7 +271,7 @@ impl FirmwareProcess {
             }
         };
         let binary = firmware_binary()?;
-        let mut bytes = [0u8; 256];
+        let mut bytes = [0u8; firmware::stream::CONFIG_MAX];
         let config_bytes =
             postcard::to_slice(board, &mut bytes).map_err(|e| LinkError::local(format!("board config: {e}")))?;
         let mut cmd = Command::new(&binary);

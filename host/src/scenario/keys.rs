@@ -433,7 +433,8 @@ const LAW_FILE_KEYS: [&str; 8] = ["inputs", "a", "b", "c", "d", "sos", "gain", "
 /// Reads a law file and makes it the scenario's law: its keys replace
 /// every `controller.lti` value set before, and `controller.law` is `lti`.
 fn load_law_file(sc: &mut Scenario, path: &str) -> Result<(), InputError> {
-    let text = read_bounded(std::path::Path::new(path))?;
+    let text = read_bounded(std::path::Path::new(path))
+        .map_err(|e| InputError(format!("controller.law_file = {}: {}", clip(path), e.0)))?;
     let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
         InputError(format!("controller.law_file = {}: invalid TOML: {}", clip(path), e.message().replace('\n', " ")))
     })?;

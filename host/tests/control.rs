@@ -206,21 +206,43 @@ fn unstable(sc: &Scenario) -> bool {
     slope > 0.0
 }
 
+/// The velocity law designed for the scenario of `sets` as a law file: the
+/// observer as a state space, the differentiator as one section
+/// p (1 − z⁻¹) / (1 + q z⁻¹) (its Tustin form), the gain c_a.
+fn velocity_as_data(sets: &[String]) -> String {
+    let sc = Scenario::load(None, sets).unwrap();
+    let model = build_model(&sc.plant).unwrap();
+    let d = design(&sc, &model).unwrap();
+    let lin = host::lti::LinearLaw::of(&d.board.law.law, 1e-4).unwrap();
+    if lin.order() == 3 {
+        return lin.to_toml(1.0 / sc.plant.control_rate_hz, "the velocity law with its observer");
+    }
+    // The differentiator's state space: C = (p, q), D = −p (host::lti).
+    let (p, q) = (-lin.d[(0, 0)], lin.c[(0, 1)]);
+    format!("inputs = [\"y_m\"]\ngain = {:e}\nsos = [[{:e}, {:e}, 0.0, 1.0, {:e}, 0.0]]\n", -lin.gain, p, -p, q)
+}
+
 /// The loop's stability limit, predicted from the sampled loop (the gain
 /// margin, and the gain at which the closed-loop spectral radius reaches 1),
 /// against the time domain (the factor on the law's gain at which the run's
-/// vibration stops decaying, bisected): within 0.5 dB for both laws on both
-/// actuators (docs/control.md, "The sampled loop").
+/// vibration stops decaying, bisected): within 0.5 dB for every law on both
+/// actuators, laws as data included (docs/control.md, "The sampled loop").
 #[test]
 fn the_sampled_loop_predicts_the_time_domain_stability_limit_within_half_a_db() {
+    // Laws as data: the velocity law with its observer as one state space
+    // (`mill-host law export`), and with its differentiator as one
+    // second-order section; their gain key is controller.lti.gain.
+    let dir = tempfile::tempdir().unwrap();
     let laws = [
         ("velocity", "observer", "controller.velocity_gain_n_s_m"),
         ("velocity", "differentiator", "controller.velocity_gain_n_s_m"),
         ("delayed-displacement", "observer", "controller.delay_gain_n_m"),
+        ("lti", "observer", "controller.lti.gain"),
+        ("lti", "differentiator", "controller.lti.gain"),
     ];
     for (law, estimator, key) in laws {
         for actuator in ["piezo", "hydraulic"] {
-            let base = vec![
+            let mut base = vec![
                 format!("controller.law={law}"),
                 format!("controller.estimator={estimator}"),
                 format!("actuator.kind={actuator}"),
@@ -230,22 +252,25 @@ fn the_sampled_loop_predicts_the_time_domain_stability_limit_within_half_a_db() 
                 "controller.ramp_s=0".into(),
                 "sim.duration_s=6".into(),
             ];
+            if law == "lti" {
+                base[0] = "controller.law=velocity".into();
+                let file = dir.path().join(format!("{estimator}-{actuator}.toml"));
+                std::fs::write(&file, velocity_as_data(&base)).unwrap();
+                base.push(format!("controller.law_file={}", file.display()));
+            }
             let sc = Scenario::load(None, &base).unwrap();
             let model = build_model(&sc.plant).unwrap();
             let d = design(&sc, &model).unwrap();
             let g = margins(&d, &model);
             let limit = host::sampled_loop::SampledLoop::new(&d, &model).gain_limit(1e4).unwrap();
-            let gain = match law {
-                "velocity" => f64::from(d.board.law.law.gain()),
-                _ => f64::from(d.board.law.law.gain()),
-            };
+            let gain = f64::from(d.board.law.law.gain());
             // Start where the force is well inside the linear range of the
             // loop: far above the DAC's step, far below the limit.
             let a = &d.actuator;
             let force = (0.5 * a.force_limit_n * 50.0 * a.dac_full_scale_n / 32768.0).sqrt();
             let per_m = g.gain_margin
                 * match law {
-                    "velocity" => gain * model.modal.omega2_rad_s,
+                    "velocity" | "lti" => gain * model.modal.omega2_rad_s,
                     _ => gain,
                 };
             let at = |db: f64| {

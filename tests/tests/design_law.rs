@@ -108,6 +108,26 @@ fn a_law_designed_in_python_against_linearize_suppresses_the_resonance() {
     assert!(margins["gain_margin_db"].as_f64().unwrap() > 6.0, "{margins}");
     assert_eq!(margins["closed_loop_stable"], true);
 
+    // Its critical speed (the paper's closure, where the plant has one).
+    let out = mill_host(
+        d,
+        &[
+            "study",
+            "stability",
+            "--over",
+            "mill.roll_speed_m_s=0.3:6:20",
+            "--out",
+            "st",
+            "--set",
+            "force.neutral_point=paper",
+            "--set",
+            "controller.law_file=law.toml",
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("with the law: lti (state space of order 9"), "{text}");
+    assert!(text.contains("with the law: critical speed"), "{text}");
+
     // Its commands, in process and on the board image, against the references:
     // a float64 LQG of 9 states differs from f32 by a few DAC steps (4.5e-4
     // of the peak, measured); the f32 one not at all.
@@ -153,4 +173,33 @@ fn an_exported_built_in_runs_as_the_built_in() {
         worst / lsb
     );
     assert!(worst <= 8.0 * lsb, "{worst} N");
+}
+
+/// Campaigns over laws as data: a grid over `controller.lti.gain`, a list of
+/// law files, the margins as fields; the gain margin falls by 6.02 dB per
+/// doubling of the gain (the law is linear in it).
+#[test]
+fn campaigns_grid_the_gain_and_list_law_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    mill_host(d, &["law", "export", "velocity", "--out", "velocity.toml"]);
+    mill_host(d, &["law", "export", "delayed-displacement", "--out", "delayed.toml"]);
+    std::fs::write(
+        d.join("c.toml"),
+        "[campaign]\nname = \"laws\"\nrun = \"simulate\"\nfields = [\"y_amplitude_m\", \"controller.margins.gain_margin_db\", \"controller.lti.order\"]\n\n[set]\n\"sim.duration_s\" = 0.05\n\n[[cases]]\ngrid = { \"controller.law_file\" = [\"velocity.toml\"], \"controller.lti.gain\" = [1e7, 2e7] }\n[[cases]]\nlist = [{ \"controller.law_file\" = \"delayed.toml\" }]\n",
+    )
+    .unwrap();
+    mill_host(d, &["campaign", "run", "c.toml", "--out", "camp", "--threads", "1"]);
+    mill_host(d, &["campaign", "merge", "camp", "--out", "table.csv"]);
+    let table = std::fs::read_to_string(d.join("table.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = table.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "{table}");
+    let header: Vec<&str> = table.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name} in {table}"));
+    let gm = |r: &[&str]| r[col("controller.margins.gain_margin_db")].parse::<f64>().unwrap();
+    assert!((gm(&rows[0]) - gm(&rows[1]) - 20.0 * 2f64.log10()).abs() < 1e-6, "{table}");
+    assert_eq!(rows[0][col("controller.lti.order")], "3");
+    // The delayed law's line of 11 samples and its washout: 13 states.
+    assert!(rows[2][col("controller.lti.order")].parse::<usize>().unwrap() > 2, "{table}");
+    assert!(rows.iter().all(|r| r[col("status")] == "ok"), "{table}");
 }

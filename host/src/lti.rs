@@ -28,6 +28,10 @@ const DT_TOLERANCE: f64 = 1e-9;
 /// thing wrong with it: the key or entry and what is allowed.
 pub fn board_law(spec: &LtiSpec, period_s: f64) -> Result<LtiConfig, InputError> {
     let bad = |s: String| Err(InputError(s));
+    let state_space = spec.a.is_some() || spec.b.is_some() || spec.c.is_some() || spec.d.is_some();
+    if spec.sos.is_none() && !state_space {
+        return bad("controller.law = lti: needs controller.lti.a, b, c (a state space), controller.lti.sos (sections) or controller.law_file".into());
+    }
     let m = spec.inputs.len();
     if m == 0 {
         return bad(format!(
@@ -45,7 +49,6 @@ pub fn board_law(spec: &LtiSpec, period_s: f64) -> Result<LtiConfig, InputError>
             ));
         }
     }
-    let state_space = spec.a.is_some() || spec.b.is_some() || spec.c.is_some() || spec.d.is_some();
     let inputs = Entries::from_slice(&spec.inputs).ok_or_else(|| {
         InputError(format!("controller.lti.inputs: {m} inputs, the board reads at most {INPUTS_MAX}"))
     })?;
@@ -53,11 +56,9 @@ pub fn board_law(spec: &LtiSpec, period_s: f64) -> Result<LtiConfig, InputError>
         (Some(_), true) => {
             return bad("controller.lti: give a, b, c (and d) for a state space or sos for sections, not both".into())
         }
-        (None, false) => {
-            return bad("controller.law = lti: needs controller.lti.a, b, c (a state space), controller.lti.sos (sections) or controller.law_file".into())
-        }
         (Some(sos), false) => sections(sos, m)?,
-        (None, true) => state_space_form(spec, m)?,
+        // Neither was refused above.
+        (None, _) => state_space_form(spec, m)?,
     };
     let law = LtiConfig { inputs, gain: spec.gain as f32, form };
     check_rounding(spec, &law)?;

@@ -9,6 +9,9 @@ use serde_json::Value;
 // The fault table's later rows, beside these (one test target).
 #[path = "cli/faults.rs"]
 mod faults;
+// Laws as data: bad inputs, linearize, law export.
+#[path = "cli/laws.rs"]
+mod laws;
 
 fn mill(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mill-host")).args(args).output().expect("mill-host runs")

@@ -14,6 +14,7 @@ pub mod design;
 pub mod fmu;
 pub mod hopf;
 pub mod internal_resonance;
+pub mod linalg;
 pub mod linearize;
 pub mod link;
 pub mod lti;

@@ -241,7 +241,7 @@ mod tests {
                 m[(np + i, np + j)] = law.a[(i, j)];
             }
         }
-        let mut mine: Vec<f64> = crate::sampled_loop::eigenvalues(m).unwrap().iter().map(|z| z.norm()).collect();
+        let mut mine: Vec<f64> = crate::linalg::eigenvalues(m).unwrap().iter().map(|z| z.norm()).collect();
         let mut theirs: Vec<f64> = crate::sampled_loop::SampledLoop::new(&d, &model)
             .closed_loop_eigenvalues(1.0)
             .unwrap()

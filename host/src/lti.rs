@@ -10,7 +10,7 @@ use shared::control::lti::{Entries, LtiConfig, LtiForm, Section, Signal, INPUTS_
 use shared::control::{Estimator, LawParams};
 use shared::Words;
 
-use crate::sampled_loop::eigenvalues;
+use crate::linalg::eigenvalues;
 use crate::scenario::{InputError, LtiSpec};
 use crate::text::short_number;
 
@@ -146,9 +146,12 @@ fn sections(sos: &[Vec<f64>], m: usize) -> Result<LtiForm, InputError> {
     Ok(LtiForm::Sections(Entries::from_slice(&out).unwrap_or_default()))
 }
 
+/// Poles of a discrete law.
+type Poles = Vec<Complex<f64>>;
+
 /// The law's poles as written (f64) and as the board runs them (its f32
 /// values widened): the state matrix's eigenvalues, or each section's two.
-fn poles(spec: &LtiSpec, law: &LtiConfig) -> Option<(Vec<Complex<f64>>, Vec<Complex<f64>>)> {
+fn poles(spec: &LtiSpec, law: &LtiConfig) -> Option<(Poles, Poles)> {
     match &law.form {
         LtiForm::StateSpace { a, c, .. } => {
             let n = c.len();

@@ -22,6 +22,7 @@ use shared::plant::Model;
 use shared::stability::{self, Mode, N as PLANT};
 
 use crate::design::Design;
+use crate::linalg::eigenvalues;
 use crate::lti::LinearLaw;
 
 /// The open loop from the law's demand u_k (into the output stage) to the
@@ -350,56 +351,6 @@ impl SampledLoop {
         }
         out
     }
-}
-
-/// Eigenvalues of a real square matrix: diagonal balancing by powers of two
-/// (exact; the state mixes metres and meganewtons), then nalgebra's real Schur
-/// form.
-pub(crate) fn eigenvalues(mut m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
-    let n = m.nrows();
-    if m.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    // Parlett–Reinsch: scale row and column i until their norms balance.
-    for _ in 0..100 {
-        let mut done = true;
-        for i in 0..n {
-            let (mut c, mut r) = (0.0, 0.0);
-            for j in 0..n {
-                if j != i {
-                    c += m[(j, i)].abs();
-                    r += m[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let mut f = 1.0;
-            let s = c + r;
-            while c < r / 2.0 {
-                c *= 2.0;
-                r /= 2.0;
-                f *= 2.0;
-            }
-            while c >= r * 2.0 {
-                c /= 2.0;
-                r *= 2.0;
-                f /= 2.0;
-            }
-            if (c + r) < 0.95 * s {
-                done = false;
-                for j in 0..n {
-                    m[(i, j)] /= f;
-                    m[(j, i)] *= f;
-                }
-            }
-        }
-        if done {
-            break;
-        }
-    }
-    let schur = nalgebra::Schur::try_new(m, f64::EPSILON, 10_000)?;
-    Some(schur.complex_eigenvalues().iter().copied().collect())
 }
 
 /// Stability margins of the vertical loop, from its frequency response.

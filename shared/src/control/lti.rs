@@ -153,6 +153,8 @@ impl<'de, T: Copy + Default + Deserialize<'de>, const N: usize> Deserialize<'de>
 pub type Section = [f32; 5];
 
 /// The law's realization.
+// No heap on the board to box the state space in; one lives per board.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum LtiForm {
     /// x_{k+1} = A x_k + B u_k, y_k = C x_k + D u_k; matrices row-major,

@@ -74,6 +74,8 @@ pub enum Detection {
 crate::words!(Detection { Off => "off", On => "on" });
 
 /// The law that runs, with its own parameters.
+// No heap on the board to box a law as data in; one lives per board.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum LawParams {
     /// No control force.
@@ -206,6 +208,8 @@ pub struct ConfigError {
 }
 
 /// The state of the law that runs.
+// No heap on the board to box the delay line in; one lives per board.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum LawState {
     Off,

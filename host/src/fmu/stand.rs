@@ -330,12 +330,18 @@ impl Stand {
                 _ => Err(Failure::error(format!("{} is not a Real", v.name))),
             },
             Role::Output(o) => {
-                self.require_phase(
-                    "reading an output",
-                    &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
-                )?;
-                let run = self.ensure_run()?;
-                run.output(o).map_err(Failure::error)
+                // An importer reads every output after every step: the run
+                // built and the phase allowed is the one path kept short.
+                match (&self.run, self.phase) {
+                    (Some(run), Phase::StepComplete) => run.output(o),
+                    _ => {
+                        self.require_phase(
+                            "reading an output",
+                            &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
+                        )?;
+                        self.ensure_run()?.output(o)
+                    }
+                }
             }
         }
     }
@@ -515,7 +521,7 @@ impl Run {
         Ok(())
     }
 
-    fn output(&self, o: Output) -> std::result::Result<f64, String> {
+    fn output(&self, o: Output) -> Result<f64> {
         let s = self.plant.state();
         let fs = self.sensors.full_scale();
         // ADC codes back to SI as the board and the trace do (f32).
@@ -539,7 +545,7 @@ impl Run {
             Output::XddMeas => si(CH_ACCEL_X),
             Output::YddMeas => si(CH_ACCEL_Y),
             Output::RollingForce | Output::HorizontalForce => {
-                let q = self.forces()?;
+                let q = self.forces().map_err(Failure::error)?;
                 if o == Output::RollingForce {
                     q[1]
                 } else {

@@ -64,16 +64,61 @@ pub fn stale(built: &Path, sources: &[PathBuf]) -> bool {
     })
 }
 
+/// Why an artifact cannot be had: not there and no workspace to build it
+/// in, or the build failed or was stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ArtifactError {
+    /// The running executable's path is unknown.
+    #[error("cannot locate mill-host: {0}")]
+    NoExe(std::io::Error),
+    /// Not beside mill-host (before a build, or after one).
+    #[error("{file} {}not found beside {}; set {env}", if *built { "built but " } else { "" }, beside.display())]
+    NotFound {
+        /// The artifact's file name.
+        file: &'static str,
+        /// The executable it was looked for beside.
+        beside: PathBuf,
+        /// The environment variable that names it.
+        env: &'static str,
+        /// Whether a build ran first.
+        built: bool,
+    },
+    /// cargo could not be started.
+    #[error("{file} not found beside {} and cargo failed to start: {source}", beside.display())]
+    NoCargo {
+        /// The artifact's file name.
+        file: &'static str,
+        /// The executable it was looked for beside.
+        beside: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The stop flag was set during the build.
+    #[error("interrupted while building {0}")]
+    Interrupted(&'static str),
+    /// Waiting for cargo failed.
+    #[error("waiting for cargo building {file}: {source}")]
+    Wait {
+        /// The artifact's file name.
+        file: &'static str,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// cargo failed (its output says why).
+    #[error("building {0} failed (see the cargo output above)")]
+    Failed(&'static str),
+}
+
 impl Artifact {
     /// The file: the environment's, or the one beside mill-host, built with
     /// cargo when missing or older than its sources (when the workspace it
     /// was built from is still there). `stop` set while cargo builds stops
     /// the build (the process's Ctrl-C, `crate::stop::INTERRUPTED`).
-    pub fn locate(&self, stop: &AtomicBool) -> Result<PathBuf, String> {
+    pub fn locate(&self, stop: &AtomicBool) -> Result<PathBuf, ArtifactError> {
         if let Some(p) = std::env::var_os(self.env) {
             return Ok(PathBuf::from(p));
         }
-        let exe = std::env::current_exe().map_err(|e| format!("cannot locate mill-host: {e}"))?;
+        let exe = std::env::current_exe().map_err(ArtifactError::NoExe)?;
         let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
         // Integration tests run from target/<profile>/deps.
         let candidates = [dir.join(self.file), dir.join("..").join(self.file)];
@@ -87,7 +132,7 @@ impl Artifact {
         match &found {
             Some(p) if !workspace.join("Cargo.toml").is_file() || !stale(p, &sources) => return Ok(p.clone()),
             None if !workspace.join("Cargo.toml").is_file() => {
-                return Err(format!("{} not found beside {}; set {}", self.file, exe.display(), self.env))
+                return Err(ArtifactError::NotFound { file: self.file, beside: exe, env: self.env, built: false })
             }
             _ => {}
         }
@@ -100,9 +145,8 @@ impl Artifact {
         if release {
             cmd.arg("--release");
         }
-        let mut child = cmd
-            .spawn()
-            .map_err(|e| format!("{} not found beside {} and cargo failed to start: {e}", self.file, exe.display()))?;
+        let mut child =
+            cmd.spawn().map_err(|e| ArtifactError::NoCargo { file: self.file, beside: exe.clone(), source: e })?;
         // Ctrl-C stops the build too (a run under way checks the flag only
         // once the build is done).
         let status = loop {
@@ -111,18 +155,20 @@ impl Artifact {
                 Ok(None) if stop.load(Ordering::Relaxed) => {
                     let _ = child.kill();
                     let _ = child.wait();
-                    return Err(format!("interrupted while building {}", self.file));
+                    return Err(ArtifactError::Interrupted(self.file));
                 }
                 Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
-                Err(e) => return Err(format!("waiting for cargo building {}: {e}", self.file)),
+                Err(e) => return Err(ArtifactError::Wait { file: self.file, source: e }),
             }
         };
         if !status.success() {
-            return Err(format!("building {} failed (see the cargo output above)", self.file));
+            return Err(ArtifactError::Failed(self.file));
         }
-        candidates
-            .into_iter()
-            .find(|p| p.is_file())
-            .ok_or_else(|| format!("{} built but not found beside {}; set {}", self.file, exe.display(), self.env))
+        candidates.into_iter().find(|p| p.is_file()).ok_or(ArtifactError::NotFound {
+            file: self.file,
+            beside: exe,
+            env: self.env,
+            built: true,
+        })
     }
 }

@@ -18,6 +18,34 @@ use shared::Axis;
 /// Time plots keep at most this many points a series.
 const MAX_POINTS: usize = 4000;
 
+/// Why a text is not a trace a run wrote.
+#[derive(Debug, thiserror::Error)]
+pub enum TraceError {
+    /// The header is not [`TraceRow::COLUMNS`].
+    #[error("not a trace (header {0:?})")]
+    NotATrace(Vec<String>),
+    /// A row with other than the header's number of fields.
+    #[error("line {line}: {fields} fields, the header has {width}")]
+    Ragged {
+        /// Its line (the header is line 1).
+        line: usize,
+        /// Its fields.
+        fields: usize,
+        /// The header's.
+        width: usize,
+    },
+    /// A field that is not a number.
+    #[error("line {line}: {name} = {field:?} is not a number")]
+    NotANumber {
+        /// Its line.
+        line: usize,
+        /// Its column.
+        name: &'static str,
+        /// The text.
+        field: String,
+    },
+}
+
 /// One run's trace, by column.
 pub struct Trace {
     /// Legend label ("control off", …).
@@ -35,11 +63,11 @@ impl Trace {
     }
 
     /// [`Trace::read`] of the text of a trace.
-    pub fn parse(text: &str, label: &str) -> Result<Self, String> {
+    pub fn parse(text: &str, label: &str) -> Result<Self, TraceError> {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
         if header != TraceRow::COLUMNS {
-            return Err(format!("not a trace (header {header:?})"));
+            return Err(TraceError::NotATrace(header.into_iter().map(String::from).collect()));
         }
         let width = TraceRow::COLUMNS.len();
         let mut columns = vec![Vec::new(); width];
@@ -48,11 +76,14 @@ impl Trace {
             let line_no = n + 2;
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != width {
-                return Err(format!("line {line_no}: {} fields, the header has {width}", fields.len()));
+                return Err(TraceError::Ragged { line: line_no, fields: fields.len(), width });
             }
             for ((col, field), name) in columns.iter_mut().zip(fields).zip(TraceRow::COLUMNS) {
-                let v =
-                    field.trim().parse().map_err(|_| format!("line {line_no}: {name} = {field:?} is not a number"))?;
+                let v = field.trim().parse().map_err(|_| TraceError::NotANumber {
+                    line: line_no,
+                    name,
+                    field: field.to_owned(),
+                })?;
                 col.push(v);
             }
         }
@@ -503,14 +534,14 @@ mod tests {
         text.push_str(&short[..short.rfind(',').unwrap()]);
         text.push('\n');
         text.push_str(&row(3e-4));
-        let e = Trace::parse(&text, "x").err().unwrap();
+        let e = Trace::parse(&text, "x").err().unwrap().to_string();
         assert!(e.starts_with("line 4:") && e.contains("fields"), "{e}");
         // One field too many.
         let text = format!("{}\n{},0.0\n", header(), row(0.0));
-        assert!(Trace::parse(&text, "x").err().unwrap().starts_with("line 2:"));
+        assert!(Trace::parse(&text, "x").err().unwrap().to_string().starts_with("line 2:"));
         // A field that is not a number.
         let text = format!("{}\n{}\n", header(), row(0.0).replacen("0.0", "x", 1));
-        assert!(Trace::parse(&text, "x").err().unwrap().contains("is not a number"));
+        assert!(Trace::parse(&text, "x").err().unwrap().to_string().contains("is not a number"));
     }
 
     /// Fig. 6a: one curve a quarter of the last drive period, z_c at the

@@ -29,6 +29,8 @@ use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+use crate::text::io_reason;
+
 /// Where runs without a folder go.
 pub const RUNS: &str = "runs";
 
@@ -42,13 +44,80 @@ pub fn stamp(unix_s: u64) -> String {
         .map_or_else(|| "19700101-000000".into(), |t| t.format("%Y%m%d-%H%M%S").to_string())
 }
 
-fn failed(dir: &Path, e: &io::Error) -> String {
-    format!("cannot create the run folder {}: {}", dir.display(), crate::text::io_reason(e))
+/// Why a run folder cannot be had or finished: the folder the user chose
+/// refused (it is not a folder, holds the user's files, is in use), or a
+/// file-system call on it failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    /// The path named is a file, not a folder.
+    #[error("{}: not a folder (the run's files go into a folder)", .0.display())]
+    NotAFolder(PathBuf),
+    /// The folder cannot be created or opened.
+    #[error("cannot create the run folder {}: {}", dir.display(), io_reason(source))]
+    Create {
+        /// The folder.
+        dir: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The folder's lock cannot be taken (other than being held).
+    #[error("cannot lock the run folder {}: {}", dir.display(), io_reason(source))]
+    Lock {
+        /// The folder.
+        dir: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// A live run holds the folder.
+    #[error("{}: in use by a live run (pid {pid}); wait for it to end or choose another folder", dir.display())]
+    InUse {
+        /// The folder.
+        dir: PathBuf,
+        /// The live run's pid, or "unknown".
+        pid: String,
+    },
+    /// The folder holds files under the run's names that no earlier run wrote.
+    #[error("{}: holds {names} that no earlier run in it wrote ({MANIFEST} does not list them): the run would write over them; move them or choose another folder", dir.display())]
+    Theirs {
+        /// The folder.
+        dir: PathBuf,
+        /// Their names, comma-separated.
+        names: String,
+    },
+    /// The manifest's name is taken by something that is not a regular file.
+    #[error("{}: not a manifest written by mill-host (not a regular file); move it or choose another folder", .0.display())]
+    NotAManifest(PathBuf),
+    /// A file of the folder cannot be read, removed or written.
+    #[error("cannot {action} {}{}: {}", path.display(), if *earlier { " of an earlier run" } else { "" }, io_reason(source))]
+    File {
+        /// "read", "remove", "write".
+        action: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// A file an earlier run listed (not the manifest).
+        earlier: bool,
+        /// Why.
+        source: io::Error,
+    },
+    /// A file the run wrote was removed before its end.
+    #[error("{}: written by this run but gone by its end (removed during the run)", .0.display())]
+    Gone(PathBuf),
+}
+
+type Result<T> = std::result::Result<T, RunDirError>;
+
+fn failed(dir: &Path, e: io::Error) -> RunDirError {
+    RunDirError::Create { dir: dir.to_path_buf(), source: e }
+}
+
+fn file(action: &'static str, path: &Path, earlier: bool) -> impl FnOnce(io::Error) -> RunDirError {
+    let path = path.to_path_buf();
+    move |source| RunDirError::File { action, path, earlier, source }
 }
 
 /// Claims a new folder `root/run-STAMP`, or `-2`, `-3`, … when taken.
-pub fn create_unique_dir(root: &Path, stamp: &str) -> Result<PathBuf, String> {
-    std::fs::create_dir_all(root).map_err(|e| failed(root, &e))?;
+pub fn create_unique_dir(root: &Path, stamp: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(root).map_err(|e| failed(root, e))?;
     for n in 1u32.. {
         let dir = match n {
             1 => root.join(format!("run-{stamp}")),
@@ -60,7 +129,7 @@ pub fn create_unique_dir(root: &Path, stamp: &str) -> Result<PathBuf, String> {
                 return Ok(dir);
             }
             Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(failed(&dir, &e)),
+            Err(e) => return Err(failed(&dir, e)),
         }
     }
     unreachable!("more than 2^32 runs in one second")
@@ -91,13 +160,13 @@ fn products() -> impl Iterator<Item = &'static str> {
 /// write before it starts, so that even a killed run's files go with the
 /// next run. `named`: those of them the user named as an output (`--out`),
 /// which may replace a file of the user's.
-pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -> Result<PathBuf, String> {
+pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -> Result<PathBuf> {
     let dir = match explicit {
         Some(dir) => {
             if dir.exists() && !dir.is_dir() {
-                return Err(format!("{}: not a folder (the run's files go into a folder)", dir.display()));
+                return Err(RunDirError::NotAFolder(dir.to_path_buf()));
             }
-            std::fs::create_dir_all(dir).map_err(|e| failed(dir, &e))?;
+            std::fs::create_dir_all(dir).map_err(|e| failed(dir, e))?;
             dir.to_path_buf()
         }
         None => {
@@ -127,11 +196,7 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -
             .filter(|n| !named.contains(n) && std::fs::symlink_metadata(dir.join(n)).is_ok() && !own(n))
             .collect();
         if !theirs.is_empty() {
-            return Err(format!(
-                "{}: holds {} that no earlier run in it wrote ({MANIFEST} does not list them): the run would write over them; move them or choose another folder",
-                dir.display(),
-                theirs.join(", ")
-            ));
+            return Err(RunDirError::Theirs { dir, names: theirs.join(", ") });
         }
         remove_earlier_run(&dir, &earlier)?;
     }
@@ -145,10 +210,10 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -
 static HELD: Mutex<Vec<(u64, u64, File)>> = Mutex::new(Vec::new());
 
 /// Takes the folder's exclusive lock, or says which live run holds it.
-fn hold(dir: &Path) -> Result<(), String> {
+fn hold(dir: &Path) -> Result<()> {
     use std::os::fd::AsRawFd;
-    let f = File::open(dir).map_err(|e| failed(dir, &e))?;
-    let m = f.metadata().map_err(|e| failed(dir, &e))?;
+    let f = File::open(dir).map_err(|e| failed(dir, e))?;
+    let m = f.metadata().map_err(|e| failed(dir, e))?;
     let mut held = HELD.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     if held.iter().any(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
         return Ok(());
@@ -157,13 +222,10 @@ fn hold(dir: &Path) -> Result<(), String> {
     if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let e = io::Error::last_os_error();
         if e.kind() != io::ErrorKind::WouldBlock {
-            return Err(format!("cannot lock the run folder {}: {}", dir.display(), crate::text::io_reason(&e)));
+            return Err(RunDirError::Lock { dir: dir.to_path_buf(), source: e });
         }
         let pid = holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
-        return Err(format!(
-            "{}: in use by a live run (pid {pid}); wait for it to end or choose another folder",
-            dir.display()
-        ));
+        return Err(RunDirError::InUse { dir: dir.to_path_buf(), pid });
     }
     held.push((m.dev(), m.ino(), f));
     Ok(())
@@ -184,20 +246,14 @@ fn holder(ino: u64) -> Option<u32> {
 
 /// The names the folder's manifest lists (none without one). A manifest
 /// that is not a regular file is not this module's: refused, not followed.
-fn earlier_run(dir: &Path) -> Result<Vec<String>, String> {
+fn earlier_run(dir: &Path) -> Result<Vec<String>> {
     let manifest = dir.join(MANIFEST);
     match std::fs::symlink_metadata(&manifest) {
-        Ok(m) if !m.is_file() => {
-            return Err(format!(
-                "{}: not a manifest written by mill-host (not a regular file); move it or choose another folder",
-                manifest.display()
-            ))
-        }
+        Ok(m) if !m.is_file() => return Err(RunDirError::NotAManifest(manifest)),
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Vec::new()),
         _ => {}
     }
-    let text = std::fs::read_to_string(&manifest)
-        .map_err(|e| format!("cannot read {}: {}", manifest.display(), crate::text::io_reason(&e)))?;
+    let text = std::fs::read_to_string(&manifest).map_err(file("read", &manifest, false))?;
     // A name with a separator or a dot-dot is no file this module wrote.
     Ok(text
         .lines()
@@ -209,34 +265,32 @@ fn earlier_run(dir: &Path) -> Result<Vec<String>, String> {
 
 /// Removes the files an earlier run's manifest listed (`earlier`: plain
 /// names in `dir`, regular files only), then the manifest.
-fn remove_earlier_run(dir: &Path, earlier: &[String]) -> Result<(), String> {
+fn remove_earlier_run(dir: &Path, earlier: &[String]) -> Result<()> {
     for name in earlier {
         let p = dir.join(name);
         if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
-            std::fs::remove_file(&p).map_err(|e| {
-                format!("cannot remove {} of an earlier run: {}", p.display(), crate::text::io_reason(&e))
-            })?;
+            std::fs::remove_file(&p).map_err(file("remove", &p, true))?;
         }
     }
     let manifest = dir.join(MANIFEST);
     std::fs::remove_file(&manifest)
         .or_else(|e| if e.kind() == io::ErrorKind::NotFound { Ok(()) } else { Err(e) })
-        .map_err(|e| format!("cannot remove {}: {}", manifest.display(), crate::text::io_reason(&e)))
+        .map_err(file("remove", &manifest, false))
 }
 
-fn write_manifest(dir: &Path, names: &[String]) -> Result<(), String> {
+fn write_manifest(dir: &Path, names: &[String]) -> Result<()> {
     let mut text = names.join("\n");
     text.push('\n');
-    crate::output::AtomicFile::write_all(&dir.join(MANIFEST), &text)
-        .map_err(|e| format!("cannot write {}: {}", dir.join(MANIFEST).display(), crate::text::io_reason(&e)))
+    let manifest = dir.join(MANIFEST);
+    crate::output::AtomicFile::write_all(&manifest, &text).map_err(file("write", &manifest, false))
 }
 
 /// At the end of a successful run: the manifest lists what it wrote
 /// (`written`, paths in `dir`).
-pub fn finish_run_dir(dir: &Path, written: &[PathBuf]) -> Result<(), String> {
+pub fn finish_run_dir(dir: &Path, written: &[PathBuf]) -> Result<()> {
     // A run never reports a file that is not there (removed by hand during the run).
     if let Some(gone) = written.iter().find(|p| std::fs::symlink_metadata(p).is_err()) {
-        return Err(format!("{}: written by this run but gone by its end (removed during the run)", gone.display()));
+        return Err(RunDirError::Gone(gone.clone()));
     }
     // A trace written elsewhere (`simulate --out X --report DIR`) is not the folder's.
     let names: Vec<String> = written

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use super::{Campaign, Case, RunKind};
+use super::{Campaign, CampaignError, Case, RunKind};
 use crate::scenario::{InputError, Scenario};
 use crate::sim;
 
@@ -64,26 +64,25 @@ pub fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), InputError> {
 }
 
 /// One case's summary as JSON.
-pub fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, String> {
-    let value = |v: Result<Value, serde_json::Error>| v.map_err(|e| e.to_string());
+pub fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, CampaignError> {
     match kind {
         RunKind::Simulate => {
-            let s = sim::simulate_inproc(sc, None).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(crate::summary::Summary::new(sc, &s, None)))
+            let s = sim::simulate_inproc(sc, None)?;
+            Ok(serde_json::to_value(crate::summary::Summary::new(sc, &s, None))?)
         }
         RunKind::Afc { axis, sigma } => {
-            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
-            let (_, s) = crate::curve::afc(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(s))
+            let sigmas = crate::text::parse_range(sigma)?;
+            let (_, s) = crate::curve::afc(sc, *axis, &sigmas, Path::new("-"))?;
+            Ok(serde_json::to_value(s)?)
         }
         RunKind::Sweep { axis, sigma } => {
-            let sigmas = crate::text::parse_range(sigma).map_err(|e| e.0)?;
-            let (_, _, s) = crate::curve::sweep(sc, *axis, &sigmas, Path::new("-")).map_err(|e| e.to_string())?;
-            value(serde_json::to_value(s))
+            let sigmas = crate::text::parse_range(sigma)?;
+            let (_, _, s) = crate::curve::sweep(sc, *axis, &sigmas, Path::new("-"))?;
+            Ok(serde_json::to_value(s)?)
         }
         RunKind::Regress { golden } => {
             let name = case.overrides.first().map(|(_, v)| v.clone()).unwrap_or_default();
-            let (digest, _) = crate::regress::fingerprint(sc).map_err(|e| e.to_string())?;
+            let (digest, _) = crate::regress::fingerprint(sc)?;
             let want = crate::regress::golden_digest(&golden.join(format!("{name}.json")));
             let verdict = match &want {
                 Some(w) if *w == digest => "pass",

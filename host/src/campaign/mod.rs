@@ -16,6 +16,7 @@
 //! The format and the contracts are in `docs/campaigns.md`.
 
 pub mod case;
+mod error;
 pub mod merge;
 pub mod plan;
 pub mod shard;
@@ -23,6 +24,7 @@ pub mod slurm;
 pub mod store;
 pub mod worker;
 
+pub use error::{CampaignError, SlurmError};
 pub use plan::{Campaign, Case, RunKind};
 pub use shard::Shard;
 

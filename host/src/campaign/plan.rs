@@ -260,10 +260,13 @@ fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
 /// limit, the controller's timing). Building the plant is the costly part:
 /// it is done once per distinct plant (`built`), as a grid over controller
 /// keys shares one.
-fn preflight(sc: &Scenario, built: &mut std::collections::HashMap<String, Result<(), String>>) -> Result<(), String> {
+fn preflight(
+    sc: &Scenario,
+    built: &mut std::collections::HashMap<String, Result<(), InputError>>,
+) -> Result<(), InputError> {
     let plant = format!("{:?}", sc.plant);
-    built.entry(plant).or_insert_with(|| crate::sim::build_plant(&sc.plant).map(|_| ()).map_err(|e| e.0)).clone()?;
-    crate::sim::check_controller_timing(sc).map_err(|e| e.0)
+    built.entry(plant).or_insert_with(|| crate::sim::build_plant(&sc.plant).map(|_| ())).clone()?;
+    crate::sim::check_controller_timing(sc)
 }
 
 impl Campaign {

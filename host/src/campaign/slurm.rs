@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+pub use super::error::SlurmError;
 use super::store::Store;
 use super::{Campaign, Shard};
 
@@ -28,19 +29,19 @@ pub struct SubmitOptions {
 }
 
 /// A Slurm command that failed, in one line with the command.
-fn failed(cmd: &Command, why: &str) -> String {
+fn failed(cmd: &Command, why: &str) -> SlurmError {
     let args: Vec<String> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
     let text = why.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ");
-    format!("{} {}: {text}", cmd.get_program().to_string_lossy(), args.join(" "))
+    SlurmError::Command { command: format!("{} {}", cmd.get_program().to_string_lossy(), args.join(" ")), said: text }
 }
 
 /// Runs a Slurm command; its stdout, or one line naming it and its error.
-pub fn slurm(program: &str, args: &[&str]) -> Result<String, String> {
+pub fn slurm(program: &str, args: &[&str]) -> Result<String, SlurmError> {
     let mut cmd = Command::new(program);
     cmd.args(args);
     let out = cmd.output().map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
-            format!("{program} not found: install Slurm (Debian: slurm-wlm) or run the shards yourself with `mill-host campaign run FILE --out DIR --shard I/N`")
+            SlurmError::NotInstalled(program.to_owned())
         } else {
             failed(&cmd, &e.to_string())
         }
@@ -122,12 +123,13 @@ pub fn submit(
     file: &Path,
     exe: &Path,
     o: &SubmitOptions,
-) -> Result<Option<String>, String> {
-    let dir = store.dir().canonicalize().map_err(|e| format!("{}: {e}", store.dir().display()))?;
-    let file = file.canonicalize().map_err(|e| format!("{}: {e}", file.display()))?;
+) -> Result<Option<String>, SlurmError> {
+    let dir =
+        store.dir().canonicalize().map_err(|source| SlurmError::Path { path: store.dir().to_path_buf(), source })?;
+    let file = file.canonicalize().map_err(|source| SlurmError::Path { path: file.to_path_buf(), source })?;
     let path: PathBuf = dir.join("campaign.sbatch");
     crate::output::AtomicFile::write_all(&path, &script(c, &file, &dir, exe, o))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        .map_err(|source| SlurmError::Script { path: path.clone(), source })?;
     let shards = shards_to_run(c, store, o.array_tasks);
     if shards.is_empty() {
         return Ok(None);
@@ -137,17 +139,17 @@ pub fn submit(
     // `--parsable` prints "JOBID" or "JOBID;CLUSTER".
     let id = out.trim().split(';').next().unwrap_or("").to_string();
     if id.is_empty() || !id.chars().all(|ch| ch.is_ascii_digit()) {
-        return Err(format!("sbatch answered {:?}, not a job id", out.trim()));
+        return Err(SlurmError::NoJobId(out.trim().to_owned()));
     }
     Ok(Some(id))
 }
 
 /// Tasks of a job still pending or running (`squeue`).
-pub fn active_tasks(job: &str) -> Result<usize, String> {
+pub fn active_tasks(job: &str) -> Result<usize, SlurmError> {
     match slurm("squeue", &["-h", "-j", job, "-o", "%i %T"]) {
         Ok(out) => Ok(out.lines().filter(|l| !l.trim().is_empty()).count()),
         // A job that ended a while ago is no longer known to squeue.
-        Err(e) if e.contains("Invalid job id") => Ok(0),
+        Err(e) if e.said("Invalid job id") => Ok(0),
         Err(e) => Err(e),
     }
 }
@@ -155,10 +157,10 @@ pub fn active_tasks(job: &str) -> Result<usize, String> {
 /// How the tasks of a finished job ended: `(task, state)` of every task
 /// that did not complete. From `sacct`; on a cluster without accounting,
 /// from `scontrol show job` (which knows a job for `MinJobAge` after it ends).
-pub fn unfinished_tasks(job: &str) -> Result<Vec<(String, String)>, String> {
+pub fn unfinished_tasks(job: &str) -> Result<Vec<(String, String)>, SlurmError> {
     let rows: Vec<(String, String)> = match slurm("sacct", &["-n", "-P", "-X", "-j", job, "-o", "JobID,State"]) {
         Ok(out) => out.lines().filter_map(|l| l.split_once('|')).map(|(a, b)| (a.into(), b.into())).collect(),
-        Err(e) if e.contains("accounting storage is disabled") => {
+        Err(e) if e.said("accounting storage is disabled") => {
             let out = slurm("scontrol", &["show", "job", "-o", job])?;
             out.lines()
                 .map(|l| {
@@ -175,7 +177,7 @@ pub fn unfinished_tasks(job: &str) -> Result<Vec<(String, String)>, String> {
 
 /// Waits until the job has no task left in the queue, calling `tick` with
 /// the tasks still active every `every`; stops early when `stop` says so.
-pub fn wait(job: &str, every: Duration, tick: &dyn Fn(usize), stop: &dyn Fn() -> bool) -> Result<(), String> {
+pub fn wait(job: &str, every: Duration, tick: &dyn Fn(usize), stop: &dyn Fn() -> bool) -> Result<(), SlurmError> {
     loop {
         let active = active_tasks(job)?;
         tick(active);

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Campaign, Record};
+use super::{Campaign, CampaignError, Record};
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
@@ -233,13 +233,13 @@ impl Store {
     /// Not synced to disk: a record lost or torn by a machine crash does not
     /// parse, so its case reads as not done and runs again, and a sync per
     /// record would cost more than a short case (3 ms each measured here).
-    pub fn write(&self, r: &Record) -> Result<(), String> {
+    pub fn write(&self, r: &Record) -> Result<(), CampaignError> {
         let path = self.dir.join("records").join(format!("{}.json", r.id));
         let tmp = self.dir.join("records").join(format!(".{}.json.tmp-{}", r.id, std::process::id()));
-        let text = serde_json::to_string(r).map_err(|e| e.to_string())?;
-        let failed = |e: std::io::Error| {
+        let text = serde_json::to_string(r)?;
+        let failed = |source: std::io::Error| {
             let _ = std::fs::remove_file(&tmp);
-            format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e))
+            CampaignError::Record { path: path.clone(), source }
         };
         std::fs::write(&tmp, text).map_err(failed)?;
         std::fs::rename(&tmp, &path).map_err(failed)
@@ -249,7 +249,7 @@ impl Store {
     /// it (or it got its record meanwhile). The claim is an exclusive
     /// `flock` on `records/.ID.claim`, which the kernel lets go when its
     /// holder dies, so a killed worker's case is free at once.
-    pub fn claim(&self, id: &str) -> Result<Option<Claim>, String> {
+    pub fn claim(&self, id: &str) -> Result<Option<Claim>, CampaignError> {
         use std::os::fd::AsRawFd;
         let path = self.dir.join("records").join(format!(".{id}.claim"));
         let file = std::fs::OpenOptions::new()
@@ -257,7 +257,7 @@ impl Store {
             .truncate(false)
             .write(true)
             .open(&path)
-            .map_err(|e| format!("cannot claim case {id}: {}: {}", path.display(), crate::text::io_reason(&e)))?;
+            .map_err(|source| CampaignError::Claim { id: id.to_owned(), path: path.clone(), source })?;
         // SAFETY: `file` is an open descriptor for the duration of the call.
         if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
             return Ok(None);

@@ -11,10 +11,10 @@ use std::time::Instant;
 use serde_json::Value;
 
 use super::store::Store;
-use super::{Campaign, Case, Record, Shard};
+use super::{Campaign, CampaignError, Case, Record, Shard};
 
 /// What runs one case: its summary as JSON, or the error (one line).
-pub type Runner = dyn Fn(&Campaign, &Case) -> Result<Value, String> + Sync;
+pub type Runner = dyn Fn(&Campaign, &Case) -> Result<Value, CampaignError> + Sync;
 
 /// What a worker did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -60,12 +60,12 @@ fn run_case(c: &Campaign, case: &Case, runner: &Runner) -> Record {
     let outcome = runner(c, case).and_then(|summary| {
         c.fields
             .iter()
-            .map(|f| field(&summary, f).ok_or_else(|| format!("the {} summary has no field {f:?}", c.kind.word())))
+            .map(|f| field(&summary, f).ok_or_else(|| CampaignError::NoField { kind: c.kind.word(), field: f.clone() }))
             .collect::<Result<Vec<_>, _>>()
     });
     let (status, error, fields) = match outcome {
         Ok(fields) => ("ok", None, fields),
-        Err(e) => ("failed", Some(e), Vec::new()),
+        Err(e) => ("failed", Some(e.to_string()), Vec::new()),
     };
     Record {
         id: case.id.clone(),
@@ -88,11 +88,11 @@ pub fn run(
     runner: &Runner,
     stop: &AtomicBool,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<Worked, String> {
+) -> Result<Worked, CampaignError> {
     let owned: Vec<&Case> = c.cases.iter().filter(|case| shard.owns(&case.id)).collect();
     let todo: Vec<&Case> = owned.iter().copied().filter(|case| !store.done(&case.id)).collect();
     let mut worked = Worked { owned: owned.len(), skipped: owned.len() - todo.len(), ..Worked::default() };
-    let log = Mutex::new(store.log(&format!("worker-{}-of-{}.log", shard.index, shard.count)).map_err(|e| e.0)?);
+    let log = Mutex::new(store.log(&format!("worker-{}-of-{}.log", shard.index, shard.count))?);
     let line = |t: String| {
         if let Ok(mut l) = log.lock() {
             l.line(&t);
@@ -114,7 +114,7 @@ pub fn run(
     // is no Ctrl-C: `stop` stays as the user left it.
     let write_failed = AtomicBool::new(false);
     let finished = AtomicUsize::new(0);
-    let results = Mutex::new((0usize, 0usize, None::<String>));
+    let results = Mutex::new((0usize, 0usize, None::<CampaignError>));
     let claimed = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..threads.clamp(1, todo.len().max(1)) {
@@ -146,11 +146,20 @@ pub fn run(
                 let written = store.write(&record);
                 drop(claim);
                 let mut r = results.lock().unwrap_or_else(|e| e.into_inner());
-                match (&written, record.status.as_str()) {
-                    (Err(e), _) => r.2 = Some(e.clone()),
-                    (Ok(()), "ok") => r.0 += 1,
-                    (Ok(()), _) => r.1 += 1,
-                }
+                let write_error = match (written, record.status.as_str()) {
+                    (Err(e), _) => {
+                        r.2 = Some(e);
+                        true
+                    }
+                    (Ok(()), "ok") => {
+                        r.0 += 1;
+                        false
+                    }
+                    (Ok(()), _) => {
+                        r.1 += 1;
+                        false
+                    }
+                };
                 drop(r);
                 line(format!(
                     "case {} {} {} in {:.3} s{}",
@@ -161,7 +170,7 @@ pub fn run(
                     record.error.as_deref().map_or(String::new(), |e| format!(": {e}"))
                 ));
                 progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
-                if written.is_err() {
+                if write_error {
                     write_failed.store(true, Ordering::Relaxed);
                 }
             });

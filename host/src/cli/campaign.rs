@@ -14,7 +14,7 @@ use crate::campaign::merge::{self, MergeSummary};
 use crate::campaign::slurm::{self, SubmitOptions};
 use crate::campaign::store::Store;
 use crate::campaign::worker::{self, Runner};
-use crate::campaign::{case, Campaign, Case, Shard};
+use crate::campaign::{case, Campaign, CampaignError, Case, Shard};
 use crate::scenario::InputError;
 use crate::sim::{self, RunError};
 
@@ -230,14 +230,13 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let runner: &Runner = &|c: &Campaign, case: &Case| {
-        let sc = c.scenario(case).map_err(|e| e.0)?;
+        let sc = c.scenario(case)?;
         crate::campaign::case::run_one(&c.kind, &sc, case)
     };
     let _active = crate::stop::Active::start();
     let started = Instant::now();
     let label = format!("shard {}/{}", shard.index, shard.count);
-    let w = worker::run(&c, &store, shard, threads, runner, &crate::stop::INTERRUPTED, &progress(&label))
-        .map_err(RunError::Io)?;
+    let w = worker::run(&c, &store, shard, threads, runner, &crate::stop::INTERRUPTED, &progress(&label))?;
     ipc::errln!(
         "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {} run by another live worker, {:.1} s; records in {}",
         c.name,
@@ -291,7 +290,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
-    let job = slurm::submit(&c, &store, file, &exe, o).map_err(RunError::Io)?;
+    let job = slurm::submit(&c, &store, file, &exe, o).map_err(CampaignError::from)?;
     let Some(job) = job else {
         ipc::errln!("campaign {:?}: every case has its record; merging", c.name);
         return report(&merge::merge(out, None)?);
@@ -324,7 +323,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         }
     };
     slurm::wait(&job, Duration::from_secs(2), &tick, &|| crate::stop::INTERRUPTED.load(Relaxed))
-        .map_err(RunError::Io)?;
+        .map_err(CampaignError::from)?;
     if tty {
         ipc::errln!();
     }
@@ -332,7 +331,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         ipc::errln!("stopped waiting; job {job} goes on (scancel {job} to cancel it)");
         return Ok(sim::check_interrupt(f64::NAN)?);
     }
-    for (task, state) in slurm::unfinished_tasks(&job).map_err(RunError::Io)? {
+    for (task, state) in slurm::unfinished_tasks(&job).map_err(CampaignError::from)? {
         ipc::errln!("  task {task}: {state}");
     }
     report(&merge::merge(out, None)?)

@@ -64,7 +64,7 @@ pub fn main(a: Args) -> Result<(), CliError> {
         None => String::new(),
     };
     let sets: String = a.common.sets.iter().map(|s| format!("{s}\n")).collect();
-    let library = library().map_err(RunError::Io)?;
+    let library = library().map_err(|e| RunError::Io(e.to_string()))?;
     let so = stripped(&library).map_err(|e| RunError::Io(format!("cannot read {}: {e}", library.display())))?;
     let mut identity = Vec::new();
     let version: &[u8] = if three { b"3.0" } else { b"2.0" };
@@ -144,6 +144,6 @@ fn stripped(library: &Path) -> std::io::Result<Vec<u8>> {
 /// `libmill_stand.so`: beside mill-host, built with cargo on first use or
 /// when its sources changed ([`crate::artifact`]; `MILL_FMU_LIBRARY` names
 /// another).
-pub fn library() -> Result<PathBuf, String> {
+pub fn library() -> Result<PathBuf, crate::artifact::ArtifactError> {
     crate::artifact::FMU_LIBRARY.locate(&crate::stop::INTERRUPTED)
 }

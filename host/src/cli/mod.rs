@@ -10,6 +10,7 @@
 
 use clap::{Parser, Subcommand};
 
+use crate::campaign::CampaignError;
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
@@ -46,6 +47,10 @@ pub enum CliError {
     /// A run, a study or its outputs failed, or the input was refused.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// A campaign's worker or submit failed (its folder, Slurm); a case's
+    /// own failure is recorded, not returned.
+    #[error(transparent)]
+    Campaign(#[from] CampaignError),
     /// Regression cases did not match their golden fingerprints.
     #[error("{0}")]
     Mismatch(String),
@@ -73,7 +78,7 @@ impl CliError {
             _ if crate::stop::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => EXIT_INTERRUPTED,
             Self::Run(RunError::Input(_)) => EXIT_BAD_INPUT,
             Self::Run(RunError::Peer { .. }) => EXIT_PEER_FAILED,
-            Self::Run(_) | Self::Mismatch(_) => EXIT_RUN_FAILED,
+            Self::Run(_) | Self::Campaign(_) | Self::Mismatch(_) => EXIT_RUN_FAILED,
         }
     }
 }

@@ -98,7 +98,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     sim::check_controller_timing(&on)?;
     // Only now, with the inputs checked, does an earlier run in the folder go.
     let dir = crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"], &[])
-        .map_err(InputError)?;
+        .map_err(|e| InputError(e.to_string()))?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
         let s_off = sim::simulate(&off, &link, Some(&dir.join("trace-off.csv")))?;
@@ -170,7 +170,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     let mut written: Vec<PathBuf> =
         ["trace-off.csv", "trace-on.csv", "afc.csv", "summary.json"].iter().map(|f| dir.join(f)).collect();
     written.extend(report.write(&dir).map_err(|e| write_error(&dir, e))?);
-    crate::run_dir::finish_run_dir(&dir, &written).map_err(RunError::Io)?;
+    crate::run_dir::finish_run_dir(&dir, &written).map_err(|e| RunError::Io(e.to_string()))?;
     outln!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n)?;
     outln!(
         "  plant              {} model, {} Hz control, {} sub-steps, {} s per run",

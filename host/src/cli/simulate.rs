@@ -47,7 +47,7 @@ pub fn main(a: Args) -> Result<(), CliError> {
             let trace = trace.map(|n| n.to_string_lossy().into_owned());
             let names: Vec<&str> = trace.as_deref().into_iter().collect();
             let (names, user) = if named { (&[][..], &names[..]) } else { (&names[..], &[][..]) };
-            Some(crate::run_dir::create_run_dir(Some(dir), names, user).map_err(InputError)?)
+            Some(crate::run_dir::create_run_dir(Some(dir), names, user).map_err(|e| InputError(e.to_string()))?)
         }
         None => None,
     };
@@ -58,7 +58,7 @@ pub fn main(a: Args) -> Result<(), CliError> {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
         let mut written = vec![trace.clone(), dir.join("summary.json")];
         written.extend(write_report(&sc, &summary, trace, dir)?);
-        crate::run_dir::finish_run_dir(dir, &written).map_err(RunError::Io)?;
+        crate::run_dir::finish_run_dir(dir, &written).map_err(|e| RunError::Io(e.to_string()))?;
     }
     print_json(&doc)?;
     // Always, not only at a terminal: a script's log should say it too.

@@ -19,8 +19,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use shared::devices::{code_to_si, AdcFrame, CH_ACCEL_X, CH_ACCEL_Y, CH_PROBE_X, CH_PROBE_Y};
-use shared::force::GapState;
-use shared::plant::{Fidelity, Plant, Snapshot};
+use shared::force::{ForceError, GapState};
+use shared::plant::{Fidelity, Plant, PlantError, Snapshot};
 
 use super::{read, variable, Input, Output, Role, Type, Value, Variable};
 use crate::scenario::{Key, Scenario};
@@ -253,7 +253,7 @@ impl Stand {
                 adc: AdcFrame::default(),
                 accel: [0.0; 2],
             };
-            run.sample().map_err(Failure::error)?;
+            run.sample().map_err(|e| Failure::error(e.to_string()))?;
             self.run = Some(run);
         }
         // Just built or already there.
@@ -409,7 +409,7 @@ impl Stand {
             actuator_sum += force;
             let u = [direct[0], add(direct[1], force)];
             if let Err(e) = run.plant.step(u) {
-                result = Err(e.to_string());
+                result = Err(e);
                 break;
             }
             run.applied = u;
@@ -417,7 +417,7 @@ impl Stand {
         run.actuator_n = actuator_sum / ticks;
         if let Err(message) = result.and_then(|_| run.sample()) {
             self.phase = Phase::Error;
-            return Err(Failure::error(message));
+            return Err(Failure::error(message.to_string()));
         }
         Ok(())
     }
@@ -513,8 +513,8 @@ impl Saved {
 
 impl Run {
     /// The sensors at the current tick, through the closed loop's sensor chain.
-    fn sample(&mut self) -> std::result::Result<(), String> {
-        let accel = self.plant.acceleration(self.applied).map_err(|e| e.to_string())?;
+    fn sample(&mut self) -> std::result::Result<(), PlantError> {
+        let accel = self.plant.acceleration(self.applied)?;
         let s = *self.plant.state();
         self.adc = self.sensors.convert(self.plant.time_s(), &s, accel);
         self.accel = accel;
@@ -545,7 +545,7 @@ impl Run {
             Output::XddMeas => si(CH_ACCEL_X),
             Output::YddMeas => si(CH_ACCEL_Y),
             Output::RollingForce | Output::HorizontalForce => {
-                let q = self.forces().map_err(Failure::error)?;
+                let q = self.forces().map_err(|e| Failure::error(e.to_string()))?;
                 if o == Output::RollingForce {
                     q[1]
                 } else {
@@ -558,7 +558,7 @@ impl Run {
     /// (Q_x, Q_y): the slab forces at the state (full fidelity), or their
     /// Taylor expansion of Eq. 27 about the steady state (reduced), the
     /// force each model integrates.
-    fn forces(&self) -> std::result::Result<[f64; 2], String> {
+    fn forces(&self) -> std::result::Result<[f64; 2], ForceError> {
         let s = self.plant.state();
         let model = self.plant.model();
         let st = model.gap.steady();
@@ -566,7 +566,7 @@ impl Run {
             Fidelity::Full => {
                 let g =
                     GapState { x_m: s.x_m, y_m: s.y_m, xdot_m_s: s.xdot_m_s, ydot_m_s: s.ydot_m_s, film_m: s.film_m };
-                model.gap.forces(&g).map(|q| [q.x_n, q.y_n]).map_err(|e| e.to_string())
+                model.gap.forces(&g).map(|q| [q.x_n, q.y_n])
             }
             Fidelity::Reduced => {
                 let (x, y, dz) = (s.x_m, s.y_m, s.film_m - st.film_m);

@@ -164,7 +164,7 @@ pub fn default_run_id() -> String {
 /// or when its sources changed ([`crate::artifact`]; `MILL_FIRMWARE` names
 /// another).
 pub fn firmware_binary() -> Result<PathBuf, LinkError> {
-    crate::artifact::FIRMWARE.locate(&crate::stop::INTERRUPTED).map_err(LinkError::local)
+    crate::artifact::FIRMWARE.locate(&crate::stop::INTERRUPTED).map_err(|e| LinkError::local(e.to_string()))
 }
 
 /// The firmware's connection on the run's socket, within `timeout`, while it runs.

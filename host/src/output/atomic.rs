@@ -37,6 +37,23 @@ const ALLOWED: &str =
     "an output must be a new or regular file (or a symlink to one), a character device such as /dev/null, or a FIFO";
 
 /// Where the bytes of an output go.
+/// An output refused before any work: the output as named (with where its
+/// links lead) and what is wrong with it and what is allowed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{shown}: {why}")]
+pub struct Refused {
+    /// The output as the message leads with it.
+    pub shown: String,
+    /// What is wrong, and what is allowed.
+    pub why: String,
+}
+
+impl Refused {
+    fn new(shown: impl std::fmt::Display, why: impl Into<String>) -> Self {
+        Self { shown: shown.to_string(), why: why.into() }
+    }
+}
+
 #[derive(Debug, PartialEq, Eq)]
 enum Plan {
     /// A regular file (`exists`) or a new one at this path: temporary and rename.
@@ -47,7 +64,7 @@ enum Plan {
 
 /// `path` with every symlink of a chain followed (not its folders': the
 /// temporary goes beside the last name, a rename within one folder).
-fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
+fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), Refused> {
     let mut p = path.to_path_buf();
     // Linux's own limit on a chain (ELOOP).
     for _ in 0..40 {
@@ -55,15 +72,15 @@ fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
             // `/dev/stdout` → `/proc/self/fd/1` → `pipe:[N]`: the last link
             // names no file; what it opens is the file itself.
             Ok(m) if m.file_type().is_symlink() && open_fd(&p).is_some() => {
-                let to = std::fs::metadata(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+                let to = std::fs::metadata(&p).map_err(|e| Refused::new(p.display(), reason(&e)))?;
                 if !to.is_file() {
                     return Ok((p, Some(to)));
                 }
                 // A regular file open on the descriptor: its path.
-                p = std::fs::read_link(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+                p = std::fs::read_link(&p).map_err(|e| Refused::new(p.display(), reason(&e)))?;
             }
             Ok(m) if m.file_type().is_symlink() => {
-                let to = std::fs::read_link(&p).map_err(|e| format!("{}: {}", p.display(), reason(&e)))?;
+                let to = std::fs::read_link(&p).map_err(|e| Refused::new(p.display(), reason(&e)))?;
                 p = match p.parent() {
                     Some(dir) if to.is_relative() => dir.join(to),
                     _ => to,
@@ -71,10 +88,10 @@ fn follow_links(path: &Path) -> Result<(PathBuf, Option<Metadata>), String> {
             }
             Ok(m) => return Ok((p, Some(m))),
             Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok((p, None)),
-            Err(e) => return Err(format!("{}: {}", p.display(), reason(&e))),
+            Err(e) => return Err(Refused::new(p.display(), reason(&e))),
         }
     }
-    Err(format!("{}: too many levels of symbolic links; {ALLOWED}", path.display()))
+    Err(Refused::new(path.display(), format!("too many levels of symbolic links; {ALLOWED}")))
 }
 
 /// Whether `path` is an entry of a `/proc/PID/fd` folder (`/dev/fd/N`,
@@ -104,10 +121,10 @@ fn reason(e: &io::Error) -> String {
 /// Whether this process may write `path` (effective ids: as root, only a
 /// read-only file system refuses). `shown`: the output as named, which the
 /// message leads with (`x.csv: its folder is not writable (.: …)`).
-fn writable(path: &Path, what: &str, shown: &str) -> Result<(), String> {
+fn writable(path: &Path, what: &str, shown: &str) -> Result<(), Refused> {
     use std::os::unix::ffi::OsStrExt;
     let c = std::ffi::CString::new(path.as_os_str().as_bytes())
-        .map_err(|_| format!("{}: a path with a NUL byte", path.display()))?;
+        .map_err(|_| Refused::new(path.display(), "a path with a NUL byte"))?;
     // SAFETY: a valid NUL-terminated path; faccessat reads it and nothing else.
     let rc = unsafe { libc::faccessat(libc::AT_FDCWD, c.as_ptr(), libc::W_OK, libc::AT_EACCESS) };
     if rc == 0 {
@@ -115,9 +132,9 @@ fn writable(path: &Path, what: &str, shown: &str) -> Result<(), String> {
     } else {
         let why = reason(&io::Error::last_os_error());
         if path.display().to_string() == shown {
-            Err(format!("{shown}: {what} not writable ({why}); {ALLOWED}"))
+            Err(Refused::new(shown, format!("{what} not writable ({why}); {ALLOWED}")))
         } else {
-            Err(format!("{shown}: {what} not writable ({}: {why}); {ALLOWED}", path.display()))
+            Err(Refused::new(shown, format!("{what} not writable ({}: {why}); {ALLOWED}", path.display())))
         }
     }
 }
@@ -155,23 +172,23 @@ pub fn protect_state(dir: &Path) {
 
 /// Refuses `file` (links followed; `meta` when it exists) when it is one
 /// of the command's own inputs or inside its state.
-fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), String> {
+fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), Refused> {
     use std::os::unix::fs::MetadataExt;
     let own = own();
     if let Some(m) = meta.filter(|m| m.is_file()) {
         if let Some((_, _, input)) = own.inputs.iter().find(|(dev, ino, _)| (*dev, *ino) == (m.dev(), m.ino())) {
-            return Err(format!(
-                "{shown}: is {}, an input of this command; an output never replaces its own input",
-                input.display()
+            return Err(Refused::new(
+                shown,
+                format!("is {}, an input of this command; an output never replaces its own input", input.display()),
             ));
         }
     }
     let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     if let Ok(dir) = dir.canonicalize() {
         if let Some(state) = own.state.iter().find(|s| dir.starts_with(s)) {
-            return Err(format!(
-                "{shown}: is inside {}, this command's own state; an output never goes there",
-                state.display()
+            return Err(Refused::new(
+                shown,
+                format!("is inside {}, this command's own state; an output never goes there", state.display()),
             ));
         }
     }
@@ -181,20 +198,21 @@ fn not_own(file: &Path, meta: Option<&Metadata>, shown: &str) -> Result<(), Stri
 /// Whether the temporary `.NAME.tmp-PID` of `file` is a legal name (255
 /// bytes; a pid has at most 10 digits): a legal name near the limit would
 /// otherwise fail only when written, after the work.
-fn temporary_fits(file: &Path, shown: &str) -> Result<(), String> {
+fn temporary_fits(file: &Path, shown: &str) -> Result<(), Refused> {
     let len = file.file_name().map_or(0, |n| n.len()) + ".".len() + ".tmp-".len() + 10;
     if len > 255 {
-        return Err(format!(
-            "{shown}: a name too long for its temporary (.NAME.tmp-PID past 255 bytes); an output's name has at most 239 bytes"
+        return Err(Refused::new(
+            shown,
+            "a name too long for its temporary (.NAME.tmp-PID past 255 bytes); an output's name has at most 239 bytes",
         ));
     }
     Ok(())
 }
 
 /// The plan for `path`, or one line on what is wrong and what is allowed.
-fn plan(path: &Path) -> Result<Plan, String> {
+fn plan(path: &Path) -> Result<Plan, Refused> {
     if path.file_name().is_none() {
-        return Err(format!("{}: names no file; {ALLOWED}", path.display()));
+        return Err(Refused::new(path.display(), format!("names no file; {ALLOWED}")));
     }
     let (file, meta) = follow_links(path)?;
     let shown =
@@ -203,7 +221,7 @@ fn plan(path: &Path) -> Result<Plan, String> {
     let Some(meta) = meta else {
         let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
-            return Err(format!("{shown}: folder {} does not exist; {ALLOWED}", dir.display()));
+            return Err(Refused::new(shown, format!("folder {} does not exist; {ALLOWED}", dir.display())));
         }
         writable(dir, "its folder is", &shown)?;
         temporary_fits(&file, &shown)?;
@@ -216,13 +234,13 @@ fn plan(path: &Path) -> Result<Plan, String> {
         return Ok(Plan::InPlace(file));
     }
     if t.is_dir() {
-        return Err(format!("{shown}: is a directory; {ALLOWED}"));
+        return Err(Refused::new(shown, format!("is a directory; {ALLOWED}")));
     }
     if t.is_block_device() {
-        return Err(format!("{shown}: is a block device (a disk), not overwritten; {ALLOWED}"));
+        return Err(Refused::new(shown, format!("is a block device (a disk), not overwritten; {ALLOWED}")));
     }
     if t.is_socket() {
-        return Err(format!("{shown}: is a socket, which cannot be opened as a file; {ALLOWED}"));
+        return Err(Refused::new(shown, format!("is a socket, which cannot be opened as a file; {ALLOWED}")));
     }
     writable(&file, "the file is", &shown)?;
     if t.is_file() {
@@ -237,7 +255,7 @@ fn plan(path: &Path) -> Result<Plan, String> {
 
 /// Checks an output path before any work: `Err` is one line saying what is
 /// wrong and what is allowed (the command line exits with status 2).
-pub fn check_output(path: &Path) -> Result<(), String> {
+pub fn check_output(path: &Path) -> Result<(), Refused> {
     plan(path).map(|_| ())
 }
 
@@ -546,20 +564,20 @@ mod tests {
         // …when that path's folder exists.
         let nowhere = dir.path().join("nowhere.csv");
         std::os::unix::fs::symlink(dir.path().join("no/such/dir/x.csv"), &nowhere).unwrap();
-        assert!(check_output(&nowhere).unwrap_err().contains("does not exist"));
+        assert!(check_output(&nowhere).unwrap_err().to_string().contains("does not exist"));
         // A loop is refused.
         let a = dir.path().join("loop.csv");
         std::os::unix::fs::symlink("loop.csv", &a).unwrap();
-        assert!(check_output(&a).unwrap_err().contains("symbolic links"));
+        assert!(check_output(&a).unwrap_err().to_string().contains("symbolic links"));
         assert_eq!(names(dir.path()), ["dangling.csv", "link.csv", "loop.csv", "made.csv", "nowhere.csv", "real.csv"]);
     }
 
     #[test]
     fn a_directory_and_a_missing_folder_are_refused_before_any_work() {
         let dir = tempfile::tempdir().unwrap();
-        let e = check_output(dir.path()).unwrap_err();
+        let e = check_output(dir.path()).unwrap_err().to_string();
         assert!(e.contains("is a directory") && e.contains("/dev/null"), "{e}");
-        let e = check_output(&dir.path().join("no/t.csv")).unwrap_err();
+        let e = check_output(&dir.path().join("no/t.csv")).unwrap_err().to_string();
         assert!(e.contains("does not exist"), "{e}");
         assert!(check_output(&dir.path().join("t.csv")).is_ok());
         // Creating refuses them too, before a row: no full-size temporary.
@@ -580,11 +598,11 @@ mod tests {
         let f = dir.path().join("ro.csv");
         std::fs::write(&f, "x").unwrap();
         std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o444)).unwrap();
-        assert!(check_output(&f).unwrap_err().contains("not writable"));
+        assert!(check_output(&f).unwrap_err().to_string().contains("not writable"));
         let sub = dir.path().join("ro");
         std::fs::create_dir(&sub).unwrap();
         std::fs::set_permissions(&sub, std::fs::Permissions::from_mode(0o555)).unwrap();
-        assert!(check_output(&sub.join("t.csv")).unwrap_err().contains("folder is not writable"));
+        assert!(check_output(&sub.join("t.csv")).unwrap_err().to_string().contains("folder is not writable"));
     }
 
     #[test]

@@ -7,7 +7,7 @@ mod trace;
 
 pub use atomic::{
     check_output, protect_input, protect_state, remove_dead_temporaries, remove_leftovers, remove_temporaries,
-    AtomicFile, Temporary,
+    AtomicFile, Refused, Temporary,
 };
 pub use trace::{incomplete_path, Fingerprint, TraceDigest, TraceWriter, BLOCK_ROWS};
 

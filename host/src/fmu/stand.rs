@@ -322,6 +322,20 @@ impl Stand {
 
     /// fmi2GetReal.
     pub fn get_real(&mut self, vr: u32) -> Result<f64> {
+        // An importer reads every output after every step: an output of a
+        // built run while stepping is the one path kept short, the rest
+        // (and every refusal) out of line.
+        if let (Some(Variable { role: Role::Output(o), .. }), Some(run), Phase::StepComplete) =
+            (variable(vr), &self.run, self.phase)
+        {
+            return run.output(*o);
+        }
+        self.get_real_slow(vr)
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn get_real_slow(&mut self, vr: u32) -> Result<f64> {
         let v = Self::var(vr)?;
         match v.role {
             Role::Input(i) => Ok(self.inputs[i as usize]),
@@ -330,18 +344,11 @@ impl Stand {
                 _ => Err(Failure::error(format!("{} is not a Real", v.name))),
             },
             Role::Output(o) => {
-                // An importer reads every output after every step: the run
-                // built and the phase allowed is the one path kept short.
-                match (&self.run, self.phase) {
-                    (Some(run), Phase::StepComplete) => run.output(o),
-                    _ => {
-                        self.require_phase(
-                            "reading an output",
-                            &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
-                        )?;
-                        self.ensure_run()?.output(o)
-                    }
-                }
+                self.require_phase(
+                    "reading an output",
+                    &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
+                )?;
+                self.ensure_run()?.output(o)
             }
         }
     }

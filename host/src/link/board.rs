@@ -200,11 +200,20 @@ impl<P: Port> BoardLink<P> {
                 match self.next(again)? {
                     Some(Read::Record(BoardRecord::Ready { protocol, build, crc: echoed })) => {
                         if !build.starts_with(BUILD_PREFIX) {
-                            return Err(LinkError::input(format!(
-                                "{} answered as {:?}, not a mill-board image (set MILL_BOARD_IMAGE to one, or unset it)",
-                                self.port.who(),
-                                String::from_utf8_lossy(&build).trim_end_matches('\0')
-                            )));
+                            let who = self.port.who();
+                            let hint = self.not_a_board_hint();
+                            let ready = BoardRecord::Ready { protocol, build, crc: echoed };
+                            return Err(LinkError::input(if is_echo(&hello, &ready) {
+                                format!(
+                                    "{who} sends back what the host writes: the line echoes (a terminal, a \
+                                     loopback or a modem), it is not a board running mill-board ({hint})"
+                                )
+                            } else {
+                                format!(
+                                    "{who} answered as {:?}, not a mill-board image ({hint})",
+                                    String::from_utf8_lossy(&build).trim_end_matches('\0')
+                                )
+                            }));
                         }
                         if protocol != PROTOCOL_VERSION {
                             return Err(LinkError::peer(format!(
@@ -251,6 +260,16 @@ impl<P: Port> BoardLink<P> {
         Ok(())
     }
 
+    /// What to do about a peer that is not a mill-board image, by link
+    /// kind: the image QEMU runs is `MILL_BOARD_IMAGE`'s; on a serial line
+    /// the variable means nothing, the board's flash and `--device` do.
+    fn not_a_board_hint(&self) -> &'static str {
+        match self.name {
+            "qemu" => "set MILL_BOARD_IMAGE to a mill-board image, or unset it",
+            _ => "flash mill-board onto the board (docs/hil.md), or name the board's port with --device",
+        }
+    }
+
     /// The error of a refused `Hello`.
     fn refused(&self, config: &BoardConfig, reason: Refusal) -> LinkError {
         let who = self.port.who();
@@ -284,6 +303,15 @@ impl<P: Port> BoardLink<P> {
         self.done = true;
         self.port.close(Duration::ZERO);
         e
+    }
+}
+
+/// Whether `ready` is `hello` read back: the `Hello`'s bytes decode as a
+/// `Ready` (both variant 0, the protocol first) on a line that echoes.
+fn is_echo(hello: &HostRecord, ready: &BoardRecord) -> bool {
+    match (postcard::to_allocvec(hello), postcard::to_allocvec(ready)) {
+        (Ok(h), Ok(r)) => h.starts_with(&r),
+        _ => false,
     }
 }
 
@@ -418,18 +446,24 @@ mod tests {
         session: Session<fn() -> u32>,
         deframer: Deframer,
         answers: Vec<u8>,
+        /// A line that echoes: what is written comes back, no board answers.
+        echo: bool,
     }
 
     impl Native {
         fn new(build: &str) -> Self {
             let mut id = [0u8; BUILD_ID_LEN];
             id[..build.len()].copy_from_slice(build.as_bytes());
-            Self { session: Session::new(|| 0, 0, id), deframer: Deframer::new(), answers: Vec::new() }
+            Self { session: Session::new(|| 0, 0, id), deframer: Deframer::new(), answers: Vec::new(), echo: false }
         }
     }
 
     impl Port for Native {
         fn write_all(&mut self, mut bytes: &[u8]) -> Result<(), LinkError> {
+            if self.echo {
+                self.answers.extend_from_slice(bytes);
+                return Ok(());
+            }
             let mut out = [0u8; RECORD_MAX];
             while !bytes.is_empty() {
                 let (used, framed) = self.deframer.feed(bytes);
@@ -461,9 +495,13 @@ mod tests {
         fn close(&mut self, _grace: Duration) {}
     }
 
-    fn start(build: &str) -> Result<BoardLink<Native>, LinkError> {
+    fn start_as(port: Native, kind: &'static str) -> Result<BoardLink<Native>, LinkError> {
         let config = firmware::fixture::board_config(shared::control::LawKind::Velocity);
-        BoardLink::start(Native::new(build), "native", &config, 10, &LinkTiming::default())
+        BoardLink::start(port, kind, &config, 10, &LinkTiming::default())
+    }
+
+    fn start(build: &str) -> Result<BoardLink<Native>, LinkError> {
+        start_as(Native::new(build), "qemu")
     }
 
     #[test]
@@ -486,6 +524,21 @@ mod tests {
             "{}",
             e.message
         );
-        assert!(e.message.contains("MILL_BOARD_IMAGE"), "{}", e.message);
+        // Under QEMU the image run is MILL_BOARD_IMAGE's.
+        assert!(e.message.contains("set MILL_BOARD_IMAGE"), "{}", e.message);
+        // On a serial line the variable is irrelevant: the board's flash is.
+        let e = start_as(Native::new("other-board 1.0"), "serial").err().expect("refused");
+        assert!(!e.message.contains("MILL_BOARD_IMAGE") && e.message.contains("flash mill-board"), "{}", e.message);
+    }
+
+    #[test]
+    fn a_line_that_echoes_is_named_as_such_with_the_hint_of_its_link_kind() {
+        let echoing = || Native { echo: true, ..Native::new("") };
+        let e = start_as(echoing(), "serial").err().expect("an echo was taken for a board");
+        assert_eq!(e.cause, Cause::Input, "{}", e.message);
+        assert!(e.message.contains("sends back what the host writes: the line echoes"), "{}", e.message);
+        assert!(!e.message.contains("MILL_BOARD_IMAGE") && e.message.contains("--device"), "{}", e.message);
+        let e = start_as(echoing(), "qemu").err().expect("an echo was taken for a board");
+        assert!(e.message.contains("the line echoes") && e.message.contains("MILL_BOARD_IMAGE"), "{}", e.message);
     }
 }

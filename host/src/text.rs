@@ -54,6 +54,27 @@ pub fn one_line(text: &str) -> String {
 /// Longest value an error message repeats in full.
 const SHOWN_MAX: usize = 40;
 
+/// Most characters of a child's output a message quotes.
+pub const SAID_MAX: usize = 300;
+
+/// What a child process wrote (QEMU's stderr, sbatch's, a Python peer's)
+/// as a message quotes it: its last `lines` non-empty lines joined with
+/// " / ", control characters shown escaped (a flood of NUL bytes is
+/// `\u{0}`, never raw bytes on the user's terminal), the tail of at most
+/// [`SAID_MAX`] characters kept (a leading `…` says the rest was cut).
+pub fn said(bytes: &[u8], lines: usize) -> String {
+    let text = String::from_utf8_lossy(bytes);
+    let kept: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let tail = one_line(&kept[kept.len().saturating_sub(lines)..].join(" / "));
+    let n = tail.chars().count();
+    if n <= SAID_MAX {
+        return tail;
+    }
+    let mut cut: String = tail.chars().skip(n - SAID_MAX).collect();
+    cut.insert(0, '…');
+    cut
+}
+
 /// `MIN:MAX:N` → N evenly spaced values.
 pub fn parse_range(text: &str) -> Result<Vec<f64>, InputError> {
     let bad =
@@ -101,5 +122,24 @@ pub fn io_reason(e: &std::io::Error) -> String {
     match s.find(" (os error") {
         Some(i) => s[..i].to_lowercase(),
         None => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_childs_output_is_quoted_printable_and_clipped() {
+        // A QEMU flooding its stderr with NUL bytes and escapes.
+        let mut flood = b"qemu: starting\n".to_vec();
+        flood.extend(std::iter::repeat_n(0u8, 5000));
+        flood.extend_from_slice(b"\x1b[2J\x07 the end\r\n");
+        let s = said(&flood, 3);
+        assert!(s.chars().all(|c| !c.is_control()), "{s:?}");
+        assert!(s.chars().count() <= SAID_MAX + 1, "{} characters", s.chars().count());
+        assert!(s.starts_with('…') && s.ends_with("\\u{1b}[2J\\u{7} the end"), "{s:?}");
+        assert_eq!(said(b"a\n\nb\nc\nd\n", 3), "b / c / d");
+        assert_eq!(said(b"", 3), "");
     }
 }

@@ -46,8 +46,8 @@ pub fn slurm(program: &str, args: &[&str]) -> Result<String, String> {
         }
     })?;
     if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        return Err(failed(&cmd, if err.trim().is_empty() { "failed" } else { &err }));
+        let err = crate::text::said(&out.stderr, 3);
+        return Err(failed(&cmd, if err.is_empty() { "failed" } else { &err }));
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }

@@ -56,6 +56,8 @@ const CONSOLE_KEEP: usize = 2048;
 
 /// Starts the image under QEMU and greets it.
 pub fn start(config: &BoardConfig, ticks: u64, timing: &LinkTiming) -> Result<QemuBoard, LinkError> {
+    // The user's setting first: no image is built for a QEMU that cannot run.
+    check_qemu_setting()?;
     let image = board_image()?;
     let qemu = Qemu::spawn(&image)?;
     BoardLink::start(qemu, "qemu", config, ticks, timing)
@@ -71,12 +73,53 @@ fn qemu_binary() -> String {
     std::env::var("MILL_QEMU").unwrap_or_else(|_| QEMU.into())
 }
 
+/// `MILL_QEMU`, when set, as a program that can run: a folder, a file
+/// that is not executable or not there is the user's setting to fix (exit
+/// 2), named with what is allowed. A bare name is looked up on the path.
+pub fn check_qemu_setting() -> Result<(), LinkError> {
+    let Some(value) = std::env::var_os("MILL_QEMU") else { return Ok(()) };
+    let path = PathBuf::from(&value);
+    let bad = |why: &str| {
+        LinkError::input(format!(
+            "MILL_QEMU={}: {why}; set it to the qemu-system-arm program (or unset it to take {QEMU} from the path)",
+            crate::text::clip(&path.display().to_string())
+        ))
+    };
+    if value.is_empty() {
+        return Err(bad("empty"));
+    }
+    if !value.as_encoded_bytes().contains(&b'/') {
+        return Ok(());
+    }
+    let meta = std::fs::metadata(&path).map_err(|e| bad(&crate::text::io_reason(&e)))?;
+    if meta.is_dir() {
+        return Err(bad("a folder, not a program"));
+    }
+    let c = std::ffi::CString::new(value.as_encoded_bytes()).map_err(|_| bad("a NUL in the path"))?;
+    // SAFETY: access(2) on a NUL-terminated path.
+    if !meta.is_file() || unsafe { libc::access(c.as_ptr(), libc::X_OK) } != 0 {
+        return Err(bad("not an executable file"));
+    }
+    Ok(())
+}
+
 /// Whether QEMU and the image can be had here (for tests and `bench`):
 /// `Err` says what is missing and how to install it.
 pub fn available() -> Result<(), String> {
-    match Command::new(qemu_binary()).arg("--version").stdout(Stdio::null()).stderr(Stdio::null()).status() {
-        Ok(s) if s.success() => {}
-        _ => return Err(format!("{} is not installed: {QEMU_HINT}", qemu_binary())),
+    check_qemu_setting().map_err(|e| e.message)?;
+    match Command::new(qemu_binary()).arg("--version").stdout(Stdio::null()).stderr(Stdio::piped()).output() {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            return Err(format!(
+                "{} --version failed ({}){}",
+                qemu_binary(),
+                o.status,
+                Some(crate::text::said(&o.stderr, 1))
+                    .filter(|s| !s.is_empty())
+                    .map_or(String::new(), |s| format!(": {s}"))
+            ))
+        }
+        Err(_) => return Err(format!("{} is not installed: {QEMU_HINT}", qemu_binary())),
     }
     if std::env::var_os("MILL_BOARD_IMAGE").is_none() && !target_installed() {
         let built = image_dir().join("target").join(TARGET).join("release/mill-board");
@@ -218,7 +261,7 @@ pub fn spawn_usart(image: &Path, words: &str) -> Result<(Child, PathBuf), LinkEr
         if n == 0 {
             let _ = child.kill();
             let _ = child.wait();
-            return Err(LinkError::peer(format!("{QEMU} named no pty; it said: {}", String::from_utf8_lossy(&said))));
+            return Err(LinkError::peer(format!("{QEMU} named no pty; it said: {}", crate::text::said(&said, 3))));
         }
         said.extend_from_slice(&b[..n]);
         let text = String::from_utf8_lossy(&said);
@@ -234,6 +277,8 @@ fn spawn_error(e: &std::io::Error) -> LinkError {
     let qemu = qemu_binary();
     match e.kind() {
         std::io::ErrorKind::NotFound => LinkError::input(format!("{qemu} not found: {QEMU_HINT}")),
+        // A qemu-system-arm on the path that is not executable: the user's to fix.
+        std::io::ErrorKind::PermissionDenied => LinkError::input(format!("cannot start {qemu}: permission denied")),
         _ => LinkError::local(format!("cannot start {qemu}: {e}")),
     }
 }
@@ -443,9 +488,7 @@ impl Qemu {
         // The reader thread may still be taking the last bytes.
         std::thread::sleep(Duration::from_millis(20));
         let c = self.console.lock().unwrap_or_else(|e| e.into_inner());
-        let text = String::from_utf8_lossy(&c);
-        let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-        let tail = lines[lines.len().saturating_sub(3)..].join(" / ");
+        let tail = crate::text::said(&c, 3);
         if tail.is_empty() {
             String::new()
         } else {

@@ -341,8 +341,7 @@ fn scipy_realtime_factor(script: &std::path::Path, seconds: f64) -> Result<f64, 
     let text = String::from_utf8_lossy(&out.stdout);
     let factor = text.trim().parse::<f64>().ok().filter(|f| out.status.success() && f.is_finite() && *f > 0.0);
     factor.ok_or_else(|| {
-        let err = String::from_utf8_lossy(&out.stderr);
-        RunError::Link(format!("bench: the SciPy peer failed ({}): {}", out.status, err.lines().last().unwrap_or("")))
+        RunError::Link(format!("bench: the SciPy peer failed ({}): {}", out.status, crate::text::said(&out.stderr, 1)))
     })
 }
 
@@ -354,6 +353,9 @@ fn machine() -> String {
         .unwrap_or_else(|| "unknown CPU".into());
     format!("{model}, {} CPUs online", ipc::os::online_cpus())
 }
+
+/// The figures of the board image under QEMU, in notes.
+const QEMU_FIGURES: &str = "qemu_lockstep_cycle_ns, qemu_floor_round_trip_ns and qemu_semihosting_floor_ns";
 
 /// Measures everything, the velocity law on, the scenario's plant.
 pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
@@ -443,9 +445,7 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     let qemu_ok = match qemu::available().and_then(|()| qemu::board_image().map(drop).map_err(|e| e.message)) {
         Ok(()) => true,
         Err(why) => {
-            notes.push(format!(
-                "qemu_lockstep_cycle_ns, qemu_floor_round_trip_ns and qemu_semihosting_floor_ns skipped: {why}"
-            ));
+            notes.push(format!("{QEMU_FIGURES} skipped: {why}"));
             false
         }
     };
@@ -485,20 +485,44 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
     // and each goal's two figures of a round are seconds apart.
     let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
     let _active = crate::stop::Active::start();
+    // A QEMU that is there but fails (a broken build, a wrapper that exits
+    // 1) costs its figures only, as a missing one does.
+    let mut qemu_failed = None;
+    let is_qemu = |name: &str| name.starts_with("qemu_");
     for round in 1..=REPEATS {
         // Progress (a bench takes a minute or more); a stderr that cannot
         // be written changes nothing.
         let _ = writeln!(std::io::stderr(), "mill-host bench: round {round}/{REPEATS}");
-        for (r, (_, _, _, measure)) in runs.iter_mut().zip(&plan) {
+        for (r, (name, _, _, measure)) in runs.iter_mut().zip(&plan) {
+            if qemu_failed.is_some() && is_qemu(name) {
+                continue;
+            }
             // Between measurements (each well under a second): Ctrl-C ends
             // the bench promptly, its children reaped.
             // No simulated time to name: a bench is many short runs.
             sim::check_interrupt(f64::NAN)?;
-            r.push(measure().map_err(|e| match e {
-                sim::RunError::Interrupted { partial, .. } => sim::RunError::Interrupted { t_s: f64::NAN, partial },
-                other => other,
-            })?);
+            match measure() {
+                Ok(x) => r.push(x),
+                Err(sim::RunError::Interrupted { partial, .. }) => {
+                    return Err(sim::RunError::Interrupted { t_s: f64::NAN, partial })
+                }
+                Err(e) if is_qemu(name) && !crate::stop::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) => {
+                    let why = format!("{QEMU_FIGURES} skipped: QEMU failed in round {round} ({name}): {e}");
+                    ipc::errln!("mill-host bench: {why}");
+                    qemu_failed = Some(why);
+                }
+                Err(e) => return Err(e),
+            }
         }
+    }
+    let qemu_ok = qemu_ok && qemu_failed.is_none();
+    if let Some(why) = qemu_failed {
+        notes.push(why);
+        let keep: Vec<bool> = plan.iter().map(|p| !is_qemu(p.0)).collect();
+        let mut k = keep.iter();
+        plan.retain(|_| *k.next().unwrap_or(&true));
+        let mut k = keep.iter();
+        runs.retain(|_| *k.next().unwrap_or(&true));
     }
     let of = |name: &str| plan.iter().position(|p| p.0 == name).map(|i| runs[i].as_slice());
     let goals = vec![

@@ -168,6 +168,17 @@ pub fn main() -> i32 {
             return EXIT_BAD_INPUT;
         }
     };
+    // Relative paths and the defaults (runs/, scenarios/, golden/) are
+    // taken from the current directory: one that was deleted is named
+    // before any work, not found out by the first file written after a run.
+    if let Err(e) = std::env::current_dir() {
+        let shown = std::env::var("PWD").map(|p| format!(" {p}")).unwrap_or_default();
+        ipc::errln!(
+            "error: the current directory{shown} is gone ({}): run mill-host from a folder that exists",
+            crate::text::io_reason(&e)
+        );
+        return EXIT_BAD_INPUT;
+    }
     // Ctrl-C and SIGTERM stop a run at the next tick: the trace so far is
     // kept as NAME.incomplete.csv, the firmware is told to stop and reaped.
     // With no such work under way (reading input, writing a small file)

@@ -143,9 +143,11 @@ pub fn tick_at(sc: &Scenario, s: f64) -> u64 {
     (s * sc.plant.control_rate_hz).round() as u64
 }
 
-/// Refuses controller timings under which the law would never act: enabled
-/// at or after the run's end, or disabled before (or when) it is enabled.
+/// Refuses timings under which a run means nothing: shorter than one
+/// control period ([`check_duration`]), or the law never acting (enabled at
+/// or after the run's end, or disabled before or when it is enabled).
 pub fn check_controller_timing(sc: &Scenario) -> Result<(), InputError> {
+    check_duration(sc)?;
     let c = &sc.controller;
     if c.law == shared::control::LawKind::Off {
         return Ok(());
@@ -163,6 +165,23 @@ pub fn check_controller_timing(sc: &Scenario) -> Result<(), InputError> {
             "controller.disable_at_s = {off} is not after controller.enable_at_s = {}: the {} law would never act",
             c.enable_at_s,
             c.law.as_str()
+        )));
+    }
+    Ok(())
+}
+
+/// Refuses a run shorter than one control period: `sim.duration_s = 1e-9`
+/// would otherwise be rounded up to a whole tick (100 µs) without a word.
+pub fn check_duration(sc: &Scenario) -> Result<(), InputError> {
+    let period = 1.0 / sc.plant.control_rate_hz;
+    // A hair of slack: 1e-4 s at 10 kHz is one period, whatever its last bit.
+    if sc.duration_s * sc.plant.control_rate_hz < 1.0 - 1e-9 {
+        return Err(InputError(format!(
+            "sim.duration_s = {} is shorter than one control period ({} s at sim.control_rate_hz = {}): a run is whole ticks; use sim.duration_s >= {}",
+            crate::text::short_number(sc.duration_s),
+            crate::text::short_number(period),
+            crate::text::short_number(sc.plant.control_rate_hz),
+            crate::text::short_number(period)
         )));
     }
     Ok(())

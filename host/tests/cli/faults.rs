@@ -284,3 +284,82 @@ fn a_tmpdir_that_cannot_hold_the_socket_is_named_exit_2() {
         assert!(err.contains("TMPDIR=") && err.contains(needle) && err.trim_end().lines().count() == 1, "{err}");
     }
 }
+
+#[test]
+fn the_users_environment_is_named_exit_2_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("qemu.sh");
+    std::fs::write(&script, "#!/bin/sh\nexit 0\n").unwrap();
+    let missing = dir.path().join("none");
+    let qemu = |value: &std::ffi::OsStr, needle: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+            .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+            .env("MILL_QEMU", value)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        // One line: no board image built for a QEMU that cannot run.
+        assert!(err.trim_end().lines().count() == 1 && err.contains("MILL_QEMU=") && err.contains(needle), "{err}");
+    };
+    qemu(dir.path().as_os_str(), "a folder, not a program");
+    qemu(script.as_os_str(), "not an executable file");
+    qemu(missing.as_os_str(), "no such file");
+    qemu("".as_ref(), "empty");
+    // A current directory deleted under the shell: named, before the run.
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "mkdir d && cd d && rmdir ../d && exec '{}' simulate --out t.csv",
+            env!("CARGO_BIN_EXE_mill-host")
+        ))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("the current directory") && err.contains("/d is gone"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // One tick for a nanosecond: refused, naming the shortest run.
+    bad_input(&["simulate", "--set", "sim.duration_s=1e-9"], "sim.duration_s >= 1.000e-4");
+}
+
+#[test]
+fn a_broken_qemu_costs_bench_its_qemu_figures_only() {
+    let dir = tempfile::tempdir().unwrap();
+    // A QEMU that answers --version and fails to run anything, with a board
+    // image that passes the ELF check: no QEMU or image needed here.
+    let qemu = dir.path().join("qemu-system-arm");
+    std::fs::write(&qemu, "#!/bin/sh\n[ \"$1\" = --version ] && exit 0\necho 'broken build' >&2\nexit 1\n").unwrap();
+    std::fs::set_permissions(&qemu, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let image = dir.path().join("mill-board");
+    let mut elf = b"\x7fELF\x01\x01\x01".to_vec();
+    elf.resize(18, 0);
+    elf.extend_from_slice(&[40, 0]);
+    std::fs::write(&image, elf).unwrap();
+    let prefix = format!("milltest_badqemu_{}_", std::process::id());
+    let mut bench = Command::new(env!("CARGO_BIN_EXE_mill-host"));
+    bench.args(["bench", "--ipc-prefix", &prefix]).env("MILL_QEMU", &qemu).env("MILL_BOARD_IMAGE", &image);
+    // The failure named, then the bench goes on to its next round (the
+    // other figures): signalled there, it ends as an interrupted bench.
+    let (code, _) = super::interrupted(bench, |child| {
+        use std::io::BufRead;
+        let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+        let mut seen = String::new();
+        let mut named = false;
+        for l in lines.by_ref() {
+            let l = l.unwrap();
+            if l.contains("skipped: QEMU failed in round 1") && l.contains("broken build") {
+                named = true;
+            }
+            if l.contains("round 2/") {
+                break;
+            }
+            seen.push_str(&(l + "\n"));
+        }
+        assert!(named, "the QEMU failure was not named before round 2: {seen}");
+        std::thread::spawn(move || lines.for_each(drop));
+    });
+    super::remove_prefix(&prefix);
+    assert_eq!(code, Some(130));
+}

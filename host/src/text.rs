@@ -59,20 +59,38 @@ pub const SAID_MAX: usize = 300;
 
 /// What a child process wrote (QEMU's stderr, sbatch's, a Python peer's)
 /// as a message quotes it: its last `lines` non-empty lines joined with
-/// " / ", control characters shown escaped (a flood of NUL bytes is
-/// `\u{0}`, never raw bytes on the user's terminal), the tail of at most
-/// [`SAID_MAX`] characters kept (a leading `…` says the rest was cut).
+/// " / ", control characters shown escaped and a run of one counted (a
+/// flood of NUL bytes is `\u{0}×2048`, never raw bytes on the user's
+/// terminal), the tail of at most [`SAID_MAX`] characters kept (a leading
+/// `…` says the rest was cut).
 pub fn said(bytes: &[u8], lines: usize) -> String {
     let text = String::from_utf8_lossy(bytes);
     let kept: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    let tail = one_line(&kept[kept.len().saturating_sub(lines)..].join(" / "));
-    let n = tail.chars().count();
-    if n <= SAID_MAX {
-        return tail;
+    let tail = kept[kept.len().saturating_sub(lines)..].join(" / ");
+    // Pieces: a printable character, or a run of one control character.
+    let mut pieces: Vec<String> = Vec::new();
+    let mut chars = tail.chars().peekable();
+    while let Some(c) = chars.next() {
+        if !c.is_control() {
+            pieces.push(c.to_string());
+            continue;
+        }
+        let mut n = 1;
+        while chars.next_if_eq(&c).is_some() {
+            n += 1;
+        }
+        let shown: String = c.escape_default().collect();
+        pieces.push(if n > 1 { format!("{shown}×{n}") } else { shown });
     }
-    let mut cut: String = tail.chars().skip(n - SAID_MAX).collect();
-    cut.insert(0, '…');
-    cut
+    let mut room = SAID_MAX;
+    let mut from = pieces.len();
+    while from > 0 && pieces[from - 1].chars().count() <= room {
+        from -= 1;
+        room -= pieces[from].chars().count();
+    }
+    let mut quoted = if from > 0 { String::from("…") } else { String::new() };
+    quoted.extend(pieces.drain(from..));
+    quoted
 }
 
 /// `MIN:MAX:N` → N evenly spaced values.
@@ -138,7 +156,10 @@ mod tests {
         let s = said(&flood, 3);
         assert!(s.chars().all(|c| !c.is_control()), "{s:?}");
         assert!(s.chars().count() <= SAID_MAX + 1, "{} characters", s.chars().count());
-        assert!(s.starts_with('…') && s.ends_with("\\u{1b}[2J\\u{7} the end"), "{s:?}");
+        assert_eq!(s, "qemu: starting / \\u{0}×5000\\u{1b}[2J\\u{7} the end");
+        let long = "x".repeat(1000);
+        let s = said(long.as_bytes(), 3);
+        assert!(s.starts_with('…') && s.chars().count() == SAID_MAX + 1, "{s}");
         assert_eq!(said(b"a\n\nb\nc\nd\n", 3), "b / c / d");
         assert_eq!(said(b"", 3), "");
     }

@@ -324,19 +324,42 @@ fn the_users_environment_is_named_exit_2_before_any_work() {
     bad_input(&["simulate", "--set", "sim.duration_s=1e-9"], "sim.duration_s >= 1.000e-4");
 }
 
-#[test]
-fn a_broken_qemu_costs_bench_its_qemu_figures_only() {
-    let dir = tempfile::tempdir().unwrap();
-    // A QEMU that answers --version and fails to run anything, with a board
-    // image that passes the ELF check: no QEMU or image needed here.
-    let qemu = dir.path().join("qemu-system-arm");
-    std::fs::write(&qemu, "#!/bin/sh\n[ \"$1\" = --version ] && exit 0\necho 'broken build' >&2\nexit 1\n").unwrap();
+/// A fake `qemu-system-arm` running `body`, and a file that passes the
+/// board image's ELF check: QEMU's failures without QEMU or an image.
+fn fake_qemu(dir: &Path, body: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let qemu = dir.join("qemu-system-arm");
+    std::fs::write(&qemu, format!("#!/bin/sh\n{body}\n")).unwrap();
     std::fs::set_permissions(&qemu, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let image = dir.path().join("mill-board");
+    let image = dir.join("mill-board");
     let mut elf = b"\x7fELF\x01\x01\x01".to_vec();
     elf.resize(18, 0);
     elf.extend_from_slice(&[40, 0]);
     std::fs::write(&image, elf).unwrap();
+    (qemu, image)
+}
+
+#[test]
+fn a_qemu_flooding_its_stderr_is_quoted_printable_and_clipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (qemu, image) =
+        fake_qemu(dir.path(), "head -c 100000 /dev/zero >&2\nprintf '\\033[2J\\007 the end' >&2\nexit 1");
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_QEMU", &qemu)
+        .env("MILL_BOARD_IMAGE", &image)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(!out.stderr.iter().any(|&b| b < b' ' && b != b'\n'), "raw control bytes: {err:?}");
+    assert!(err.len() < 800 && err.contains("exited: exit status: 1") && err.contains("the end"), "{err}");
+}
+
+#[test]
+fn a_broken_qemu_costs_bench_its_qemu_figures_only() {
+    let dir = tempfile::tempdir().unwrap();
+    // A QEMU that answers --version and fails to run anything.
+    let (qemu, image) = fake_qemu(dir.path(), "[ \"$1\" = --version ] && exit 0\necho 'broken build' >&2\nexit 1");
     let prefix = format!("milltest_badqemu_{}_", std::process::id());
     let mut bench = Command::new(env!("CARGO_BIN_EXE_mill-host"));
     bench.args(["bench", "--ipc-prefix", &prefix]).env("MILL_QEMU", &qemu).env("MILL_BOARD_IMAGE", &image);

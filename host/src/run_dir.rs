@@ -159,7 +159,7 @@ fn hold(dir: &Path) -> Result<(), String> {
         if e.kind() != io::ErrorKind::WouldBlock {
             return Err(format!("cannot lock the run folder {}: {}", dir.display(), crate::text::io_reason(&e)));
         }
-        let pid = holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
+        let pid = crate::output::flock_holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
         return Err(format!(
             "{}: in use by a live run (pid {pid}); wait for it to end or choose another folder",
             dir.display()
@@ -167,19 +167,6 @@ fn hold(dir: &Path) -> Result<(), String> {
     }
     held.push((m.dev(), m.ino(), f));
     Ok(())
-}
-
-/// The pid holding a `flock` on inode `ino`, from `/proc/locks` (lines
-/// `N: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF`; `->` marks a waiter).
-fn holder(ino: u64) -> Option<u32> {
-    let text = std::fs::read_to_string("/proc/locks").ok()?;
-    text.lines().find_map(|l| {
-        let f: Vec<&str> = l.split_whitespace().collect();
-        match f.as_slice() {
-            [_, "FLOCK", _, _, pid, id, ..] if id.rsplit(':').next() == Some(&ino.to_string()) => pid.parse().ok(),
-            _ => None,
-        }
-    })
 }
 
 /// The names the folder's manifest lists (none without one). A manifest

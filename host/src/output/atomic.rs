@@ -20,7 +20,10 @@
 //! - **Refused** ([`check_output`], also checked when a file is created,
 //!   before any row): a directory, a missing folder, a folder or an
 //!   existing file this process may not write, a block device (a disk),
-//!   a socket (it cannot be opened as a file), a symlink loop.
+//!   a socket (it cannot be opened as a file), a symlink loop; and, by
+//!   [`check_output`], a file in a folder another live run holds
+//!   (`run_dir`'s `flock`): that run would replace it, or list it for the
+//!   next run to remove.
 //! - **Leftovers**: a temporary is removed on every failure (and on drop).
 //!   A killed process cannot remove its own; creating an output removes the
 //!   `.NAME.tmp-PID` beside it whose process no longer exists
@@ -238,7 +241,48 @@ fn plan(path: &Path) -> Result<Plan, String> {
 /// Checks an output path before any work: `Err` is one line saying what is
 /// wrong and what is allowed (the command line exits with status 2).
 pub fn check_output(path: &Path) -> Result<(), String> {
-    plan(path).map(|_| ())
+    let file = match plan(path)? {
+        Plan::Replace { file, .. } | Plan::InPlace(file) => file,
+    };
+    let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Some(pid) = live_holder(dir) {
+        return Err(format!(
+            "{}: its folder {} is in use by a live run (pid {pid}); wait for it to end or choose another folder",
+            path.display(),
+            dir.display()
+        ));
+    }
+    Ok(())
+}
+
+/// The pid of another live process holding a `flock` on folder `dir` (a
+/// run's folder, `run_dir`), or `None`: a probe for a shared lock fails
+/// only while someone holds the exclusive one.
+fn live_holder(dir: &Path) -> Option<u32> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::MetadataExt;
+    let f = File::open(dir).ok()?;
+    // SAFETY: `f` is an open descriptor for the duration of the calls.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0 {
+        // SAFETY: as above; the probe's lock goes at once.
+        unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_UN) };
+        return None;
+    }
+    // This process's own run folder (`--out D/t.csv --report D`) is no other run's.
+    flock_holder(f.metadata().ok()?.ino()).filter(|&pid| pid != std::process::id())
+}
+
+/// The pid holding a `flock` on inode `ino`, from `/proc/locks` (lines
+/// `N: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF`; `->` marks a waiter).
+pub fn flock_holder(ino: u64) -> Option<u32> {
+    let text = std::fs::read_to_string("/proc/locks").ok()?;
+    text.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f.as_slice() {
+            [_, "FLOCK", _, _, pid, id, ..] if id.rsplit(':').next() == Some(&ino.to_string()) => pid.parse().ok(),
+            _ => None,
+        }
+    })
 }
 
 /// The pid of a temporary `.NAME.tmp-PID` of `name` (of any name: `None`).

@@ -6,8 +6,8 @@ mod atomic;
 mod trace;
 
 pub use atomic::{
-    check_output, protect_input, protect_state, remove_dead_temporaries, remove_leftovers, remove_temporaries,
-    AtomicFile, Temporary,
+    check_output, flock_holder, protect_input, protect_state, remove_dead_temporaries, remove_leftovers,
+    remove_temporaries, AtomicFile, Temporary,
 };
 pub use trace::{incomplete_path, Fingerprint, TraceDigest, TraceWriter, BLOCK_ROWS};
 

@@ -71,6 +71,11 @@ fn a_live_runs_folder_is_refused_naming_its_pid_and_freed_when_it_ends() {
     let pid = format!("pid {}", live.id());
     bad_input(&["run", "--inproc", "--set", "sim.duration_s=0.02", "--out-dir", d], &pid);
     bad_input(&["simulate", "--report", d, "--set", "sim.duration_s=0.02"], &pid);
+    // A file into it from another command: the live run would replace it,
+    // or list it for the next run to remove.
+    let into = dir.join("trace.csv");
+    bad_input(&["simulate", "--set", "sim.duration_s=0.02", "--out", into.to_str().unwrap()], &pid);
+    bad_input(&["afc", "--axis", "vertical", "--sigma=0:1:3", "--out", into.to_str().unwrap()], "in use by a live run");
     // SAFETY: kill(2) on our child; no memory involved.
     unsafe { libc_kill(live.id() as i32, 2) };
     assert_eq!(live.wait().unwrap().code(), Some(130));

@@ -71,7 +71,7 @@ pub const SHM: &str = "/dev/shm";
 /// `simulate --link ipc` with its telemetry.
 pub const SHM_PER_RUN: u64 = 57_344;
 
-/// Whether the file system of `dir` has `need` bytes free for this
+/// Whether the file system of `dir` is writable and has `need` bytes free for this
 /// process: a full `/dev/shm` otherwise kills the run with SIGBUS when the
 /// memory is first touched, in either process. `Err` is the one line.
 pub fn shm_room(dir: &str, need: u64) -> Result<(), String> {
@@ -84,6 +84,16 @@ pub fn shm_room(dir: &str, need: u64) -> Result<(), String> {
     if rc != 0 {
         // No such file system: iceoryx2 says why when it tries.
         return Ok(());
+    }
+    // SAFETY: access(2) on a NUL-terminated path.
+    let writable = unsafe { libc::access(c.as_ptr(), libc::W_OK) } == 0;
+    let read_only = st.f_flag & libc::ST_RDONLY != 0;
+    if read_only || !writable {
+        // iceoryx2 would fail with "UnableToGenerateUniqueNodeId", naming nothing.
+        let what = if read_only { "mounted read-only" } else { "not writable by this user" };
+        return Err(format!(
+            "{dir} is {what}: the iceoryx2 link makes its shared memory there; make it writable or choose --link uds or inproc"
+        ));
     }
     let free = st.f_bavail.saturating_mul(st.f_frsize);
     if free >= need {

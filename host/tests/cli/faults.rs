@@ -199,6 +199,11 @@ fn a_full_dev_shm_is_named_with_the_room_needed_and_the_firmware_not_blamed() {
     // Room enough: the run goes.
     let (code, err, _) = run("64k");
     assert_eq!(code, Some(0), "{err}");
+    // Mounted read-only: named as such, exit 2 (iceoryx2 had said only
+    // "UnableToGenerateUniqueNodeId", exit 1).
+    let (code, err, _) = run("64k,ro");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("/dev/shm is mounted read-only") && err.trim_end().lines().count() == 1, "{err}");
 }
 
 /// A campaign file of `body` after its header (name "m", run simulate).

@@ -259,11 +259,14 @@ impl FirmwareProcess {
                         e.kind(),
                         std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem
                     );
-                    let text = format!("cannot listen on {}: {e} (TMPDIR names where the socket goes)", path.display());
+                    let why = crate::text::io_reason(&e);
                     if user {
-                        LinkError::input(text)
+                        LinkError::input(format!(
+                            "TMPDIR={}: {why}; --link uds makes its socket there: set TMPDIR to a writable folder",
+                            path.parent().unwrap_or(std::path::Path::new("/")).display()
+                        ))
                     } else {
-                        LinkError::local(text)
+                        LinkError::local(format!("cannot listen on {}: {why}", path.display()))
                     }
                 })?;
                 l.set_nonblocking(true).map_err(|e| LinkError::local(format!("socket: {e}")))?;

@@ -211,6 +211,9 @@ pub fn board_image() -> Result<PathBuf, LinkError> {
 
 /// Whether `path` is a 32-bit little-endian ARM ELF executable.
 fn check_elf(path: &Path) -> Result<(), String> {
+    if path.is_dir() {
+        return Err("a folder, not a board image; set it to the mill-board ELF file (or unset it to build one)".into());
+    }
     let mut head = [0u8; 20];
     let mut f = std::fs::File::open(path).map_err(|e| crate::text::io_reason(&e))?;
     f.read_exact(&mut head).map_err(|_| "not a board image (too short for an ELF file)".to_string())?;
@@ -276,6 +279,9 @@ pub fn spawn_usart(image: &Path, words: &str) -> Result<(Child, PathBuf), LinkEr
 fn spawn_error(e: &std::io::Error) -> LinkError {
     let qemu = qemu_binary();
     match e.kind() {
+        std::io::ErrorKind::NotFound if std::env::var_os("MILL_QEMU").is_some() => {
+            LinkError::input(format!("MILL_QEMU={qemu}: not found on the path; set it to the qemu-system-arm program"))
+        }
         std::io::ErrorKind::NotFound => LinkError::input(format!("{qemu} not found: {QEMU_HINT}")),
         // A qemu-system-arm on the path that is not executable: the user's to fix.
         std::io::ErrorKind::PermissionDenied => LinkError::input(format!("cannot start {qemu}: permission denied")),

@@ -293,6 +293,20 @@ fn a_tmpdir_that_cannot_hold_the_socket_is_named_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(err.contains("TMPDIR=") && err.contains(needle) && err.trim_end().lines().count() == 1, "{err}");
     }
+    // Read-only (root writes anywhere else): a read-only mount of its own.
+    if Command::new("unshare").args(["-m", "true"]).status().is_ok_and(|s| s.success()) {
+        let ro = dir.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        let script = format!(
+            "mount -t tmpfs -o size=64k,ro tmpfs {r} && TMPDIR={r} {exe} simulate --link uds --set sim.duration_s=0.01",
+            r = ro.display(),
+            exe = env!("CARGO_BIN_EXE_mill-host")
+        );
+        let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).stdout(Stdio::null()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("TMPDIR=") && err.contains("read-only") && !err.contains("os error"), "{err}");
+    }
 }
 
 #[test]
@@ -316,6 +330,15 @@ fn the_users_environment_is_named_exit_2_before_any_work() {
     qemu(script.as_os_str(), "not an executable file");
     qemu(missing.as_os_str(), "no such file");
     qemu("".as_ref(), "empty");
+    qemu("no-such-qemu".as_ref(), "not found on the path");
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_BOARD_IMAGE", dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("MILL_BOARD_IMAGE=") && err.contains("a folder, not a board image"), "{err}");
     // A current directory deleted under the shell: named, before the run.
     let out = Command::new("sh")
         .arg("-c")

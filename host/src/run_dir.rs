@@ -97,6 +97,14 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -
             if dir.exists() && !dir.is_dir() {
                 return Err(format!("{}: not a folder (the run's files go into a folder)", dir.display()));
             }
+            // A dangling link: create_dir_all would say only "file exists".
+            if let (false, Ok(to)) = (dir.exists(), std::fs::read_link(dir)) {
+                return Err(format!(
+                    "{}: a symlink to {}, which does not exist; make that folder or choose another",
+                    dir.display(),
+                    to.display()
+                ));
+            }
             std::fs::create_dir_all(dir).map_err(|e| failed(dir, &e))?;
             dir.to_path_buf()
         }

@@ -226,7 +226,27 @@ fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
     }
 }
 
+/// Refuses a campaign file that is where its folder keeps its plan
+/// (`campaign run DIR/plan.json --out DIR`): it would be read back as a
+/// plan and called unreadable, or written over.
+fn check_not_plan(file: &Path, out: &Path) -> Result<(), CliError> {
+    use std::os::unix::fs::MetadataExt;
+    let plan = out.join("plan.json");
+    if let (Ok(f), Ok(p)) = (std::fs::metadata(file), std::fs::metadata(&plan)) {
+        if (f.dev(), f.ino()) == (p.dev(), p.ino()) {
+            return Err(crate::scenario::InputError(format!(
+                "{}: is the plan file of --out {}; keep the campaign file outside its folder",
+                file.display(),
+                out.display()
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
 fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), CliError> {
+    check_not_plan(file, out)?;
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let runner: &Runner = &|c: &Campaign, case: &Case| {
@@ -288,6 +308,7 @@ fn report(s: &MergeSummary) -> Result<(), CliError> {
 }
 
 fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool) -> Result<(), CliError> {
+    check_not_plan(file, out)?;
     let (c, _) = load(file, force)?;
     let store = Store::create(out, &c)?;
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;

@@ -206,11 +206,11 @@ impl<P: Port> BoardLink<P> {
                             return Err(LinkError::input(if is_echo(&hello, &ready) {
                                 format!(
                                     "{who} sends back what the host writes: the line echoes (a terminal, a \
-                                     loopback or a modem), it is not a board running mill-board ({hint})"
+                                     loopback or a modem), it is not a board running mill-board; {hint}"
                                 )
                             } else {
                                 format!(
-                                    "{who} answered as {:?}, not a mill-board image ({hint})",
+                                    "{who} answered as {:?}, not a mill-board image; {hint}",
                                     String::from_utf8_lossy(&build).trim_end_matches('\0')
                                 )
                             }));

@@ -245,6 +245,22 @@ fn messages_and_exits_point_at_what_is_wrong() {
     // The same campaign with other cases: the cause, not the name twice.
     let f = campaign(dir.path(), "\"digest\"", &grid.replace("0.005", "0.006"));
     bad_input(&["campaign", "run", f.to_str().unwrap(), "--out", c], "its cases have changed since");
+    // The campaign file where its folder keeps the plan: named so, not "unreadable plan".
+    let inside = dir.path().join("inside");
+    std::fs::create_dir(&inside).unwrap();
+    std::fs::copy(&f, inside.join("plan.json")).unwrap();
+    let plan = inside.join("plan.json");
+    bad_input(
+        &["campaign", "run", plan.to_str().unwrap(), "--out", inside.to_str().unwrap()],
+        "is the plan file of --out",
+    );
+    // A dangling symlink as the run folder: the link and its target named.
+    let link = dir.path().join("dangling");
+    std::os::unix::fs::symlink(dir.path().join("nowhere"), &link).unwrap();
+    bad_input(
+        &["run", "--inproc", "--set", "sim.duration_s=0.01", "--out-dir", link.to_str().unwrap()],
+        "nowhere, which does not exist",
+    );
 }
 
 #[test]

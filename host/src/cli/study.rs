@@ -8,6 +8,7 @@ use super::common::{with_progress, Common};
 use crate::hopf;
 use crate::internal_resonance;
 use crate::scenario::InputError;
+use crate::sim::RunError;
 use crate::stability;
 use crate::study::{self, Study, STUDIES};
 
@@ -40,6 +41,17 @@ fn check_files(dir: &Path, files: &[String]) -> Result<(), InputError> {
 }
 
 pub fn main(a: Args) -> Result<(), CliError> {
+    // A study is many runs: the simulated time of whichever was under way
+    // at Ctrl-C ("interrupted at t = 1.7 s" of `study all`) names nothing.
+    studies(a).map_err(|e| match e {
+        CliError::Run(RunError::Interrupted { partial, .. }) => {
+            CliError::Run(RunError::Interrupted { t_s: f64::NAN, partial })
+        }
+        other => other,
+    })
+}
+
+fn studies(a: Args) -> Result<(), CliError> {
     let figure = !matches!(a.name.as_str(), "hopf" | "stability" | internal_resonance::NAME);
     if a.points.is_some() && !figure {
         return Err(

@@ -435,3 +435,32 @@ fn a_broken_qemu_costs_bench_its_qemu_figures_only() {
     super::remove_prefix(&prefix);
     assert_eq!(code, Some(130));
 }
+
+#[test]
+fn ctrl_c_in_a_study_names_no_simulated_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["study", "b7", "--points", "200", "--out", dir.path().to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Signalled once it has spent 0.3 s of CPU (its runs under way; a
+    // study writes nothing before its end): utime, field 14 of /proc/PID/stat.
+    let stat = format!("/proc/{}/stat", child.id());
+    let ticks = || -> u64 {
+        let s = std::fs::read_to_string(&stat).unwrap_or_default();
+        s.rsplit_once(')').and_then(|(_, r)| r.split_whitespace().nth(11)?.parse().ok()).unwrap_or(0)
+    };
+    let t = std::time::Instant::now();
+    while ticks() < 30 {
+        assert!(t.elapsed() < std::time::Duration::from_secs(60), "the study never got under way");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("error: interrupted") && !err.contains("t = "), "{err}");
+}

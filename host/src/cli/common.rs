@@ -141,7 +141,7 @@ pub struct RequestArgs {
     #[arg(long, value_name = "PATH")]
     pub device: Option<PathBuf>,
     /// Speed of --link serial's line (ignored by USB CDC ports and ptys).
-    #[arg(long, value_name = "N", default_value_t = crate::link::board::DEFAULT_BAUD)]
+    #[arg(long, value_name = "N", default_value_t = crate::link::board::DEFAULT_BAUD, requires = "device")]
     pub baud: u32,
 }
 

@@ -90,7 +90,10 @@ impl Serial {
         unsafe {
             let mut t: libc::termios = std::mem::zeroed();
             if libc::tcgetattr(fd, &mut t) != 0 {
-                return Err(bad(format!("not a serial line ({})", std::io::Error::last_os_error())));
+                return Err(bad(format!(
+                    "not a serial line ({})",
+                    crate::text::io_reason(&std::io::Error::last_os_error())
+                )));
             }
             // No echo, no line editing, no CR/LF translation, 8 bits.
             libc::cfmakeraw(&mut t);
@@ -101,7 +104,10 @@ impl Serial {
             libc::cfsetispeed(&mut t, speed);
             libc::cfsetospeed(&mut t, speed);
             if libc::tcsetattr(fd, libc::TCSANOW, &t) != 0 {
-                return Err(bad(format!("cannot set raw mode: {}", std::io::Error::last_os_error())));
+                return Err(bad(format!(
+                    "cannot set raw mode: {}",
+                    crate::text::io_reason(&std::io::Error::last_os_error())
+                )));
             }
             libc::tcflush(fd, libc::TCIOFLUSH);
         }

@@ -196,7 +196,8 @@ fn temporary_fits(file: &Path, shown: &str) -> Result<(), String> {
 
 /// The plan for `path`, or one line on what is wrong and what is allowed.
 fn plan(path: &Path) -> Result<Plan, String> {
-    if path.file_name().is_none() {
+    // `x.csv/` is a folder's name to the system, though `Path` drops the slash.
+    if path.file_name().is_none() || (path.as_os_str().as_encoded_bytes().ends_with(b"/") && !path.is_dir()) {
         return Err(format!("{}: names no file; {ALLOWED}", path.display()));
     }
     let (file, meta) = follow_links(path)?;

@@ -254,6 +254,11 @@ fn messages_and_exits_point_at_what_is_wrong() {
         &["campaign", "run", plan.to_str().unwrap(), "--out", inside.to_str().unwrap()],
         "is the plan file of --out",
     );
+    // A name with a trailing slash is a folder's to the system: refused
+    // before the run (it had failed after it, exit 1).
+    bad_input(&["simulate", "--set", "sim.duration_s=0.01", "--out", "x.csv/"], "x.csv/: names no file");
+    // --baud means nothing without a serial line (it was taken silently).
+    bad_input(&["simulate", "--baud", "9600", "--set", "sim.duration_s=0.01"], "--device");
     // A dangling symlink as the run folder: the link and its target named.
     let link = dir.path().join("dangling");
     std::os::unix::fs::symlink(dir.path().join("nowhere"), &link).unwrap();

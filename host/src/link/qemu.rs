@@ -56,9 +56,18 @@ const CONSOLE_KEEP: usize = 2048;
 
 /// Starts the image under QEMU and greets it.
 pub fn start(config: &BoardConfig, ticks: u64, timing: &LinkTiming) -> Result<QemuBoard, LinkError> {
-    // The user's setting first: no image is built for a QEMU that cannot run.
+    // The user's settings before any work: the image they named (checked,
+    // never built), then their QEMU; no image is built for a QEMU that
+    // cannot run.
+    let named = match std::env::var_os("MILL_BOARD_IMAGE") {
+        Some(_) => Some(board_image()?),
+        None => None,
+    };
     check_qemu_setting()?;
-    let image = board_image()?;
+    let image = match named {
+        Some(image) => image,
+        None => board_image()?,
+    };
     let qemu = Qemu::spawn(&image)?;
     BoardLink::start(qemu, "qemu", config, ticks, timing)
 }
@@ -91,7 +100,13 @@ pub fn check_qemu_setting() -> Result<(), LinkError> {
     if !value.as_encoded_bytes().contains(&b'/') {
         return Ok(());
     }
-    let meta = std::fs::metadata(&path).map_err(|e| bad(&crate::text::io_reason(&e)))?;
+    let meta = std::fs::metadata(&path).map_err(|e| {
+        let why = crate::text::io_reason(&e);
+        match e.kind() {
+            std::io::ErrorKind::NotFound => bad(&format!("{why} (to install QEMU: {QEMU_HINT})")),
+            _ => bad(&why),
+        }
+    })?;
     if meta.is_dir() {
         return Err(bad("a folder, not a program"));
     }

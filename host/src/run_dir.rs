@@ -52,6 +52,14 @@ pub enum RunDirError {
     /// The path named is a file, not a folder.
     #[error("{}: not a folder (the run's files go into a folder)", .0.display())]
     NotAFolder(PathBuf),
+    /// The path named is a symlink to nothing.
+    #[error("{}: a symlink to {}, which does not exist; make that folder or choose another", dir.display(), to.display())]
+    DanglingLink {
+        /// The folder named.
+        dir: PathBuf,
+        /// Where its link points.
+        to: PathBuf,
+    },
     /// The folder cannot be created or opened.
     #[error("cannot create the run folder {}: {}", dir.display(), io_reason(source))]
     Create {
@@ -166,6 +174,10 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -
             if dir.exists() && !dir.is_dir() {
                 return Err(RunDirError::NotAFolder(dir.to_path_buf()));
             }
+            // A dangling link: create_dir_all would say only "file exists".
+            if let (false, Ok(to)) = (dir.exists(), std::fs::read_link(dir)) {
+                return Err(RunDirError::DanglingLink { dir: dir.to_path_buf(), to });
+            }
             std::fs::create_dir_all(dir).map_err(|e| failed(dir, e))?;
             dir.to_path_buf()
         }
@@ -224,24 +236,11 @@ fn hold(dir: &Path) -> Result<()> {
         if e.kind() != io::ErrorKind::WouldBlock {
             return Err(RunDirError::Lock { dir: dir.to_path_buf(), source: e });
         }
-        let pid = holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
+        let pid = crate::output::flock_holder(m.ino()).map_or_else(|| "unknown".to_string(), |p| p.to_string());
         return Err(RunDirError::InUse { dir: dir.to_path_buf(), pid });
     }
     held.push((m.dev(), m.ino(), f));
     Ok(())
-}
-
-/// The pid holding a `flock` on inode `ino`, from `/proc/locks` (lines
-/// `N: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF`; `->` marks a waiter).
-fn holder(ino: u64) -> Option<u32> {
-    let text = std::fs::read_to_string("/proc/locks").ok()?;
-    text.lines().find_map(|l| {
-        let f: Vec<&str> = l.split_whitespace().collect();
-        match f.as_slice() {
-            [_, "FLOCK", _, _, pid, id, ..] if id.rsplit(':').next() == Some(&ino.to_string()) => pid.parse().ok(),
-            _ => None,
-        }
-    })
 }
 
 /// The names the folder's manifest lists (none without one). A manifest

@@ -20,7 +20,10 @@
 //! - **Refused** ([`check_output`], also checked when a file is created,
 //!   before any row): a directory, a missing folder, a folder or an
 //!   existing file this process may not write, a block device (a disk),
-//!   a socket (it cannot be opened as a file), a symlink loop.
+//!   a socket (it cannot be opened as a file), a symlink loop; and, by
+//!   [`check_output`], a file in a folder another live run holds
+//!   (`run_dir`'s `flock`): that run would replace it, or list it for the
+//!   next run to remove.
 //! - **Leftovers**: a temporary is removed on every failure (and on drop).
 //!   A killed process cannot remove its own; creating an output removes the
 //!   `.NAME.tmp-PID` beside it whose process no longer exists
@@ -211,7 +214,8 @@ fn temporary_fits(file: &Path, shown: &str) -> Result<(), Refused> {
 
 /// The plan for `path`, or one line on what is wrong and what is allowed.
 fn plan(path: &Path) -> Result<Plan, Refused> {
-    if path.file_name().is_none() {
+    // `x.csv/` is a folder's name to the system, though `Path` drops the slash.
+    if path.file_name().is_none() || (path.as_os_str().as_encoded_bytes().ends_with(b"/") && !path.is_dir()) {
         return Err(Refused::new(path.display(), format!("names no file; {ALLOWED}")));
     }
     let (file, meta) = follow_links(path)?;
@@ -256,7 +260,47 @@ fn plan(path: &Path) -> Result<Plan, Refused> {
 /// Checks an output path before any work: `Err` is one line saying what is
 /// wrong and what is allowed (the command line exits with status 2).
 pub fn check_output(path: &Path) -> Result<(), Refused> {
-    plan(path).map(|_| ())
+    let file = match plan(path)? {
+        Plan::Replace { file, .. } | Plan::InPlace(file) => file,
+    };
+    let dir = file.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Some(pid) = live_holder(dir) {
+        return Err(Refused::new(
+            path.display(),
+            format!("its folder {} is in use by a live run (pid {pid}); wait for it to end or choose another folder", dir.display()),
+        ));
+    }
+    Ok(())
+}
+
+/// The pid of another live process holding a `flock` on folder `dir` (a
+/// run's folder, `run_dir`), or `None`: a probe for a shared lock fails
+/// only while someone holds the exclusive one.
+fn live_holder(dir: &Path) -> Option<u32> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::MetadataExt;
+    let f = File::open(dir).ok()?;
+    // SAFETY: `f` is an open descriptor for the duration of the calls.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0 {
+        // SAFETY: as above; the probe's lock goes at once.
+        unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_UN) };
+        return None;
+    }
+    // This process's own run folder (`--out D/t.csv --report D`) is no other run's.
+    flock_holder(f.metadata().ok()?.ino()).filter(|&pid| pid != std::process::id())
+}
+
+/// The pid holding a `flock` on inode `ino`, from `/proc/locks` (lines
+/// `N: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF`; `->` marks a waiter).
+pub fn flock_holder(ino: u64) -> Option<u32> {
+    let text = std::fs::read_to_string("/proc/locks").ok()?;
+    text.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f.as_slice() {
+            [_, "FLOCK", _, _, pid, id, ..] if id.rsplit(':').next() == Some(&ino.to_string()) => pid.parse().ok(),
+            _ => None,
+        }
+    })
 }
 
 /// The pid of a temporary `.NAME.tmp-PID` of `name` (of any name: `None`).

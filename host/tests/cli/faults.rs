@@ -71,6 +71,11 @@ fn a_live_runs_folder_is_refused_naming_its_pid_and_freed_when_it_ends() {
     let pid = format!("pid {}", live.id());
     bad_input(&["run", "--inproc", "--set", "sim.duration_s=0.02", "--out-dir", d], &pid);
     bad_input(&["simulate", "--report", d, "--set", "sim.duration_s=0.02"], &pid);
+    // A file into it from another command: the live run would replace it,
+    // or list it for the next run to remove.
+    let into = dir.join("trace.csv");
+    bad_input(&["simulate", "--set", "sim.duration_s=0.02", "--out", into.to_str().unwrap()], &pid);
+    bad_input(&["afc", "--axis", "vertical", "--sigma=0:1:3", "--out", into.to_str().unwrap()], "in use by a live run");
     // SAFETY: kill(2) on our child; no memory involved.
     unsafe { libc_kill(live.id() as i32, 2) };
     assert_eq!(live.wait().unwrap().code(), Some(130));
@@ -194,6 +199,11 @@ fn a_full_dev_shm_is_named_with_the_room_needed_and_the_firmware_not_blamed() {
     // Room enough: the run goes.
     let (code, err, _) = run("64k");
     assert_eq!(code, Some(0), "{err}");
+    // Mounted read-only: named as such, exit 2 (iceoryx2 had said only
+    // "UnableToGenerateUniqueNodeId", exit 1).
+    let (code, err, _) = run("64k,ro");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("/dev/shm is mounted read-only") && err.trim_end().lines().count() == 1, "{err}");
 }
 
 /// A campaign file of `body` after its header (name "m", run simulate).
@@ -235,6 +245,27 @@ fn messages_and_exits_point_at_what_is_wrong() {
     // The same campaign with other cases: the cause, not the name twice.
     let f = campaign(dir.path(), "\"digest\"", &grid.replace("0.005", "0.006"));
     bad_input(&["campaign", "run", f.to_str().unwrap(), "--out", c], "its cases have changed since");
+    // The campaign file where its folder keeps the plan: named so, not "unreadable plan".
+    let inside = dir.path().join("inside");
+    std::fs::create_dir(&inside).unwrap();
+    std::fs::copy(&f, inside.join("plan.json")).unwrap();
+    let plan = inside.join("plan.json");
+    bad_input(
+        &["campaign", "run", plan.to_str().unwrap(), "--out", inside.to_str().unwrap()],
+        "is the plan file of --out",
+    );
+    // A name with a trailing slash is a folder's to the system: refused
+    // before the run (it had failed after it, exit 1).
+    bad_input(&["simulate", "--set", "sim.duration_s=0.01", "--out", "x.csv/"], "x.csv/: names no file");
+    // --baud means nothing without a serial line (it was taken silently).
+    bad_input(&["simulate", "--baud", "9600", "--set", "sim.duration_s=0.01"], "--device");
+    // A dangling symlink as the run folder: the link and its target named.
+    let link = dir.path().join("dangling");
+    std::os::unix::fs::symlink(dir.path().join("nowhere"), &link).unwrap();
+    bad_input(
+        &["run", "--inproc", "--set", "sim.duration_s=0.01", "--out-dir", link.to_str().unwrap()],
+        "nowhere, which does not exist",
+    );
 }
 
 #[test]
@@ -283,4 +314,158 @@ fn a_tmpdir_that_cannot_hold_the_socket_is_named_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(err.contains("TMPDIR=") && err.contains(needle) && err.trim_end().lines().count() == 1, "{err}");
     }
+    // Read-only (root writes anywhere else): a read-only mount of its own.
+    if Command::new("unshare").args(["-m", "true"]).status().is_ok_and(|s| s.success()) {
+        let ro = dir.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        let script = format!(
+            "mount -t tmpfs -o size=64k,ro tmpfs {r} && TMPDIR={r} {exe} simulate --link uds --set sim.duration_s=0.01",
+            r = ro.display(),
+            exe = env!("CARGO_BIN_EXE_mill-host")
+        );
+        let out = Command::new("unshare").args(["-m", "sh", "-c", &script]).stdout(Stdio::null()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("TMPDIR=") && err.contains("read-only") && !err.contains("os error"), "{err}");
+    }
+}
+
+#[test]
+fn the_users_environment_is_named_exit_2_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("qemu.sh");
+    std::fs::write(&script, "#!/bin/sh\nexit 0\n").unwrap();
+    let missing = dir.path().join("none");
+    let qemu = |value: &std::ffi::OsStr, needle: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+            .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+            .env("MILL_QEMU", value)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        // One line: no board image built for a QEMU that cannot run.
+        assert!(err.trim_end().lines().count() == 1 && err.contains("MILL_QEMU=") && err.contains(needle), "{err}");
+    };
+    qemu(dir.path().as_os_str(), "a folder, not a program");
+    qemu(script.as_os_str(), "not an executable file");
+    qemu(missing.as_os_str(), "no such file");
+    qemu("".as_ref(), "empty");
+    qemu("no-such-qemu".as_ref(), "not found on the path");
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_BOARD_IMAGE", dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("MILL_BOARD_IMAGE=") && err.contains("a folder, not a board image"), "{err}");
+    // A current directory deleted under the shell: named, before the run.
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "mkdir d && cd d && rmdir ../d && exec '{}' simulate --out t.csv",
+            env!("CARGO_BIN_EXE_mill-host")
+        ))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("the current directory") && err.contains("/d is gone"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // One tick for a nanosecond: refused, naming the shortest run.
+    bad_input(&["simulate", "--set", "sim.duration_s=1e-9"], "sim.duration_s >= 1.000e-4");
+}
+
+/// A fake `qemu-system-arm` running `body`, and a file that passes the
+/// board image's ELF check: QEMU's failures without QEMU or an image.
+fn fake_qemu(dir: &Path, body: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let qemu = dir.join("qemu-system-arm");
+    std::fs::write(&qemu, format!("#!/bin/sh\n{body}\n")).unwrap();
+    std::fs::set_permissions(&qemu, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let image = dir.join("mill-board");
+    let mut elf = b"\x7fELF\x01\x01\x01".to_vec();
+    elf.resize(18, 0);
+    elf.extend_from_slice(&[40, 0]);
+    std::fs::write(&image, elf).unwrap();
+    (qemu, image)
+}
+
+#[test]
+fn a_qemu_flooding_its_stderr_is_quoted_printable_and_clipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (qemu, image) =
+        fake_qemu(dir.path(), "head -c 100000 /dev/zero >&2\nprintf '\\033[2J\\007 the end' >&2\nexit 1");
+    let out = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["simulate", "--link", "qemu", "--set", "sim.duration_s=0.01"])
+        .env("MILL_QEMU", &qemu)
+        .env("MILL_BOARD_IMAGE", &image)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(!out.stderr.iter().any(|&b| b < b' ' && b != b'\n'), "raw control bytes: {err:?}");
+    assert!(err.len() < 800 && err.contains("exited: exit status: 1") && err.contains("the end"), "{err}");
+}
+
+#[test]
+fn a_broken_qemu_costs_bench_its_qemu_figures_only() {
+    let dir = tempfile::tempdir().unwrap();
+    // A QEMU that answers --version and fails to run anything.
+    let (qemu, image) = fake_qemu(dir.path(), "[ \"$1\" = --version ] && exit 0\necho 'broken build' >&2\nexit 1");
+    let prefix = format!("milltest_badqemu_{}_", std::process::id());
+    let mut bench = Command::new(env!("CARGO_BIN_EXE_mill-host"));
+    bench.args(["bench", "--ipc-prefix", &prefix]).env("MILL_QEMU", &qemu).env("MILL_BOARD_IMAGE", &image);
+    // The failure named, then the bench goes on to its next round (the
+    // other figures): signalled there, it ends as an interrupted bench.
+    let (code, _) = super::interrupted(bench, |child| {
+        use std::io::BufRead;
+        let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+        let mut seen = String::new();
+        let mut named = false;
+        for l in lines.by_ref() {
+            let l = l.unwrap();
+            if l.contains("skipped: QEMU failed in round 1") && l.contains("broken build") {
+                named = true;
+            }
+            if l.contains("round 2/") {
+                break;
+            }
+            seen.push_str(&(l + "\n"));
+        }
+        assert!(named, "the QEMU failure was not named before round 2: {seen}");
+        std::thread::spawn(move || lines.for_each(drop));
+    });
+    super::remove_prefix(&prefix);
+    assert_eq!(code, Some(130));
+}
+
+#[test]
+fn ctrl_c_in_a_study_names_no_simulated_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+        .args(["study", "b7", "--points", "200", "--out", dir.path().to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Signalled once it has spent 0.3 s of CPU (its runs under way; a
+    // study writes nothing before its end): utime, field 14 of /proc/PID/stat.
+    let stat = format!("/proc/{}/stat", child.id());
+    let ticks = || -> u64 {
+        let s = std::fs::read_to_string(&stat).unwrap_or_default();
+        s.rsplit_once(')').and_then(|(_, r)| r.split_whitespace().nth(11)?.parse().ok()).unwrap_or(0)
+    };
+    let t = std::time::Instant::now();
+    while ticks() < 30 {
+        assert!(t.elapsed() < std::time::Duration::from_secs(60), "the study never got under way");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // SAFETY: kill(2) on our child; no memory involved.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("error: interrupted") && !err.contains("t = "), "{err}");
 }

@@ -98,7 +98,17 @@ pub fn check_qemu_setting() -> Result<(), LinkError> {
         return Err(bad("empty"));
     }
     if !value.as_encoded_bytes().contains(&b'/') {
-        return Ok(());
+        // A bare name, looked up on the path here: before any image is built.
+        let found = std::env::var_os("PATH").is_some_and(|dirs| {
+            std::env::split_paths(&dirs).any(|d| {
+                let p = d.join(&value);
+                p.is_file()
+                    && std::ffi::CString::new(p.as_os_str().as_encoded_bytes())
+                        // SAFETY: access(2) on a NUL-terminated path.
+                        .is_ok_and(|c| unsafe { libc::access(c.as_ptr(), libc::X_OK) } == 0)
+            })
+        });
+        return if found { Ok(()) } else { Err(bad("not found on the path")) };
     }
     let meta = std::fs::metadata(&path).map_err(|e| {
         let why = crate::text::io_reason(&e);

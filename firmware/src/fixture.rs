@@ -3,7 +3,7 @@
 //! 180 Hz vertical vibration (56 samples per period at 10 kHz).
 
 use shared::channel::Frame;
-use shared::control::lti::{Entries, LtiConfig, LtiForm, Signal, INPUTS_MAX, STATES_MAX};
+use shared::control::lti::{Entries, LtiConfig, LtiForm, Section, Signal, INPUTS_MAX, SECTIONS_MAX, STATES_MAX};
 use shared::control::{DelayConfig, LawConfig, LawKind, LawParams, VelocityConfig};
 use shared::devices::{AdcFrame, STATUS_DRDY, STATUS_WLENGTH_24};
 use shared::wire::{self, SensorFrame, SensorStatus, WIRE_MAX};
@@ -14,7 +14,8 @@ use crate::BoardConfig;
 pub const PERIOD_SAMPLES: usize = 56;
 
 /// The board with the designed gains of the jump case (`docs/control.md`);
-/// for a law as data, [`lti_at_capacity`].
+/// for a law as data, [`lti_at_capacity`] (its sections:
+/// [`lti_sections_at_capacity`]).
 pub fn board_config(kind: LawKind) -> BoardConfig {
     let law = match kind {
         LawKind::Off => LawParams::Off,
@@ -58,6 +59,24 @@ pub fn lti_at_capacity() -> LtiConfig {
             c: Entries::from_slice(&c).unwrap_or_default(),
             d: Entries::from_slice(&d).unwrap_or_default(),
         },
+    }
+}
+
+/// The first `sections` (1 to [`SECTIONS_MAX`]) of a cascade of band-passes
+/// on the probe: section i resonates at 0.02 (i + 1) rad a sample (32–255 Hz
+/// at 10 kHz), poles at radius 0.98, b = (1 − r)(1, 0, −1) (unit gain at
+/// its centre). Stable, one input: the cost of sections, section by section.
+pub fn lti_sections_at_capacity(sections: usize) -> LtiConfig {
+    let r = 0.98f64;
+    let all: [Section; SECTIONS_MAX] = core::array::from_fn(|i| {
+        let theta = 0.02 * (i + 1) as f64;
+        let g = 1.0 - r;
+        [g, 0.0, -g, -2.0 * r * libm::cos(theta), r * r].map(|x| x as f32)
+    });
+    LtiConfig {
+        inputs: Entries::from_slice(&[Signal::ProbeY]).unwrap_or_default(),
+        gain: 1e9,
+        form: LtiForm::Sections(Entries::from_slice(&all[..sections.clamp(1, SECTIONS_MAX)]).unwrap_or_default()),
     }
 }
 

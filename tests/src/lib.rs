@@ -3,6 +3,7 @@
 //! properties the fuzz targets check ([`fuzz`]).
 
 pub mod fuzz;
+pub mod laws;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};

@@ -17,6 +17,7 @@ use host::link::{Cause, LinkChoice, SerialOptions};
 use host::scenario::LinkTiming;
 use host::scenario::Scenario;
 use host::sim::{simulate, simulate_inproc};
+use tests::laws::LawFile;
 use tests::{alive, binary, children_of, qemu_or_skip, scenario, serial, signal, wait_for_trace};
 
 fn over_qemu(sc: &Scenario) -> host::sim::RunSummary {
@@ -32,15 +33,32 @@ fn the_board_image_under_qemu_keeps_the_transport_contract() {
     tests::assert_transport_contract("qemu", 0.05, over_qemu);
 }
 
+/// p50, p99 and max of `s`.
+fn quantiles(s: &[u32]) -> [u32; 3] {
+    let mut s = s.to_vec();
+    s.sort_unstable();
+    let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+    [q(0.5), q(0.99), s[s.len() - 1]]
+}
+
 #[test]
 fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
     let _g = serial();
     if !qemu_or_skip() {
         return;
     }
-    let cases = ["velocity", "delayed-displacement"].into_iter().flat_map(|law| [(law, false), (law, true)]);
-    for (law, faults) in cases {
-        let law_set = format!("controller.law={law}");
+    // The laws as data at the board's capacity, as a user gives them: law
+    // files (16 states on 4 inputs; 8 sections, and 4 for the cost of one).
+    let (states, sections, half) = (LawFile::states_at_capacity(), LawFile::sections(8), LawFile::sections(4));
+    let laws = [
+        ("velocity", "controller.law=velocity".to_string()),
+        ("delayed-displacement", "controller.law=delayed-displacement".to_string()),
+        ("lti, 16 states, 4 inputs", states.set()),
+        ("lti, 8 sections", sections.set()),
+        ("lti, 4 sections", half.set()),
+    ];
+    let mut p50 = std::collections::HashMap::new();
+    for ((law, law_set), faults) in laws.iter().flat_map(|l| [(l, false), (l, true)]) {
         // The chatter detector on: its worst case (it filters every tick).
         let mut sets = vec!["force.b7=1.87e16", "controller.detect=on"];
         // Every frame fault: ticks that bring 0, 2, 3 or 4 sensor frames,
@@ -51,7 +69,7 @@ fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
         } else {
             sets.push("sim.duration_s=0.2");
         }
-        sets.push(&law_set);
+        sets.push(law_set);
         let law = if faults { format!("{law}, every frame fault") } else { law.to_string() };
         let sc = scenario(&sets);
         let runs: Vec<_> = (0..2).map(|_| over_qemu(&sc).link.expect("board statistics")).collect();
@@ -59,24 +77,22 @@ fn thumb2_budgets_hold_and_the_counts_are_deterministic() {
         assert_eq!(a.board_instructions.len(), if faults { 1000 } else { 2000 }, "{law}");
         assert_eq!(a.board_instructions, b.board_instructions, "{law}: two runs, tick for tick");
         assert_eq!(a.board_handling, b.board_handling, "{law}: whole records, tick for tick");
-        let mut ins = a.board_instructions.clone();
-        ins.sort_unstable();
-        let mut rec = a.board_handling.clone();
-        rec.sort_unstable();
-        let q = |s: &[u32], p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+        let ins = quantiles(&a.board_instructions);
+        let rec = quantiles(&a.board_handling);
         eprintln!(
             "{law}: controller tick p50 {} p99 {} max {} instructions; whole record p50 {} p99 {} max {}",
-            q(&ins, 0.5),
-            q(&ins, 0.99),
-            ins[ins.len() - 1],
-            q(&rec, 0.5),
-            q(&rec, 0.99),
-            rec[rec.len() - 1]
+            ins[0], ins[1], ins[2], rec[0], rec[1], rec[2]
         );
         // The budget of tests/tests/timing.rs: a quarter of the 16,800-cycle tick.
-        assert!(ins[ins.len() - 1] <= 4200, "{law}: controller tick max {} > 4,200", ins[ins.len() - 1]);
+        assert!(ins[2] <= 4200, "{law}: controller tick max {} > 4,200", ins[2]);
         assert!(ins[0] > 100, "{law}: counted");
+        p50.insert(law, ins[0]);
     }
+    // A section's cost: the difference of 8 and 4 sections, the rest of the
+    // tick the same (docs/performance.md compares it with CMSIS-DSP's).
+    let (eight, four) = (p50["lti, 8 sections"], p50["lti, 4 sections"]);
+    assert!(eight > four, "8 sections cost more than 4: {eight} against {four}");
+    eprintln!("a section: {:.2} instructions (p50 of 8 sections {eight}, of 4 {four})", f64::from(eight - four) / 4.0);
 }
 
 /// `mill-host simulate --link qemu` of 60 s as a child, once its QEMU runs:

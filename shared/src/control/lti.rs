@@ -227,6 +227,52 @@ impl LtiConfig {
     }
 }
 
+/// s + Σ_j a[j] x[j], added in index order (so that every target, and
+/// [`dot4`], give the same bits), four terms an iteration.
+#[inline(always)]
+fn dot(mut s: f32, a: &[f32], x: &[f32]) -> f32 {
+    // Equal lengths, so that the remainders pair up.
+    let n = a.len().min(x.len());
+    let (mut a4, mut x4) = (a[..n].chunks_exact(4), x[..n].chunks_exact(4));
+    for (a, x) in (&mut a4).zip(&mut x4) {
+        for k in 0..4 {
+            s += a[k] * x[k];
+        }
+    }
+    for (a, x) in a4.remainder().iter().zip(x4.remainder()) {
+        s += a * x;
+    }
+    s
+}
+
+/// [`dot`] of four rows on the same x, each row's terms added in the same
+/// order, the loads of x shared: 16 states on 4 inputs cost 4,114 Thumb-2
+/// instructions a controller tick with a row at a time and a term an
+/// iteration, 3,440 with two rows, 3,055 with four; the budget is 4,200
+/// with frame faults, which add up to 821 (`docs/performance.md`).
+#[inline(always)]
+fn dot4(mut s: [f32; 4], a: [&[f32]; 4], x: &[f32]) -> [f32; 4] {
+    let n = a.iter().fold(x.len(), |n, r| n.min(r.len()));
+    let [p, q, r, t] = a.map(|row| row[..n].chunks_exact(4));
+    let mut x4 = x[..n].chunks_exact(4);
+    let (mut p, mut q, mut r, mut t) = (p, q, r, t);
+    for ((((p, q), r), t), x) in (&mut p).zip(&mut q).zip(&mut r).zip(&mut t).zip(&mut x4) {
+        for k in 0..4 {
+            s[0] += p[k] * x[k];
+            s[1] += q[k] * x[k];
+            s[2] += r[k] * x[k];
+            s[3] += t[k] * x[k];
+        }
+    }
+    let rest = [p.remainder(), q.remainder(), r.remainder(), t.remainder()];
+    for (k, x) in x4.remainder().iter().enumerate() {
+        for (s, row) in s.iter_mut().zip(rest) {
+            *s += row[k] * x;
+        }
+    }
+    s
+}
+
 /// The law's state: n states, or two per section.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct LtiState {
@@ -247,25 +293,28 @@ impl LtiState {
             LtiForm::StateSpace { a, b, c: cm, d } => {
                 let n = cm.len();
                 let x = &self.x[..n];
-                let mut y = 0.0f32;
-                for (ci, xi) in cm.as_slice().iter().zip(x) {
-                    y += ci * xi;
-                }
-                for (di, ui) in d.as_slice().iter().zip(u) {
-                    y += di * ui;
-                }
+                let y = dot(dot(0.0, cm.as_slice(), x), d.as_slice(), u);
                 let mut next = [0.0f32; STATES_MAX];
                 let mut sum = 0.0f32;
-                for ((xn, arow), brow) in
-                    next.iter_mut().zip(a.as_slice().chunks_exact(n)).zip(b.as_slice().chunks_exact(u.len()))
-                {
-                    let mut s = 0.0f32;
-                    for (aij, xj) in arow.iter().zip(x) {
-                        s += aij * xj;
+                let m = u.len();
+                let mut blocks = next[..n].chunks_exact_mut(4);
+                // n = 0 (a gain D alone) must not make a chunk size of 0.
+                let mut a_rows = a.as_slice().chunks_exact(4 * n.max(1));
+                let mut b_rows = b.as_slice().chunks_exact(4 * m);
+                for ((xn, ab), bb) in (&mut blocks).zip(&mut a_rows).zip(&mut b_rows) {
+                    let ar: [&[f32]; 4] = core::array::from_fn(|r| &ab[r * n..(r + 1) * n]);
+                    let br: [&[f32]; 4] = core::array::from_fn(|r| &bb[r * m..(r + 1) * m]);
+                    let s = dot4(dot4([0.0; 4], ar, x), br, u);
+                    for (xn, s) in xn.iter_mut().zip(s) {
+                        *xn = s;
+                        sum += s;
                     }
-                    for (bij, uj) in brow.iter().zip(u) {
-                        s += bij * uj;
-                    }
+                }
+                // The last n mod 4 rows, one at a time.
+                let rest = blocks.into_remainder();
+                let (ar, br) = (a_rows.remainder().chunks_exact(n.max(1)), b_rows.remainder().chunks_exact(m));
+                for ((xn, ar), br) in rest.iter_mut().zip(ar).zip(br) {
+                    let s = dot(dot(0.0, ar, x), br, u);
                     *xn = s;
                     sum += s;
                 }
@@ -348,6 +397,51 @@ mod tests {
         let mut s = LtiState::default();
         let ys: [f32; 4] = core::array::from_fn(|k| s.step(&c, &measurement(if k == 0 { 1.0 } else { 0.0 })).unwrap());
         assert_eq!(ys, [1.0, 0.5, 0.25, 0.125]);
+    }
+
+    /// The update four rows at a time adds each state's terms in the order
+    /// of one row at a time, one term at a time (the order x86 and Thumb-2
+    /// both follow): the same bits, for every order and input count.
+    #[test]
+    fn the_blocked_update_gives_the_bits_of_the_plain_one() {
+        let e = |k: usize, scale: f32| scale * libm::sinf(0.7 + 1.3 * k as f32);
+        let signals = [Signal::ProbeY, Signal::AccelY, Signal::ProbeX, Signal::AccelX];
+        let m = Measurement { y_m: 1e-4, ydd_m_s2: -12.5, x_m: 3e-5, xdd_m_s2: 7.25 };
+        for n in 0..=STATES_MAX {
+            for inputs in 1..=INPUTS_MAX {
+                let a: [f32; STATES_MAX * STATES_MAX] = core::array::from_fn(|k| e(k, 0.2));
+                let b: [f32; STATES_MAX * INPUTS_MAX] = core::array::from_fn(|k| e(k + 300, 50.0));
+                let (c, d): ([f32; STATES_MAX], [f32; INPUTS_MAX]) =
+                    (core::array::from_fn(|k| e(k + 400, 1.0)), core::array::from_fn(|k| e(k + 500, 2.0)));
+                let law = LtiConfig {
+                    inputs: Entries::from_slice(&signals[..inputs]).unwrap(),
+                    gain: 1.0,
+                    form: LtiForm::StateSpace {
+                        a: Entries::from_slice(&a[..n * n]).unwrap(),
+                        b: Entries::from_slice(&b[..n * inputs]).unwrap(),
+                        c: Entries::from_slice(&c[..n]).unwrap(),
+                        d: Entries::from_slice(&d[..inputs]).unwrap(),
+                    },
+                };
+                law.check().unwrap();
+                let u: [f32; INPUTS_MAX] = core::array::from_fn(|j| signals[j].of(&m));
+                let (mut s, mut x) = (LtiState::default(), [0.0f32; STATES_MAX]);
+                for _ in 0..3 {
+                    let mut y = 0.0f32;
+                    (0..n).for_each(|j| y += c[j] * x[j]);
+                    (0..inputs).for_each(|j| y += d[j] * u[j]);
+                    let mut next = [0.0f32; STATES_MAX];
+                    for (i, xn) in next.iter_mut().enumerate().take(n) {
+                        (0..n).for_each(|j| *xn += a[i * n + j] * x[j]);
+                        (0..inputs).for_each(|j| *xn += b[i * inputs + j] * u[j]);
+                    }
+                    x = next;
+                    let got = s.step(&law, &m).unwrap();
+                    assert_eq!(got.to_bits(), y.to_bits(), "n = {n}, {inputs} inputs");
+                    assert_eq!(s.x.map(f32::to_bits), x.map(f32::to_bits), "n = {n}, {inputs} inputs");
+                }
+            }
+        }
     }
 
     #[test]

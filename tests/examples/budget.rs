@@ -3,15 +3,19 @@
 //!
 //! `budget PART CASE N`: PART is controller | plant-reduced | plant-full |
 //! encode | decode; CASE is normal | saturated | fault | normal-no-detector
-//! (controller only; all but the last with the chatter detector on).
+//! | lti-states | lti-sections (controller only; all but `normal-no-detector`
+//! with the chatter detector on; the first four the velocity law, the last
+//! two the law as data at the board's capacity: 16 states on 4 inputs, 8
+//! sections).
 //! Run by `tests/tests/timing.rs`.
 
 use std::hint::black_box;
 
 use firmware::board::VirtualBoard;
-use firmware::fixture::{board_config, link_frame, sensor_frame, PERIOD_SAMPLES};
+use firmware::fixture::{board_config, link_frame, lti_sections_at_capacity, sensor_frame, PERIOD_SAMPLES};
 use shared::channel::{decode_all, Frame};
-use shared::control::LawKind;
+use shared::control::lti::SECTIONS_MAX;
+use shared::control::{LawKind, LawParams};
 use shared::plant::{Fidelity, Plant, PlantSpec};
 use shared::wire::{self, ActuatorFrame, SensorFrame, WIRE_MAX};
 
@@ -56,7 +60,15 @@ fn main() {
     let n: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(10_000);
     match part {
         "controller" => {
-            let mut config = board_config(LawKind::Velocity);
+            let mut config = match case {
+                "lti-states" => board_config(LawKind::Lti),
+                "lti-sections" => {
+                    let mut c = board_config(LawKind::Lti);
+                    c.law.law = LawParams::Lti(lti_sections_at_capacity(SECTIONS_MAX));
+                    c
+                }
+                _ => board_config(LawKind::Velocity),
+            };
             config.law.output.ramp_s = 0.0;
             // The chatter detector runs (its worst case: every tick filters);
             // `normal-no-detector` measures the tick without it.

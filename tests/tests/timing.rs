@@ -121,10 +121,13 @@ fn instruction_budgets_hold_and_counts_are_deterministic() {
         eprintln!("skipped: valgrind not installed");
         return;
     }
-    let cases: [(&str, &str, u64); 7] = [
+    let cases: [(&str, &str, u64); 9] = [
         ("controller", "normal", 4_200),
         ("controller", "saturated", 4_200),
         ("controller", "fault", 4_200),
+        // The law as data at the board's capacity: 16 states on 4 inputs, 8 sections.
+        ("controller", "lti-states", 4_200),
+        ("controller", "lti-sections", 4_200),
         ("plant-reduced", "-", 15_000),
         ("plant-full", "-", 150_000),
         ("encode", "-", 1_000),

@@ -213,6 +213,7 @@ impl<P: Port> BoardLink<P> {
                             )));
                         }
                         if echoed == crc {
+                            self.stats.config_crc = Some(echoed);
                             break 'greet;
                         }
                         // A Ready that is not this Hello's (damaged, or an

@@ -271,7 +271,8 @@ impl FirmwareProcess {
             }
         };
         let binary = firmware_binary()?;
-        let mut bytes = [0u8; 256];
+        // A law as data at capacity is most of CONFIG_MAX.
+        let mut bytes = [0u8; firmware::stream::CONFIG_MAX];
         let config_bytes =
             postcard::to_slice(board, &mut bytes).map_err(|e| LinkError::local(format!("board config: {e}")))?;
         let mut cmd = Command::new(&binary);
@@ -324,6 +325,17 @@ impl FirmwareProcess {
             match link.endpoint.recv_until(&mut link.got, (Instant::now() + Duration::from_millis(10)).min(deadline)) {
                 Ok(true) => {
                     if link.got.kind == EnvelopeKind::Ready {
+                        // Its one frame: the CRC of the configuration it runs.
+                        let crc = firmware::stream::config_crc(board);
+                        let echoed = link.got.frames.first().and_then(|f| <[u8; 4]>::try_from(f.bytes()).ok());
+                        if echoed != Some(crc.to_le_bytes()) {
+                            return Err(link.fail(format!(
+                                "mill-firmware (pid {}) runs a configuration of CRC {}, not the {crc:08x} sent",
+                                link.stats.firmware_pid,
+                                echoed.map_or("(none)".into(), |b| format!("{:08x}", u32::from_le_bytes(b)))
+                            )));
+                        }
+                        link.stats.config_crc = Some(crc);
                         break;
                     }
                 }

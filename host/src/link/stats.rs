@@ -38,6 +38,10 @@ pub struct LinkStats {
     /// A board image's instructions per whole record, per answered tick
     /// (`Answer.handling`: decoding, the tick, encoding the frame).
     pub board_handling: Vec<u32>,
+    /// The CRC of the configuration the board confirmed at start
+    /// (`firmware::stream::config_crc`: a board's `Ready`, `mill-firmware`'s
+    /// ready envelope), checked against the host's; `None` in-process.
+    pub config_crc: Option<u32>,
 }
 
 impl LinkStats {

@@ -29,7 +29,7 @@ use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
-use shared::channel::decode_all;
+use shared::channel::{decode_all, Frame};
 
 struct Args {
     /// iceoryx2 prefix and run id, or the socket path.
@@ -162,10 +162,12 @@ fn serve(args: &Args) -> Result<u8, String> {
     let parent = std::os::unix::process::parent_id();
     let mut port = open(args)?;
     let ep = port.as_mut();
+    let crc = firmware::stream::config_crc(&args.config);
     let mut board =
         VirtualBoard::new(args.config).map_err(|e| format!("configuration field {:?}: {}", e.field, e.allowed))?;
-    // Tell the host we are up.
-    ep.send(0, EnvelopeKind::Ready, &[])?;
+    // Tell the host we are up, and which configuration we run (its CRC, as
+    // a board's Ready carries it).
+    ep.send(0, EnvelopeKind::Ready, &[Frame::new(&crc.to_le_bytes())])?;
     let mut got = Delivery::default();
     // One clock read per frame: it times the tick, dates the last frame and
     // starts the wait for the next (every 20 ms of silence: a health check).

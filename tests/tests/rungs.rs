@@ -65,10 +65,22 @@ fn one_law_as_data_gives_one_digest_and_one_crc_on_every_rung() {
         let o = ProcessOptions { endpoint, prefix: prefix.0.clone(), ..ProcessOptions::default() };
         check(&format!("{endpoint:?}"), simulate(&sc, &LinkChoice::Process(o), None).expect("process run"));
     }
+    // The law at the board's capacity (1,380 bytes of configuration) too.
+    let capacity = LawFile::states_at_capacity();
+    let big = scenario(&[JUMP, "sim.duration_s=0.02", &capacity.set()]);
+    let (big_crc, big_inproc) = (host_crc(&big), simulate_inproc(&big, None).unwrap());
+    for endpoint in [EndpointKind::Iceoryx2, EndpointKind::Uds] {
+        let o = ProcessOptions { endpoint, prefix: prefix.0.clone(), ..ProcessOptions::default() };
+        let run = simulate(&big, &LinkChoice::Process(o), None).expect("process run at capacity");
+        assert_eq!(run.digest, big_inproc.digest, "{endpoint:?}: 16 states on 4 inputs");
+        assert_eq!(run.link.and_then(|l| l.config_crc), Some(big_crc), "{endpoint:?}: 16 states on 4 inputs");
+    }
     if !qemu_or_skip() {
         return;
     }
     check("qemu", simulate(&sc, &LinkChoice::Qemu, None).expect("run over qemu"));
+    let run = simulate(&big, &LinkChoice::Qemu, None).expect("run over qemu at capacity");
+    assert_eq!((run.digest, run.link.and_then(|l| l.config_crc)), (big_inproc.digest.clone(), Some(big_crc)));
     let image = host::link::qemu::board_image().expect("board image");
     let (mut qemu, pty) = host::link::qemu::spawn_usart(&image, "quiet").expect("QEMU on the USART");
     let run = simulate(&sc, &LinkChoice::Serial(SerialOptions { device: pty, baud: 115_200 }), None);

@@ -271,7 +271,6 @@ impl FirmwareProcess {
             }
         };
         let binary = firmware_binary()?;
-        // A law as data at capacity is most of CONFIG_MAX.
         let mut bytes = [0u8; firmware::stream::CONFIG_MAX];
         let config_bytes =
             postcard::to_slice(board, &mut bytes).map_err(|e| LinkError::local(format!("board config: {e}")))?;

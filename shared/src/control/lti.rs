@@ -153,6 +153,9 @@ impl<'de, T: Copy + Default + Deserialize<'de>, const N: usize> Deserialize<'de>
 pub type Section = [f32; 5];
 
 /// The law's realization.
+// Fixed capacity without allocation (no_std): the larger form cannot be
+// boxed, and a law is built once, not moved in the tick.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum LtiForm {
     /// x_{k+1} = A x_k + B u_k, y_k = C x_k + D u_k; matrices row-major,
@@ -246,10 +249,10 @@ fn dot(mut s: f32, a: &[f32], x: &[f32]) -> f32 {
 }
 
 /// [`dot`] of four rows on the same x, each row's terms added in the same
-/// order, the loads of x shared: 16 states on 4 inputs cost 4,114 Thumb-2
-/// instructions a controller tick with a row at a time and a term an
-/// iteration, 3,440 with two rows, 3,055 with four; the budget is 4,200
-/// with frame faults, which add up to 821 (`docs/performance.md`).
+/// order, the loads of x shared: at 16 states on 4 inputs a controller
+/// tick cost 4,114 Thumb-2 instructions a row and a term at a time (4,976
+/// with frame faults, over the 4,200 budget), 3,440 two rows at a time,
+/// 3,092 four at a time (`docs/performance.md`).
 #[inline(always)]
 fn dot4(mut s: [f32; 4], a: [&[f32]; 4], x: &[f32]) -> [f32; 4] {
     let n = a.iter().fold(x.len(), |n, r| n.min(r.len()));

@@ -198,16 +198,15 @@ pub fn main() -> i32 {
     // kept as NAME.incomplete.csv, the firmware is told to stop and reaped.
     // With no such work under way (reading input, writing a small file)
     // they end the process at once.
-    let _ = ctrlc::set_handler(|| {
-        use std::sync::atomic::Ordering::SeqCst;
-        crate::stop::INTERRUPTED.store(true, SeqCst);
-        if crate::stop::ACTIVE.load(SeqCst) == 0 {
-            // No Drop runs on exit: the open temporaries go first.
-            crate::output::remove_temporaries();
-            ipc::errln!("error: interrupted");
-            std::process::exit(EXIT_INTERRUPTED);
-        }
-    });
+    let _ = ctrlc::set_handler(on_stop_signal);
+    // The other signals that end a process by default and can be caught
+    // (SIGUSR1, SIGALRM, …): the same stop, so that no temporary is left.
+    use signal_hook::consts::signal::{SIGALRM, SIGPROF, SIGUSR1, SIGUSR2, SIGVTALRM, SIGXCPU, SIGXFSZ};
+    if let Ok(mut signals) =
+        signal_hook::iterator::Signals::new([SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGXCPU, SIGXFSZ])
+    {
+        std::thread::spawn(move || signals.forever().for_each(|_| on_stop_signal()));
+    }
     match dispatch(cli.command) {
         Ok(()) => 0,
         Err(e) => {
@@ -216,6 +215,20 @@ pub fn main() -> i32 {
             }
             e.exit_code()
         }
+    }
+}
+
+/// A stop request (Ctrl-C, SIGTERM, SIGHUP, or another terminating signal
+/// that can be caught): work under way stops at its next step; with none,
+/// the open temporaries are removed and the process ends at once.
+fn on_stop_signal() {
+    use std::sync::atomic::Ordering::SeqCst;
+    crate::stop::INTERRUPTED.store(true, SeqCst);
+    if crate::stop::ACTIVE.load(SeqCst) == 0 {
+        // No Drop runs on exit: the open temporaries go first.
+        crate::output::remove_temporaries();
+        ipc::errln!("error: interrupted");
+        std::process::exit(EXIT_INTERRUPTED);
     }
 }
 

@@ -267,7 +267,10 @@ pub fn check_output(path: &Path) -> Result<(), Refused> {
     if let Some(pid) = live_holder(dir) {
         return Err(Refused::new(
             path.display(),
-            format!("its folder {} is in use by a live run (pid {pid}); wait for it to end or choose another folder", dir.display()),
+            format!(
+                "its folder {} is in use by a live run (pid {pid}); wait for it to end or choose another folder",
+                dir.display()
+            ),
         ));
     }
     Ok(())

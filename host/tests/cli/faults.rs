@@ -141,31 +141,34 @@ fn an_output_that_is_one_of_the_commands_own_inputs_is_refused() {
 
 #[test]
 fn an_interrupted_fmu_leaves_no_temporary() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("x.fmu");
-    let scratch = dir.path().join("tmp");
-    std::fs::create_dir(&scratch).unwrap();
-    // A library of some megabytes (this binary): the archive takes a while to deflate.
-    let mut fmu = Command::new(env!("CARGO_BIN_EXE_mill-host"))
-        .args(["fmu", "--out", out.to_str().unwrap()])
-        .env("MILL_FMU_LIBRARY", env!("CARGO_BIN_EXE_mill-host"))
-        .env("TMPDIR", &scratch)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let tmp = dir.path().join(format!(".x.fmu.tmp-{}", fmu.id()));
-    let t = std::time::Instant::now();
-    while !tmp.exists() {
-        assert!(fmu.try_wait().unwrap().is_none(), "the archive was written before its temporary was seen");
-        assert!(t.elapsed() < std::time::Duration::from_secs(60));
-        std::thread::sleep(std::time::Duration::from_millis(1));
+    // SIGTERM, and signals whose default is to end the process (USR1, ALRM).
+    for signal in [15, 10, 14] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("x.fmu");
+        let scratch = dir.path().join("tmp");
+        std::fs::create_dir(&scratch).unwrap();
+        // A library of some megabytes (this binary): the archive takes a while to deflate.
+        let mut fmu = Command::new(env!("CARGO_BIN_EXE_mill-host"))
+            .args(["fmu", "--out", out.to_str().unwrap()])
+            .env("MILL_FMU_LIBRARY", env!("CARGO_BIN_EXE_mill-host"))
+            .env("TMPDIR", &scratch)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let tmp = dir.path().join(format!(".x.fmu.tmp-{}", fmu.id()));
+        let t = std::time::Instant::now();
+        while !tmp.exists() {
+            assert!(fmu.try_wait().unwrap().is_none(), "the archive was written before its temporary was seen");
+            assert!(t.elapsed() < std::time::Duration::from_secs(60));
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        // SAFETY: kill(2) on our child; no memory involved.
+        unsafe { libc_kill(fmu.id() as i32, signal) };
+        assert_eq!(fmu.wait().unwrap().code(), Some(130), "signal {signal}");
+        assert_eq!(listing(dir.path()), ["tmp"], "signal {signal}: no temporary, no archive");
+        assert!(listing(&scratch).is_empty(), "signal {signal}: strip's output removed too");
     }
-    // SAFETY: kill(2) on our child; no memory involved.
-    unsafe { libc_kill(fmu.id() as i32, 15) };
-    assert_eq!(fmu.wait().unwrap().code(), Some(130));
-    assert_eq!(listing(dir.path()), ["tmp"], "no temporary, no archive");
-    assert!(listing(&scratch).is_empty(), "strip's output removed too");
 }
 
 #[test]

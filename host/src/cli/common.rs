@@ -248,6 +248,19 @@ pub fn write_error(path: &Path, e: std::io::Error) -> RunError {
     RunError::Io(format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e)))
 }
 
+/// `text` into the file `out`, written whole or not at all (`AtomicFile`),
+/// or on standard output when there is none; the file written, if any.
+pub fn write_text(out: Option<&Path>, text: &str) -> Result<Option<PathBuf>, CliError> {
+    let Some(path) = out else {
+        out(format_args!("{text}"))?;
+        return Ok(None);
+    };
+    use std::io::Write;
+    let mut file = crate::output::AtomicFile::create(path).map_err(|e| write_error(path, e))?;
+    file.out().write_all(text.as_bytes()).map_err(|e| write_error(path, e))?;
+    Ok(Some(file.commit().map_err(|e| write_error(path, e))?))
+}
+
 /// Fails early, before any work, when an output cannot be written where it
 /// is asked for (`output::check_output`: a folder, a missing folder, no
 /// permission, …).

@@ -2,16 +2,14 @@
 //! law file (`controller.law = lti`): the same observer, filter or delay
 //! line and gain, as one state space (`host::lti::LinearLaw`).
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use shared::control::LawKind;
 use shared::Words;
 
-use super::common::{check_out, out, words, write_error, Common};
+use super::common::{check_out, words, write_text, Common};
 use super::CliError;
 use crate::lti::LinearLaw;
-use crate::output::AtomicFile;
 use crate::scenario::InputError;
 
 #[derive(clap::Subcommand, Debug)]
@@ -72,14 +70,8 @@ pub fn main(a: Args) -> Result<(), CliError> {
         if a.law == LawKind::Velocity { "c_a, N·s/m" } else { "g, N/m" }
     );
     let text = law.to_toml(t, &comment);
-    match &a.out {
-        None => out(format_args!("{text}")),
-        Some(path) => {
-            let mut file = AtomicFile::create(path).map_err(|e| write_error(path, e))?;
-            write!(file.out(), "{text}").map_err(|e| write_error(path, e))?;
-            let path = file.commit().map_err(|e| write_error(path, e))?;
-            ipc::errln!("law export: wrote {} ({} states)", path.display(), law.order());
-            Ok(())
-        }
+    if let Some(path) = write_text(a.out.as_deref(), &text)? {
+        ipc::errln!("law export: wrote {} ({} states)", path.display(), law.order());
     }
+    Ok(())
 }

@@ -248,10 +248,10 @@ pub fn write_error(path: &Path, e: std::io::Error) -> RunError {
     RunError::Io(format!("cannot write {}: {}", path.display(), crate::text::io_reason(&e)))
 }
 
-/// `text` into the file `out`, written whole or not at all (`AtomicFile`),
+/// `text` into `file`, written whole or not at all (`AtomicFile`),
 /// or on standard output when there is none; the file written, if any.
-pub fn write_text(out: Option<&Path>, text: &str) -> Result<Option<PathBuf>, CliError> {
-    let Some(path) = out else {
+pub fn write_text(file: Option<&Path>, text: &str) -> Result<Option<PathBuf>, CliError> {
+    let Some(path) = file else {
         out(format_args!("{text}"))?;
         return Ok(None);
     };

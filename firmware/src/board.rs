@@ -8,7 +8,7 @@ use embedded_hal::digital::{ErrorType as PinErrorType, InputPin};
 use embedded_hal::spi::{ErrorType, Operation, SpiDevice};
 
 use shared::channel::{Frame, Receiver};
-use shared::control::ConfigError;
+use shared::control::{ConfigError, LawParams};
 use shared::devices::{AdcFrame, ADC_FRAME_LEN, DAC_FRAME_LEN, STATUS_DRDY};
 use shared::wire::{self, ActuatorFrame, SensorFrame, SensorStatus, WireError, WIRE_MAX};
 
@@ -138,6 +138,7 @@ pub struct VirtualBoard {
     controller: Controller<FrameAdc, FrameDac, FlagPin, FlagPin>,
     rx: Receiver,
     seq: u32,
+    refused_retunes: u32,
 }
 
 impl VirtualBoard {
@@ -147,7 +148,31 @@ impl VirtualBoard {
         // through `with_devices`, as an interrupt handler would own them.
         let controller =
             Controller::new(FrameAdc::default(), FrameDac::default(), FlagPin(false), FlagPin(false), config)?;
-        Ok(Self { controller, rx: Receiver::default(), seq: 0 })
+        Ok(Self { controller, rx: Receiver::default(), seq: 0, refused_retunes: 0 })
+    }
+
+    /// A retune between two ticks ([`Controller::retune`]): the law the
+    /// next tick runs. Accepted, the CRC of the configuration now running
+    /// ([`config_crc`](crate::stream::config_crc)), which the board
+    /// acknowledges; refused, counted, and the running law goes on.
+    pub fn retune(&mut self, law: LawParams) -> Result<u32, ConfigError> {
+        match self.controller.retune(law) {
+            Ok(()) => Ok(crate::stream::config_crc(self.controller.config())),
+            Err(e) => {
+                self.refused_retunes = self.refused_retunes.saturating_add(1);
+                Err(e)
+            }
+        }
+    }
+
+    /// Retunes refused so far.
+    pub fn refused_retunes(&self) -> u32 {
+        self.refused_retunes
+    }
+
+    /// The configuration the board runs (its law as last retuned).
+    pub fn config(&self) -> &BoardConfig {
+        self.controller.config()
     }
 
     /// Tick `tick`: what the sensor link delivered in (each frame decoded

@@ -205,6 +205,16 @@ where
         TickReport { law: out, status, measurement }
     }
 
+    /// Replaces the running law before the next tick ([`Law::retune`]):
+    /// checked, bumpless, refused without effect. The channels the board
+    /// checks follow the new law's inputs.
+    pub fn retune(&mut self, law: LawParams) -> Result<(), ConfigError> {
+        self.law.retune(law)?;
+        self.config.law.law = law;
+        self.used = self.config.used_channels();
+        Ok(())
+    }
+
     /// The chatter detector.
     pub fn detector(&self) -> &Detector {
         &self.detector

@@ -43,7 +43,7 @@ use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use shared::channel::{Frame, BUNDLE_MAX};
-use shared::control::Field;
+use shared::control::{Field, LawParams};
 use shared::wire::WIRE_MAX;
 
 use shared::wire;
@@ -182,6 +182,15 @@ pub enum HostRecord {
     },
     /// End of the session: the board goes to its safe state and ends.
     Stop,
+    /// Replace the running law at the next tick boundary
+    /// ([`VirtualBoard::retune`](crate::board::VirtualBoard::retune)):
+    /// answered [`BoardRecord::Retuned`] or refused as [`Refusal::Config`].
+    Retune {
+        /// The law the next tick runs.
+        law: LawParams,
+        /// CRC-32 of the postcard bytes of `law` as the host sent it ([`law_crc`]).
+        crc: u32,
+    },
 }
 
 /// Why the board refused a record.
@@ -243,6 +252,11 @@ pub enum BoardRecord {
         /// DAC's 16 bits alone would hide a last-bit difference).
         digest: u32,
     },
+    /// A `Retune` was accepted: the next tick runs the new law.
+    Retuned {
+        /// [`config_crc`] of the configuration the board now runs.
+        crc: u32,
+    },
 }
 
 /// FNV-1a over the bits of a tick's report: the law's force, demand,
@@ -281,7 +295,21 @@ pub fn config_crc(config: &BoardConfig) -> u32 {
     wire::crc32(&buf[..n])
 }
 
+/// CRC-32 of the postcard bytes of `law` (a `Retune` damaged on a line
+/// that still decodes is refused as [`Refusal::Malformed`], as a `Hello` is).
+pub fn law_crc(law: &LawParams) -> u32 {
+    let mut buf = [0u8; CONFIG_MAX];
+    // A law fits CONFIG_MAX: a whole configuration does (tested).
+    let n = postcard::to_slice(law, &mut buf).map_or(0, |b| b.len());
+    wire::crc32(&buf[..n])
+}
+
 impl HostRecord {
+    /// The `Retune` of `law`, with its CRC.
+    pub fn retune(law: LawParams) -> Self {
+        Self::Retune { crc: law_crc(&law), law }
+    }
+
     /// The `Hello` of this protocol for `config`, with its CRC.
     pub fn hello(config: BoardConfig) -> Self {
         Self::Hello { protocol: PROTOCOL_VERSION, crc: config_crc(&config), config }
@@ -474,7 +502,12 @@ mod tests {
             let config = board_config(law);
             let hello = HostRecord::Hello { protocol: u16::MAX, crc: u32::MAX, config };
             assert!(encode(&hello, &mut buf).unwrap() <= RECORD_MAX, "{law:?}");
+            let retune = HostRecord::Retune { law: config.law.law, crc: u32::MAX };
+            assert!(encode(&retune, &mut buf).unwrap() <= RECORD_MAX, "{law:?}");
         }
+        let retuned = BoardRecord::Retuned { crc: u32::MAX };
+        let n = encode(&retuned, &mut buf).unwrap();
+        assert_eq!(decode::<BoardRecord>(&mut buf[..n]), Ok(retuned));
         let answer = BoardRecord::Answer {
             tick: u64::MAX,
             frame: WireFrame(Frame::new(&big)),

@@ -6,8 +6,8 @@ use core::sync::atomic::{compiler_fence, Ordering};
 use shared::channel::decode_all;
 
 use super::{
-    config_crc, decode_host, digest, encode, BoardRecord, Deframed, HostRecord, Refusal, WireFrame, BUILD_ID_LEN,
-    PROTOCOL_VERSION, RECORD_MAX,
+    config_crc, decode_host, digest, encode, law_crc, BoardRecord, Deframed, HostRecord, Refusal, WireFrame,
+    BUILD_ID_LEN, PROTOCOL_VERSION, RECORD_MAX,
 };
 use crate::board::VirtualBoard;
 
@@ -98,6 +98,18 @@ impl<C: FnMut() -> u32> Session<C> {
                 let digest = digest(&served.report);
                 self.send(&BoardRecord::Answer { tick, frame, instructions, handling, digest }, out)
             }
+            HostRecord::Retune { law, crc } => {
+                let Some(board) = self.board.as_mut() else {
+                    return self.send(&BoardRecord::Refused { reason: Refusal::NoSession }, out);
+                };
+                if crc != law_crc(&law) {
+                    return self.send(&BoardRecord::Refused { reason: Refusal::Malformed }, out);
+                }
+                match board.retune(law) {
+                    Ok(crc) => self.send(&BoardRecord::Retuned { crc }, out),
+                    Err(e) => self.send(&BoardRecord::Refused { reason: Refusal::Config { field: e.field } }, out),
+                }
+            }
             HostRecord::Stop => {
                 self.board = None;
                 Reply::Stop
@@ -179,6 +191,46 @@ mod tests {
         }
         assert_eq!(reply(&mut s, &HostRecord::Stop), None);
         assert!(!s.running());
+    }
+
+    #[test]
+    fn a_retune_is_acknowledged_with_the_new_crc_and_a_bad_one_is_refused() {
+        let config = board_config(LawKind::Velocity);
+        let mut s = session();
+        let law = config.law.law;
+        assert_eq!(reply(&mut s, &HostRecord::retune(law)), Some(BoardRecord::Refused { reason: Refusal::NoSession }));
+        reply(&mut s, &HostRecord::hello(config));
+        let mut native = VirtualBoard::new(config).unwrap();
+        let answer = |s: &mut Session<_>, native: &mut VirtualBoard, k: u64| {
+            let rec = tick_record(k, 1);
+            let HostRecord::Tick { frames, .. } = &rec else { unreachable!() };
+            let (_, report) = native.tick(k, decode_all(frames.as_slice()));
+            let Some(BoardRecord::Answer { digest: d, .. }) = reply(s, &rec) else { panic!("no answer") };
+            assert_eq!(d, digest(&report), "tick {k}");
+        };
+        for k in 0..50 {
+            answer(&mut s, &mut native, k);
+        }
+        let doubled = law.with_gain(2.0 * law.gain());
+        let mut want = config;
+        want.law.law = doubled;
+        assert_eq!(native.retune(doubled), Ok(config_crc(&want)));
+        assert_eq!(reply(&mut s, &HostRecord::retune(doubled)), Some(BoardRecord::Retuned { crc: config_crc(&want) }));
+        // Non-finite: refused, and the board goes on with the doubled gain.
+        let bad = law.with_gain(f32::INFINITY);
+        let field = native.retune(bad).unwrap_err().field;
+        assert_eq!(
+            reply(&mut s, &HostRecord::retune(bad)),
+            Some(BoardRecord::Refused { reason: Refusal::Config { field } })
+        );
+        assert_eq!(native.refused_retunes(), 1);
+        // Damaged on the line: its CRC no longer matches.
+        let damaged = HostRecord::Retune { law: law.with_gain(3.0), crc: crate::stream::law_crc(&law) };
+        assert_eq!(reply(&mut s, &damaged), Some(BoardRecord::Refused { reason: Refusal::Malformed }));
+        for k in 50..100 {
+            answer(&mut s, &mut native, k);
+        }
+        assert_eq!(native.config().law.law, doubled);
     }
 
     #[test]

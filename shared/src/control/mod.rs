@@ -107,6 +107,27 @@ impl LawParams {
             Self::Lti(l) => l.gain,
         }
     }
+
+    /// The same law with its output gain set to `gain` (a gain retune);
+    /// no law stays no law.
+    pub fn with_gain(self, gain: f32) -> Self {
+        match self {
+            Self::Off => Self::Off,
+            Self::Velocity(v) => Self::Velocity(VelocityConfig { gain_n_s_m: gain, ..v }),
+            Self::DelayedDisplacement(d) => Self::DelayedDisplacement(DelayConfig { gain_n_m: gain, ..d }),
+            Self::Lti(l) => Self::Lti(LtiConfig { gain, ..l }),
+        }
+    }
+
+    /// Checks the law's own parameters (not the output stage's).
+    pub fn check(&self) -> Result<(), ConfigError> {
+        match self {
+            Self::Off => Ok(()),
+            Self::Velocity(v) => v.check(),
+            Self::DelayedDisplacement(d) => d.check(),
+            Self::Lti(l) => l.check(),
+        }
+    }
 }
 
 /// Everything a law needs; designed on the host, sent to the board.
@@ -214,6 +235,17 @@ enum LawState {
     Lti(lti::LtiState),
 }
 
+impl LawState {
+    fn at_rest(law: &LawParams) -> Self {
+        match law {
+            LawParams::Off => Self::Off,
+            LawParams::Velocity(_) => Self::Velocity(Default::default()),
+            LawParams::DelayedDisplacement(_) => Self::Delayed(Default::default()),
+            LawParams::Lti(_) => Self::Lti(Default::default()),
+        }
+    }
+}
+
 /// A damping law with its state and output stage.
 #[derive(Clone, Debug)]
 pub struct Law {
@@ -230,12 +262,7 @@ impl Law {
         if !(c.period_s > 0.0 && c.period_s.is_finite()) {
             return bad(Field::ControlRate, "must give a positive period");
         }
-        match &c.law {
-            LawParams::Off => {}
-            LawParams::Velocity(v) => v.check()?,
-            LawParams::DelayedDisplacement(d) => d.check()?,
-            LawParams::Lti(l) => l.check()?,
-        }
+        c.law.check()?;
         let o = &c.output;
         for (field, v) in [(Field::ForceLimit, o.force_limit_n), (Field::RateLimit, o.rate_limit_n_s)] {
             if !(v > 0.0 && v.is_finite()) {
@@ -249,13 +276,22 @@ impl Law {
                 return bad(field, "must be >= 0");
             }
         }
-        let state = match c.law {
-            LawParams::Off => LawState::Off,
-            LawParams::Velocity(_) => LawState::Velocity(Default::default()),
-            LawParams::DelayedDisplacement(_) => LawState::Delayed(Default::default()),
-            LawParams::Lti(_) => LawState::Lti(Default::default()),
-        };
-        Ok(Self { config, state, output: OutputStage::default() })
+        Ok(Self { config, state: LawState::at_rest(&c.law), output: OutputStage::default() })
+    }
+
+    /// Replaces the running law between two ticks (a retune), checked as
+    /// [`Law::new`] checks it; refused, the running law goes on unchanged.
+    /// Bumpless: the output stage keeps its ramp, DC mean and last command,
+    /// so the command moves from where it was by at most the rate limit.
+    /// The new law starts at rest, unless only its gain changed: then its
+    /// state (observer, delay line, states) goes on.
+    pub fn retune(&mut self, law: LawParams) -> Result<(), ConfigError> {
+        law.check()?;
+        if law.with_gain(0.0) != self.config.law.with_gain(0.0) {
+            self.state = LawState::at_rest(&law);
+        }
+        self.config.law = law;
+        Ok(())
     }
 
     /// The configuration.
@@ -466,6 +502,48 @@ mod tests {
             assert!((out.force_n - prev).abs() <= 1.0001);
             prev = out.force_n;
         }
+    }
+
+    #[test]
+    fn a_retune_is_bumpless_and_a_bad_one_leaves_the_law_running() {
+        let mut c = observer();
+        c.output.rate_limit_n_s = 1e8; // 1e4 N per tick
+        let mut law = Law::new(c).unwrap();
+        let mut prev = 0.0f32;
+        let max_step = c.output.rate_limit_n_s * c.period_s;
+        for k in 0..3000 {
+            if k == 1500 {
+                // A different law, at rest, with a demand far from the running one's.
+                let d = DelayConfig { gain_n_m: 5e10, delay_samples: 3, washout_hz: 0.0 };
+                law.retune(LawParams::DelayedDisplacement(d)).unwrap();
+            }
+            let out = law.step(&sample(k, c.period_s), true, false);
+            assert!((out.force_n - prev).abs() <= max_step * 1.0001, "tick {k}: {} → {}", prev, out.force_n);
+            prev = out.force_n;
+        }
+        let running = *law.config();
+        let bad = LawParams::Velocity(VelocityConfig { gain_n_s_m: f32::NAN, ..VelocityConfig::default() });
+        assert_eq!(law.retune(bad).unwrap_err().field, Field::VelocityGain);
+        assert_eq!(*law.config(), running, "the refused retune changed nothing");
+    }
+
+    #[test]
+    fn a_gain_retune_keeps_the_law_state() {
+        let c = observer();
+        let (mut kept, mut fresh) = (Law::new(c).unwrap(), Law::new(c).unwrap());
+        for k in 0..2000 {
+            kept.step(&sample(k, c.period_s), true, false);
+            fresh.step(&sample(k, c.period_s), true, false);
+        }
+        let doubled = c.law.with_gain(2.0 * c.law.gain());
+        kept.retune(doubled).unwrap();
+        // A law rebuilt at rest has no velocity estimate; the retuned one does.
+        let mut rebuilt = Law::new(LawConfig { law: doubled, ..c }).unwrap();
+        let k = 2000;
+        let (a, b) = (kept.step(&sample(k, c.period_s), true, false), fresh.step(&sample(k, c.period_s), true, false));
+        assert_eq!(a.signal, b.signal, "the observer went on");
+        assert_eq!(a.demand_n, 2.0 * b.demand_n);
+        assert_ne!(rebuilt.step(&sample(k, c.period_s), true, false).signal, a.signal);
     }
 
     #[test]

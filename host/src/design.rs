@@ -9,7 +9,7 @@ use shared::control::{
 use shared::devices::{ActuatorConfig, ActuatorKind};
 use shared::plant::Model;
 
-use crate::scenario::{InputError, Scenario};
+use crate::scenario::{InputError, Retune, Scenario};
 
 /// The stuck-sensor check by default: 50 unchanged samples (5 ms at 10 kHz)
 /// when the probe's noise moves its code every sample (rms ≥ 1 LSB; the chance
@@ -164,7 +164,54 @@ pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
             "actuator: the configuration is outside the model (hydraulic damping_ratio must be in (0, 1))".into(),
         ));
     }
-    Ok(Design { board, actuator, loop_lag_rad: lag, target_damping_ratio: used_target })
+    let design = Design { board, actuator, loop_lag_rad: lag, target_damping_ratio: used_target };
+    // The schedule is checked with the rest, before any link is opened.
+    schedule(sc, &design)?;
+    Ok(design)
+}
+
+/// A retune of the board at a tick: the law it runs from that tick on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScheduledRetune {
+    /// The first tick boundary at or after the entry's `at_s`.
+    pub tick: u64,
+    /// The law.
+    pub law: LawParams,
+}
+
+/// The scenario's `[[controller.schedule]]` as the board's retunes, checked
+/// before the run: each inside the run, each law through the checks of
+/// `controller.law_file` ([`crate::lti::board_law`]) and the board's own
+/// ([`LawParams::check`]); a gain retunes the law running at that time.
+pub fn schedule(sc: &Scenario, design: &Design) -> Result<Vec<ScheduledRetune>, InputError> {
+    let rate = sc.plant.control_rate_hz;
+    let ticks = sc.periods(sc.duration_s);
+    let mut law = design.board.law.law;
+    let mut out = Vec::with_capacity(sc.controller.schedule.len());
+    for (i, e) in sc.controller.schedule.iter().enumerate() {
+        let at = format!("controller.schedule[{i}]");
+        // Tick k starts at k / rate; the margin keeps a time given as an
+        // exact tick (0.5 s at 10 kHz) on that tick despite its rounding.
+        let tick = (e.at_s * rate - 1e-6).ceil().max(0.0) as u64;
+        if tick >= ticks {
+            return Err(InputError(format!(
+                "{at}.at_s = {}: must be inside the run (before sim.duration_s = {})",
+                e.at_s, sc.duration_s
+            )));
+        }
+        law = match &e.change {
+            Retune::Law(spec) => LawParams::Lti(
+                crate::lti::board_law(spec, 1.0 / rate).map_err(|e| InputError(format!("{at}: {}", e.0)))?,
+            ),
+            Retune::Gain(_) if law == LawParams::Off => {
+                return Err(InputError(format!("{at}.gain: the law running then is off: it has no gain to retune")))
+            }
+            Retune::Gain(g) => law.with_gain(*g as f32),
+        };
+        law.check().map_err(|e| InputError(format!("{at}: {}: {}", key(e.field), e.allowed)))?;
+        out.push(ScheduledRetune { tick, law });
+    }
+    Ok(out)
 }
 
 /// The law's parameters in a few words (the run's controller line).

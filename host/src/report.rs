@@ -38,10 +38,14 @@ impl Trace {
     pub fn parse(text: &str, label: &str) -> Result<Self, String> {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        if header != TraceRow::COLUMNS {
+        // A scheduled run's trace has the law_crc column after the others.
+        let scheduled = header.len() == TraceRow::COLUMNS.len() + 1 && header.last() == Some(&TraceRow::LAW_CRC);
+        if header[..header.len().min(TraceRow::COLUMNS.len())] != TraceRow::COLUMNS
+            || !(header.len() == TraceRow::COLUMNS.len() || scheduled)
+        {
             return Err(format!("not a trace (header {header:?})"));
         }
-        let width = TraceRow::COLUMNS.len();
+        let width = header.len();
         let mut columns = vec![Vec::new(); width];
         for (n, line) in lines.enumerate() {
             // Line 1 is the header.
@@ -50,7 +54,7 @@ impl Trace {
             if fields.len() != width {
                 return Err(format!("line {line_no}: {} fields, the header has {width}", fields.len()));
             }
-            for ((col, field), name) in columns.iter_mut().zip(fields).zip(TraceRow::COLUMNS) {
+            for ((col, field), name) in columns.iter_mut().zip(fields).zip(&header) {
                 let v =
                     field.trim().parse().map_err(|_| format!("line {line_no}: {name} = {field:?} is not a number"))?;
                 col.push(v);

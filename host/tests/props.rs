@@ -63,6 +63,13 @@ fn value_for(kind: Kind) -> BoxedStrategy<String> {
         Kind::LawFile { .. } => {
             prop_oneof![Just("\"/nonexistent/law.toml\"".to_string()), Just("\"/\"".to_string()), words].boxed()
         }
+        // Inline tables: gains at times in and out of order, or a missing law file.
+        Kind::Schedule { .. } => prop_oneof![
+            4 => (0.0f64..3.0, -1e8f64..1e8).prop_map(|(at, g)| format!("[{{ at_s = {at:e}, gain = {g:e} }}]")),
+            1 => Just("[{ at_s = 0.1, law_file = \"/nonexistent/law.toml\" }]".to_string()),
+            1 => words
+        ]
+        .boxed(),
     }
 }
 

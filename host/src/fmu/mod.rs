@@ -209,7 +209,11 @@ pub fn read(sc: &Scenario, key: &Key) -> Option<Value> {
             let word = get(sc)?;
             Value::Word(words.iter().position(|w| *w == word)? as u32)
         }
-        Kind::Range { .. } | Kind::Matrix { .. } | Kind::Signals { .. } | Kind::LawFile { .. } => return None,
+        Kind::Range { .. }
+        | Kind::Matrix { .. }
+        | Kind::Signals { .. }
+        | Kind::LawFile { .. }
+        | Kind::Schedule { .. } => return None,
     })
 }
 
@@ -271,7 +275,11 @@ mod tests {
                 Kind::Real { min, max, .. } => Value::Real(min + 0.3141 * (max - min)),
                 Kind::Integer { min, max, .. } => Value::Integer((min + 5).min(max)),
                 Kind::Choice { words, .. } => Value::Word(words.len() as u32 - 1),
-                Kind::Range { .. } | Kind::Matrix { .. } | Kind::Signals { .. } | Kind::LawFile { .. } => {
+                Kind::Range { .. }
+                | Kind::Matrix { .. }
+                | Kind::Signals { .. }
+                | Kind::LawFile { .. }
+                | Kind::Schedule { .. } => {
                     panic!("{}: not a parameter", key.name)
                 }
             };

@@ -33,9 +33,10 @@ use firmware::stream::{
 };
 use firmware::BoardConfig;
 use shared::channel::Frame;
+use shared::control::LawParams;
 use shared::wire::WIRE_MAX;
 
-use super::{nanos, Cause, LinkError, LinkStats, Pacing, Transport};
+use super::{nanos, Cause, LinkError, LinkStats, Pacing, RetuneAck, Transport};
 use crate::scenario::LinkTiming;
 
 /// The board's core clock (STM32F405 at 168 MHz): what an instruction count
@@ -386,6 +387,44 @@ impl<P: Port> Transport for BoardLink<P> {
             ))));
         }
         Ok(None)
+    }
+
+    fn retune(&mut self, law: &LawParams) -> Result<RetuneAck, LinkError> {
+        let record = HostRecord::retune(*law);
+        let lossy = self.port.lossy();
+        let deadline = Instant::now() + self.timeout;
+        // On a lossy line a retune damaged either way is sent again: the
+        // same law again keeps its state (`Law::retune`), so a repeat is harmless.
+        'send: loop {
+            if let Err(e) = self.send_record(&record) {
+                return Err(self.fail(e));
+            }
+            let again = if lossy { (Instant::now() + self.answer_timeout).min(deadline) } else { deadline };
+            loop {
+                let got = match self.next(again) {
+                    Ok(g) => g,
+                    Err(e) => return Err(self.fail(e)),
+                };
+                match got {
+                    Some(Read::Record(BoardRecord::Retuned { crc })) => return Ok(RetuneAck::Retuned { crc }),
+                    Some(Read::Record(BoardRecord::Refused { reason: Refusal::Config { field } })) => {
+                        return Ok(RetuneAck::Refused { field })
+                    }
+                    Some(Read::Record(BoardRecord::Refused { .. }) | Read::Garbage(_)) if lossy => continue 'send,
+                    // A late answer of an earlier tick (lossy).
+                    Some(Read::Record(BoardRecord::Answer { .. })) if lossy => {}
+                    None if lossy && Instant::now() < deadline => continue 'send,
+                    other => {
+                        let who = self.port.who();
+                        let what = other.map_or("nothing".to_owned(), |r| match r {
+                            Read::Record(r) => format!("{r:?}"),
+                            Read::Garbage(_) => "bytes that are not a record".to_owned(),
+                        });
+                        return Err(self.fail(LinkError::peer(format!("{who} answered a retune with {what}"))));
+                    }
+                }
+            }
+        }
     }
 
     fn close(&mut self) -> Result<Option<LinkStats>, LinkError> {

@@ -3,6 +3,7 @@
 //! bytes, what carries them to a board elsewhere).
 
 use shared::channel::{Frame, Injected, RxCounters};
+use shared::control::{Field, LawParams};
 use shared::wire::{ActuatorFrame, SensorFrame};
 
 use super::LinkStats;
@@ -56,6 +57,29 @@ pub struct LinkFaults {
     pub host_rx: RxCounters,
 }
 
+/// What the board answered to a retune.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RetuneAck {
+    /// Accepted: the next tick runs the new law; the CRC of the
+    /// configuration the board now runs (`firmware::stream::config_crc`).
+    Retuned {
+        /// The CRC.
+        crc: u32,
+    },
+    /// Refused (counted by the board): the running law goes on.
+    Refused {
+        /// The field the board refused.
+        field: Field,
+    },
+}
+
+/// The error of a link that cannot retune its board.
+pub fn cannot_retune(name: &str) -> LinkError {
+    LinkError::input(format!(
+        "controller.schedule: the {name} link cannot retune its board yet (allowed: --link inproc, qemu or serial)"
+    ))
+}
+
 /// The closed loop's view of the board: frames as values, one tick at a time.
 ///
 /// Per tick k, in this order: [`Link::send`] frame k (possibly made ready
@@ -80,6 +104,13 @@ pub trait Link {
     /// Tick `tick`'s actuator frame as the plant's receiver kept it, after
     /// [`Link::receive`]; `None` when nothing usable arrived.
     fn answer(&mut self, tick: u64) -> Option<ActuatorFrame>;
+
+    /// Replaces the board's law at the next tick boundary: called between
+    /// answer k − 1 and the send of frame k, it waits for the board's
+    /// acknowledgement, so tick k runs the new law on every rung.
+    fn retune(&mut self, _law: &LawParams) -> Result<RetuneAck, LinkError> {
+        Err(cannot_retune(self.name()))
+    }
 
     /// Injected faults and the plant's receiver's counts so far.
     fn faults(&self) -> LinkFaults {
@@ -107,6 +138,11 @@ pub trait Transport {
     /// The board's answer to `tick`, sent before; `None` when none came in
     /// time (realtime).
     fn receive(&mut self, tick: u64) -> Result<Option<Frame>, LinkError>;
+
+    /// [`Link::retune`] over this transport.
+    fn retune(&mut self, _law: &LawParams) -> Result<RetuneAck, LinkError> {
+        Err(cannot_retune(self.name()))
+    }
 
     /// The answer the plant's receiver accepted, for the transport's
     /// statistics (the board's execution time).

@@ -65,6 +65,10 @@ impl<T: Transport> Link for Framed<T> {
         accepted
     }
 
+    fn retune(&mut self, law: &shared::control::LawParams) -> Result<super::RetuneAck, LinkError> {
+        self.transport.retune(law)
+    }
+
     fn faults(&self) -> LinkFaults {
         LinkFaults {
             sensor_injected: self.sensor.injected(),

@@ -7,9 +7,17 @@ use firmware::board::VirtualBoard;
 use shared::channel::{decode_all, Bundle, Frame};
 use shared::wire::{ActuatorFrame, SensorFrame};
 
-use super::{Framed, Link, LinkError, Transport};
+use super::{Framed, Link, LinkError, RetuneAck, Transport};
 use crate::design::Design;
 use crate::scenario::FaultSpec;
+
+/// A retune of the board in this process, as the board protocol's session does it.
+fn retune(board: &mut VirtualBoard, law: &shared::control::LawParams) -> RetuneAck {
+    match board.retune(*law) {
+        Ok(crc) => RetuneAck::Retuned { crc },
+        Err(e) => RetuneAck::Refused { field: e.field },
+    }
+}
 
 fn board(design: &Design) -> Result<VirtualBoard, LinkError> {
     VirtualBoard::new(design.board)
@@ -52,6 +60,10 @@ impl Link for Direct {
         self.answer.take().filter(|a| a.tick == tick)
     }
 
+    fn retune(&mut self, law: &shared::control::LawParams) -> Result<RetuneAck, LinkError> {
+        Ok(retune(&mut self.board, law))
+    }
+
     fn name(&self) -> &'static str {
         "inproc"
     }
@@ -74,6 +86,10 @@ impl Transport for Loopback {
 
     fn receive(&mut self, tick: u64) -> Result<Option<Frame>, LinkError> {
         Ok(self.answer.take().filter(|(t, _)| *t == tick).map(|(_, f)| f))
+    }
+
+    fn retune(&mut self, law: &shared::control::LawParams) -> Result<RetuneAck, LinkError> {
+        Ok(retune(&mut self.board, law))
     }
 
     fn name(&self) -> &'static str {

@@ -10,7 +10,7 @@ use shared::force::NeutralPoint;
 use shared::plant::Fidelity;
 use shared::{Axis, Words};
 
-use super::spec::{FaultWindow, LtiSpec, Scenario, ACTUATOR_SEED_SALT};
+use super::spec::{FaultWindow, LtiSpec, Retune, Scenario, ScheduleEntry, ACTUATOR_SEED_SALT};
 use crate::text::InputError;
 use crate::text::{clip, parse_range, read_bounded};
 
@@ -83,6 +83,12 @@ pub enum Kind {
         /// Reads the path back.
         get: fn(&Scenario) -> Option<String>,
     },
+    /// An array of tables, each `at_s` and either `law_file` (loaded and
+    /// checked as [`Kind::LawFile`]'s) or `gain`, at increasing times.
+    Schedule {
+        /// Reads the entries back.
+        get: fn(&Scenario) -> Option<Vec<ScheduleEntry>>,
+    },
 }
 
 impl Kind {
@@ -98,6 +104,7 @@ impl Kind {
             Kind::Matrix { .. } => "[[REAL, …], …]".into(),
             Kind::Signals { .. } => format!("[{}, …]", Signal::WORDS.join("|")),
             Kind::LawFile { .. } => "\"PATH\" (a TOML file of the controller.lti keys)".into(),
+            Kind::Schedule { .. } => "[{ at_s = SECONDS, law_file = \"PATH\" | gain = REAL }, …]".into(),
         }
     }
 }
@@ -139,6 +146,22 @@ impl Key {
                 toml::Value::Array(get(sc)?.into_iter().map(|s| toml::Value::String(s.as_str().to_owned())).collect())
             }
             Kind::LawFile { get } => toml::Value::String(get(sc)?),
+            Kind::Schedule { get } => toml::Value::Array(
+                get(sc)?
+                    .into_iter()
+                    .map(|e| {
+                        let mut t = toml::Table::new();
+                        t.insert("at_s".into(), toml::Value::Float(e.at_s));
+                        match e.change {
+                            Retune::Law(l) => {
+                                t.insert("law_file".into(), toml::Value::String(l.file.unwrap_or_default()))
+                            }
+                            Retune::Gain(g) => t.insert("gain".into(), toml::Value::Float(g)),
+                        };
+                        toml::Value::Table(t)
+                    })
+                    .collect(),
+            ),
         })
     }
 }
@@ -243,6 +266,7 @@ pub const KEYS: &[Key] = &[
     Key { name: "controller.detect_time_constant_s", help: "time constant of the band energy's average (default 0.02)", fmu: false, kind: real(1e-4, 10.0, |s, x| s.controller.detect_time_constant_s = x, |s| Some(s.controller.detect_time_constant_s)) },
     Key { name: "controller.detect_bandwidth_hz", help: "bandwidth of the detector's band-pass around ω2 (default 40)", fmu: false, kind: real(1.0, 1000.0, |s, x| s.controller.detect_bandwidth_hz = x, |s| Some(s.controller.detect_bandwidth_hz)) },
     Key { name: "controller.law_file", help: "a law as data from a TOML file of the controller.lti keys (chooses controller.law = lti)", fmu: false, kind: Kind::LawFile { get: |s| s.controller.lti.file.clone() } },
+    Key { name: "controller.schedule", help: "retunes during the run ([[controller.schedule]]): at_s and either law_file (a law file's law replaces the running one) or gain (the running law's gain: c_a, g or controller.lti.gain), at increasing times inside the run; applied at the first tick boundary at or after at_s", fmu: false, kind: Kind::Schedule { get: |s| Some(s.controller.schedule.clone()).filter(|v| !v.is_empty()) } },
     Key { name: "controller.lti.inputs", help: "a law as data: the measurements it reads, in order (y_m, ydd_m_s2, x_m, xdd_m_s2)", fmu: false, kind: Kind::Signals { set: |s, v| s.controller.lti.inputs = v, get: |s| Some(s.controller.lti.inputs.clone()).filter(|v| !v.is_empty()) } },
     Key { name: "controller.lti.a", help: "a law as data: A (n × n), discrete, at sim.control_rate_hz", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.a = Some(m), get: |s| s.controller.lti.a.clone() } },
     Key { name: "controller.lti.b", help: "a law as data: B (n × len(inputs))", fmu: false, kind: Kind::Matrix { set: |s, m| s.controller.lti.b = Some(m), get: |s| s.controller.lti.b.clone() } },
@@ -357,6 +381,7 @@ pub(super) fn check_and_set(sc: &mut Scenario, spec: &Key, value: &toml::Value) 
             toml::Value::String(path) => load_law_file(sc, path)?,
             _ => return Err(InputError(format!("{name} = {shown}: must be a string (a file's path)"))),
         },
+        Kind::Schedule { .. } => sc.controller.schedule = schedule(sc, name, value)?,
     }
     Ok(())
 }
@@ -454,6 +479,66 @@ fn load_law_file(sc: &mut Scenario, path: &str) -> Result<(), InputError> {
         check_and_set(sc, spec, v).map_err(|e| InputError(format!("{}: {}", clip(path), e.0)))?;
     }
     Ok(())
+}
+
+/// The entries of `[[controller.schedule]]`, each checked: `at_s` a finite
+/// time ≥ 0 and later than the one before, exactly one of `law_file` (read
+/// and checked as `controller.law_file` is) and `gain` (finite). That each
+/// lies inside the run, and the law each makes, is checked by
+/// `design::schedule` once the run's length and rate are known.
+fn schedule(sc: &Scenario, name: &str, value: &toml::Value) -> Result<Vec<ScheduleEntry>, InputError> {
+    let shape = || {
+        InputError(format!(
+            "{name} = {}: must be an array of tables [[controller.schedule]] with at_s and law_file or gain",
+            clip(&value.to_string())
+        ))
+    };
+    let toml::Value::Array(entries) = value else { return Err(shape()) };
+    let mut out: Vec<ScheduleEntry> = Vec::with_capacity(entries.len());
+    for (i, e) in entries.iter().enumerate() {
+        let at = format!("{name}[{i}]");
+        let toml::Value::Table(t) = e else { return Err(shape()) };
+        if let Some(k) = t.keys().find(|k| !["at_s", "law_file", "gain"].contains(&k.as_str())) {
+            return Err(InputError(format!("{at}: unknown key `{}` (allowed: at_s, law_file, gain)", clip(k))));
+        }
+        let number = |k: &str| match t.get(k) {
+            Some(toml::Value::Float(x)) => Some(Ok(*x)),
+            Some(toml::Value::Integer(x)) => Some(Ok(*x as f64)),
+            Some(v) => Some(Err(InputError(format!("{at}.{k} = {}: expected a number", clip(&v.to_string()))))),
+            None => None,
+        };
+        let at_s = number("at_s").ok_or_else(|| InputError(format!("{at}: needs at_s (s from the run's start)")))??;
+        if !(at_s.is_finite() && at_s >= 0.0) {
+            return Err(InputError(format!("{at}.at_s = {at_s}: must be a finite time >= 0")));
+        }
+        if let Some(prev) = out.last().filter(|p| at_s <= p.at_s) {
+            return Err(InputError(format!("{at}.at_s = {at_s}: must be later than the entry before ({})", prev.at_s)));
+        }
+        let change = match (t.get("law_file"), number("gain")) {
+            (Some(toml::Value::String(path)), None) => {
+                // The same loading and checks as controller.law_file, on a copy.
+                let mut scratch = sc.clone();
+                load_law_file(&mut scratch, path).map_err(|e| InputError(format!("{at}: {}", e.0)))?;
+                Retune::Law(scratch.controller.lti)
+            }
+            (Some(v), None) => {
+                return Err(InputError(format!(
+                    "{at}.law_file = {}: must be a string (a file's path)",
+                    clip(&v.to_string())
+                )))
+            }
+            (None, Some(g)) => {
+                let g = g?;
+                if !g.is_finite() {
+                    return Err(InputError(format!("{at}.gain = {g}: must be finite")));
+                }
+                Retune::Gain(g)
+            }
+            _ => return Err(InputError(format!("{at}: needs exactly one of law_file and gain"))),
+        };
+        out.push(ScheduleEntry { at_s, change });
+    }
+    Ok(out)
 }
 
 /// The value of a word that `check_and_set` found in the same table.

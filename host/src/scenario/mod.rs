@@ -13,7 +13,10 @@ mod spec;
 pub use crate::text::InputError;
 use keys::check_and_set;
 pub use keys::{Key, Kind, KEYS};
-pub use spec::{default_sensor, ActuatorSpec, ControllerSpec, FaultSpec, FaultWindow, LinkTiming, LtiSpec, Scenario};
+pub use spec::{
+    default_sensor, ActuatorSpec, ControllerSpec, FaultSpec, FaultWindow, LinkTiming, LtiSpec, Retune, Scenario,
+    ScheduleEntry,
+};
 
 impl Scenario {
     /// The default scenario, then the file (if any), then each `--set` in order.
@@ -52,10 +55,25 @@ impl Scenario {
         let mut flat = Vec::new();
         flatten("", &toml::Value::Table(table), &mut flat);
         for (key, mut value) in flat {
-            if let (Some(dir), "controller.law_file", toml::Value::String(file)) = (dir, key.as_str(), &value) {
-                if Path::new(file).is_relative() && !dir.as_os_str().is_empty() {
-                    value = toml::Value::String(dir.join(file).display().to_string());
+            let relative = |file: &str| {
+                dir.filter(|d| Path::new(file).is_relative() && !d.as_os_str().is_empty())
+                    .map(|d| toml::Value::String(d.join(file).display().to_string()))
+            };
+            match (key.as_str(), &mut value) {
+                ("controller.law_file", toml::Value::String(file)) => {
+                    if let Some(v) = relative(file) {
+                        value = v;
+                    }
                 }
+                // A schedule's law files too are relative to the scenario's folder.
+                ("controller.schedule", toml::Value::Array(entries)) => {
+                    for entry in entries.iter_mut().filter_map(toml::Value::as_table_mut) {
+                        if let Some(v) = entry.get("law_file").and_then(toml::Value::as_str).and_then(relative) {
+                            entry.insert("law_file".into(), v);
+                        }
+                    }
+                }
+                _ => {}
             }
             self.apply(&key, &value).map_err(|e| InputError(format!("{origin}: {}", e.0)))?;
         }
@@ -182,6 +200,50 @@ mod tests {
         path.display().to_string()
     }
 
+    /// `[[controller.schedule]]` of one entry at `at_s` with `rest`.
+    fn schedule(at_s: f64, rest: &str) -> toml::Value {
+        let t: toml::Table = format!("[[s]]\nat_s = {at_s:?}\n{rest}\n").parse().unwrap();
+        t["s"].clone()
+    }
+
+    #[test]
+    fn a_bad_schedule_is_refused_naming_its_entry() {
+        // Files of its own: the other tests rewrite law_file()'s as they run.
+        let law = law_file().replace("law.toml", "schedule-law.toml");
+        std::fs::write(&law, "inputs = [\"y_m\"]\na = [[0.5]]\nb = [[1.0]]\nc = [[2.0]]\n").unwrap();
+        let bad_law = law.replace("schedule-law.toml", "schedule-bad-law.toml");
+        std::fs::write(&bad_law, "inputs = [\"y_m\"]\na = [[0.5, 1.0]]\nb = [[1.0]]\nc = [[2.0]]\n").unwrap();
+        let run = |toml: &str| {
+            let mut sc = Scenario::default();
+            sc.apply_toml(&format!("[controller]\nlaw = \"velocity\"\n{toml}"), "s.toml")?;
+            let model = crate::sim::build_model(&sc.plant)?;
+            crate::design::design(&sc, &model).map(|_| ())
+        };
+        let entry = |at: f64, rest: &str| format!("[[controller.schedule]]\nat_s = {at:?}\n{rest}\n");
+        assert_eq!(run(&(entry(0.5, "gain = 1e7") + &entry(1.0, &format!("law_file = {law:?}")))), Ok(()));
+        for (toml, want) in [
+            (entry(0.5, "gain = 1e7") + &entry(0.5, "gain = 2e7"), "controller.schedule[1].at_s = 0.5: must be later"),
+            (entry(0.5, &format!("gain = 1e7\nlaw_file = {law:?}")), "controller.schedule[0]: needs exactly one of"),
+            (entry(0.5, ""), "controller.schedule[0]: needs exactly one of"),
+            (entry(0.5, "gain = nan"), "controller.schedule[0].gain = NaN: must be finite"),
+            (entry(-1.0, "gain = 1"), "controller.schedule[0].at_s = -1: must be a finite time >= 0"),
+            (entry(0.5, "gain = 1\nwhen = 2"), "controller.schedule[0]: unknown key `when`"),
+            (entry(2.0, "gain = 1"), "controller.schedule[0].at_s = 2: must be inside the run"),
+            (entry(0.5, &format!("law_file = {bad_law:?}")), "controller.schedule[0]: "),
+            ("[controller.schedule]\nat_s = 1\n".to_owned(), "did you mean `controller.schedule`"),
+            ("schedule = 1\n".to_owned(), "controller.schedule = 1: must be an array of tables"),
+        ] {
+            let e = run(&toml).unwrap_err();
+            assert!(e.0.contains(want), "{toml}: {e}");
+        }
+        // A gain retune needs a running law; off has none.
+        let mut sc = Scenario::default();
+        sc.apply_toml(&entry(0.5, "gain = 1"), "s.toml").unwrap();
+        let model = crate::sim::build_model(&sc.plant).unwrap();
+        let e = crate::design::design(&sc, &model).unwrap_err();
+        assert!(e.0.contains("controller.schedule[0].gain: the law running then is off"), "{e}");
+    }
+
     #[test]
     fn every_key_is_stored() {
         for key in KEYS {
@@ -195,6 +257,7 @@ mod tests {
                 Kind::Matrix { .. } => toml::Value::try_from(vec![vec![0.25, 0.5]]).unwrap(),
                 Kind::Signals { .. } => toml::Value::try_from(vec!["x_m"]).unwrap(),
                 Kind::LawFile { .. } => toml::Value::String(law_file()),
+                Kind::Schedule { .. } => schedule(0.5, "gain = 2.0"),
             };
             let before = s.clone();
             s.apply(key.name, &value).unwrap();
@@ -224,6 +287,7 @@ mod tests {
                         toml::Value::try_from(vec![all[(share * 10.0) as usize % all.len()], all[0]]).unwrap()
                     }
                     Kind::LawFile { .. } => toml::Value::String(law_file()),
+                    Kind::Schedule { .. } => schedule(share, &format!("law_file = {:?}", law_file())),
                 };
                 let mut s = Scenario::default();
                 s.apply(key.name, &value).unwrap();

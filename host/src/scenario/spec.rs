@@ -95,6 +95,28 @@ pub struct ControllerSpec {
     pub detect_bandwidth_hz: f64,
     /// A law as data (`controller.lti.*`, `controller.law_file`).
     pub lti: LtiSpec,
+    /// Retunes at given times (`[[controller.schedule]]`), in time order.
+    pub schedule: Vec<ScheduleEntry>,
+}
+
+/// One retune of `[[controller.schedule]]`: at the first tick boundary at
+/// or after `at_s`, the board's law becomes another.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScheduleEntry {
+    /// When (s from the run's start).
+    pub at_s: f64,
+    /// What the law becomes.
+    pub change: Retune,
+}
+
+/// What a scheduled retune changes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Retune {
+    /// A law file's law replaces the running one (`law_file`).
+    Law(LtiSpec),
+    /// The running law's gain becomes this (`gain`: c_a, g or the law as
+    /// data's gain).
+    Gain(f64),
 }
 
 /// A law as data as the scenario gives it (f64, as written; the design
@@ -157,6 +179,7 @@ impl Default for ControllerSpec {
             detect_time_constant_s: 0.02,
             detect_bandwidth_hz: 40.0,
             lti: LtiSpec::default(),
+            schedule: Vec::new(),
         }
     }
 }

@@ -12,8 +12,8 @@ use shared::wire::{ActuatorFrame, BoardStatus, SensorFrame};
 use super::amplifier::{Amplifier, HostStatus};
 use super::sensor_chain::SensorChain;
 use super::{setup_error, FaultStats, RunError};
-use crate::design::Design;
-use crate::link::Link;
+use crate::design::{Design, ScheduledRetune};
+use crate::link::{Link, RetuneAck};
 use crate::scenario::{InputError, Scenario};
 
 /// One row of a run's trace: what the plant did in one control tick.
@@ -52,12 +52,21 @@ pub struct TraceRow {
     pub board: BoardStatus,
     /// What the host's amplifier did.
     pub host: HostStatus,
+    /// The CRC of the configuration the board ran this tick with, as it
+    /// acknowledged it (`firmware::stream::config_crc`): the [`Self::LAW_CRC`]
+    /// column of a run with a schedule.
+    pub law_crc: u32,
 }
 
 impl TraceRow {
     /// Trace columns, in the order of [`TraceRow::values`].
     pub const COLUMNS: [&'static str; 11] =
         ["t_s", "x_m", "y_m", "z_m", "xdot_m_s", "ydot_m_s", "u_y_n", "u_cmd_n", "y_meas_m", "ydd_meas_m_s2", "status"];
+
+    /// The column of the active law, after [`Self::COLUMNS`], in the trace
+    /// of a run with a `controller.schedule` only (so that every other
+    /// trace, and its digest, is as before).
+    pub const LAW_CRC: &'static str = "law_crc";
 
     /// The row's values, in the order of [`TraceRow::COLUMNS`].
     pub fn values(&self) -> [f64; 11] {
@@ -93,6 +102,9 @@ struct Sample {
     frame: SensorFrame,
     /// Already handed to the link (sent ahead).
     sent: bool,
+    /// The CRC of the board's configuration when the frame was sent: the
+    /// law the board runs this tick with.
+    law_crc: u32,
 }
 
 /// What the board's answers said about the board.
@@ -119,6 +131,10 @@ pub struct ClosedLoop {
     ahead: Option<Result<Sample, PlantError>>,
     /// Ticks of the run: nothing is sampled ahead for a tick past them.
     horizon: u64,
+    /// The retunes still to come, in tick order.
+    schedule: std::collections::VecDeque<ScheduledRetune>,
+    /// The CRC of the configuration the board last acknowledged.
+    law_crc: u32,
 }
 
 impl ClosedLoop {
@@ -126,6 +142,8 @@ impl ClosedLoop {
     pub fn new(sc: &Scenario, model: &Model, design: Design, link: Box<dyn Link>) -> Result<Self, InputError> {
         let plant = Plant::from_model(model, &sc.plant).map_err(setup_error)?;
         let amplifier = Amplifier::new(sc, &design, plant.period_s())?;
+        let schedule = crate::design::schedule(sc, &design)?.into();
+        let law_crc = firmware::stream::config_crc(&design.board);
         Ok(Self {
             plant,
             sensors: SensorChain::new(sc),
@@ -136,7 +154,38 @@ impl ClosedLoop {
             board: BoardCounts::default(),
             ahead: None,
             horizon: sc.periods(sc.duration_s),
+            schedule,
+            law_crc,
         })
+    }
+
+    /// Sends frame `sample.tick`, the retunes due at or before its tick
+    /// first: a tick boundary is between answer k − 1 and frame k, on every
+    /// rung (the link waits for each acknowledgement).
+    fn send(&mut self, sample: &mut Sample) -> Result<(), RunError> {
+        let k = sample.frame.tick;
+        while self.schedule.front().is_some_and(|r| r.tick <= k) {
+            let Some(r) = self.schedule.pop_front() else { break };
+            match self.link.retune(&r.law)? {
+                RetuneAck::Retuned { crc } => self.law_crc = crc,
+                // Checked before the run (`design::schedule`): a board that
+                // refuses it disagrees with the host's checks.
+                RetuneAck::Refused { field } => {
+                    return Err(RunError::Peer {
+                        message: format!(
+                            "the board refused the retune scheduled at tick {}: {} (the host's checks passed it)",
+                            r.tick,
+                            crate::design::key(field)
+                        ),
+                        partial: None,
+                    })
+                }
+            }
+        }
+        sample.law_crc = self.law_crc;
+        self.link.send(&sample.frame)?;
+        sample.sent = true;
+        Ok(())
     }
 
     /// One control tick, its stages in the one order they run:
@@ -156,7 +205,7 @@ impl ClosedLoop {
     pub fn step(&mut self) -> Result<TraceRow, RunError> {
         let plant_error = |error| RunError::Plant { error, partial: None };
         // 1. Sense.
-        let now = match self.ahead.take() {
+        let mut now = match self.ahead.take() {
             Some(sample) => sample,
             None => self.sense(),
         }
@@ -164,16 +213,16 @@ impl ClosedLoop {
         let k = now.frame.tick;
         // 2. Send.
         if !now.sent {
-            self.link.send(&now.frame)?;
+            self.send(&mut now)?;
         }
         // 3. Look-ahead.
         let ahead = self.design.actuator.delay_samples > 0;
         let applied_ahead = if ahead { Some(self.look_ahead(now.failed).map_err(plant_error)?) } else { None };
         // 4. Receive.
         self.link.receive(k)?;
-        if let Some(Ok(next)) = &mut self.ahead {
-            self.link.send(&next.frame)?;
-            next.sent = true;
+        if let Some(Ok(mut next)) = self.ahead.take_if(|a| a.is_ok()) {
+            self.send(&mut next)?;
+            self.ahead = Some(Ok(next));
         }
         let answer = self.link.answer(k);
         if let Some(f) = &answer {
@@ -200,6 +249,7 @@ impl ClosedLoop {
             ydd_meas_m_s2: f64::from(code_to_si(now.adc.codes[CH_ACCEL_Y], fs[CH_ACCEL_Y] as f32)),
             board,
             host,
+            law_crc: now.law_crc,
         })
     }
 
@@ -213,7 +263,7 @@ impl ClosedLoop {
         let t_s = self.plant.time_s();
         let failed = self.amplifier.failed(k);
         let (adc, frame) = self.sensors.sample(k, t_s, &state, accel, failed);
-        Ok(Sample { t_s, state, adc, failed, frame, sent: false })
+        Ok(Sample { t_s, state, adc, failed, frame, sent: false, law_crc: self.law_crc })
     }
 
     /// Stage 3, look-ahead: period k integrated with the force already in

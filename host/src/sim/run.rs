@@ -295,23 +295,34 @@ pub struct Trace<'a> {
     writer: TraceWriter,
     every: u64,
     out: Option<&'a Path>,
+    /// The run has a schedule: the active law's column follows the others.
+    law_crc: bool,
 }
 
 impl<'a> Trace<'a> {
     /// The trace of a run of `sc` to `out` (none: the digest alone).
     pub fn create(sc: &Scenario, out: Option<&'a Path>, fingerprint: bool) -> Result<Self, RunError> {
-        let mut writer = TraceWriter::create(out, &TraceRow::COLUMNS).map_err(|e| io(out, e))?;
-        if fingerprint {
-            writer = writer.with_fingerprint(&TraceRow::COLUMNS, sc.periods(sc.duration_s) as usize);
+        let law_crc = !sc.controller.schedule.is_empty();
+        let mut columns = TraceRow::COLUMNS.to_vec();
+        if law_crc {
+            columns.push(TraceRow::LAW_CRC);
         }
-        Ok(Self { writer, every: u64::from(sc.record_every), out })
+        let mut writer = TraceWriter::create(out, &columns).map_err(|e| io(out, e))?;
+        if fingerprint {
+            writer = writer.with_fingerprint(&columns, sc.periods(sc.duration_s) as usize);
+        }
+        Ok(Self { writer, every: u64::from(sc.record_every), out, law_crc })
     }
 }
 
 impl RowObserver for Trace<'_> {
     fn observe(&mut self, k: u64, row: &TraceRow, _after: &State) -> Result<(), RunError> {
         if k.is_multiple_of(self.every) {
-            self.writer.row(&row.values()).map_err(|e| io(self.out, e))?;
+            let values = row.values();
+            // A u32 is exact in an f64.
+            let with_crc: [f64; 12] = std::array::from_fn(|i| values.get(i).copied().unwrap_or(f64::from(row.law_crc)));
+            let written = if self.law_crc { &with_crc[..] } else { &values[..] };
+            self.writer.row(written).map_err(|e| io(self.out, e))?;
         }
         Ok(())
     }

@@ -513,6 +513,55 @@ mod tests {
         assert!(link.receive(0).unwrap().is_some(), "answered");
     }
 
+    /// A scheduled scenario (a gain retune, then a law file's law) over
+    /// the board protocol against the native `Session` gives the trace of
+    /// the board called in process, bit for bit, the switches in it.
+    #[test]
+    fn a_scheduled_run_is_the_same_over_the_board_protocol_as_in_process() {
+        let dir = std::env::temp_dir().join(format!("mill-board-schedule-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let law = dir.join("law.toml");
+        // A velocity-like law on the probe: a damped differentiator.
+        std::fs::write(&law, "inputs = [\"y_m\"]\na = [[0.5]]\nb = [[1.0]]\nc = [[-0.5]]\nd = [[1.0]]\ngain = -2e8\n")
+            .unwrap();
+        let toml = format!(
+            "[sim]\nduration_s = 0.3\n[controller]\nlaw = \"velocity\"\n\
+             [[controller.schedule]]\nat_s = 0.1\ngain = 1e7\n\
+             [[controller.schedule]]\nat_s = 0.2\nlaw_file = {:?}\n",
+            law.display().to_string()
+        );
+        let mut sc = crate::scenario::Scenario::default();
+        sc.apply_toml(&toml, "scheduled.toml").unwrap();
+        let inproc = dir.join("inproc.csv");
+        let direct = crate::sim::simulate_inproc(&sc, Some(&inproc)).unwrap();
+        let model = crate::sim::build_model(&sc.plant).unwrap();
+        let design = crate::design::design(&sc, &model).unwrap();
+        let ticks = sc.periods(sc.duration_s);
+        let board = BoardLink::start(Native::new("mill-board 0.1.0"), "native", &design.board, ticks, &sc.link)
+            .expect("handshake");
+        let link = Box::new(super::super::Framed::new(board, sc.fault.sensor, sc.fault.actuator));
+        let lp = crate::sim::ClosedLoop::new(&sc, &model, design, link).unwrap();
+        let native = crate::sim::run_loop(&sc, lp, None, None).unwrap();
+        assert_eq!(native.digest, direct.digest);
+        // The column names the law of each tick, as the board acknowledged it.
+        let text = std::fs::read_to_string(&inproc).unwrap();
+        let mut lines = text.lines();
+        assert!(lines.next().unwrap().ends_with(",status,law_crc"));
+        let crcs: Vec<(f64, u32)> = lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].parse().unwrap(), f[f.len() - 1].parse::<f64>().unwrap() as u32)
+            })
+            .collect();
+        let mut switches: Vec<f64> = crcs.windows(2).filter(|w| w[0].1 != w[1].1).map(|w| w[1].0).collect();
+        switches.iter_mut().for_each(|t| *t = (*t * 1e4).round() / 1e4);
+        assert_eq!(switches, [0.1, 0.2], "a switch at each entry's first tick");
+        let mut gained = design.board;
+        gained.law.law = design.board.law.law.with_gain(1e7);
+        assert_eq!(crcs[0].1, stream::config_crc(&design.board));
+        assert_eq!(crcs[1000].1, stream::config_crc(&gained));
+    }
+
     #[test]
     fn a_board_of_another_build_is_named_and_the_users_to_fix() {
         let e = match start("other-board 1.0") {

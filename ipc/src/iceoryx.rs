@@ -220,12 +220,10 @@ impl Iceoryx2Endpoint {
             }
         }
         let value = self.incoming.get();
-        let kind = match value.kind {
-            1 => EnvelopeKind::Data,
-            2 => EnvelopeKind::Ready,
-            3 => EnvelopeKind::Stop,
+        let kind = match EnvelopeKind::from_number(value.kind) {
+            Some(kind) => kind,
             // The entry's initial value (kind 0) is not an envelope.
-            _ => {
+            None => {
                 self.last_seen = Some(value);
                 return Ok(false);
             }

@@ -36,6 +36,39 @@ pub enum EnvelopeKind {
     Ready = 2,
     /// The host is stopping: the board goes safe and exits.
     Stop = 3,
+    /// Host → firmware: a piece of a retune, the postcard bytes of the new
+    /// `LawParams` in the frames; the tick is [`retune_tick`] of the law's
+    /// length and the piece's offset. Each piece is answered [`Self::Retuned`].
+    Retune = 4,
+    /// Firmware → host: a piece of a retune taken (same tick, no frames),
+    /// or, for the last, the board's answer in one frame: the postcard
+    /// bytes of `Result<u32, Field>` (the new configuration's CRC, or the
+    /// field refused).
+    Retuned = 5,
+}
+
+/// Bytes of a retune in one envelope: every frame full.
+pub const RETUNE_PIECE: usize = shared::channel::BUNDLE_MAX * shared::wire::WIRE_MAX;
+
+/// The tick of a retune piece: the law's length in the high 32 bits, the
+/// piece's offset in the low (a piece is told from the next by its offset,
+/// which a blackboard needs: it shows a value only when it changed).
+pub fn retune_tick(len: usize, offset: usize) -> u64 {
+    (len as u64) << 32 | offset as u64
+}
+
+impl EnvelopeKind {
+    /// The kind of its number on the wire.
+    pub fn from_number(n: u32) -> Option<Self> {
+        Some(match n {
+            1 => Self::Data,
+            2 => Self::Ready,
+            3 => Self::Stop,
+            4 => Self::Retune,
+            5 => Self::Retuned,
+            _ => return None,
+        })
+    }
 }
 
 /// An envelope as received.

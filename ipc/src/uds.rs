@@ -89,12 +89,7 @@ impl UdsEndpoint {
     fn decode(&mut self, out: &mut Delivery) -> bool {
         let b = &self.pending;
         self.filled = 0;
-        let kind = match b[8] {
-            1 => EnvelopeKind::Data,
-            2 => EnvelopeKind::Ready,
-            3 => EnvelopeKind::Stop,
-            _ => return false,
-        };
+        let Some(kind) = EnvelopeKind::from_number(u32::from(b[8])) else { return false };
         out.tick = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
         out.kind = kind;
         out.frames.clear();

@@ -76,7 +76,7 @@ pub enum RetuneAck {
 /// The error of a link that cannot retune its board.
 pub fn cannot_retune(name: &str) -> LinkError {
     LinkError::input(format!(
-        "controller.schedule: the {name} link cannot retune its board yet (allowed: --link inproc, qemu or serial)"
+        "controller.schedule: the {name} link cannot retune its board yet (allowed: --link inproc, ipc, uds, qemu or serial)"
     ))
 }
 

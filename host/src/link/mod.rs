@@ -190,13 +190,6 @@ impl LinkChoice {
         let framed = |t| -> Box<dyn Link> { Box::new(Framed::new(t, sensor, actuator)) };
         Ok(match self {
             Self::Inproc => Opened { link: inproc::link(design, &sc.fault)?, tap: None },
-            // Refused before mill-firmware is started.
-            Self::Process(o) if !sc.controller.schedule.is_empty() => {
-                return Err(cannot_retune(match o.endpoint {
-                    EndpointKind::Iceoryx2 => "ipc",
-                    EndpointKind::Uds => "uds",
-                }))
-            }
             Self::Process(o) => {
                 let (process, tap) = FirmwareProcess::start(&design.board, sc, o)?;
                 Opened { link: Box::new(Framed::new(process, sensor, actuator)), tap }

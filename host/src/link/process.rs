@@ -39,7 +39,9 @@ use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, W
 use shared::channel::Frame;
 use shared::wire::ActuatorFrame;
 
-use super::{nanos, LinkError, LinkRequest, LinkStats, Transport};
+use shared::control::{Field, LawParams};
+
+use super::{nanos, LinkError, LinkRequest, LinkStats, RetuneAck, Transport};
 use crate::scenario::{LinkTiming, Scenario};
 
 /// Realtime: sleep towards a tick only when it is further away than this…
@@ -526,6 +528,48 @@ impl Transport for FirmwareProcess {
 
     fn answered(&mut self, frame: &ActuatorFrame) {
         self.stats.firmware_exec_ns.push(frame.exec_ns);
+    }
+
+    fn retune(&mut self, law: &LawParams) -> Result<RetuneAck, LinkError> {
+        let mut buf = [0u8; firmware::stream::CONFIG_MAX];
+        let bytes = postcard::to_slice(law, &mut buf).map_err(|e| LinkError::local(format!("retune: {e}")))?;
+        let len = bytes.len();
+        // Piece by piece, each answered before the next goes: the
+        // blackboard holds one envelope.
+        for offset in (0..len).step_by(ipc::RETUNE_PIECE) {
+            let piece = &bytes[offset..(offset + ipc::RETUNE_PIECE).min(len)];
+            let frames: Vec<Frame> = piece.chunks(shared::wire::WIRE_MAX).map(Frame::new).collect();
+            let tick = ipc::retune_tick(len, offset);
+            if let Err(e) = self.endpoint.send(tick, EnvelopeKind::Retune, &frames) {
+                return Err(self.endpoint_failed(&e));
+            }
+            let deadline = Instant::now() + Duration::from_secs_f64(self.timing.timeout_s);
+            loop {
+                self.check_child()?;
+                let slice = (Instant::now() + Duration::from_millis(10)).min(deadline);
+                match self.endpoint.recv_until(&mut self.got, slice) {
+                    Ok(true) if self.got.kind == EnvelopeKind::Retuned && self.got.tick == tick => break,
+                    Ok(_) if Instant::now() < deadline => {}
+                    Ok(_) => {
+                        let pid = self.stats.firmware_pid;
+                        return Err(self.fail(format!(
+                            "mill-firmware (pid {pid}) did not answer a retune within {} s",
+                            self.timing.timeout_s
+                        )));
+                    }
+                    Err(e) => return Err(self.endpoint_failed(&e)),
+                }
+            }
+        }
+        let answer = self.got.frames.first().and_then(|f| postcard::from_bytes::<Result<u32, Field>>(f.bytes()).ok());
+        match answer {
+            Some(Ok(crc)) => Ok(RetuneAck::Retuned { crc }),
+            Some(Err(field)) => Ok(RetuneAck::Refused { field }),
+            None => {
+                let pid = self.stats.firmware_pid;
+                Err(self.fail(format!("mill-firmware (pid {pid}) answered a retune with no answer")))
+            }
+        }
     }
 
     fn close(&mut self) -> Result<Option<LinkStats>, LinkError> {

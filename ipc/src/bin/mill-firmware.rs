@@ -29,7 +29,8 @@ use firmware::board::VirtualBoard;
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
-use shared::channel::decode_all;
+use shared::channel::{decode_all, Frame};
+use shared::control::{Field, LawParams};
 
 struct Args {
     /// iceoryx2 prefix and run id, or the socket path.
@@ -148,6 +149,39 @@ fn open(args: &Args) -> Result<Box<dyn Endpoint>, String> {
     }
 }
 
+/// Takes one piece of a retune; at its last, retunes the board between two
+/// ticks and gives the answer frame (`Result<u32, Field>`, postcard). A
+/// piece out of order, or a law that does not decode, is refused as the
+/// field of the law's shape, and the running law goes on.
+fn retune_piece(board: &mut VirtualBoard, buf: &mut Vec<u8>, tick: u64, frames: &[Frame]) -> Option<Frame> {
+    let (len, offset) = ((tick >> 32) as usize, (tick & 0xFFFF_FFFF) as usize);
+    if offset == 0 {
+        buf.clear();
+    }
+    if offset != buf.len() || len > firmware::stream::CONFIG_MAX {
+        buf.clear();
+        return Some(answer(&Err(Field::LtiShape)));
+    }
+    frames.iter().for_each(|f| buf.extend_from_slice(f.bytes()));
+    if buf.len() < len {
+        return None;
+    }
+    let result = match postcard::from_bytes::<LawParams>(&buf[..]) {
+        Ok(law) if buf.len() == len => board.retune(law).map_err(|e| e.field),
+        _ => Err(Field::LtiShape),
+    };
+    buf.clear();
+    Some(answer(&result))
+}
+
+/// The answer frame of a retune.
+fn answer(result: &Result<u32, Field>) -> Frame {
+    let mut bytes = [0u8; shared::wire::WIRE_MAX];
+    // A CRC or a field is a few bytes.
+    let n = postcard::to_slice(result, &mut bytes).map_or(0, |b| b.len());
+    Frame::new(&bytes[..n])
+}
+
 fn serve(args: &Args) -> Result<u8, String> {
     iceoryx::quiet();
     // Ctrl-C in a terminal signals the whole process group: the host stops
@@ -167,6 +201,8 @@ fn serve(args: &Args) -> Result<u8, String> {
     // Tell the host we are up.
     ep.send(0, EnvelopeKind::Ready, &[])?;
     let mut got = Delivery::default();
+    // The retune being received, piece by piece.
+    let mut retune: Vec<u8> = Vec::new();
     // One clock read per frame: it times the tick, dates the last frame and
     // starts the wait for the next (every 20 ms of silence: a health check).
     let mut last_frame = Instant::now();
@@ -206,7 +242,12 @@ fn serve(args: &Args) -> Result<u8, String> {
         waiting_since = started;
         match got.kind {
             EnvelopeKind::Stop => return Ok(0),
-            EnvelopeKind::Ready => continue,
+            EnvelopeKind::Ready | EnvelopeKind::Retuned => continue,
+            EnvelopeKind::Retune => {
+                let answer = retune_piece(&mut board, &mut retune, got.tick, &got.frames);
+                ep.send(got.tick, EnvelopeKind::Retuned, answer.as_slice())?;
+                continue;
+            }
             EnvelopeKind::Data => {}
         }
         if args.echo {

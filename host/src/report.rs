@@ -40,7 +40,7 @@ pub enum TraceError {
         /// Its line.
         line: usize,
         /// Its column.
-        name: &'static str,
+        name: String,
         /// The text.
         field: String,
     },
@@ -66,10 +66,14 @@ impl Trace {
     pub fn parse(text: &str, label: &str) -> Result<Self, TraceError> {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        if header != TraceRow::COLUMNS {
+        // A scheduled run's trace has the law_crc column after the others.
+        let scheduled = header.len() == TraceRow::COLUMNS.len() + 1 && header.last() == Some(&TraceRow::LAW_CRC);
+        if header[..header.len().min(TraceRow::COLUMNS.len())] != TraceRow::COLUMNS
+            || !(header.len() == TraceRow::COLUMNS.len() || scheduled)
+        {
             return Err(TraceError::NotATrace(header.into_iter().map(String::from).collect()));
         }
-        let width = TraceRow::COLUMNS.len();
+        let width = header.len();
         let mut columns = vec![Vec::new(); width];
         for (n, line) in lines.enumerate() {
             // Line 1 is the header.
@@ -78,10 +82,10 @@ impl Trace {
             if fields.len() != width {
                 return Err(TraceError::Ragged { line: line_no, fields: fields.len(), width });
             }
-            for ((col, field), name) in columns.iter_mut().zip(fields).zip(TraceRow::COLUMNS) {
+            for ((col, field), name) in columns.iter_mut().zip(fields).zip(&header) {
                 let v = field.trim().parse().map_err(|_| TraceError::NotANumber {
                     line: line_no,
-                    name,
+                    name: (*name).to_owned(),
                     field: field.to_owned(),
                 })?;
                 col.push(v);

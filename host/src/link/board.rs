@@ -33,9 +33,10 @@ use firmware::stream::{
 };
 use firmware::BoardConfig;
 use shared::channel::Frame;
+use shared::control::LawParams;
 use shared::wire::WIRE_MAX;
 
-use super::{nanos, Cause, LinkError, LinkStats, Pacing, Transport};
+use super::{nanos, Cause, LinkError, LinkStats, Pacing, RetuneAck, Transport};
 use crate::scenario::LinkTiming;
 
 /// The board's core clock (STM32F405 at 168 MHz): what an instruction count
@@ -417,6 +418,44 @@ impl<P: Port> Transport for BoardLink<P> {
         Ok(None)
     }
 
+    fn retune(&mut self, law: &LawParams) -> Result<RetuneAck, LinkError> {
+        let record = HostRecord::retune(*law);
+        let lossy = self.port.lossy();
+        let deadline = Instant::now() + self.timeout;
+        // On a lossy line a retune damaged either way is sent again: the
+        // same law again keeps its state (`Law::retune`), so a repeat is harmless.
+        'send: loop {
+            if let Err(e) = self.send_record(&record) {
+                return Err(self.fail(e));
+            }
+            let again = if lossy { (Instant::now() + self.answer_timeout).min(deadline) } else { deadline };
+            loop {
+                let got = match self.next(again) {
+                    Ok(g) => g,
+                    Err(e) => return Err(self.fail(e)),
+                };
+                match got {
+                    Some(Read::Record(BoardRecord::Retuned { crc })) => return Ok(RetuneAck::Retuned { crc }),
+                    Some(Read::Record(BoardRecord::Refused { reason: Refusal::Config { field } })) => {
+                        return Ok(RetuneAck::Refused { field })
+                    }
+                    Some(Read::Record(BoardRecord::Refused { .. }) | Read::Garbage(_)) if lossy => continue 'send,
+                    // A late answer of an earlier tick (lossy).
+                    Some(Read::Record(BoardRecord::Answer { .. })) if lossy => {}
+                    None if lossy && Instant::now() < deadline => continue 'send,
+                    other => {
+                        let who = self.port.who();
+                        let what = other.map_or("nothing".to_owned(), |r| match r {
+                            Read::Record(r) => format!("{r:?}"),
+                            Read::Garbage(_) => "bytes that are not a record".to_owned(),
+                        });
+                        return Err(self.fail(LinkError::peer(format!("{who} answered a retune with {what}"))));
+                    }
+                }
+            }
+        }
+    }
+
     fn close(&mut self) -> Result<Option<LinkStats>, LinkError> {
         self.stop();
         Ok(Some(std::mem::take(&mut self.stats)))
@@ -511,6 +550,55 @@ mod tests {
         let frame = firmware::fixture::link_frame(&firmware::fixture::sensor_frame(0, 1e-4));
         link.send(0, &[frame]).unwrap();
         assert!(link.receive(0).unwrap().is_some(), "answered");
+    }
+
+    /// A scheduled scenario (a gain retune, then a law file's law) over
+    /// the board protocol against the native `Session` gives the trace of
+    /// the board called in process, bit for bit, the switches in it.
+    #[test]
+    fn a_scheduled_run_is_the_same_over_the_board_protocol_as_in_process() {
+        let dir = std::env::temp_dir().join(format!("mill-board-schedule-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let law = dir.join("law.toml");
+        // A velocity-like law on the probe: a damped differentiator.
+        std::fs::write(&law, "inputs = [\"y_m\"]\na = [[0.5]]\nb = [[1.0]]\nc = [[-0.5]]\nd = [[1.0]]\ngain = -2e8\n")
+            .unwrap();
+        let toml = format!(
+            "[sim]\nduration_s = 0.3\n[controller]\nlaw = \"velocity\"\n\
+             [[controller.schedule]]\nat_s = 0.1\ngain = 1e7\n\
+             [[controller.schedule]]\nat_s = 0.2\nlaw_file = {:?}\n",
+            law.display().to_string()
+        );
+        let mut sc = crate::scenario::Scenario::default();
+        sc.apply_toml(&toml, "scheduled.toml").unwrap();
+        let inproc = dir.join("inproc.csv");
+        let direct = crate::sim::simulate_inproc(&sc, Some(&inproc)).unwrap();
+        let model = crate::sim::build_model(&sc.plant).unwrap();
+        let design = crate::design::design(&sc, &model).unwrap();
+        let ticks = sc.periods(sc.duration_s);
+        let board = BoardLink::start(Native::new("mill-board 0.1.0"), "native", &design.board, ticks, &sc.link)
+            .expect("handshake");
+        let link = Box::new(super::super::Framed::new(board, sc.fault.sensor, sc.fault.actuator));
+        let lp = crate::sim::ClosedLoop::new(&sc, &model, design, link).unwrap();
+        let native = crate::sim::run_loop(&sc, lp, None, None).unwrap();
+        assert_eq!(native.digest, direct.digest);
+        // The column names the law of each tick, as the board acknowledged it.
+        let text = std::fs::read_to_string(&inproc).unwrap();
+        let mut lines = text.lines();
+        assert!(lines.next().unwrap().ends_with(",status,law_crc"));
+        let crcs: Vec<(f64, u32)> = lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].parse().unwrap(), f[f.len() - 1].parse::<f64>().unwrap() as u32)
+            })
+            .collect();
+        let mut switches: Vec<f64> = crcs.windows(2).filter(|w| w[0].1 != w[1].1).map(|w| w[1].0).collect();
+        switches.iter_mut().for_each(|t| *t = (*t * 1e4).round() / 1e4);
+        assert_eq!(switches, [0.1, 0.2], "a switch at each entry's first tick");
+        let mut gained = design.board;
+        gained.law.law = design.board.law.law.with_gain(1e7);
+        assert_eq!(crcs[0].1, stream::config_crc(&design.board));
+        assert_eq!(crcs[1000].1, stream::config_crc(&gained));
     }
 
     #[test]

@@ -40,7 +40,7 @@ use ipc::WaitMode;
 use crate::design::Design;
 use crate::scenario::Scenario;
 
-pub use contract::{Cause, Link, LinkError, LinkFaults, Transport};
+pub use contract::{cannot_retune, Cause, Link, LinkError, LinkFaults, RetuneAck, Transport};
 pub use framed::Framed;
 pub use process::{EndpointKind, FirmwareProcess, Pacing, ProcessOptions};
 pub use samples::Samples;

@@ -222,6 +222,59 @@ fn complex(p: Complex<f64>) -> String {
     }
 }
 
+/// The law a retune from outside asks for (`ipc::retune::Retune`): the
+/// running law with a new gain, or a law as data, checked as a law file's
+/// law is ([`board_law`], then the board's own checks); the running law is
+/// what a gain retune changes.
+pub fn outside_law(r: &ipc::retune::Retune, running: &LawParams, period_s: f64) -> Result<LawParams, InputError> {
+    use ipc::retune::{INPUTS, KIND_GAIN, KIND_SECTIONS, KIND_STATE_SPACE, SECTIONS, STATES};
+    let bad = |s: String| Err(InputError(s));
+    let law = match r.kind {
+        KIND_GAIN if *running == LawParams::Off => return bad("gain: the running law is off: it has no gain".into()),
+        KIND_GAIN if !r.gain.is_finite() => return bad(format!("gain = {}: must be finite", r.gain)),
+        KIND_GAIN => running.with_gain(r.gain as f32),
+        KIND_STATE_SPACE | KIND_SECTIONS => {
+            let (n, m, k) = (r.order as usize, r.n_inputs as usize, r.sections as usize);
+            if m == 0 || m > INPUTS {
+                return bad(format!("n_inputs = {m}: must be 1 to {INPUTS}"));
+            }
+            let inputs = r.inputs[..m]
+                .iter()
+                .map(|&i| Signal::ALL.get(i as usize).copied())
+                .collect::<Option<Vec<Signal>>>()
+                .ok_or_else(|| {
+                    InputError(format!("inputs = {:?}: each must be 0 (y_m) to 3 (xdd_m_s2)", &r.inputs[..m]))
+                })?;
+            let mut spec = LtiSpec { inputs, gain: r.gain, ..LtiSpec::default() };
+            if r.kind == KIND_STATE_SPACE {
+                if n == 0 || n > STATES {
+                    return bad(format!("order {n}: must be 1 to the board's capacity of {STATES} states"));
+                }
+                let rows = |v: &[f64], cols: usize| v.chunks_exact(cols).map(<[f64]>::to_vec).collect::<Vec<_>>();
+                spec.a = Some(rows(&r.a[..n * n], n));
+                spec.b = Some(rows(&r.b[..n * m], m));
+                spec.c = Some(vec![r.c[..n].to_vec()]);
+                spec.d = Some(vec![r.d[..m].to_vec()]);
+            } else {
+                if k == 0 || k > SECTIONS {
+                    return bad(format!("sections = {k}: must be 1 to the board's capacity of {SECTIONS}"));
+                }
+                spec.sos = Some(r.sos[..k].iter().map(|s| s.to_vec()).collect());
+            }
+            let finite = [&spec.a, &spec.b, &spec.c, &spec.d, &spec.sos]
+                .iter()
+                .all(|m| m.as_ref().is_none_or(|rows| rows.iter().flatten().all(|x| x.is_finite())));
+            if !finite || !r.gain.is_finite() {
+                return bad("an entry is not finite".into());
+            }
+            LawParams::Lti(board_law(&spec, period_s)?)
+        }
+        other => return bad(format!("kind {other}: must be 0 (a gain), 1 (a state space) or 2 (sections)")),
+    };
+    law.check().map_err(|e| InputError(format!("{}: {}", crate::design::key(e.field), e.allowed)))?;
+    Ok(law)
+}
+
 /// A law the board runs, as one f64 state space on its inputs:
 /// x_{k+1} = A x_k + B u_k, demand_k = gain · (C x_k + D u_k).
 #[derive(Clone, Debug, PartialEq)]

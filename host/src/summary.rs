@@ -50,6 +50,8 @@ pub struct Summary {
     fault_ticks: Option<u64>,
     status_seen: u16,
     faults: Faults,
+    /// Retunes from outside the run (`controller.retune = on`): taken, refused.
+    retunes: sim::RetuneCounts,
 }
 
 /// What `valid` compares.
@@ -357,6 +359,7 @@ impl Summary {
             fault_ticks: s.faults.board_reported.then_some(s.fault_ticks),
             status_seen: s.status_seen,
             faults: Faults::new(&s.faults),
+            retunes: s.retunes,
         }
     }
 }

@@ -21,6 +21,7 @@ use shared::channel::{Bundle, Frame};
 
 pub mod iceoryx;
 pub mod os;
+pub mod retune;
 pub mod telemetry;
 pub mod uds;
 

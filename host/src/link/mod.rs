@@ -34,7 +34,6 @@ mod stats;
 
 use std::path::PathBuf;
 
-use ipc::telemetry::TelemetryPublisher;
 use ipc::WaitMode;
 
 use crate::design::Design;
@@ -42,7 +41,7 @@ use crate::scenario::Scenario;
 
 pub use contract::{cannot_retune, Cause, Link, LinkError, LinkFaults, RetuneAck, Transport};
 pub use framed::Framed;
-pub use process::{EndpointKind, FirmwareProcess, Pacing, ProcessOptions};
+pub use process::{EndpointKind, FirmwareProcess, Outside, Pacing, ProcessOptions};
 pub use samples::Samples;
 pub use serial::SerialOptions;
 pub(crate) use stats::nanos;
@@ -171,14 +170,14 @@ pub enum LinkChoice {
     Serial(SerialOptions),
 }
 
-/// An opened link, and the telemetry tap its peer offers outside
-/// programs (a process link over iceoryx2 with `link.telemetry_every > 0`):
-/// the run's observer publishes on it, not the link.
+/// An opened link, and what its peer offers outside programs (a process
+/// link over iceoryx2: the telemetry tap, the retune service): the run
+/// publishes and polls on them, not the link.
 pub struct Opened {
     /// The link.
     pub link: Box<dyn Link>,
-    /// Where the run's telemetry goes, if anywhere.
-    pub tap: Option<TelemetryPublisher>,
+    /// The telemetry publisher and the retune service, where there are.
+    pub outside: Outside,
 }
 
 impl LinkChoice {
@@ -188,16 +187,23 @@ impl LinkChoice {
         let (sensor, actuator) = (sc.fault.sensor, sc.fault.actuator);
         let ticks = sc.periods(sc.duration_s);
         let framed = |t| -> Box<dyn Link> { Box::new(Framed::new(t, sensor, actuator)) };
+        let iceoryx2 = matches!(self, Self::Process(o) if o.endpoint == EndpointKind::Iceoryx2);
+        if sc.controller.outside_retunes && !iceoryx2 {
+            return Err(LinkError::input(
+                "controller.retune = on: needs --link ipc (retunes from outside come over iceoryx2)".to_string(),
+            ));
+        }
+        let none = Outside::default;
         Ok(match self {
-            Self::Inproc => Opened { link: inproc::link(design, &sc.fault)?, tap: None },
+            Self::Inproc => Opened { link: inproc::link(design, &sc.fault)?, outside: none() },
             Self::Process(o) => {
-                let (process, tap) = FirmwareProcess::start(&design.board, sc, o)?;
-                Opened { link: Box::new(Framed::new(process, sensor, actuator)), tap }
+                let (process, outside) = FirmwareProcess::start(&design.board, sc, o)?;
+                Opened { link: Box::new(Framed::new(process, sensor, actuator)), outside }
             }
-            Self::Qemu => Opened { link: framed(qemu::start(&design.board, ticks, &sc.link)?), tap: None },
+            Self::Qemu => Opened { link: framed(qemu::start(&design.board, ticks, &sc.link)?), outside: none() },
             Self::Serial(o) => {
                 let board = serial::start(o, &design.board, ticks, &sc.link)?;
-                Opened { link: Box::new(Framed::new(board, sensor, actuator)), tap: None }
+                Opened { link: Box::new(Framed::new(board, sensor, actuator)), outside: none() }
             }
         })
     }

@@ -34,6 +34,7 @@ use std::os::unix::net::{UnixListener, UnixStream};
 
 use firmware::BoardConfig;
 use ipc::iceoryx::{self, Role};
+use ipc::retune::RetuneService;
 use ipc::telemetry::TelemetryPublisher;
 use ipc::{os, Delivery, Endpoint, EnvelopeKind, Iceoryx2Endpoint, UdsEndpoint, WaitMode};
 use shared::channel::Frame;
@@ -209,16 +210,24 @@ pub struct FirmwareProcess {
     got: Delivery,
 }
 
+/// What a process link over iceoryx2 offers outside programs during a
+/// run; the run owns both (its observers publish, its loop polls), not
+/// the link.
+#[derive(Default)]
+pub struct Outside {
+    /// Where the run's telemetry goes (`link.telemetry_every > 0`).
+    pub telemetry: Option<TelemetryPublisher>,
+    /// Where retunes come from (`controller.retune = on`).
+    pub retunes: Option<RetuneService>,
+}
+
 impl FirmwareProcess {
     /// Cleans stale resources, opens the services, starts the firmware with
     /// `sc`'s timing rules and firmware delay, and waits for its "ready"
-    /// frame. With `link.telemetry_every > 0` over iceoryx2, also the
-    /// telemetry publisher for the run's tap.
-    pub fn start(
-        board: &BoardConfig,
-        sc: &Scenario,
-        opts: &ProcessOptions,
-    ) -> Result<(Self, Option<TelemetryPublisher>), LinkError> {
+    /// frame. Over iceoryx2, also what outside programs reach: the
+    /// telemetry publisher for the run's tap (`link.telemetry_every > 0`)
+    /// and the retune service (`controller.retune = on`).
+    pub fn start(board: &BoardConfig, sc: &Scenario, opts: &ProcessOptions) -> Result<(Self, Outside), LinkError> {
         iceoryx::quiet();
         let mut opts = opts.clone();
         let (timing, control_rate_hz) = (sc.link.clone(), sc.plant.control_rate_hz);
@@ -231,7 +240,7 @@ impl FirmwareProcess {
         }
         // Open this end before the firmware starts: it creates the iceoryx2
         // services, or listens on the socket.
-        let (mut endpoint, telemetry, listener) = match opts.endpoint {
+        let (mut endpoint, outside, listener) = match opts.endpoint {
             EndpointKind::Iceoryx2 => {
                 let config = iceoryx::config(&opts.prefix).map_err(LinkError::local)?;
                 iceoryx::cleanup_dead_nodes(&config);
@@ -249,7 +258,12 @@ impl FirmwareProcess {
                 } else {
                     None
                 };
-                (Some(Box::new(ep) as Box<dyn Endpoint>), telemetry, None)
+                let retunes = if sc.controller.outside_retunes {
+                    Some(RetuneService::open(&ep, &run_id).map_err(LinkError::local)?)
+                } else {
+                    None
+                };
+                (Some(Box::new(ep) as Box<dyn Endpoint>), Outside { telemetry, retunes }, None)
             }
             EndpointKind::Uds => {
                 let path = std::env::temp_dir().join(format!("mill-{run_id}.sock"));
@@ -272,7 +286,7 @@ impl FirmwareProcess {
                     }
                 })?;
                 l.set_nonblocking(true).map_err(|e| LinkError::local(format!("socket: {e}")))?;
-                (None, None, Some((l, path)))
+                (None, Outside::default(), Some((l, path)))
             }
         };
         let binary = firmware_binary()?;
@@ -354,7 +368,7 @@ impl FirmwareProcess {
                 Err(e) => return Err(link.fail(e)),
             }
         }
-        Ok((link, telemetry))
+        Ok((link, outside))
     }
 
     /// Kills and reaps the child, returns the error to report.

@@ -95,6 +95,9 @@ pub struct ControllerSpec {
     pub detect_bandwidth_hz: f64,
     /// A law as data (`controller.lti.*`, `controller.law_file`).
     pub lti: LtiSpec,
+    /// Retunes from outside during the run (`controller.retune = on`:
+    /// over iceoryx2, `mill/<run>/retune`).
+    pub outside_retunes: bool,
     /// Retunes at given times (`[[controller.schedule]]`), in time order.
     pub schedule: Vec<ScheduleEntry>,
 }
@@ -179,6 +182,7 @@ impl Default for ControllerSpec {
             detect_time_constant_s: 0.02,
             detect_bandwidth_hz: 40.0,
             lti: LtiSpec::default(),
+            outside_retunes: false,
             schedule: Vec::new(),
         }
     }

@@ -11,10 +11,12 @@ use shared::wire::{ActuatorFrame, BoardStatus, SensorFrame};
 
 use super::amplifier::{Amplifier, HostStatus};
 use super::sensor_chain::SensorChain;
-use super::{setup_error, FaultStats, RunError};
+use super::{setup_error, FaultStats, RetuneCounts, RunError};
 use crate::design::{Design, ScheduledRetune};
 use crate::link::{Link, RetuneAck};
 use crate::scenario::{InputError, Scenario};
+use ipc::retune::{self as outside, RetuneService};
+use shared::control::LawParams;
 
 /// One row of a run's trace: what the plant did in one control tick.
 ///
@@ -135,6 +137,12 @@ pub struct ClosedLoop {
     schedule: std::collections::VecDeque<ScheduledRetune>,
     /// The CRC of the configuration the board last acknowledged.
     law_crc: u32,
+    /// The law the board runs (what a gain retune changes).
+    running: LawParams,
+    /// Where retunes from outside come from (`controller.retune = on`).
+    outside: Option<RetuneService>,
+    /// Those taken and refused.
+    retunes: RetuneCounts,
 }
 
 impl ClosedLoop {
@@ -156,7 +164,57 @@ impl ClosedLoop {
             horizon: sc.periods(sc.duration_s),
             schedule,
             law_crc,
+            running: design.board.law.law,
+            outside: None,
+            retunes: RetuneCounts::default(),
         })
+    }
+
+    /// The loop polling `service` for retunes from outside at each tick
+    /// boundary (none: it takes none).
+    pub fn with_outside_retunes(mut self, service: Option<RetuneService>) -> Self {
+        self.outside = service;
+        self
+    }
+
+    /// The retunes from outside so far.
+    pub fn retunes(&self) -> RetuneCounts {
+        self.retunes
+    }
+
+    /// The retunes from outside that arrived by the boundary before frame
+    /// `tick`: each checked as a law file's law (`host::lti::outside_law`),
+    /// sent to the board, and answered; a refused one leaves the running
+    /// law and is counted. Never waits for a request.
+    fn outside_retunes(&mut self, tick: u64) -> Result<(), RunError> {
+        let Some(service) = &self.outside else { return Ok(()) };
+        while let Some(request) = service.poll() {
+            let verdict = match crate::lti::outside_law(&request, &self.running, self.plant.period_s()) {
+                Err(e) => Err(e.0),
+                Ok(law) => match self.link.retune(&law)? {
+                    RetuneAck::Retuned { crc } => {
+                        self.law_crc = crc;
+                        self.running = law;
+                        Ok(crc)
+                    }
+                    RetuneAck::Refused { field } => Err(format!("the board refused it: {}", crate::design::key(field))),
+                },
+            };
+            let mut ack = outside::RetuneAck::new(request.seq, tick, self.law_crc);
+            match verdict {
+                Ok(_) => {
+                    self.retunes.accepted += 1;
+                    ack.accepted = 1;
+                }
+                Err(why) => {
+                    self.retunes.refused += 1;
+                    ack.reason = outside::reason(&why);
+                }
+            }
+            ack.refused = self.retunes.refused as u32;
+            service.answer(&ack);
+        }
+        Ok(())
     }
 
     /// Sends frame `sample.tick`, the retunes due at or before its tick
@@ -167,7 +225,10 @@ impl ClosedLoop {
         while self.schedule.front().is_some_and(|r| r.tick <= k) {
             let Some(r) = self.schedule.pop_front() else { break };
             match self.link.retune(&r.law)? {
-                RetuneAck::Retuned { crc } => self.law_crc = crc,
+                RetuneAck::Retuned { crc } => {
+                    self.law_crc = crc;
+                    self.running = r.law;
+                }
                 // Checked before the run (`design::schedule`): a board that
                 // refuses it disagrees with the host's checks.
                 RetuneAck::Refused { field } => {
@@ -182,6 +243,7 @@ impl ClosedLoop {
                 }
             }
         }
+        self.outside_retunes(k)?;
         sample.law_crc = self.law_crc;
         self.link.send(&sample.frame)?;
         sample.sent = true;

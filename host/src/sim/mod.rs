@@ -21,7 +21,8 @@ use crate::scenario::{InputError, Scenario};
 pub use amplifier::HostStatus;
 pub use closed_loop::{ClosedLoop, TraceRow};
 pub use run::{
-    run_loop, run_loop_with, BadSamples, FaultStats, RowObserver, RunStats, RunSummary, TelemetryTap, Trace, Window,
+    run_loop, run_loop_with, BadSamples, FaultStats, RetuneCounts, RowObserver, RunStats, RunSummary, TelemetryTap,
+    Trace, Window,
 };
 pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint, Validity};
 
@@ -200,8 +201,9 @@ fn designed(sc: &Scenario) -> Result<(Model, Design), InputError> {
 pub fn build_loop(sc: &Scenario, link: &LinkChoice) -> Result<(ClosedLoop, Option<TelemetryTap>), RunError> {
     let (model, d) = designed(sc)?;
     let opened = link.open(sc, &d)?;
-    let tap = opened.tap.map(|publisher| TelemetryTap::new(publisher, sc.link.telemetry_every));
-    Ok((ClosedLoop::new(sc, &model, d, opened.link)?, tap))
+    let tap = opened.outside.telemetry.map(|publisher| TelemetryTap::new(publisher, sc.link.telemetry_every));
+    let lp = ClosedLoop::new(sc, &model, d, opened.link)?.with_outside_retunes(opened.outside.retunes);
+    Ok((lp, tap))
 }
 
 /// One run over `link`; trace to `out` if given.

@@ -116,6 +116,17 @@ pub struct RunSummary {
     pub fingerprint: Option<Fingerprint>,
     /// What was injected, and what each side found.
     pub faults: FaultStats,
+    /// The retunes from outside the run, taken and refused.
+    pub retunes: RetuneCounts,
+}
+
+/// Retunes from outside a run (`controller.retune = on`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RetuneCounts {
+    /// Applied at a tick boundary, acknowledged by the board.
+    pub accepted: u64,
+    /// Refused by the host's checks or the board's; the running law went on.
+    pub refused: u64,
 }
 
 impl RunSummary {
@@ -295,14 +306,15 @@ pub struct Trace<'a> {
     writer: TraceWriter,
     every: u64,
     out: Option<&'a Path>,
-    /// The run has a schedule: the active law's column follows the others.
+    /// The run has a schedule or takes retunes from outside: the active
+    /// law's column follows the others.
     law_crc: bool,
 }
 
 impl<'a> Trace<'a> {
     /// The trace of a run of `sc` to `out` (none: the digest alone).
     pub fn create(sc: &Scenario, out: Option<&'a Path>, fingerprint: bool) -> Result<Self, RunError> {
-        let law_crc = !sc.controller.schedule.is_empty();
+        let law_crc = !sc.controller.schedule.is_empty() || sc.controller.outside_retunes;
         let mut columns = TraceRow::COLUMNS.to_vec();
         if law_crc {
             columns.push(TraceRow::LAW_CRC);
@@ -435,5 +447,6 @@ pub fn run_loop_with(
         link,
         fingerprint,
         faults: lp.fault_stats(),
+        retunes: lp.retunes(),
     })
 }

@@ -74,7 +74,7 @@ macro_rules! words {
 mod tests {
     use super::Words;
     use crate::axis::Axis;
-    use crate::control::{Estimator, LawKind};
+    use crate::control::{Estimator, LawKind, Signal};
     use crate::devices::ActuatorKind;
     use crate::force::NeutralPoint;
     use crate::plant::Fidelity;
@@ -93,6 +93,7 @@ mod tests {
         round_trip::<Axis>();
         round_trip::<LawKind>();
         round_trip::<Estimator>();
+        round_trip::<Signal>();
         round_trip::<ActuatorKind>();
         round_trip::<Fidelity>();
         round_trip::<NeutralPoint>();

@@ -182,13 +182,15 @@ impl ClosedLoop {
         self.retunes
     }
 
-    /// The retunes from outside that arrived by the boundary before frame
-    /// `tick`: each checked as a law file's law (`host::lti::outside_law`),
-    /// sent to the board, and answered; a refused one leaves the running
-    /// law and is counted. Never waits for a request.
+    /// A retune from outside that arrived by the boundary before frame
+    /// `tick` (one a boundary, so that a flood of requests cannot stall the
+    /// loop; the next waits for the next boundary): checked as a law file's
+    /// law (`host::lti::outside_law`), sent to the board, and answered; a
+    /// refused one leaves the running law and is counted. Never waits for
+    /// a request.
     fn outside_retunes(&mut self, tick: u64) -> Result<(), RunError> {
         let Some(service) = &self.outside else { return Ok(()) };
-        while let Some(request) = service.poll() {
+        if let Some(request) = service.poll() {
             let verdict = match crate::lti::outside_law(&request, &self.running, self.plant.period_s()) {
                 Err(e) => Err(e.0),
                 Ok(law) => match self.link.retune(&law)? {

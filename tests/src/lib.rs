@@ -86,6 +86,22 @@ pub fn children_of(parent: u32, needle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// Whether the iceoryx2 Python package (examples/requirements-tap.txt) is
+/// here. When it is not, the test is skipped with a message, unless
+/// `MILL_REQUIRE_PYTHON_TAP` is set (CI): then it fails.
+pub fn python_iceoryx2_or_skip() -> bool {
+    let have =
+        std::process::Command::new("python3").args(["-c", "import iceoryx2"]).status().is_ok_and(|s| s.success());
+    if !have {
+        assert!(
+            std::env::var_os("MILL_REQUIRE_PYTHON_TAP").is_none(),
+            "the iceoryx2 Python package is required here (pip install -r examples/requirements-tap.txt)"
+        );
+        eprintln!("skipped: the iceoryx2 Python package is not installed (CI installs it)");
+    }
+    have
+}
+
 /// Whether QEMU and the board image can run here. When they cannot, the
 /// test is skipped with a message, unless `MILL_REQUIRE_QEMU` is set (CI):
 /// then it fails.

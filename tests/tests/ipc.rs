@@ -380,13 +380,7 @@ fn two_runs_at_once_do_not_interfere() {
 #[test]
 fn the_python_tap_receives_live_samples() {
     let _g = serial();
-    let have = Command::new("python3").args(["-c", "import iceoryx2"]).status().is_ok_and(|s| s.success());
-    if !have {
-        assert!(
-            std::env::var_os("MILL_REQUIRE_PYTHON_TAP").is_none(),
-            "the iceoryx2 Python package is required here (pip install -r examples/requirements-tap.txt)"
-        );
-        eprintln!("skipped: the iceoryx2 Python package is not installed (CI installs it)");
+    if !tests::python_iceoryx2_or_skip() {
         return;
     }
     let prefix = Prefix::unique();

@@ -89,14 +89,7 @@ fn mill_firmware_refuses_a_bad_retune_and_goes_on_with_its_law() {
 #[test]
 fn a_realtime_run_is_retuned_from_python_and_a_bad_retune_is_refused() {
     let _g = serial();
-    let have =
-        std::process::Command::new("python3").args(["-c", "import iceoryx2"]).status().is_ok_and(|s| s.success());
-    if !have {
-        assert!(
-            std::env::var_os("MILL_REQUIRE_PYTHON_TAP").is_none(),
-            "the iceoryx2 Python package is required here (pip install -r examples/requirements-tap.txt)"
-        );
-        eprintln!("skipped: the iceoryx2 Python package is not installed (CI installs it)");
+    if !tests::python_iceoryx2_or_skip() {
         return;
     }
     let prefix = Prefix::unique();

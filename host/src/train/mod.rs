@@ -18,6 +18,8 @@ use shared::Words;
 use crate::dde::{self, Band, DelaySystem, DelayedOutput, Wanted};
 use crate::scenario::{InputError, Scenario};
 
+pub mod long_delay;
+
 /// One pass of the schedule.
 #[derive(Clone, Copy, Debug)]
 pub struct Pass {
@@ -270,8 +272,12 @@ pub struct TrainPoint {
     pub speed_m_s: f64,
     /// Each interstand span's transport time.
     pub transport_s: Vec<f64>,
-    /// The rightmost root in the band and the nodes per span, or why not.
+    /// The rightmost root in the band and the collocation's nodes per span
+    /// (none when it came from the long-delay spectrum), or why not.
     pub root: Result<(Complex<f64>, Vec<usize>), String>,
+    /// With one interstand span: the largest |G(iω)| of the loop's gain
+    /// (L1) with its ω, and the long-delay asymptote ln|G|/T (L3).
+    pub loop_gain: Option<(long_delay::Peak, f64)>,
     /// The least-damped oscillatory eigenvalue without the delayed term
     /// (A0) and with the delay set to zero (A0 + Σ B C): what the
     /// transport's delay adds.
@@ -300,11 +306,23 @@ pub struct TrainStudy {
     /// Speeds where the rightmost root's growth changes sign (linear
     /// between grid points), stable below or not, frequency (Hz).
     pub critical: Vec<(f64, bool, f64)>,
-    /// At the fastest speed with a root: nodes × 0.5, 0.75, 1, 1.5.
+    /// At the fastest speed with a root: nodes × 0.5, 0.75, 1, 1.25.
     pub convergence: Vec<Convergence>,
-    /// The train's time domain at that speed: (speed, predicted, measured).
-    pub confirmation: Option<(f64, f64, Result<f64, String>)>,
+    /// Rows of that table left out, over [`CHECK_ORDER`] (a root from the
+    /// long-delay spectrum needs no collocation).
+    pub skipped: Vec<Vec<usize>>,
+    /// The train's time domain on both sides of each critical speed (the
+    /// grid points beside it), or at the fastest speed when there is none:
+    /// (speed, predicted, measured).
+    pub confirmation: Vec<(f64, f64, Result<f64, String>)>,
 }
+
+/// The longest time-domain confirmation, simulated seconds.
+const CONFIRM_MAX_S: f64 = 120.0;
+
+/// The largest collocation order of the check of a long-delay root: the
+/// dense eigenproblem costs order³ (about 2 s at 1200 here).
+pub const CHECK_ORDER: usize = 1200;
 
 /// The node scales of the convergence table. Beyond 1.25, rows lost the
 /// rightmost root (docs/model.md §3.11; each row says so when it does).
@@ -328,7 +346,8 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
     let mut points = Vec::new();
     for &v in speeds {
         let sc = at(v);
-        let (transport_s, root, undelayed) = match build(&sc).and_then(|t| delay_system(&t).map(|s| (t, s))) {
+        let (transport_s, root, undelayed, loop_gain) = match build(&sc).and_then(|t| delay_system(&t).map(|s| (t, s)))
+        {
             Ok((train, sys)) => {
                 let least = |m: DMatrix<f64>| {
                     crate::linalg::eigenvalues(m)?.into_iter().filter(|l| l.im > 0.0).reduce(|a, b| {
@@ -341,23 +360,38 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
                 };
                 let zero = sys.delayed.iter().fold(sys.a0.clone(), |a, d| a + &d.input * &d.output);
                 let undelayed = least(sys.a0.clone()).zip(least(zero));
-                (train.transport_s().to_vec(), rightmost(&sys, band_rad_s(&train), 1.0).map_err(|e| e.0), undelayed)
+                let band = band_rad_s(&train);
+                // One span: Newton from the long-delay spectrum, at any
+                // delay; more: the collocation (checked against each other
+                // at the fastest speed below).
+                let (root, loop_gain) = if sys.delayed.len() == 1 {
+                    match long_delay::analyse(&sys, band) {
+                        Ok(l) => (Ok((l.root.value, Vec::new())), Some((l.peaks[0], l.asymptote_1_s))),
+                        Err(e) => (Err(format!("train roots: {e}")), None),
+                    }
+                } else {
+                    (rightmost(&sys, band, 1.0).map_err(|e| e.0), None)
+                };
+                (train.transport_s().to_vec(), root, undelayed, loop_gain)
             }
-            Err(e) => (Vec::new(), Err(e.0), None),
+            Err(e) => (Vec::new(), Err(e.0), None, None),
         };
-        points.push(TrainPoint { speed_m_s: v, transport_s, root, undelayed });
+        points.push(TrainPoint { speed_m_s: v, transport_s, root, undelayed, loop_gain });
     }
     let growth = |p: &TrainPoint| p.root.as_ref().ok().map(|(r, _)| (r.re, r.im));
-    let mut critical = Vec::new();
-    for w in points.windows(2) {
+    // Each crossing, and the grid points beside it (the time domain's).
+    let (mut critical, mut beside) = (Vec::new(), Vec::new());
+    for (i, w) in points.windows(2).enumerate() {
         let (Some((g0, f0)), Some((g1, f1))) = (growth(&w[0]), growth(&w[1])) else { continue };
         if (g0 < 0.0) != (g1 < 0.0) {
+            beside.retain(|&j| j != i);
+            beside.extend([i, i + 1]);
             let u = g0 / (g0 - g1);
             let v = w[0].speed_m_s + u * (w[1].speed_m_s - w[0].speed_m_s);
             critical.push((v, g0 < 0.0, (f0 + u * (f1 - f0)) / std::f64::consts::TAU));
         }
     }
-    let (mut convergence, mut confirmation) = (Vec::new(), None);
+    let (mut convergence, mut skipped) = (Vec::new(), Vec::new());
     if let Some(p) = points.iter().rev().find(|p| p.root.is_ok()) {
         let sc = at(p.speed_m_s);
         let train = build(&sc)?;
@@ -366,6 +400,11 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
         let (root, _) = p.root.as_ref().map_err(|e| InputError(e.clone()))?;
         for scale in NODE_SCALES {
             let nodes = nodes_at(&sys, band, scale);
+            let order = sys.a0.nrows() + nodes.iter().sum::<usize>();
+            if p.root.as_ref().is_ok_and(|(_, n)| n.is_empty()) && order > CHECK_ORDER {
+                skipped.push(nodes);
+                continue;
+            }
             let approx = dde::approximations(&sys, &nodes).map_err(|e| InputError(format!("train roots: {e}")))?;
             let near = approx.iter().copied().min_by(|a, b| (a - root).norm().total_cmp(&(b - root).norm()));
             // This row's own rightmost, so a row that lost the root shows it.
@@ -376,25 +415,40 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
                 root: own,
             });
         }
-        // Long enough for the rightmost root to dominate the chain: e^12.
-        let duration = (12.0 / root.re.abs().max(0.4)).min(30.0);
-        let measured = measured_growth(&sc, 0, root.im / std::f64::consts::TAU, duration, 1e-11);
-        confirmation = Some((p.speed_m_s, root.re, measured));
     }
-    Ok(TrainStudy { stands: sc.plant.strip.stands, points, critical, convergence, confirmation })
+    if beside.is_empty() {
+        beside.extend(points.iter().rposition(|p| p.root.is_ok()));
+    }
+    let mut confirmation = Vec::new();
+    for i in beside {
+        let p = &points[i];
+        let Ok((root, _)) = &p.root else { continue };
+        // Long enough for the rightmost root to dominate: e^12 of growth
+        // (no more: the strip goes slack), or, decaying, 25 transport times
+        // for the chain's neighbours to fall behind.
+        let longest = p.transport_s.iter().fold(0.0f64, |a, b| a.max(*b));
+        let duration = if root.re > 0.0 { 12.0 / root.re } else { 25.0 * longest }.min(CONFIRM_MAX_S);
+        let measured = measured_growth(&at(p.speed_m_s), 0, root.im / std::f64::consts::TAU, duration, 1e-11);
+        confirmation.push((p.speed_m_s, root.re, measured));
+    }
+    Ok(TrainStudy { stands: sc.plant.strip.stands, points, critical, convergence, skipped, confirmation })
 }
 
 impl TrainStudy {
     /// `stability-train.csv`: one row per speed.
     pub fn csv(&self) -> String {
-        let mut out = String::from("speed_m_s,transport_s,nodes,growth_1_s,frequency_hz,stable,error\n");
+        let mut out =
+            String::from("speed_m_s,transport_s,nodes,growth_1_s,frequency_hz,stable,loop_gain,asymptote_1_s,error\n");
         for p in &self.points {
             let t: Vec<String> = p.transport_s.iter().map(|t| format!("{t}")).collect();
             match &p.root {
                 Ok((r, n)) => {
                     let n: Vec<String> = n.iter().map(|n| n.to_string()).collect();
+                    let (gain, asymptote) = p
+                        .loop_gain
+                        .map_or((String::new(), String::new()), |(g, a)| (g.gain.norm().to_string(), a.to_string()));
                     out += &format!(
-                        "{},{},{},{},{},{},\n",
+                        "{},{},{},{},{},{},{gain},{asymptote},\n",
                         p.speed_m_s,
                         t.join(" "),
                         n.join(" "),
@@ -403,7 +457,7 @@ impl TrainStudy {
                         r.re < 0.0
                     );
                 }
-                Err(e) => out += &format!("{},{},,,,,{}\n", p.speed_m_s, t.join(" "), e.replace(',', ";")),
+                Err(e) => out += &format!("{},{},,,,,,,{}\n", p.speed_m_s, t.join(" "), e.replace(',', ";")),
             }
         }
         out
@@ -414,24 +468,37 @@ impl TrainStudy {
         use std::fmt::Write;
         let (lo, hi) = (self.points[0].speed_m_s, self.points[self.points.len() - 1].speed_m_s);
         let mut out = format!(
-            "study stability: a train of {} stands (F1–F{} of the built-in schedule), its linearisation a delay equation (thickness carried over each span), rightmost characteristic root by spectral collocation and Newton, over the last stand's v_R = {lo}..{hi} m/s ({} points)\n",
+            "study stability: a train of {} stands (F1–F{} of the built-in schedule), its linearisation a delay equation (thickness carried over each span), rightmost characteristic root by {}, over the last stand's v_R = {lo}..{hi} m/s ({} points)\n",
             self.stands,
             self.stands,
+            if self.stands == 2 {
+                "Newton on the loop's equation from its long-delay spectrum (checked by the spectral collocation at the fastest speed)"
+            } else {
+                "spectral collocation and Newton"
+            },
             self.points.len()
         );
         for p in &self.points {
             match &p.root {
                 Ok((r, n)) => {
+                    let how = match p.loop_gain {
+                        Some((peak, asymptote)) => format!(
+                            "loop gain {:.4} at {:.2} Hz, long-delay asymptote {:+.5} 1/s",
+                            peak.gain.norm(),
+                            peak.omega_rad_s / std::f64::consts::TAU,
+                            asymptote
+                        ),
+                        None => format!("nodes {n:?}"),
+                    };
                     let _ = writeln!(
                         out,
-                        "  {:>6.2} m/s: rightmost root {:+.5} {:+.3}i (growth {:+.5} 1/s, {:.2} Hz), transport {:.3} s, nodes {:?}",
+                        "  {:>6.2} m/s: rightmost root {:+.5} {:+.3}i (growth {:+.5} 1/s, {:.2} Hz), transport {:.3} s, {how}",
                         p.speed_m_s,
                         r.re,
                         r.im,
                         r.re,
                         r.im / std::f64::consts::TAU,
                         p.transport_s.iter().fold(0.0f64, |a, b| a.max(*b)),
-                        n
                     );
                     if let Some((a0, zero)) = p.undelayed {
                         let _ = writeln!(
@@ -474,7 +541,13 @@ impl TrainStudy {
                 c.root.im
             );
         }
-        if let Some((v, predicted, measured)) = &self.confirmation {
+        for nodes in &self.skipped {
+            let _ = writeln!(
+                out,
+                "  nodes {nodes:?}: collocation not run (order above {CHECK_ORDER}; its cost grows as the order cubed: a faster top speed gives the check)"
+            );
+        }
+        for (v, predicted, measured) in &self.confirmation {
             let m = match measured {
                 Ok(g) => format!("{g:+.5} 1/s"),
                 Err(e) => format!("no rate ({e})"),
@@ -492,7 +565,7 @@ impl TrainStudy {
 mod tests {
     use super::*;
 
-    fn two_stands(speed: f64) -> Scenario {
+    pub(super) fn two_stands(speed: f64) -> Scenario {
         let sets = ["strip.tension_model=spans", "sim.model=full", "mill.stands=2"];
         let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         sets.push(format!("mill.roll_speed_m_s={speed}"));
@@ -517,7 +590,7 @@ mod tests {
         let r = study(&two_stands(20.0), &[20.0]).unwrap();
         let (root, _) = r.points[0].root.clone().unwrap();
         assert!(root.re > 0.0 && (150.0..250.0).contains(&(root.im / std::f64::consts::TAU)), "{root}");
-        let (_, predicted, measured) = r.confirmation.clone().unwrap();
+        let [(_, predicted, measured)] = r.confirmation.clone().try_into().unwrap();
         let m = measured.unwrap();
         assert!((m - predicted).abs() < 0.01 * predicted.abs(), "{m} vs {predicted}");
         // Spectral convergence: the collocation's own approximation lands on
@@ -530,6 +603,46 @@ mod tests {
         }
         assert!(r.report().contains("time domain at 20 m/s"), "{}", r.report());
         assert!(r.csv().lines().count() == 2 && !r.csv().contains("NaN"));
+    }
+
+    /// Two stands' roots from the loop's equation (L1–L4) are the
+    /// collocation's, at 12 m/s where F2's own mode is right of the axis
+    /// and the rule's nodes missed the root.
+    #[test]
+    fn the_long_delay_roots_are_the_collocations() {
+        let train = build(&two_stands(12.0)).unwrap();
+        let (sys, band) = (delay_system(&train).unwrap(), band_rad_s(&train));
+        let l = long_delay::analyse(&sys, band).unwrap();
+        let (c, _) = rightmost(&sys, band, 1.0).unwrap();
+        assert!((l.root.value - c).norm() < 1e-9 * c.norm(), "{} vs {c}", l.root.value);
+        assert!(l.root.value.re > 1.4 && l.root.residual <= 1e-9, "{:?}", l.root);
+    }
+
+    /// The pair is stable below and chatters above a critical speed, where
+    /// |G| crosses 1 (L3), and the train's own time domain says so on both
+    /// sides (runs of 25 transport times, about 100 s simulated each).
+    #[test]
+    #[ignore = "long: two runs of the train of about 100 s simulated"]
+    fn the_pair_is_stable_below_and_chatters_above_a_critical_speed() {
+        let r = study(&two_stands(2.0), &[2.0, 3.0]).unwrap();
+        let [(v, below, f)] = r.critical[..] else { panic!("{}", r.report()) };
+        assert!(below && (2.0..3.0).contains(&v) && (150.0..250.0).contains(&f), "{}", r.report());
+        for p in &r.points {
+            let ((root, nodes), (peak, asymptote)) = (p.root.clone().unwrap(), p.loop_gain.unwrap());
+            assert!(nodes.is_empty() && (peak.gain.norm() > 1.0) == (root.re > 0.0), "{}", r.report());
+            // A transport time over 3 s: (L3) within 0.005 1/s of the root.
+            assert!((asymptote - root.re).abs() < 5e-3, "{}", r.report());
+        }
+        assert_eq!(r.skipped.len(), NODE_SCALES.len(), "{}", r.report());
+        assert_eq!(r.confirmation.len(), 2, "{}", r.report());
+        for (v, predicted, measured) in &r.confirmation {
+            let m = *measured.as_ref().unwrap();
+            assert!((m > 0.0) == (*predicted > 0.0), "{v} m/s: {m} vs {predicted}\n{}", r.report());
+            // Growing, the root dominates within 1 % by e^5 (the decay's
+            // neighbours take longer: 2.6 % at 2 m/s, docs/model.md §3.11.1).
+            assert!(*predicted < 0.0 || (m - predicted).abs() < 0.01 * predicted, "{v} m/s: {m} vs {predicted}");
+        }
+        println!("{}", r.report());
     }
 
     #[test]

@@ -36,6 +36,11 @@ pub struct SampledLoop {
     phi: DMatrix<f64>,
     gamma: DVector<f64>,
     c: RowDVector<f64>,
+    /// The next state's and the demand's response to the samples of tick
+    /// k moved by one unit each ([`MEASUREMENTS`]' order): how a signal the
+    /// plant map does not hold (a delayed input) reaches the law.
+    samples_next: DMatrix<f64>,
+    samples_demand: RowDVector<f64>,
     period_s: f64,
 }
 
@@ -126,18 +131,28 @@ impl PlantMap {
     /// The map of `design`'s actuator, delays and output stage around the
     /// plant of `model`.
     pub fn new(design: &Design, model: &Model) -> Self {
+        let (a, names) = plant_matrix(model);
+        let mut states: Vec<String> = ["x_m", "xd_m_s", "y_m", "yd_m_s", "film_dz"].map(String::from).to_vec();
+        states.extend(names[stability::N..].iter().map(|n| format!("{n}_dev")));
+        Self::around(design, &a, states, 0, model.mill.mass_kg)
+    }
+
+    /// The map around a linear plant ẋ = A x of several stands (a train's
+    /// A0), the actuator on the stand whose states [x, ẋ, y, ẏ] start at
+    /// `stand` (mass `mass_kg`), the measurements that stand's; `states`
+    /// names A's.
+    pub fn around(design: &Design, a: &DMatrix<f64>, states: Vec<String>, stand: usize, mass_kg: f64) -> Self {
         let law = &design.board.law;
         let act = &design.actuator;
         let t = f64::from(law.period_s);
-        let m = model.mill.mass_kg;
+        let m = mass_kg;
         // Plant, linearised; the actuator force enters ÿ as u/m.
-        let (a, names) = plant_matrix(model);
         let plant = a.nrows();
         let mut b = DVector::zeros(plant);
-        b[3] = 1.0 / m;
-        let (phi_p, gamma_p) = zoh(&a, &b, t);
-        let accel_row: RowDVector<f64> = a.row(3).into_owned();
-        let horizontal_row: RowDVector<f64> = a.row(1).into_owned();
+        b[stand + 3] = 1.0 / m;
+        let (phi_p, gamma_p) = zoh(a, &b, t);
+        let accel_row: RowDVector<f64> = a.row(stand + 3).into_owned();
+        let horizontal_row: RowDVector<f64> = a.row(stand + 1).into_owned();
         // Actuator: first order u → F at ω_c, or second order at ω_h, ζ_h
         // (docs/control.md), stepped exactly over its sub-steps.
         let wc = std::f64::consts::TAU * act.bandwidth_hz;
@@ -169,9 +184,9 @@ impl PlantMap {
             let p = s.rows(0, plant);
             // 1. The samples of tick k: the probes see the state, the
             // vertical accelerometer the force of the period that just ended.
-            let y = p[2];
+            let y = p[stand + 2];
             let ydd = (&accel_row * p)[0] + s[l.last_force] / m;
-            let (x, xdd) = (p[0], (&horizontal_row * p)[0]);
+            let (x, xdd) = (p[stand], (&horizontal_row * p)[0]);
             // 2. The output stage: the demand less its slow mean.
             let c = u - s[l.dc];
             n[l.dc] = s[l.dc] + dc_weight * c;
@@ -201,8 +216,7 @@ impl PlantMap {
             c.set_column(j, &DVector::from_column_slice(&out));
         }
         let (gamma, _) = tick(&DVector::zeros(l.len), 1.0);
-        let mut states: Vec<String> = ["x_m", "xd_m_s", "y_m", "yd_m_s", "film_dz"].map(String::from).to_vec();
-        states.extend(names[stability::N..].iter().map(|n| format!("{n}_dev")));
+        let mut states = states;
         states.push("last_force_n".into());
         states.push("actuator_force_n".into());
         if na == 2 {
@@ -218,7 +232,11 @@ impl SampledLoop {
     /// The loop of `design` around the plant of `model`: the plant map and
     /// the law as its linear map ([`LinearLaw`]), broken at the demand.
     pub fn new(design: &Design, model: &Model) -> Self {
-        let plant = PlantMap::new(design, model);
+        Self::around(design, PlantMap::new(design, model))
+    }
+
+    /// The loop of `design`'s law around a plant map.
+    pub fn around(design: &Design, plant: PlantMap) -> Self {
         let np = plant.phi.nrows();
         let law = LinearLaw::of(&design.board.law.law, plant.period_s);
         let nl = law.as_ref().map_or(0, LinearLaw::order);
@@ -228,7 +246,14 @@ impl SampledLoop {
         let mut gamma = DVector::zeros(n);
         gamma.rows_mut(0, np).copy_from(&plant.gamma);
         let mut c = RowDVector::zeros(n);
+        let mut samples_next = DMatrix::zeros(n, MEASUREMENTS.len());
+        let mut samples_demand = RowDVector::zeros(MEASUREMENTS.len());
         if let Some(law) = &law {
+            let select = DMatrix::from_fn(law.inputs.len(), MEASUREMENTS.len(), |i, j| {
+                f64::from(u8::from(MEASUREMENTS.iter().position(|s| *s == law.inputs[i]) == Some(j)))
+            });
+            samples_next.view_mut((np, 0), (nl, MEASUREMENTS.len())).copy_from(&(&law.b * &select));
+            samples_demand.copy_from(&((&law.d * &select) * law.gain).row(0));
             // The law's inputs, as rows of the plant map's outputs.
             let pick = DMatrix::from_fn(law.inputs.len(), np, |i, j| {
                 plant.c[(MEASUREMENTS.iter().position(|s| *s == law.inputs[i]).unwrap_or(0), j)]
@@ -238,7 +263,24 @@ impl SampledLoop {
             c.columns_mut(0, np).copy_from(&((&law.d * &pick) * law.gain).row(0));
             c.columns_mut(np, nl).copy_from(&(&law.c * law.gain).row(0));
         }
-        Self { phi, gamma, c, period_s: plant.period_s }
+        Self { phi, gamma, c, samples_next, samples_demand, period_s: plant.period_s }
+    }
+
+    /// The closed loop's map per tick, Φ + Γ C (the law's gain as designed).
+    pub fn closed(&self) -> DMatrix<f64> {
+        &self.phi + &self.gamma * &self.c
+    }
+
+    /// The closed loop's next state per unit of each sample of tick k
+    /// ([`MEASUREMENTS`]' order) moved from outside the map, the law
+    /// closed: its own update and its demand through Γ.
+    pub fn sample_response(&self) -> DMatrix<f64> {
+        &self.samples_next + &self.gamma * &self.samples_demand
+    }
+
+    /// The control period.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
     }
 
     /// The open loop's frequency response L(e^{jωT}) = −C (zI − Φ)⁻¹ Γ, the

@@ -100,6 +100,8 @@ pub struct ControllerSpec {
     pub outside_retunes: bool,
     /// Retunes at given times (`[[controller.schedule]]`), in time order.
     pub schedule: Vec<ScheduleEntry>,
+    /// The stand of a train the board sits on (1 = F1); 0: the last.
+    pub stand: u8,
 }
 
 /// One retune of `[[controller.schedule]]`: at the first tick boundary at
@@ -183,6 +185,7 @@ impl Default for ControllerSpec {
             detect_bandwidth_hz: 40.0,
             lti: LtiSpec::default(),
             outside_retunes: false,
+            stand: 0,
             schedule: Vec::new(),
         }
     }

@@ -29,6 +29,35 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 use crate::dde::{self, DelaySystem};
 
+/// A loop with one delayed output, closed through its delay T: what the
+/// root-finder needs of it. [`Continuous`] is (L1) itself; a sampled loop
+/// with a law on a stand (`super::control`) has its own G (L5).
+pub trait DelayLoop {
+    /// The transport time T.
+    fn delay_s(&self) -> f64;
+    /// G(s) and G′(s); `None` at a pole.
+    fn gain(&self, s: Complex<f64>) -> Option<(Complex<f64>, Complex<f64>)>;
+    /// G's poles (the undelayed loop's modes), upper half plane.
+    fn poles(&self) -> Vec<Complex<f64>>;
+}
+
+/// The train's own delay system with one delayed output (L1).
+pub struct Continuous<'a>(pub &'a DelaySystem);
+
+impl DelayLoop for Continuous<'_> {
+    fn delay_s(&self) -> f64 {
+        self.0.delayed.first().map_or(f64::NAN, |d| d.delay_s)
+    }
+
+    fn gain(&self, s: Complex<f64>) -> Option<(Complex<f64>, Complex<f64>)> {
+        loop_gain(self.0, s)
+    }
+
+    fn poles(&self) -> Vec<Complex<f64>> {
+        crate::linalg::eigenvalues(self.0.a0.clone()).unwrap_or_default().into_iter().filter(|l| l.im >= 0.0).collect()
+    }
+}
+
 /// G(s) and G′(s) = −C (sI − A0)⁻² B of the system's one delayed output
 /// (L1); `None` at an eigenvalue of A0.
 pub fn loop_gain(sys: &DelaySystem, s: Complex<f64>) -> Option<(Complex<f64>, Complex<f64>)> {
@@ -62,8 +91,8 @@ const SCAN_POINTS: usize = 40_000;
 
 /// The local maxima of |G(iω)| over ω ∈ [0, band], largest first (ω = 0
 /// counts when |G| falls from it).
-pub fn peaks(sys: &DelaySystem, band_rad_s: f64) -> Vec<Peak> {
-    let at = |w: f64| loop_gain(sys, Complex::new(0.0, w)).map_or(0.0, |(g, _)| g.norm());
+pub fn peaks(sys: &impl DelayLoop, band_rad_s: f64) -> Vec<Peak> {
+    let at = |w: f64| sys.gain(Complex::new(0.0, w)).map_or(0.0, |(g, _)| g.norm());
     let h = band_rad_s / SCAN_POINTS as f64;
     let values: Vec<f64> = (0..=SCAN_POINTS).map(|i| at(i as f64 * h)).collect();
     let mut found = Vec::new();
@@ -83,7 +112,7 @@ pub fn peaks(sys: &DelaySystem, band_rad_s: f64) -> Vec<Peak> {
                 }
             }
             let w = 0.5 * (a + b);
-            if let Some((g, _)) = loop_gain(sys, Complex::new(0.0, w)) {
+            if let Some((g, _)) = sys.gain(Complex::new(0.0, w)) {
                 found.push(Peak { omega_rad_s: w, gain: g });
             }
         }
@@ -105,10 +134,10 @@ const CHAIN_STEPS: usize = 12;
 
 /// A chain member of (L2) from `start` on the axis, moved off it by
 /// [`CHAIN_STEPS`] (Newton then finishes it).
-fn chain_member(sys: &DelaySystem, delay: f64, start: Complex<f64>) -> Option<Complex<f64>> {
+fn chain_member(sys: &impl DelayLoop, delay: f64, start: Complex<f64>) -> Option<Complex<f64>> {
     let mut l = start;
     for _ in 0..CHAIN_STEPS {
-        let log = loop_gain(sys, l)?.0.ln();
+        let log = sys.gain(l)?.0.ln();
         let k = ((l.im * delay - log.im) / std::f64::consts::TAU).round();
         l = (log + Complex::new(0.0, std::f64::consts::TAU * k)) / delay;
     }
@@ -160,9 +189,9 @@ const POLE_BRANCHES: i64 = 4;
 /// Roots near a pole p of G with residue r: (λ − p)e^{λT} ≈ r, so
 /// λ = p + W_k(rT e^{−pT})/T over branches k of Lambert's W (L4): where a
 /// mode of A0 lies near or right of the axis, G's peak there is no chain's.
-fn near_pole(sys: &DelaySystem, delay: f64, pole: Complex<f64>) -> Vec<Complex<f64>> {
+fn near_pole(sys: &impl DelayLoop, delay: f64, pole: Complex<f64>) -> Vec<Complex<f64>> {
     let offset = 1e-7 * pole.norm().max(1.0);
-    let Some((g, _)) = loop_gain(sys, pole + offset) else { return Vec::new() };
+    let Some((g, _)) = sys.gain(pole + offset) else { return Vec::new() };
     let z = g * offset * delay * (-pole * delay).exp();
     (-POLE_BRANCHES..=POLE_BRANCHES).filter_map(|k| lambert_w(z, k)).map(|w| pole + w / delay).collect()
 }
@@ -193,10 +222,10 @@ fn lambert_w(z: Complex<f64>, k: i64) -> Option<Complex<f64>> {
 /// when the step falls below 1e-13 |λ| and |f| ≤ 1e-9 (its `residual`).
 /// The system's own matrix norm, about 1e14 from the tensions' units, makes
 /// (D2)'s bordered Newton accept points that are no roots here.
-fn newton(sys: &DelaySystem, delay: f64, seed: Complex<f64>) -> Option<dde::Root> {
+fn newton(sys: &impl DelayLoop, delay: f64, seed: Complex<f64>) -> Option<dde::Root> {
     let mut l = seed;
     for _ in 0..NEWTON_STEPS {
-        let (g, dg) = loop_gain(sys, l)?;
+        let (g, dg) = sys.gain(l)?;
         let q = (l * delay).exp() / g;
         let step = (q - 1.0) / (q * (delay - dg / g));
         if !(step.re.is_finite() && step.im.is_finite()) {
@@ -204,7 +233,7 @@ fn newton(sys: &DelaySystem, delay: f64, seed: Complex<f64>) -> Option<dde::Root
         }
         l -= step;
         if step.norm() <= 1e-13 * l.norm().max(1.0) {
-            let (g, _) = loop_gain(sys, l)?;
+            let (g, _) = sys.gain(l)?;
             let residual = ((l * delay).exp() / g - 1.0).norm();
             return (residual <= 1e-9).then_some(dde::Root { value: l, residual, converged: true });
         }
@@ -214,11 +243,18 @@ fn newton(sys: &DelaySystem, delay: f64, seed: Complex<f64>) -> Option<dde::Root
 
 const NEWTON_STEPS: usize = 60;
 
-/// Peaks, asymptote and the rightmost root with |Im λ| ≤ band of a system
-/// with one delayed output, at any delay.
+/// Peaks, asymptote and the rightmost root with |Im λ| ≤ band of the train's
+/// delay system with one delayed output, at any delay.
 pub fn analyse(sys: &DelaySystem, band_rad_s: f64) -> Result<LongDelay, LongDelayError> {
-    let [d] = sys.delayed.as_slice() else { return Err(LongDelayError::Outputs(sys.delayed.len())) };
-    let delay = d.delay_s;
+    match sys.delayed.len() {
+        1 => analyse_loop(&Continuous(sys), band_rad_s),
+        n => Err(LongDelayError::Outputs(n)),
+    }
+}
+
+/// [`analyse`] of any loop with one delay.
+pub fn analyse_loop(sys: &impl DelayLoop, band_rad_s: f64) -> Result<LongDelay, LongDelayError> {
+    let delay = sys.delay_s();
     let peaks = peaks(sys, band_rad_s);
     let top = peaks.first().ok_or(LongDelayError::NoPeak)?;
     let asymptote_1_s = top.gain.norm().ln() / delay;
@@ -233,8 +269,8 @@ pub fn analyse(sys: &DelaySystem, band_rad_s: f64) -> Result<LongDelay, LongDela
             }
         }
     }
-    for pole in crate::linalg::eigenvalues(sys.a0.clone()).unwrap_or_default() {
-        if pole.im >= 0.0 && pole.im <= band_rad_s && pole.re > -POLE_REACH_1_S {
+    for pole in sys.poles() {
+        if pole.im <= band_rad_s && pole.re > -POLE_REACH_1_S {
             seeds.extend(near_pole(sys, delay, pole));
         }
     }

@@ -13,11 +13,11 @@ use shared::params::Mill;
 use shared::plant::{Fidelity, Plant, PlantSpec};
 use shared::strip::{Strip, TensionModel};
 use shared::train::{Train, LINEAR_MAX, STANDS_MAX, STAND_STATES};
-use shared::Words;
 
 use crate::dde::{self, Band, DelaySystem, DelayedOutput, Wanted};
 use crate::scenario::{InputError, Scenario};
 
+pub mod control;
 pub mod long_delay;
 
 /// One pass of the schedule.
@@ -201,6 +201,16 @@ pub fn delay_system(train: &Train<Vec<f64>>) -> Result<DelaySystem, InputError> 
     Ok(DelaySystem { a0: DMatrix::from_fn(len, len, |i, j| a0[i][j]), delayed })
 }
 
+/// The name of state `i` of the train's linearisation (`Train::linearised`'s
+/// order) of `stands` stands.
+pub fn linear_name(stands: usize, i: usize) -> String {
+    const STAND: [&str; STAND_STATES] = ["x_m", "xd_m_s", "y_m", "yd_m_s", "film_dz"];
+    match i.checked_sub(STAND_STATES * stands) {
+        None => format!("f{}_{}", i / STAND_STATES + 1, STAND[i % STAND_STATES]),
+        Some(j) => format!("span{j}_tension_dev_pa"),
+    }
+}
+
 /// The highest frequency the train's roots are wanted to: 1.5 times its
 /// fastest stand's vertical mode.
 pub fn band_rad_s(train: &Train<Vec<f64>>) -> f64 {
@@ -308,6 +318,8 @@ pub struct TrainStudy {
     pub critical: Vec<(f64, bool, f64)>,
     /// At the fastest speed with a root: nodes × 0.5, 0.75, 1, 1.25.
     pub convergence: Vec<Convergence>,
+    /// With a law on a stand: its roots and critical speeds.
+    pub controlled: Option<control::Controlled>,
     /// Rows of that table left out, over [`CHECK_ORDER`] (a root from the
     /// long-delay spectrum needs no collocation).
     pub skipped: Vec<Vec<usize>>,
@@ -328,16 +340,27 @@ pub const CHECK_ORDER: usize = 1200;
 /// rightmost root (docs/model.md §3.11; each row says so when it does).
 const NODE_SCALES: [f64; 4] = [0.5, 0.75, 1.0, 1.25];
 
+/// Where the rightmost root's growth changes sign between grid points
+/// (linear between them): (speed, stable below, frequency in Hz), and the
+/// indices of the points beside each crossing.
+pub fn crossings(roots: &[(f64, Option<Complex<f64>>)]) -> (Vec<(f64, bool, f64)>, Vec<usize>) {
+    let (mut critical, mut beside) = (Vec::new(), Vec::new());
+    for (i, w) in roots.windows(2).enumerate() {
+        let ((v0, Some(r0)), (v1, Some(r1))) = (w[0], w[1]) else { continue };
+        if (r0.re < 0.0) != (r1.re < 0.0) {
+            beside.retain(|&j| j != i);
+            beside.extend([i, i + 1]);
+            let u = r0.re / (r0.re - r1.re);
+            critical.push((v0 + u * (v1 - v0), r0.re < 0.0, (r0.im + u * (r1.im - r0.im)) / std::f64::consts::TAU));
+        }
+    }
+    (critical, beside)
+}
+
 /// Runs the train's study over the last stand's roll speeds.
 pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
-    if sc.controller.law != shared::control::LawKind::Off {
-        return Err(InputError(format!(
-            "mill.stands = {} with controller.law = {}: a train's stability is analysed without a law so far (the sampled loop closes around one stand); set controller.law = off",
-            sc.plant.strip.stands,
-            sc.controller.law.as_str()
-        )));
-    }
     build(sc)?; // the scenario's own train, for its errors before any work
+    let law = control::Board::of(sc)?;
     let at = |v: f64| {
         let mut sc = sc.clone();
         sc.plant.mill.roll_speed_m_s = v;
@@ -378,19 +401,9 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
         };
         points.push(TrainPoint { speed_m_s: v, transport_s, root, undelayed, loop_gain });
     }
-    let growth = |p: &TrainPoint| p.root.as_ref().ok().map(|(r, _)| (r.re, r.im));
-    // Each crossing, and the grid points beside it (the time domain's).
-    let (mut critical, mut beside) = (Vec::new(), Vec::new());
-    for (i, w) in points.windows(2).enumerate() {
-        let (Some((g0, f0)), Some((g1, f1))) = (growth(&w[0]), growth(&w[1])) else { continue };
-        if (g0 < 0.0) != (g1 < 0.0) {
-            beside.retain(|&j| j != i);
-            beside.extend([i, i + 1]);
-            let u = g0 / (g0 - g1);
-            let v = w[0].speed_m_s + u * (w[1].speed_m_s - w[0].speed_m_s);
-            critical.push((v, g0 < 0.0, (f0 + u * (f1 - f0)) / std::f64::consts::TAU));
-        }
-    }
+    let roots: Vec<(f64, Option<Complex<f64>>)> =
+        points.iter().map(|p| (p.speed_m_s, p.root.as_ref().ok().map(|(r, _)| *r))).collect();
+    let (critical, mut beside) = crossings(&roots);
     let (mut convergence, mut skipped) = (Vec::new(), Vec::new());
     if let Some(p) = points.iter().rev().find(|p| p.root.is_ok()) {
         let sc = at(p.speed_m_s);
@@ -431,34 +444,49 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
         let measured = measured_growth(&at(p.speed_m_s), 0, root.im / std::f64::consts::TAU, duration, 1e-11);
         confirmation.push((p.speed_m_s, root.re, measured));
     }
-    Ok(TrainStudy { stands: sc.plant.strip.stands, points, critical, convergence, skipped, confirmation })
+    let controlled = match law {
+        Some(board) => Some(board.study(sc, speeds)?),
+        None => None,
+    };
+    Ok(TrainStudy { stands: sc.plant.strip.stands, points, critical, convergence, skipped, confirmation, controlled })
 }
 
 impl TrainStudy {
     /// `stability-train.csv`: one row per speed.
     pub fn csv(&self) -> String {
-        let mut out =
-            String::from("speed_m_s,transport_s,nodes,growth_1_s,frequency_hz,stable,loop_gain,asymptote_1_s,error\n");
-        for p in &self.points {
+        let mut out = String::from(
+            "speed_m_s,transport_s,nodes,growth_1_s,frequency_hz,stable,loop_gain,asymptote_1_s,law_growth_1_s,law_frequency_hz,error\n",
+        );
+        let hz = |r: &Complex<f64>| (r.im / std::f64::consts::TAU).to_string();
+        for (i, p) in self.points.iter().enumerate() {
             let t: Vec<String> = p.transport_s.iter().map(|t| format!("{t}")).collect();
+            let mut row = vec![p.speed_m_s.to_string(), t.join(" ")];
+            let mut errors = Vec::new();
             match &p.root {
                 Ok((r, n)) => {
                     let n: Vec<String> = n.iter().map(|n| n.to_string()).collect();
-                    let (gain, asymptote) = p
-                        .loop_gain
-                        .map_or((String::new(), String::new()), |(g, a)| (g.gain.norm().to_string(), a.to_string()));
-                    out += &format!(
-                        "{},{},{},{},{},{},{gain},{asymptote},\n",
-                        p.speed_m_s,
-                        t.join(" "),
-                        n.join(" "),
-                        r.re,
-                        r.im / std::f64::consts::TAU,
-                        r.re < 0.0
-                    );
+                    row.extend([n.join(" "), r.re.to_string(), hz(r), (r.re < 0.0).to_string()]);
                 }
-                Err(e) => out += &format!("{},{},,,,,,,{}\n", p.speed_m_s, t.join(" "), e.replace(',', ";")),
+                Err(e) => {
+                    row.extend(["".into(), "".into(), "".into(), "".into()]);
+                    errors.push(e.clone());
+                }
             }
+            match p.loop_gain {
+                Some((g, a)) => row.extend([g.gain.norm().to_string(), a.to_string()]),
+                None => row.extend(["".into(), "".into()]),
+            }
+            match self.controlled.as_ref().map(|c| &c.points[i].1) {
+                Some(Ok((r, _, _))) => row.extend([r.re.to_string(), hz(r)]),
+                Some(Err(e)) => {
+                    row.extend(["".into(), "".into()]);
+                    errors.push(format!("with the law: {e}"));
+                }
+                None => row.extend(["".into(), "".into()]),
+            }
+            row.push(errors.join("; ").replace(',', ";"));
+            out += &row.join(",");
+            out.push('\n');
         }
         out
     }
@@ -540,6 +568,45 @@ impl TrainStudy {
                 c.root.re,
                 c.root.im
             );
+        }
+        if let Some(c) = &self.controlled {
+            let _ = writeln!(
+                out,
+                "  with the {} law on F{} (designed once at the scenario's speed, its sampled loop closed through the span; docs/model.md §3.11.2):",
+                c.law,
+                c.stand + 1
+            );
+            for (v, r) in &c.points {
+                match r {
+                    Ok((r, gain, asymptote)) => {
+                        let _ = writeln!(
+                            out,
+                            "  {v:>6.2} m/s: rightmost root {:+.5} {:+.3}i (growth {:+.5} 1/s, {:.2} Hz), loop gain {gain:.4}, long-delay asymptote {asymptote:+.5} 1/s",
+                            r.re,
+                            r.im,
+                            r.re,
+                            r.im / std::f64::consts::TAU
+                        );
+                    }
+                    Err(e) => {
+                        let _ = writeln!(out, "  {v:>6.2} m/s: no root with the law ({e})");
+                    }
+                }
+            }
+            if c.critical.is_empty() {
+                let all = c.points.iter().filter_map(|(_, r)| r.as_ref().ok()).all(|(r, _, _)| r.re > 0.0);
+                let word =
+                    if all { "unstable at every speed with a root" } else { "stable at every speed with a root" };
+                let _ = writeln!(out, "  with the law, no critical speed in {lo}..{hi} m/s: {word}");
+            }
+            for (v, below, f) in &c.critical {
+                let side = if *below { "unstable above" } else { "stable above" };
+                let gained = match self.critical.iter().find(|o| o.1 == *below) {
+                    Some((o, _, _)) => format!(", {:+.3} m/s against the train without it", v - o),
+                    None => String::new(),
+                };
+                let _ = writeln!(out, "  critical speed with the law {v:.3} m/s ({side}, {f:.1} Hz{gained})");
+            }
         }
         for nodes in &self.skipped {
             let _ = writeln!(

@@ -145,6 +145,10 @@ pub struct Board {
     design: Design,
 }
 
+/// The rightmost root of (L5) at one speed, the loop's largest |G_h| and
+/// the asymptote ln|G_h|/T; or why not.
+pub type ControlledRoot = Result<(Complex<f64>, f64, f64), String>;
+
 /// The controlled train over the study's speeds.
 #[derive(Clone, Debug)]
 pub struct Controlled {
@@ -154,7 +158,7 @@ pub struct Controlled {
     pub law: &'static str,
     /// Per speed: the rightmost root of (L5) with the loop's largest |G_h|
     /// and the asymptote ln|G_h|/T, or why not.
-    pub points: Vec<(f64, Result<(Complex<f64>, f64, f64), String>)>,
+    pub points: Vec<(f64, ControlledRoot)>,
     /// Where its growth changes sign: (speed, stable below, Hz).
     pub critical: Vec<(f64, bool, f64)>,
 }
@@ -190,7 +194,7 @@ impl Board {
 
     /// The loop at one speed of the study: (L5)'s rightmost root, its
     /// largest |G_h| and asymptote.
-    fn at(&self, sc: &Scenario) -> Result<(Complex<f64>, f64, f64), String> {
+    fn at(&self, sc: &Scenario) -> ControlledRoot {
         let train = super::build(sc).map_err(|e| e.0)?;
         let sys = super::delay_system(&train).map_err(|e| e.0)?;
         let names = (0..sys.a0.nrows()).map(|i| super::linear_name(train.stands().len(), i)).collect();

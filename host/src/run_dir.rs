@@ -9,7 +9,7 @@
 //!   run starts, [`create_run_dir`] removes the files the manifest lists
 //!   (the earlier run, complete or failed) and writes the new run's names,
 //!   so the folder always holds one run's files, never two runs' mixed
-//!   (a failed run leaves its `*.incomplete.csv` and nothing of the run
+//!   (a failed run leaves its `*.incomplete.csv` or `.mcap` and nothing of the run
 //!   before). Only listed files are removed: the user's own files, even
 //!   ones named like a run's (`trace-notes.csv`, `my-diagram.svg`), are
 //!   never touched. [`finish_run_dir`] writes the final list at the end.
@@ -164,7 +164,7 @@ fn products() -> impl Iterator<Item = &'static str> {
 /// The folder of a run: `explicit` (created if missing; an earlier run in
 /// it is removed, see the module documentation), or a new
 /// `runs/run-YYYYMMDD-HHMMSS[-N]`. `names`: the traces the run writes
-/// (with their `*.incomplete.csv`), recorded with every other file it may
+/// (with their `*.incomplete.csv` or `.mcap`), recorded with every other file it may
 /// write before it starts, so that even a killed run's files go with the
 /// next run. `named`: those of them the user named as an output (`--out`),
 /// which may replace a file of the user's.
@@ -190,8 +190,8 @@ pub fn create_run_dir(explicit: Option<&Path>, names: &[&str], named: &[&str]) -
     let mut listed: Vec<String> = Vec::new();
     for n in names.iter().chain(named) {
         listed.push(n.to_string());
-        if let Some(stem) = n.strip_suffix(".csv") {
-            listed.push(format!("{stem}.incomplete.csv"));
+        if n.ends_with(".csv") || n.ends_with(".mcap") {
+            listed.push(crate::output::incomplete_path(Path::new(n)).to_string_lossy().into_owned());
         }
     }
     listed.extend(products().map(String::from));

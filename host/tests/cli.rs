@@ -12,6 +12,9 @@ mod faults;
 // Laws as data: bad inputs, linearize, law export.
 #[path = "cli/laws.rs"]
 mod laws;
+// MCAP traces: read back in Python, the Foxglove layout, a failed run's.
+#[path = "cli/mcap.rs"]
+mod mcap;
 
 fn mill(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mill-host")).args(args).output().expect("mill-host runs")

@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use super::CliError;
 use crate::link::{self, LinkChoice, LinkRequest, Pacing};
+use crate::output::TraceFormat;
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
 use ipc::WaitMode;
@@ -259,6 +260,27 @@ pub fn write_text(file: Option<&Path>, text: &str) -> Result<Option<PathBuf>, Cl
     let mut file = crate::output::AtomicFile::create(path).map_err(|e| write_error(path, e))?;
     file.out().write_all(text.as_bytes()).map_err(|e| write_error(path, e))?;
     Ok(Some(file.commit().map_err(|e| write_error(path, e))?))
+}
+
+/// `--trace-format` of the commands that write traces.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct TraceFormatArg {
+    /// Trace file format: csv (text), or mcap (an MCAP recording for Foxglove and PlotJuggler, a channel per signal group, docs/foxglove-layout.json); the digest is the same either way.
+    #[arg(long = "trace-format", value_parser = words::<TraceFormat>(), default_value = "csv")]
+    pub format: TraceFormat,
+}
+
+/// A run's trace read back for its report: an MCAP as the CSV text the same
+/// run writes (`sim::recording::csv_text`).
+pub fn read_trace(path: &Path, format: TraceFormat, label: &str) -> Result<crate::report::Trace, RunError> {
+    let read = match format {
+        TraceFormat::Csv => crate::report::Trace::read(path, label),
+        TraceFormat::Mcap => sim::recording::csv_text(path).and_then(|text| {
+            crate::report::Trace::parse(&text, label)
+                .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))
+        }),
+    };
+    read.map_err(|e| write_error(path, e))
 }
 
 /// Fails early, before any work, when an output cannot be written where it

@@ -13,10 +13,11 @@ use shared::control::LawKind;
 use shared::{Axis, Words};
 
 use super::coefficients;
-use super::common::{json_text, with_progress, write_error, Common, IpcPrefix};
+use super::common::{json_text, read_trace, with_progress, write_error, Common, IpcPrefix, TraceFormatArg};
 use crate::link::{self, percentile_us, sorted, LinkChoice, LinkRequest};
 use crate::output::AtomicFile;
-use crate::report::{AfcPanel, Report, Trace};
+use crate::output::TraceFormat;
+use crate::report::{AfcPanel, Report};
 use crate::scenario::InputError;
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
@@ -45,6 +46,8 @@ pub struct Args {
     #[arg(long)]
     no_pin: bool,
     #[command(flatten)]
+    trace: TraceFormatArg,
+    #[command(flatten)]
     prefix: IpcPrefix,
     #[command(flatten)]
     common: Common,
@@ -64,7 +67,7 @@ pub fn main(a: Args) -> Result<(), CliError> {
     let kind = link::kind(word).ok_or_else(|| InputError(format!("--link {word}: unknown")))?;
     let opts = kind.choose(&request).map_err(|e| InputError(e.message))?;
     let title = format!("{}, vertical primary resonance", a.common.scenario_name());
-    run(&sc, &title, a.out_dir, opts)
+    run(&sc, &title, a.out_dir, opts, a.trace.format)
 }
 
 /// `summary.json` of a run.
@@ -84,7 +87,14 @@ struct Summary {
 }
 
 /// The job, titled `title`: control off, then on, the Eq. 43 curve, the summary and the report.
-fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -> Result<(), CliError> {
+fn run(
+    sc: &Scenario,
+    title: &str,
+    out_dir: Option<PathBuf>,
+    link: LinkChoice,
+    format: TraceFormat,
+) -> Result<(), CliError> {
+    let [trace_off, trace_on] = ["trace-off", "trace-on"].map(|t| format!("{t}.{}", format.extension()));
     let model = sim::build_model(&sc.plant)?;
     let r = sim::resonance(sc, &model, Axis::Vertical)?;
     // Control off, then on: the scenario's law, or velocity feedback when it names none.
@@ -97,12 +107,12 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     // Both runs' inputs are checked before the first starts.
     sim::check_controller_timing(&on)?;
     // Only now, with the inputs checked, does an earlier run in the folder go.
-    let dir = crate::run_dir::create_run_dir(out_dir.as_deref(), &["trace-off.csv", "trace-on.csv"], &[])
+    let dir = crate::run_dir::create_run_dir(out_dir.as_deref(), &[&trace_off, &trace_on], &[])
         .map_err(|e| InputError(e.to_string()))?;
     let total = off.periods(off.duration_s) + on.periods(on.duration_s);
     let (s_off, s_on) = with_progress("run", total, || {
-        let s_off = sim::simulate(&off, &link, Some(&dir.join("trace-off.csv")))?;
-        let s_on = sim::simulate(&on, &link, Some(&dir.join("trace-on.csv")))?;
+        let s_off = sim::simulate_as(&off, &link, Some(&dir.join(&trace_off)), format)?;
+        let s_on = sim::simulate_as(&on, &link, Some(&dir.join(&trace_on)), format)?;
         Ok::<_, CliError>((s_off, s_on))
     })?;
     // The loops alone: not the firmware's build on first use, nor its start.
@@ -125,8 +135,8 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
         scenario: title.to_string(),
         link: s_on.link_name,
         coefficients: coefficients::Summary::new(sc, &model),
-        off: crate::summary::Summary::new(&off, &s_off, Some(&dir.join("trace-off.csv"))),
-        on: crate::summary::Summary::new(&on, &s_on, Some(&dir.join("trace-on.csv"))),
+        off: crate::summary::Summary::new(&off, &s_off, Some(&dir.join(&trace_off))),
+        on: crate::summary::Summary::new(&on, &s_on, Some(&dir.join(&trace_on))),
         analytic_stable_amplitudes_m: analytic.clone(),
         valid: s_off.kinematics_valid() && s_on.kinematics_valid(),
         suppression_db,
@@ -137,7 +147,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
     let law = &s_on.design.board.law;
     let read = |name: &str, label: &str| {
         let path = dir.join(name);
-        Trace::read(&path, label).map(|t| (t, path.clone())).map_err(|e| write_error(&path, e))
+        read_trace(&path, format, label).map(|t| (t, path.clone()))
     };
     let report = Report {
         title: format!("mill-host run: {title} (σ2 = {sigma} rad/s)"),
@@ -154,7 +164,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
             ("link".into(), s_on.link_name.to_string()),
             ("wall time per tick".into(), format!("{:.2} µs", 1e6 * wall / ticks)),
         ],
-        runs: vec![read("trace-off.csv", "control off")?, read("trace-on.csv", "control on")?],
+        runs: vec![read(&trace_off, "control off")?, read(&trace_on, "control on")?],
         drive_rad_s: c.omega2_rad_s + sigma,
         afc: Some(AfcPanel {
             resonance: r,
@@ -168,7 +178,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
         files: vec!["summary.json".into(), "afc.csv".into()],
     };
     let mut written: Vec<PathBuf> =
-        ["trace-off.csv", "trace-on.csv", "afc.csv", "summary.json"].iter().map(|f| dir.join(f)).collect();
+        [&trace_off, &trace_on, "afc.csv", "summary.json"].iter().map(|f| dir.join(f)).collect();
     written.extend(report.write(&dir).map_err(|e| write_error(&dir, e))?);
     crate::run_dir::finish_run_dir(&dir, &written).map_err(|e| RunError::Io(e.to_string()))?;
     outln!("mill-host run: {title} (σ2 = {sigma} rad/s, P2 = {:.3e} N)", sc.plant.disturbance.p2_n)?;
@@ -302,7 +312,7 @@ fn run(sc: &Scenario, title: &str, out_dir: Option<PathBuf>, link: LinkChoice) -
         )?,
     }
     outln!(
-        "  outputs            {}/{{index.html, trace-off.csv, trace-on.csv, afc.csv, summary.json, *.svg}}",
+        "  outputs            {}/{{index.html, {trace_off}, {trace_on}, afc.csv, summary.json, *.svg}}",
         dir.display()
     )?;
     Ok(())

@@ -5,10 +5,13 @@ use std::path::{Path, PathBuf};
 
 use shared::{Axis, Words};
 
-use super::common::{check_out, json_text, print_json, with_progress, write_error, Common, LinkArgs};
+use super::common::{
+    check_out, json_text, print_json, read_trace, with_progress, write_error, Common, LinkArgs, TraceFormatArg,
+};
 use super::CliError;
 use crate::output::AtomicFile;
-use crate::report::{AfcPanel, Report, Trace};
+use crate::output::TraceFormat;
+use crate::report::{AfcPanel, Report};
 use crate::scenario::{InputError, Scenario};
 use crate::sim::{self, RunError};
 
@@ -16,12 +19,14 @@ use crate::sim::{self, RunError};
 pub struct Args {
     #[command(flatten)]
     link: LinkArgs,
-    /// Trace CSV (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s,u_y_n,u_cmd_n,y_meas_m,ydd_meas_m_s2,status); the digest is computed either way.
+    /// Trace file (t_s,x_m,y_m,z_m,xdot_m_s,ydot_m_s,u_y_n,u_cmd_n,y_meas_m,ydd_meas_m_s2,status), in --trace-format; the digest is computed either way.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
-    /// Report folder: the trace (unless --out names it), summary.json, plots and index.html.
+    /// Report folder: the trace (trace.csv or trace.mcap, unless --out names it), summary.json, plots and index.html.
     #[arg(long, value_name = "DIR")]
     report: Option<PathBuf>,
+    #[command(flatten)]
+    trace: TraceFormatArg,
     #[command(flatten)]
     common: Common,
 }
@@ -32,7 +37,7 @@ pub fn main(a: Args) -> Result<(), CliError> {
     // A trace the user named may replace a file of theirs; the default one may not.
     let named = a.out.is_some();
     let out = match (&a.out, &a.report) {
-        (None, Some(dir)) => Some(dir.join("trace.csv")),
+        (None, Some(dir)) => Some(dir.join(format!("trace.{}", a.trace.format.extension()))),
         _ => a.out,
     };
     // The report's folder first (created if missing): the trace may go into it.
@@ -52,12 +57,14 @@ pub fn main(a: Args) -> Result<(), CliError> {
         None => None,
     };
     check_out(out.as_deref())?;
-    let summary = with_progress("simulate", sc.periods(sc.duration_s), || sim::simulate(&sc, &opts, out.as_deref()))?;
+    let summary = with_progress("simulate", sc.periods(sc.duration_s), || {
+        sim::simulate_as(&sc, &opts, out.as_deref(), a.trace.format)
+    })?;
     let doc = crate::summary::Summary::new(&sc, &summary, out.as_deref());
     if let (Some(dir), Some(trace)) = (&report, &out) {
         AtomicFile::write_all(&dir.join("summary.json"), &json_text(&doc)).map_err(|e| write_error(dir, e))?;
         let mut written = vec![trace.clone(), dir.join("summary.json")];
-        written.extend(write_report(&sc, &summary, trace, dir)?);
+        written.extend(write_report(&sc, &summary, trace, a.trace.format, dir)?);
         crate::run_dir::finish_run_dir(dir, &written).map_err(|e| RunError::Io(e.to_string()))?;
     }
     print_json(&doc)?;
@@ -114,7 +121,13 @@ fn print_table(s: &sim::RunSummary) {
 
 /// The report of the run: its plots and `index.html` in `dir`.
 /// Writes the report's plots and page; the files it wrote.
-fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+fn write_report(
+    sc: &Scenario,
+    s: &sim::RunSummary,
+    trace: &Path,
+    format: TraceFormat,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, CliError> {
     let model = sim::build_model(&sc.plant)?;
     let d = &sc.plant.disturbance;
     let vertical = d.p2_n != 0.0 || d.p1_n == 0.0;
@@ -132,7 +145,7 @@ fn write_report(sc: &Scenario, s: &sim::RunSummary, trace: &Path, dir: &Path) ->
         shared::control::LawKind::Off => "control off".to_owned(),
         kind => format!("{} law", kind.as_str()),
     };
-    let run = Trace::read(trace, &law).map_err(|e| write_error(trace, e))?;
+    let run = read_trace(trace, format, &law)?;
     let report = Report {
         title: format!("mill-host simulate: {} model, {law}, {} link", sc.plant.fidelity.as_str(), s.link_name),
         summary: vec![

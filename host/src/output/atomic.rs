@@ -500,6 +500,21 @@ impl AtomicFile {
     }
 }
 
+/// Writes go to [`AtomicFile::out`] (for writers that own theirs: MCAP's).
+impl Write for AtomicFile {
+    fn write(&mut self, bytes: &[u8]) -> io::Result<usize> {
+        self.out().write(bytes)
+    }
+
+    fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.out().write_all(bytes)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.out().flush()
+    }
+}
+
 impl Drop for AtomicFile {
     fn drop(&mut self) {
         if let Some(tmp) = &self.tmp {

@@ -1,13 +1,109 @@
-//! A CSV trace with its digest (the determinism contract's SHA-256) and
-//! its fingerprint (where two traces first differ), written through an
-//! [`AtomicFile`].
+//! A trace, CSV or MCAP ([`TraceFormat`]), with its digest (the
+//! determinism contract's SHA-256) and its fingerprint (where two traces
+//! first differ), written through an [`AtomicFile`]. The digest and the
+//! fingerprint hash the values' bits, so they are the same in either format.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use super::mcap::{McapLayout, McapSink};
 use super::AtomicFile;
+
+/// The file format of a trace.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TraceFormat {
+    /// Text, one row a line, each value in its shortest round-trip form.
+    #[default]
+    Csv,
+    /// An MCAP recording, a channel per group of columns ([`McapLayout`]).
+    Mcap,
+}
+
+impl shared::Words for TraceFormat {
+    const ALL: &'static [Self] = &[Self::Csv, Self::Mcap];
+    const WORDS: &'static [&'static str] = &["csv", "mcap"];
+
+    fn as_str(self) -> &'static str {
+        match self {
+            Self::Csv => "csv",
+            Self::Mcap => "mcap",
+        }
+    }
+}
+
+impl TraceFormat {
+    /// The file name's extension.
+    pub fn extension(self) -> &'static str {
+        shared::Words::as_str(self)
+    }
+}
+
+/// Appends `v` exactly as `format!("{v:?}")` writes it, through `ryu`
+/// (several times faster): the shortest digits that read back to the same
+/// bits, in decimal for zero and 1e-4 <= |v| < 1e16, else as `d.ddde-7`,
+/// `1e16` (no `+`). They differ in two places, handled here: in
+/// [1e-5, 1e-4), which ryu writes as `0.0000ddd` and Debug as `d.ddde-5`;
+/// and on a tie, a `v` exactly halfway between the two nearest shortest
+/// candidates (an f32's value in an f64, as the board's readings are),
+/// which ryu rounds to even and Debug up, where Debug itself writes it.
+/// `v` must be finite.
+pub fn push_f64(out: &mut Vec<u8>, v: f64) {
+    let mut b = ryu::Buffer::new();
+    let s = b.format_finite(v).as_bytes();
+    if is_tie(v, s) {
+        // Writing into a Vec cannot fail.
+        let _ = write!(out, "{v:?}");
+        return;
+    }
+    let (sign, body) = s.split_at(usize::from(s[0] == b'-'));
+    match body.strip_prefix(b"0.0000") {
+        // Only [1e-5, 1e-4) starts so (1e-4 and up is 0.000d with d > 0).
+        Some(digits) => {
+            out.extend_from_slice(sign);
+            out.push(digits[0]);
+            if digits.len() > 1 {
+                out.push(b'.');
+                out.extend_from_slice(&digits[1..]);
+            }
+            out.extend_from_slice(b"e-5");
+        }
+        None => out.extend_from_slice(s),
+    }
+}
+
+/// Whether `v`'s exact decimal value has one significant digit more than
+/// `shortest` (ryu's text of it), that digit a 5: then two candidates of
+/// that length are equally near and the rounding rule decides. `v` is
+/// m·2^-k exactly, m odd, whose digits are m·5^k's: more than 18 once
+/// k > 25, past any shortest form's 17 + 1. An integer below 2^53 is
+/// written exact; above, where a tie could be too, this says yes.
+fn is_tie(v: f64, shortest: &[u8]) -> bool {
+    let bits = v.to_bits();
+    let (exp, frac) = (((bits >> 52) & 0x7ff) as i32, bits & ((1 << 52) - 1));
+    let (mut m, mut e2) = if exp == 0 { (frac, -1074) } else { (frac | 1 << 52, exp - 1075) };
+    if m == 0 {
+        return false;
+    }
+    let tz = m.trailing_zeros();
+    m >>= tz;
+    e2 += tz as i32;
+    if e2 >= 0 {
+        return (64 - m.leading_zeros()) as i32 + e2 > 53;
+    }
+    let k = (-e2) as u32;
+    if k > 25 {
+        return false;
+    }
+    // m < 2^53, 5^25 < 2^59: within a u128. Ends in 5 (m odd): no trailing zeros.
+    let exact = u128::from(m) * 5u128.pow(k);
+    let mantissa = shortest.split(|&c| c == b'e').next().unwrap_or_default();
+    let digits: Vec<u8> = mantissa.iter().copied().filter(u8::is_ascii_digit).collect();
+    let start = digits.iter().position(|&d| d != b'0').unwrap_or(digits.len());
+    let end = digits.iter().rposition(|&d| d != b'0').map_or(start, |i| i + 1);
+    exact.ilog10() as usize + 1 == end - start + 1
+}
 
 /// `trace.csv` → `trace.incomplete.csv`: where a failed run's rows go.
 pub fn incomplete_path(path: &Path) -> PathBuf {
@@ -112,9 +208,30 @@ impl Fingerprint {
     }
 }
 
-/// A CSV trace with its digest, written atomically when `path` is given.
+/// Where a trace's rows go.
+enum Sink {
+    /// The CSV file and one line's bytes, reused.
+    Csv {
+        file: AtomicFile,
+        line: Vec<u8>,
+    },
+    Mcap(McapSink),
+}
+
+impl Sink {
+    /// The file, with what is written so far complete (an MCAP's summary
+    /// section and footer written).
+    fn into_file(self) -> io::Result<AtomicFile> {
+        match self {
+            Sink::Csv { file, .. } => Ok(file),
+            Sink::Mcap(m) => m.finish(),
+        }
+    }
+}
+
+/// A trace with its digest, written atomically when `path` is given.
 pub struct TraceWriter {
-    file: Option<AtomicFile>,
+    file: Option<Sink>,
     digest: TraceDigest,
     fingerprint: Option<Fingerprint>,
     rows: u64,
@@ -122,12 +239,29 @@ pub struct TraceWriter {
 }
 
 impl TraceWriter {
-    /// Writes the header; `path` `None` computes the digest only.
+    /// A CSV trace: writes the header; `path` `None` computes the digest only.
     pub fn create(path: Option<&Path>, columns: &[&str]) -> io::Result<Self> {
         let mut file = path.map(AtomicFile::create).transpose()?;
         if let Some(f) = file.as_mut() {
             writeln!(f.out(), "{}", columns.join(","))?;
         }
+        let file = file.map(|file| Sink::Csv { file, line: Vec::with_capacity(512) });
+        Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })
+    }
+
+    /// An MCAP trace of `layout`'s channels over `columns`, with these
+    /// metadata records (a name and its pairs: the scenario); `path` `None`
+    /// computes the digest only, as a CSV's.
+    pub fn create_mcap(
+        path: Option<&Path>,
+        columns: &[&str],
+        layout: McapLayout,
+        metadata: &[(&str, Vec<(String, String)>)],
+    ) -> io::Result<Self> {
+        let file = match path {
+            Some(p) => Some(Sink::Mcap(McapSink::create(AtomicFile::create(p)?, columns, layout, metadata)?)),
+            None => None,
+        };
         Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })
     }
 
@@ -153,18 +287,37 @@ impl TraceWriter {
             f.row(self.rows, values);
         }
         self.rows += 1;
-        if let Some(f) = self.file.as_mut() {
-            let out = f.out();
-            for (i, v) in values.iter().enumerate() {
-                if i > 0 {
-                    out.write_all(b",")?;
+        match self.file.as_mut() {
+            Some(Sink::Csv { file, line }) => {
+                line.clear();
+                for (i, &v) in values.iter().enumerate() {
+                    if i > 0 {
+                        line.push(b',');
+                    }
+                    // Shortest round-trip form: the file holds the exact bits.
+                    push_f64(line, v);
                 }
-                // Shortest round-trip form: the file holds the exact bits.
-                write!(out, "{v:?}")?;
+                line.push(b'\n');
+                file.out().write_all(line)?;
             }
-            out.write_all(b"\n")?;
+            Some(Sink::Mcap(m)) => m.row(values)?,
+            None => {}
         }
         Ok(())
+    }
+
+    /// A metadata record `name` of these pairs, where the format keeps
+    /// them (MCAP; a CSV has no place for them).
+    pub fn metadata(&mut self, name: &str, pairs: &[(String, String)]) -> io::Result<()> {
+        match self.file.as_mut() {
+            Some(Sink::Mcap(m)) => m.metadata(name, pairs),
+            _ => Ok(()),
+        }
+    }
+
+    /// The digest of the rows so far.
+    pub fn digest(&self) -> String {
+        self.digest.clone().finish()
     }
 
     /// Rows written.
@@ -176,7 +329,8 @@ impl TraceWriter {
     /// `NAME.incomplete.csv` beside it (this trace supersedes it); returns
     /// the digest.
     pub fn finish(self) -> io::Result<String> {
-        if let Some(f) = self.file {
+        if let Some(sink) = self.file {
+            let f = sink.into_file()?;
             let in_place = f.in_place();
             let written = f.commit()?;
             if !in_place {
@@ -189,17 +343,17 @@ impl TraceWriter {
         Ok(self.digest.finish())
     }
 
-    /// Keeps what was written under the `.incomplete` name; returns that
+    /// Keeps what was written under the `.incomplete` name (an MCAP
+    /// finished, so that a viewer opens the rows so far); returns that
     /// path. Written in place (a device, a FIFO), nothing can be kept: `None`.
     pub fn abandon(self) -> io::Result<Option<PathBuf>> {
-        match self.file {
-            Some(f) if f.in_place() => Ok(None),
-            Some(f) => {
-                let target = incomplete_path(f.path());
-                f.commit_as(&target).map(Some)
-            }
-            None => Ok(None),
+        let Some(sink) = self.file else { return Ok(None) };
+        let f = sink.into_file()?;
+        if f.in_place() {
+            return Ok(None);
         }
+        let target = incomplete_path(f.path());
+        f.commit_as(&target).map(Some)
     }
 }
 
@@ -239,6 +393,51 @@ mod tests {
         assert_eq!(names(dir.path()), ["t.csv"]);
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a\n2.0\n");
         assert_eq!(std::fs::metadata(&p).unwrap().permissions().mode() & 0o777, 0o600);
+    }
+
+    /// `{v:?}`'s text and `push_f64`'s for `v`.
+    fn both(v: f64) -> (String, String) {
+        let mut out = Vec::new();
+        push_f64(&mut out, v);
+        (format!("{v:?}"), String::from_utf8(out).unwrap())
+    }
+
+    #[test]
+    fn push_f64_writes_what_debug_writes() {
+        // Every decade's edges and their neighbours, both signs.
+        // A tie (an f32 reading: ...3125 exactly, Debug's ...313, ryu's ...312).
+        let mut v = vec![0.0, -0.0, f64::MIN_POSITIVE, f64::MAX, 5e-324, 1.0, 0.1 + 0.2, -31.607986450195312];
+        // Every f32 of a trace's ranges in an f64, as the board's values are.
+        let mut f = 1e-7f32;
+        while f < 1e7 {
+            v.push(f64::from(f));
+            f = f32::from_bits(f.to_bits() + 997);
+        }
+        for e in -324..=308 {
+            let x: f64 = format!("1e{e}").parse().unwrap();
+            v.extend([x, f64::from_bits(x.to_bits() + 1), f64::from_bits(x.to_bits().saturating_sub(1))]);
+            v.push(x * 1.2345678901234567);
+        }
+        // And random bit patterns: xorshift, every exponent alike, and
+        // magnitudes of a trace (1e-9 .. 1e7).
+        let mut r = 0x9e37_79b9_7f4a_7c15u64;
+        for i in 0..400_000 {
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            let x = if i % 2 == 0 {
+                f64::from_bits(r)
+            } else {
+                10f64.powf((r >> 11) as f64 / (1u64 << 53) as f64 * 16.0 - 9.0)
+            };
+            if x.is_finite() {
+                v.push(x);
+            }
+        }
+        for x in v.into_iter().flat_map(|x| [x, -x]) {
+            let (debug, ours) = both(x);
+            assert_eq!(debug, ours, "{:#x}", x.to_bits());
+        }
     }
 
     #[test]

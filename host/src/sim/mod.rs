@@ -1,10 +1,12 @@
 //! Time-domain runs: the closed loop of plant, sensors, link and board
 //! ([`closed_loop`], its stages [`sensor_chain`] and [`amplifier`]), one
-//! run of it with its observers ([`run`]), and the detuning sweeps
+//! run of it with its observers ([`run`]) and what its MCAP trace holds
+//! ([`recording`]), and the detuning sweeps
 //! ([`mod@sweep`]).
 
 pub mod amplifier;
 pub mod closed_loop;
+pub mod recording;
 pub mod run;
 pub mod sensor_chain;
 pub mod sweep;
@@ -16,6 +18,7 @@ use shared::Words;
 
 use crate::design::{design, Design};
 use crate::link::{Cause, LinkChoice, LinkError};
+use crate::output::TraceFormat;
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::HostStatus;
@@ -212,10 +215,20 @@ pub fn build_loop(sc: &Scenario, link: &LinkChoice) -> Result<(ClosedLoop, Optio
     Ok((lp, tap))
 }
 
-/// One run over `link`; trace to `out` if given.
+/// One run over `link`; CSV trace to `out` if given.
 pub fn simulate(sc: &Scenario, link: &LinkChoice, out: Option<&Path>) -> Result<RunSummary, RunError> {
+    simulate_as(sc, link, out, TraceFormat::Csv)
+}
+
+/// One run over `link`; trace to `out` in `format` if given.
+pub fn simulate_as(
+    sc: &Scenario,
+    link: &LinkChoice,
+    out: Option<&Path>,
+    format: TraceFormat,
+) -> Result<RunSummary, RunError> {
     let (lp, tap) = build_loop(sc, link)?;
-    run_loop(sc, lp, tap, out)
+    run_loop_with(sc, lp, tap, Trace::create_as(sc, out, format, false)?)
 }
 
 /// The in-process loop of a scenario (the board called directly), which

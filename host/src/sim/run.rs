@@ -17,7 +17,7 @@ use super::closed_loop::{ClosedLoop, TraceRow};
 use super::{io, RunError, PROGRESS};
 use crate::design::Design;
 use crate::link::LinkStats;
-use crate::output::{Fingerprint, TraceWriter};
+use crate::output::{Fingerprint, TraceFormat, TraceWriter};
 use crate::scenario::Scenario;
 use crate::stop::INTERRUPTED;
 
@@ -312,14 +312,34 @@ pub struct Trace<'a> {
 }
 
 impl<'a> Trace<'a> {
-    /// The trace of a run of `sc` to `out` (none: the digest alone).
+    /// The CSV trace of a run of `sc` to `out` (none: the digest alone).
     pub fn create(sc: &Scenario, out: Option<&'a Path>, fingerprint: bool) -> Result<Self, RunError> {
+        Self::create_as(sc, out, TraceFormat::Csv, fingerprint)
+    }
+
+    /// The trace of a run of `sc` to `out` in `format` (an MCAP's channels
+    /// and scenario: [`super::recording`]).
+    pub fn create_as(
+        sc: &Scenario,
+        out: Option<&'a Path>,
+        format: TraceFormat,
+        fingerprint: bool,
+    ) -> Result<Self, RunError> {
         let law_crc = !sc.controller.schedule.is_empty() || sc.controller.outside_retunes;
         let mut columns = TraceRow::COLUMNS.to_vec();
         if law_crc {
             columns.push(TraceRow::LAW_CRC);
         }
-        let mut writer = TraceWriter::create(out, &columns).map_err(|e| io(out, e))?;
+        let writer = match format {
+            TraceFormat::Csv => TraceWriter::create(out, &columns),
+            TraceFormat::Mcap => TraceWriter::create_mcap(
+                out,
+                &columns,
+                super::recording::layout(law_crc),
+                &[("scenario", super::recording::scenario_metadata(sc))],
+            ),
+        };
+        let mut writer = writer.map_err(|e| io(out, e))?;
         if fingerprint {
             writer = writer.with_fingerprint(&columns, sc.periods(sc.duration_s) as usize);
         }
@@ -425,11 +445,9 @@ pub fn run_loop_with(
     let loop_s = started.elapsed().as_secs_f64();
     let link = lp.close_link()?;
     let fingerprint = trace.writer.take_fingerprint();
-    let samples = trace.writer.rows();
-    let digest = trace.writer.finish().map_err(|e| io(trace.out, e))?;
-    Ok(RunSummary {
-        digest,
-        samples,
+    let summary = RunSummary {
+        digest: trace.writer.digest(),
+        samples: trace.writer.rows(),
         duration_s: lp.plant().time_s(),
         x: stats.x,
         y: stats.y,
@@ -448,5 +466,9 @@ pub fn run_loop_with(
         fingerprint,
         faults: lp.fault_stats(),
         retunes: lp.retunes(),
-    })
+    };
+    let out = trace.out;
+    trace.writer.metadata("summary", &super::recording::summary_metadata(&summary)).map_err(|e| io(out, e))?;
+    trace.writer.finish().map_err(|e| io(out, e))?;
+    Ok(summary)
 }

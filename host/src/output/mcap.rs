@@ -137,16 +137,17 @@ impl McapSink {
             .compression(None)
             .disable_seeking(true)
             .library(concat!("mill-host ", env!("CARGO_PKG_VERSION")));
-        let mut writer = options.create(NoSeek::new(file)).map_err(mcap_error)?;
-        let mut ids = Vec::with_capacity(layout.channels.len());
-        for c in &layout.channels {
-            let schema =
-                writer.add_schema(c.schema, "ros2msg", c.schema_text(columns).as_bytes()).map_err(mcap_error)?;
-            ids.push(writer.add_channel(schema, c.topic, "cdr", &BTreeMap::new()).map_err(mcap_error)?);
-        }
-        let mut me = Self { writer, layout, ids, buf: Vec::with_capacity(128), sequence: 0 };
+        let writer = options.create(NoSeek::new(file)).map_err(mcap_error)?;
+        let mut me = Self { writer, layout, ids: Vec::new(), buf: Vec::with_capacity(128), sequence: 0 };
+        // The metadata first: a metadata record ends a chunk, and the
+        // schemas and channels open the first, which the messages then fill.
         for (name, pairs) in metadata {
             me.metadata(name, pairs)?;
+        }
+        for c in &me.layout.channels {
+            let text = c.schema_text(columns);
+            let schema = me.writer.add_schema(c.schema, "ros2msg", text.as_bytes()).map_err(mcap_error)?;
+            me.ids.push(me.writer.add_channel(schema, c.topic, "cdr", &BTreeMap::new()).map_err(mcap_error)?);
         }
         Ok(me)
     }

@@ -54,11 +54,16 @@ fn an_mcap_trace_reads_back_in_python_equal_to_the_csv_of_the_same_run_bit_for_b
     if !python_mcap_or_skip() {
         return;
     }
-    // The main job's scenario, and one with a retune (the law_crc column)
-    // and the probe dropping out (status bits set).
+    // The built-in scenario, and the velocity law with a retune (the law_crc
+    // column) and the probe dropping out (status bits 0 and 3 set).
     let runs: [&[&str]; 2] = [
         &["sim.duration_s=0.3"],
-        &["sim.duration_s=0.2", "controller.schedule=[{ at_s = 0.1, gain = 1.25e7 }]", "fault.probe_dropout_at_s=0.15"],
+        &[
+            "controller.law=velocity",
+            "sim.duration_s=0.2",
+            "controller.schedule=[{ at_s = 0.1, gain = 1.25e7 }]",
+            "fault.sensor_dropout_at_s=0.15",
+        ],
     ];
     for sets in runs {
         let dir = tempfile::tempdir().unwrap();

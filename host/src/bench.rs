@@ -13,6 +13,9 @@
 //! (the machine's speed varies by 2x from day to day; a ratio of two runs a
 //! second apart does not): the median of the rounds' ratios and their
 //! spread. The absolute figures are for information.
+//!
+//! [`trace`] (`mill-host bench --trace`) measures what a run's trace file
+//! costs beside the simulation, CSV and MCAP, the same way.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -23,6 +26,7 @@ use serde::Serialize;
 use shared::plant::Fidelity;
 
 use crate::link::{qemu, EndpointKind, FirmwareProcess, LinkChoice, Pacing, ProcessOptions, Transport};
+use crate::output::TraceFormat;
 use crate::scenario::Scenario;
 use crate::sim::{self, RunError};
 
@@ -605,6 +609,94 @@ pub fn run(sc: &Scenario, prefix: &str) -> Result<Bench, RunError> {
         ));
     }
     Ok(b)
+}
+
+/// Rows of a trace run: the 100,000-row trace (10 s at 10 kHz).
+const TRACE_ROWS: u64 = 100_000;
+
+/// ns per row of an in-process run of `sc` with its trace to `out` in
+/// `format` (none: the digest alone), from the trace's creation to its
+/// commit (the loop, every observer, the file's flush, fsync and rename);
+/// the loop's building (the design) is not timed.
+fn traced_run_ns(sc: &Scenario, out: Option<&std::path::Path>, format: TraceFormat) -> Result<f64, RunError> {
+    let (lp, tap) = sim::build_loop(sc, &LinkChoice::Inproc)?;
+    let t = Instant::now();
+    let s = sim::run_loop_with(sc, lp, tap, sim::Trace::create_as(sc, out, format, false)?)?;
+    let ns = t.elapsed().as_nanos() as f64 / s.samples as f64;
+    if let Some(p) = out.filter(|p| p.is_file()) {
+        // The bench's own scratch file.
+        let _ = std::fs::remove_file(p);
+    }
+    Ok(ns)
+}
+
+/// What a run's trace costs beside the simulation (`mill-host bench
+/// --trace`): the same in-process run of [`TRACE_ROWS`] rows with the
+/// digest alone, with the CSV trace and with the MCAP trace, taking turns
+/// over [`REPEATS`] rounds (and each to `/dev/null`: its formatting or
+/// encoding without the disk); the goals, each format's run to a file at
+/// most 1.5 times the untraced one (the trace at most half the simulation).
+pub fn trace(sc: &Scenario) -> Result<Bench, RunError> {
+    let sc = Scenario {
+        controller: crate::scenario::ControllerSpec {
+            law: shared::control::LawKind::Velocity,
+            ..sc.controller.clone()
+        },
+        duration_s: TRACE_ROWS as f64 / sc.plant.control_rate_hz,
+        record_every: 1,
+        ..untapped(sc)
+    };
+    let scratch = |ext: &str| std::env::temp_dir().join(format!("mill-bench-{}.{ext}", std::process::id()));
+    let (csv, mcap) = (scratch("csv"), scratch("mcap"));
+    let null = std::path::Path::new("/dev/null");
+    let plan: [(&'static str, &'static str, Option<&std::path::Path>, TraceFormat); 5] = [
+        (
+            "run_untraced_ns",
+            "in-process run per row, reduced plant, the digest alone (no file)",
+            None,
+            TraceFormat::Csv,
+        ),
+        (
+            "run_csv_trace_ns",
+            "the same, the CSV trace written to a file (flushed, fsynced, renamed)",
+            Some(&csv),
+            TraceFormat::Csv,
+        ),
+        ("run_mcap_trace_ns", "the same, the MCAP trace written to a file", Some(&mcap), TraceFormat::Mcap),
+        (
+            "run_csv_null_ns",
+            "the same, the CSV trace to /dev/null (the formatting, no disk)",
+            Some(null),
+            TraceFormat::Csv,
+        ),
+        (
+            "run_mcap_null_ns",
+            "the same, the MCAP trace to /dev/null (the encoding, no disk)",
+            Some(null),
+            TraceFormat::Mcap,
+        ),
+    ];
+    let mut runs = vec![Vec::with_capacity(REPEATS); plan.len()];
+    let _active = crate::stop::Active::start();
+    for round in 1..=REPEATS {
+        let _ = writeln!(std::io::stderr(), "mill-host bench --trace: round {round}/{REPEATS}");
+        for (r, (_, _, out, format)) in runs.iter_mut().zip(&plan) {
+            sim::check_interrupt(f64::NAN)?;
+            r.push(traced_run_ns(&sc, *out, *format)?);
+        }
+    }
+    let goals = vec![
+        goal("CSV-traced run / untraced run <= 1.5", Some(&runs[1]), Some(&runs[0]), Bound::AtMost(1.5)),
+        goal("MCAP-traced run / untraced run <= 1.5", Some(&runs[2]), Some(&runs[0]), Bound::AtMost(1.5)),
+    ];
+    let figures = plan.iter().zip(runs).map(|((name, what, _, _), r)| figure(name, what, TRACE_ROWS, r)).collect();
+    Ok(Bench {
+        machine: machine(),
+        pinning: "in-process, not pinned".into(),
+        figures,
+        goals,
+        notes: vec![format!("traces written to {}", std::env::temp_dir().display())],
+    })
 }
 
 /// A figure with the digits it needs: ns to 0.1, a factor below 0.1 (the

@@ -50,3 +50,38 @@ fn bench_measures_every_transport_and_reports_the_goals() {
     }
     assert!(doc["machine"].as_str().unwrap().contains("CPUs online"));
 }
+
+/// `mill-host bench --trace --json`: the same run untraced, with each
+/// format's trace to a file and to /dev/null, and the two goals (issue 26).
+#[test]
+fn bench_trace_measures_each_format_beside_the_untraced_run() {
+    let child = Command::new(binary("mill-host"))
+        .args(["bench", "--trace", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let figures = doc["figures"].as_array().unwrap();
+    let names: Vec<&str> = figures.iter().map(|f| f["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["run_untraced_ns", "run_csv_trace_ns", "run_mcap_trace_ns", "run_csv_null_ns", "run_mcap_null_ns"]);
+    for f in figures {
+        let (lo, med, hi) = (f["min"].as_f64().unwrap(), f["median"].as_f64().unwrap(), f["max"].as_f64().unwrap());
+        assert!(lo > 0.0 && lo <= med && med <= hi && hi < 1e6, "{f}");
+        assert_eq!(f["ticks"], 100_000);
+    }
+    let goals = doc["goals"].as_array().unwrap();
+    assert_eq!(goals.len(), 2);
+    for g in goals {
+        // A traced run writes the same rows and more: it cannot be cheaper by much.
+        let v = g["value"].as_f64().unwrap();
+        assert!(v > 0.8 && v.is_finite() && g["met"].is_boolean(), "{g}");
+    }
+    for ext in ["csv", "mcap"] {
+        let scratch = std::env::temp_dir().join(format!("mill-bench-{pid}.{ext}"));
+        assert!(!scratch.exists(), "{} left behind", scratch.display());
+    }
+}

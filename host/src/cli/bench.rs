@@ -9,6 +9,9 @@ pub struct Args {
     /// Machine-readable output.
     #[arg(long)]
     json: bool,
+    /// Only what a run's trace costs: the same in-process run untraced, with the CSV trace and with the MCAP trace.
+    #[arg(long)]
+    trace: bool,
     #[command(flatten)]
     prefix: IpcPrefix,
     #[command(flatten)]
@@ -17,7 +20,7 @@ pub struct Args {
 
 pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
-    let b = crate::bench::run(&sc, &a.prefix.ipc_prefix)?;
+    let b = if a.trace { crate::bench::trace(&sc)? } else { crate::bench::run(&sc, &a.prefix.ipc_prefix)? };
     if a.json {
         print_json(&b)?;
     } else {

@@ -136,6 +136,10 @@ impl McapSink {
             .profile("")
             .compression(None)
             .disable_seeking(true)
+            // A chunk's CRC is fed by every field of every record, a few
+            // bytes at a time (a third of the encoding's time); the data
+            // section's CRC, over whole chunks, covers the same bytes.
+            .calculate_chunk_crcs(false)
             .library(concat!("mill-host ", env!("CARGO_PKG_VERSION")));
         let writer = options.create(NoSeek::new(file)).map_err(mcap_error)?;
         let mut me = Self { writer, layout, ids: Vec::new(), buf: Vec::with_capacity(128), sequence: 0 };

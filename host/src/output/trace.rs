@@ -40,27 +40,28 @@ impl TraceFormat {
     }
 }
 
-/// Appends `v` exactly as `format!("{v:?}")` writes it, through `ryu`
-/// (several times faster): the shortest digits that read back to the same
-/// bits, in decimal for zero and 1e-4 <= |v| < 1e16, else as `d.ddde-7`,
-/// `1e16` (no `+`). They differ in two places, handled here: in
-/// [1e-5, 1e-4), which ryu writes as `0.0000ddd` and Debug as `d.ddde-5`;
-/// and on a tie, a `v` exactly halfway between the two nearest shortest
-/// candidates (an f32's value in an f64, as the board's readings are),
-/// which ryu rounds to even and Debug up, where Debug itself writes it.
-/// `v` must be finite.
+/// Appends `v` exactly as `format!("{v:?}")` writes it, through `zmij`
+/// (about five times faster; measured in `docs/performance.md`): the
+/// shortest digits that read back to the same bits, in decimal for zero
+/// and 1e-4 <= |v| < 1e16, else as `d.ddde-7`, `1e16` (no `+`). They
+/// differ in three places, handled here: zmij writes `e+16` for `e16`; it
+/// writes [1e-5, 1e-4) as `0.0000ddd`, Debug as `d.ddde-5`; and on a tie,
+/// a `v` exactly halfway between the two nearest shortest candidates (an
+/// f32's value in an f64, as the board's readings are), zmij rounds to
+/// even and Debug up, so there Debug itself writes it. `v` must be finite.
 pub fn push_f64(out: &mut Vec<u8>, v: f64) {
-    let mut b = ryu::Buffer::new();
+    let mut b = zmij::Buffer::new();
     let s = b.format_finite(v).as_bytes();
     if is_tie(v, s) {
         // Writing into a Vec cannot fail.
         let _ = write!(out, "{v:?}");
         return;
     }
-    let (sign, body) = s.split_at(usize::from(s[0] == b'-'));
-    match body.strip_prefix(b"0.0000") {
+    let a = v.abs();
+    if a < 1e-4 {
+        let (sign, body) = s.split_at(usize::from(s[0] == b'-'));
         // Only [1e-5, 1e-4) starts so (1e-4 and up is 0.000d with d > 0).
-        Some(digits) => {
+        if let Some(digits) = body.strip_prefix(b"0.0000") {
             out.extend_from_slice(sign);
             out.push(digits[0]);
             if digits.len() > 1 {
@@ -68,13 +69,61 @@ pub fn push_f64(out: &mut Vec<u8>, v: f64) {
                 out.extend_from_slice(&digits[1..]);
             }
             out.extend_from_slice(b"e-5");
+            return;
         }
-        None => out.extend_from_slice(s),
+    } else if a >= 1e16 {
+        if let Some(e) = s.iter().position(|&c| c == b'+') {
+            out.extend_from_slice(&s[..e]);
+            out.extend_from_slice(&s[e + 1..]);
+            return;
+        }
+    }
+    out.extend_from_slice(s);
+}
+
+/// A CSV row's text, each column's last value kept with its text: a value
+/// that did not change since the row before (a constant film thickness, a
+/// status word, a zero force) is copied, not formatted again.
+struct CsvLine {
+    text: Vec<u8>,
+    /// Per column: the last value's bits and its text (at most 24 bytes:
+    /// `-2.2250738585072014e-308`).
+    last: Vec<(u64, [u8; 32], usize)>,
+}
+
+impl CsvLine {
+    fn new(width: usize) -> Self {
+        // A NaN's bits: no finite value matches.
+        Self { text: Vec::with_capacity(512), last: vec![(f64::NAN.to_bits(), [0; 32], 0); width] }
+    }
+
+    /// The line of `values`, with its newline.
+    fn of(&mut self, values: &[f64]) -> &[u8] {
+        self.text.clear();
+        for (i, (&v, last)) in values.iter().zip(self.last.iter_mut()).enumerate() {
+            if i > 0 {
+                self.text.push(b',');
+            }
+            if v.to_bits() == last.0 {
+                self.text.extend_from_slice(&last.1[..last.2]);
+                continue;
+            }
+            let start = self.text.len();
+            // Shortest round-trip form: the file holds the exact bits.
+            push_f64(&mut self.text, v);
+            let t = &self.text[start..];
+            if t.len() <= last.1.len() {
+                last.1[..t.len()].copy_from_slice(t);
+                *last = (v.to_bits(), last.1, t.len());
+            }
+        }
+        self.text.push(b'\n');
+        &self.text
     }
 }
 
 /// Whether `v`'s exact decimal value has one significant digit more than
-/// `shortest` (ryu's text of it), that digit a 5: then two candidates of
+/// `shortest` (zmij's text of it), that digit a 5: then two candidates of
 /// that length are equally near and the rounding rule decides. `v` is
 /// m·2^-k exactly, m odd, whose digits are m·5^k's: more than 18 once
 /// k > 25, past any shortest form's 17 + 1. An integer below 2^53 is
@@ -98,11 +147,20 @@ fn is_tie(v: f64, shortest: &[u8]) -> bool {
     }
     // m < 2^53, 5^25 < 2^59: within a u128. Ends in 5 (m odd): no trailing zeros.
     let exact = u128::from(m) * 5u128.pow(k);
-    let mantissa = shortest.split(|&c| c == b'e').next().unwrap_or_default();
-    let digits: Vec<u8> = mantissa.iter().copied().filter(u8::is_ascii_digit).collect();
-    let start = digits.iter().position(|&d| d != b'0').unwrap_or(digits.len());
-    let end = digits.iter().rposition(|&d| d != b'0').map_or(start, |i| i + 1);
-    exact.ilog10() as usize + 1 == end - start + 1
+    // The shortest form's significant digits: from its first non-zero
+    // digit to its last, before any exponent.
+    let (mut n, mut first, mut last) = (0, None, 0);
+    for &c in shortest.iter().take_while(|&&c| c != b'e') {
+        if c.is_ascii_digit() {
+            if c != b'0' {
+                first.get_or_insert(n);
+                last = n;
+            }
+            n += 1;
+        }
+    }
+    let significant = first.map_or(0, |f| last - f + 1);
+    exact.ilog10() as usize + 1 == significant + 1
 }
 
 /// `trace.csv` → `trace.incomplete.csv`: where a failed run's rows go.
@@ -210,10 +268,10 @@ impl Fingerprint {
 
 /// Where a trace's rows go.
 enum Sink {
-    /// The CSV file and one line's bytes, reused.
+    /// The CSV file and its line's text.
     Csv {
         file: AtomicFile,
-        line: Vec<u8>,
+        line: CsvLine,
     },
     Mcap(McapSink),
 }
@@ -245,7 +303,7 @@ impl TraceWriter {
         if let Some(f) = file.as_mut() {
             writeln!(f.out(), "{}", columns.join(","))?;
         }
-        let file = file.map(|file| Sink::Csv { file, line: Vec::with_capacity(512) });
+        let file = file.map(|file| Sink::Csv { file, line: CsvLine::new(columns.len()) });
         Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })
     }
 
@@ -288,18 +346,7 @@ impl TraceWriter {
         }
         self.rows += 1;
         match self.file.as_mut() {
-            Some(Sink::Csv { file, line }) => {
-                line.clear();
-                for (i, &v) in values.iter().enumerate() {
-                    if i > 0 {
-                        line.push(b',');
-                    }
-                    // Shortest round-trip form: the file holds the exact bits.
-                    push_f64(line, v);
-                }
-                line.push(b'\n');
-                file.out().write_all(line)?;
-            }
+            Some(Sink::Csv { file, line }) => file.out().write_all(line.of(values))?,
             Some(Sink::Mcap(m)) => m.row(values)?,
             None => {}
         }

@@ -631,7 +631,7 @@ fn traced_run_ns(sc: &Scenario, out: Option<&std::path::Path>, format: TraceForm
 }
 
 /// What a run's trace costs beside the simulation (`mill-host bench
-/// --trace`): the same in-process run of [`TRACE_ROWS`] rows with the
+/// --trace`): the same in-process run of 100,000 rows (`TRACE_ROWS`) with the
 /// digest alone, with the CSV trace and with the MCAP trace, taking turns
 /// over [`REPEATS`] rounds (and each to `/dev/null`: its formatting or
 /// encoding without the disk); the goals, each format's run to a file at

@@ -67,7 +67,10 @@ fn bench_trace_measures_each_format_beside_the_untraced_run() {
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let figures = doc["figures"].as_array().unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["run_untraced_ns", "run_csv_trace_ns", "run_mcap_trace_ns", "run_csv_null_ns", "run_mcap_null_ns"]);
+    assert_eq!(
+        names,
+        ["run_untraced_ns", "run_csv_trace_ns", "run_mcap_trace_ns", "run_csv_null_ns", "run_mcap_null_ns"]
+    );
     for f in figures {
         let (lo, med, hi) = (f["min"].as_f64().unwrap(), f["median"].as_f64().unwrap(), f["max"].as_f64().unwrap());
         assert!(lo > 0.0 && lo <= med && med <= hi && hi < 1e6, "{f}");

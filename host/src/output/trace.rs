@@ -269,11 +269,9 @@ impl Fingerprint {
 /// Where a trace's rows go.
 enum Sink {
     /// The CSV file and its line's text.
-    Csv {
-        file: AtomicFile,
-        line: CsvLine,
-    },
-    Mcap(McapSink),
+    Csv { file: AtomicFile, line: CsvLine },
+    /// Boxed: the MCAP writer's state is large, the sink is made once.
+    Mcap(Box<McapSink>),
 }
 
 impl Sink {
@@ -282,7 +280,7 @@ impl Sink {
     fn into_file(self) -> io::Result<AtomicFile> {
         match self {
             Sink::Csv { file, .. } => Ok(file),
-            Sink::Mcap(m) => m.finish(),
+            Sink::Mcap(m) => (*m).finish(),
         }
     }
 }
@@ -317,7 +315,7 @@ impl TraceWriter {
         metadata: &[(&str, Vec<(String, String)>)],
     ) -> io::Result<Self> {
         let file = match path {
-            Some(p) => Some(Sink::Mcap(McapSink::create(AtomicFile::create(p)?, columns, layout, metadata)?)),
+            Some(p) => Some(Sink::Mcap(Box::new(McapSink::create(AtomicFile::create(p)?, columns, layout, metadata)?))),
             None => None,
         };
         Ok(Self { file, digest: TraceDigest::new(columns), fingerprint: None, rows: 0, width: columns.len() })

@@ -9,8 +9,8 @@
 //! gives, by construction, and writing it costs a copy instead of a float
 //! formatting (the trace's cost, `docs/performance.md`). The schema text
 //! names each field's unit and meaning in its comment. Chunks are not
-//! compressed: LZ4 or Zstandard would cost more than the simulation
-//! (`mcap compress` shrinks a file afterwards).
+//! compressed: that would add work over every byte of a trace already
+//! costlier than the goal (`mcap compress` shrinks a file afterwards).
 //!
 //! Written through an [`AtomicFile`] without seeking (the chunk is built in
 //! memory and then written), so a FIFO or a device takes it as a CSV does.
@@ -137,7 +137,7 @@ impl McapSink {
             .compression(None)
             .disable_seeking(true)
             // A chunk's CRC is fed by every field of every record, a few
-            // bytes at a time (a third of the encoding's time); the data
+            // bytes at a time (7 % of a traced run's profile); the data
             // section's CRC, over whole chunks, covers the same bytes.
             .calculate_chunk_crcs(false)
             .library(concat!("mill-host ", env!("CARGO_PKG_VERSION")));

@@ -41,7 +41,7 @@ impl TraceFormat {
 }
 
 /// Appends `v` exactly as `format!("{v:?}")` writes it, through `zmij`
-/// (about five times faster; measured in `docs/performance.md`): the
+/// (four to six times faster, `docs/performance.md`): the
 /// shortest digits that read back to the same bits, in decimal for zero
 /// and 1e-4 <= |v| < 1e16, else as `d.ddde-7`, `1e16` (no `+`). They
 /// differ in three places, handled here: zmij writes `e+16` for `e16`; it

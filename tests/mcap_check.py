@@ -93,7 +93,8 @@ def main():
                         fail(f"{channel.topic}.{name} of row {message.sequence}: {v}, status {word}")
                 elif bits(v) != bits(row[index[name]]):
                     fail(f"{channel.topic}.{name} of row {message.sequence}: {v!r} != {row[index[name]]}")
-            if message.log_time != round(float(row[index["t_s"]]) * 1e9):
+            # The writer rounds t_s in ns half away from zero; Python's round() would round half to even.
+            if abs(message.log_time - float(row[index["t_s"]]) * 1e9) > 0.5:
                 fail(f"{channel.topic} row {message.sequence}: log time {message.log_time}, t_s {row[index['t_s']]}")
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
         # Every column but the time in exactly one channel.

@@ -67,6 +67,13 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(0x8c, 0x56, 0x4b),
 ];
 
+/// The palette's colour `color` (modulo its length) as CSS `#rrggbb`: the
+/// report's interactive plots draw a series in its SVG's colour.
+pub fn css_color(color: usize) -> String {
+    let RGBColor(r, g, b) = PALETTE[color % PALETTE.len()];
+    format!("#{r:02x}{g:02x}{b:02x}")
+}
+
 /// The legend's mark of a series of `style` in colour `c` at `(x, y)`.
 fn legend_mark<DB: DrawingBackend>(
     style: Style,

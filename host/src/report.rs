@@ -1,6 +1,7 @@
 //! The report of a run: its plots as SVG and an `index.html` that ties them
 //! to the summary and the traces, readable in a browser from the folder (no
-//! server, no script).
+//! server, nothing fetched): the time plots also drawn interactively, to
+//! zoom and read off ([`interactive`]), the SVGs kept for papers.
 
 use std::fmt::Write as _;
 use std::io;
@@ -14,6 +15,8 @@ use crate::output::AtomicFile;
 use crate::plot::{Chart, Style};
 use crate::sim::{TraceRow, Validity};
 use shared::Axis;
+
+mod interactive;
 
 /// Time plots keep at most this many points a series.
 const MAX_POINTS: usize = 4000;
@@ -196,6 +199,9 @@ impl Limits {
     }
 }
 
+/// The legend label of a limit's negative line ([`mark_limit`]).
+const NEGATIVE_LIMIT: &str = "(its negative)";
+
 /// Marks the slab kinematics' limit on `c` as two dashed lines at ±`level`
 /// across the x extent of its data, the first labelled `label`: the one
 /// mark of every report plot that has an axis for the limit.
@@ -207,7 +213,7 @@ fn mark_limit(c: &mut Chart, label: &str, level: f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &(x, _)| (a.min(x), b.max(x)));
     // No data: the lines have no extent and are left out by `Chart::add`; the legend stays.
     c.add(label, Style::Dashed, 5, vec![(x0, level), (x1, level)]);
-    c.add("(its negative)", Style::Dashed, 5, vec![(x0, -level), (x1, -level)]);
+    c.add(NEGATIVE_LIMIT, Style::Dashed, 5, vec![(x0, -level), (x1, -level)]);
 }
 
 /// For a plot with no axis for the limit: which rows of each run lie beyond
@@ -267,10 +273,38 @@ pub struct Report<'a> {
     pub files: Vec<String>,
 }
 
-fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], col: &str, scale: f64) -> Chart {
+/// One curve of a time plot: a run's column against time in the plot's
+/// unit, about the run's mean for a column whose swing is far below its
+/// value (the film, [`Trace::deviation`]). The SVG and the interactive plot
+/// draw the same curves from it.
+struct Curve {
+    label: String,
+    color: usize,
+    run: usize,
+    column: &'static str,
+    scale: f64,
+    about_mean: bool,
+}
+
+impl Curve {
+    /// Its points for the SVG, thinned to [`MAX_POINTS`].
+    fn points(&self, runs: &[(Trace, PathBuf)]) -> Vec<(f64, f64)> {
+        let tr = &runs[self.run].0;
+        if self.about_mean {
+            tr.deviation(self.column, self.scale)
+        } else {
+            tr.series(self.column, self.scale)
+        }
+    }
+}
+
+/// The time plots, by file: drawn as SVG and interactively.
+const TIME_PLOTS: [&str; 4] = ["vertical.svg", "horizontal.svg", "film.svg", "force.svg"];
+
+fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], curves: &[Curve]) -> Chart {
     let mut c = Chart::new(title, "time t (s)", unit);
-    for (i, (tr, _)) in runs.iter().enumerate() {
-        c.add(&tr.label, Style::Line, i, tr.series(col, scale));
+    for l in curves {
+        c.add(&l.label, Style::Line, l.color, l.points(runs));
     }
     c
 }
@@ -378,12 +412,46 @@ pub const FILES: &[&str] = &[
 ];
 
 impl Report<'_> {
+    /// The curves of the time plot `file` (one of [`TIME_PLOTS`]; none for another).
+    fn curves(&self, file: &str) -> Vec<Curve> {
+        let line = |label: String, color, run, column, scale, about_mean| Curve {
+            label,
+            color,
+            run,
+            column,
+            scale,
+            about_mean,
+        };
+        let runs = self.runs.iter().enumerate();
+        match file {
+            "vertical.svg" => runs.map(|(i, (tr, _))| line(tr.label.clone(), i, i, "y_m", 1e3, false)).collect(),
+            "horizontal.svg" => runs.map(|(i, (tr, _))| line(tr.label.clone(), i, i, "x_m", 1e6, false)).collect(),
+            "film.svg" => runs
+                .map(|(i, (tr, _))| {
+                    let label = format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean(tr.col("z_m")));
+                    line(label, i, i, "z_m", 1e9, true)
+                })
+                .collect(),
+            // Only a run whose board commanded a force.
+            "force.svg" => runs
+                .filter(|(_, (tr, _))| tr.col("u_cmd_n").iter().any(|&u| u != 0.0))
+                .flat_map(|(i, (tr, _))| {
+                    [
+                        line(format!("{}: applied u_y", tr.label), i, i, "u_y_n", 1e-3, false),
+                        line(format!("{}: command", tr.label), i + 2, i, "u_cmd_n", 1e-3, false),
+                    ]
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
     /// The charts, by file name (each one of [`FILES`]), with a caption each.
     pub fn charts(&self) -> Vec<(&'static str, String, Chart)> {
         let runs = &self.runs;
         let beyond = self.limits.as_ref().map_or_else(String::new, |l| beyond_rows(runs, l.vertical.velocity_m_s));
-        let mut vertical = time_chart("Vertical displacement", "y (mm)", runs, "y_m", 1e3);
-        let mut horizontal = time_chart("Horizontal displacement", "x (µm)", runs, "x_m", 1e6);
+        let mut vertical = time_chart("Vertical displacement", "y (mm)", runs, &self.curves("vertical.svg"));
+        let mut horizontal = time_chart("Horizontal displacement", "x (µm)", runs, &self.curves("horizontal.svg"));
         if let Some(Limits { vertical: v, horizontal: h, sigma_rad_s: (sx, sy) }) = &self.limits {
             mark_limit(&mut vertical, &v.amplitude_label(*sy, 1e3, "mm"), 1e3 * v.amplitude_m(*sy));
             mark_limit(&mut horizontal, &h.amplitude_label(*sx, 1e6, "µm"), 1e6 * h.amplitude_m(*sx));
@@ -391,14 +459,11 @@ impl Report<'_> {
         let mut out = vec![
             ("vertical.svg", "Vertical roll displacement y".to_owned(), vertical),
             ("horizontal.svg", "Horizontal roll displacement x".to_owned(), horizontal),
-            ("film.svg", format!("Entry film thickness z (Eq. 10), as its deviation from the run's mean.{beyond}"), {
-                let mut c = Chart::new("Lubricant film at the entry, about its mean", "time t (s)", "z − z̄ (nm)");
-                for (i, (tr, _)) in runs.iter().enumerate() {
-                    let label = format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean(tr.col("z_m")));
-                    c.add(&label, Style::Line, i, tr.deviation("z_m", 1e9));
-                }
-                c
-            }),
+            (
+                "film.svg",
+                format!("Entry film thickness z (Eq. 10), as its deviation from the run's mean.{beyond}"),
+                time_chart("Lubricant film at the entry, about its mean", "z − z̄ (nm)", runs, &self.curves("film.svg")),
+            ),
         ];
         if let Some(gap) = &self.gap {
             out.push((
@@ -409,14 +474,10 @@ impl Report<'_> {
         }
         let mut phase = Chart::new("Phase portrait, last quarter of the run", "y (mm)", "ẏ (mm/s)");
         let mut poincare = Chart::new("Poincaré section at the drive period, last half", "y (mm)", "ẏ (mm/s)");
-        let mut force = Chart::new("Actuator force", "time t (s)", "force (kN)");
+        let force = time_chart("Actuator force", "force (kN)", runs, &self.curves("force.svg"));
         for (i, (tr, _)) in runs.iter().enumerate() {
             phase.add(&tr.label, Style::Line, i, tr.phase());
             poincare.add(&tr.label, Style::Dots, i, tr.poincare(self.drive_rad_s));
-            if tr.col("u_cmd_n").iter().any(|&u| u != 0.0) {
-                force.add(&format!("{}: applied u_y", tr.label), Style::Line, i, tr.series("u_y_n", 1e-3));
-                force.add(&format!("{}: command", tr.label), Style::Line, i + 2, tr.series("u_cmd_n", 1e-3));
-            }
         }
         if let Some(l) = &self.limits {
             for c in [&mut phase, &mut poincare] {
@@ -480,13 +541,16 @@ impl Report<'_> {
         let mut html = String::new();
         let _ = write!(
             html,
-            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}td,th{{border-bottom:1px solid #ddd;padding:4px 10px;text-align:left}}figure{{margin:2em 0}}img{{max-width:100%}}</style></head>\n<body><h1>{t}</h1>\n<table>\n",
-            t = html_escape(&self.title)
+            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}td,th{{border-bottom:1px solid #ddd;padding:4px 10px;text-align:left}}figure{{margin:2em 0}}img{{max-width:100%}}</style>\n{head}</head>\n<body><h1>{t}</h1>\n<table>\n",
+            t = html_escape(&self.title),
+            head = interactive::HEAD,
         );
         for (k, v) in &self.summary {
             let _ = writeln!(html, "<tr><th>{}</th><td>{}</td></tr>", html_escape(k), html_escape(v));
         }
         html.push_str("</table>\n");
+        let axis = interactive::TimeAxis::new(&self.runs);
+        let mut plots = Vec::new();
         for (file, caption, chart) in self.charts() {
             // The run folder checked these names before the run (a user's file of another would be overwritten).
             if !FILES.contains(&file) {
@@ -495,18 +559,25 @@ impl Report<'_> {
             let path = dir.join(file);
             chart.write(&path)?;
             written.push(path);
-            let _ = writeln!(
-                html,
-                "<figure><img src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>",
-                c = html_escape(&caption)
-            );
+            let c = html_escape(&caption);
+            if TIME_PLOTS.contains(&file) {
+                let plot = interactive::Plot::new(file, &chart, &self.curves(file), &self.runs, &axis);
+                html.push_str(&plot.figure(&c));
+                plots.push(plot);
+            } else {
+                let _ = writeln!(html, "<figure><img src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>");
+            }
         }
         html.push_str("<h2>Files</h2>\n<ul>\n");
         let traces = self.runs.iter().filter_map(|(_, p)| p.file_name().map(|n| n.to_string_lossy().into_owned()));
         for f in self.files.iter().cloned().chain(traces) {
             let _ = writeln!(html, "<li><a href=\"{f}\">{f}</a></li>", f = html_escape(&f));
         }
-        html.push_str("</ul>\n</body></html>\n");
+        html.push_str("</ul>\n");
+        if !plots.is_empty() {
+            html.push_str(&interactive::scripts(&axis, &plots));
+        }
+        html.push_str("</body></html>\n");
         let index = dir.join("index.html");
         AtomicFile::write_all(&index, &html)?;
         written.push(index);

@@ -1,7 +1,9 @@
 //! Helpers of the workspace-level tests in `tests/tests/`: the binaries,
-//! unique iceoryx2 prefixes with their teardown, and process lookups; and the
-//! properties the fuzz targets check ([`fuzz`]).
+//! unique iceoryx2 prefixes with their teardown, and process lookups; the
+//! properties the fuzz targets check ([`fuzz`]); and headless Chromium over
+//! its DevTools protocol ([`chromium`]).
 
+pub mod chromium;
 pub mod fuzz;
 pub mod laws;
 

@@ -205,17 +205,7 @@ fn simulate_report_over_iceoryx2_has_the_latency_histogram() {
 
 #[test]
 fn the_report_opens_in_headless_chromium_without_console_errors() {
-    let chromium = ["chromium", "chromium-browser"]
-        .into_iter()
-        .find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()));
-    let Some(chromium) = chromium else {
-        assert!(
-            std::env::var_os("MILL_REQUIRE_CHROMIUM").is_none(),
-            "chromium is required here (apt-get install chromium)"
-        );
-        eprintln!("skipped: chromium is not installed (CI installs it)");
-        return;
-    };
+    let Some(chromium) = tests::chromium::find() else { return };
     let dir = tempfile::tempdir().unwrap();
     run_report(dir.path());
     let shot = dir.path().join("screenshot.png");
@@ -240,4 +230,117 @@ fn the_report_opens_in_headless_chromium_without_console_errors() {
         "a screenshot of a page with plots ({} bytes)",
         png.len()
     );
+}
+
+/// Columns `names` of a trace CSV, parsed.
+fn trace_columns(path: &Path, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at: Vec<usize> = names.iter().map(|n| header.iter().position(|h| h == n).unwrap()).collect();
+    let mut columns = vec![Vec::new(); names.len()];
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        for (c, &i) in columns.iter_mut().zip(&at) {
+            c.push(fields[i].parse().unwrap());
+        }
+    }
+    columns
+}
+
+/// What a person does with the report's time plots, in headless Chromium
+/// over its DevTools protocol: every time plot is drawn; a drag across the
+/// vertical plot zooms its time axis to the span dragged; the legend at a
+/// time reads both traces' values at that row (the plotted numbers are
+/// the trace's, bit for bit; the legend's to its six digits); a
+/// double-click shows the whole run again; and nothing reaches the console.
+#[test]
+fn the_reports_time_plots_zoom_and_read_off_the_traces_values_in_headless_chromium() {
+    let Some(chromium) = tests::chromium::find() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    run_report(dir.path());
+    let [t, y_off] =
+        <[Vec<f64>; 2]>::try_from(trace_columns(&dir.path().join("trace-off.csv"), &["t_s", "y_m"])).unwrap();
+    let [t_on, y_on] =
+        <[Vec<f64>; 2]>::try_from(trace_columns(&dir.path().join("trace-on.csv"), &["t_s", "y_m"])).unwrap();
+    assert_eq!(t, t_on, "the runs share their times");
+    let profile = tempfile::tempdir().unwrap();
+    let url = format!("file://{}", dir.path().join("index.html").display());
+    let mut page = tests::chromium::Page::open(chromium, profile.path(), &url, (1100, 900));
+    page.wait_for("document.body?.dataset.plots === 'ready'", std::time::Duration::from_secs(30));
+    assert_eq!(page.eval("Object.keys(millPlots)"), serde_json::json!(["vertical", "horizontal", "film", "force"]));
+    for id in ["vertical", "horizontal", "film", "force"] {
+        let drawn = page.eval(&format!(
+            "(() => {{ const c = document.querySelector('#plot-{id} canvas'); return c !== null && c.width > 0 && c.height > 0; }})()"
+        ));
+        assert_eq!(drawn, true, "{id}: a canvas");
+    }
+    // The vertical plot in view: its time axis and its plotting area in
+    // the page's pixels. As text: the protocol's JSON may round a number
+    // (Rust's parse of JavaScript's String(v) does not).
+    let geometry = |page: &mut tests::chromium::Page| -> [f64; 6] {
+        let v = page.eval(
+            "(() => { const u = millPlots.vertical; u.over.scrollIntoView({block: 'center'}); \
+             const r = u.over.getBoundingClientRect(); \
+             return [u.scales.x.min, u.scales.x.max, r.left, r.top, r.width, r.height].map(String); })()",
+        );
+        let text: Vec<String> = serde_json::from_value(v).unwrap();
+        <[f64; 6]>::try_from(text.iter().map(|s| s.parse().unwrap()).collect::<Vec<f64>>()).unwrap()
+    };
+    let [min, max, left, top, width, height] = geometry(&mut page);
+    assert_eq!((min, max), (t[0], *t.last().unwrap()), "the whole run at first");
+    assert_eq!(page.eval("millPlots.vertical.data[0].length"), t.len(), "every row of a short run");
+    // Drag from row 1000 to row 1040 (4 ms of 0.4 s).
+    let (k0, k1, k) = (1000, 1040, 1021);
+    let pixel = |page: &mut tests::chromium::Page, time: f64| -> f64 {
+        left + page.eval(&format!("millPlots.vertical.valToPos({time:?}, 'x')")).as_f64().unwrap()
+    };
+    let (x0, x1, y) = (pixel(&mut page, t[k0]), pixel(&mut page, t[k1]), top + height / 2.0);
+    page.mouse("mousePressed", (x0, y), true);
+    for i in 1..=4 {
+        page.mouse("mouseMoved", (x0 + (x1 - x0) * f64::from(i) / 4.0, y), true);
+    }
+    page.mouse("mouseReleased", (x1, y), false);
+    page.wait_for(
+        &format!("millPlots.vertical.scales.x.max < {:?}", t[t.len() / 2]),
+        std::time::Duration::from_secs(10),
+    );
+    let [zmin, zmax, ..] = geometry(&mut page);
+    // To a pixel and a half of the whole run's axis, where the drag was drawn.
+    let px = (max - min) / width;
+    assert!(
+        (zmin - t[k0]).abs() < 1.5 * px && (zmax - t[k1]).abs() < 1.5 * px,
+        "zoomed to {zmin}..{zmax}, dragged {}..{}",
+        t[k0],
+        t[k1]
+    );
+    let range = page.eval("document.getElementById('range-vertical').textContent");
+    assert!(range.as_str().unwrap().starts_with(&format!("Showing t = {zmin:.4} s to {zmax:.4} s:")), "{range}");
+    // The cursor at row k's time: the legend reads row k of both traces.
+    let xk = pixel(&mut page, t[k]);
+    page.mouse("mouseMoved", (xk, y), false);
+    let read = page.eval(&format!(
+        "(() => {{ const u = millPlots.vertical, i = u.cursor.idx; return {{ i, exact: \
+         [u.data[0][i] === {:?}, u.data[1][i] === {:?}, u.data[2][i] === {:?}], \
+         legend: [...u.root.querySelectorAll('.u-legend .u-value')].map((e) => e.textContent) }}; }})()",
+        t[k],
+        1e3 * y_off[k],
+        1e3 * y_on[k]
+    ));
+    assert_eq!(read["i"], k, "{read}");
+    assert_eq!(read["exact"], serde_json::json!([true, true, true]), "the plotted numbers are the trace's: {read}");
+    let legend: Vec<&str> = read["legend"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(legend[0], format!("{:.4} s", t[k]), "{legend:?}");
+    for (text, y_m) in legend[1..].iter().zip([y_off[k], y_on[k]]) {
+        let (shown, mm) = (text.parse::<f64>().unwrap(), 1e3 * y_m);
+        assert!((shown - mm).abs() <= 5e-6 * mm.abs(), "legend {text} for {mm} mm");
+    }
+    // A double-click: the whole run again.
+    page.double_click((xk, y));
+    page.wait_for(
+        &format!("millPlots.vertical.scales.x.max === {:?}", t[t.len() - 1]),
+        std::time::Duration::from_secs(10),
+    );
+    assert_eq!(geometry(&mut page)[..2], [min, max]);
+    assert!(page.console.is_empty(), "console: {:#?}", page.console);
 }

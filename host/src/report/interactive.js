@@ -17,14 +17,18 @@
   // Six significant digits read well; the plotted value keeps all of its own.
   const reading = (v) => (v == null ? "—" : v.toPrecision(6));
   // Tick labels with the decimals their step needs (uPlot's own stop at
-  // three, and a plot in µm of a motion of 0.4 µm would read 0, 0, 0),
-  // scientific below 1e-4 as the SVGs' are.
+  // three: a motion of 0.4 µm in µm would read 0, 0, 0), scientific past
+  // six decimals with the digits that tell the ticks apart (a zoom into
+  // 4 ms at t = 0.1 s steps by 2.5e-4 s: 0.10025, not 1.00e-1 again).
   const ticks = (u, splits, axis, space, step) => {
     let d = 0;
-    while (d < 12 && Math.abs(step * 10 ** d - Math.round(step * 10 ** d)) > 1e-6 * step * 10 ** d) d++;
+    while (d < 20 && Math.abs(step * 10 ** d - Math.round(step * 10 ** d)) > 1e-6 * step * 10 ** d) d++;
+    const largest = Math.max(...splits.map(Math.abs));
+    const exponent = largest > 0 ? Math.floor(Math.log10(largest)) : 0;
     return splits.map((v) => {
       const at = Math.abs(v) < 1e-9 * step ? 0 : v;
-      return d > 4 ? at.toExponential(2) : at.toFixed(d);
+      if (at === 0) return "0";
+      return d <= 6 ? at.toFixed(d) : at.toExponential(Math.min(20, Math.max(1, d + exponent)));
     });
   };
   const plots = {};

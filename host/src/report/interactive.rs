@@ -228,3 +228,118 @@ pub fn scripts(axis: &TimeAxis, plots: &[Plot]) -> String {
          <script type=\"application/json\" id=\"mill-plot-data\">{data}</script>\n<script>{PAGE_JS}</script>\n"
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::TraceRow;
+
+    /// A trace with rows at `times`, y = 1e-4·(row + 1) m and x not a
+    /// number in its second row.
+    fn trace(times: &[f64]) -> Trace {
+        let mut text = TraceRow::COLUMNS.join(",");
+        for (i, t) in times.iter().enumerate() {
+            let row: Vec<String> = TraceRow::COLUMNS
+                .iter()
+                .map(|c| match *c {
+                    "t_s" => format!("{t:?}"),
+                    "y_m" => format!("{:?}", 1e-4 * (i + 1) as f64),
+                    "x_m" if i == 1 => "NaN".into(),
+                    _ => "0.0".into(),
+                })
+                .collect();
+            text.push('\n');
+            text.push_str(&row.join(","));
+        }
+        Trace::parse(&text, "run").unwrap()
+    }
+
+    fn curve(run: usize, column: &'static str) -> Curve {
+        Curve { label: format!("run {run}"), color: run, run, column, scale: 1e3, about_mean: false }
+    }
+
+    /// Runs with other times share the union of them, each curve none
+    /// where its run has no row; a value that is not a number is none too.
+    #[test]
+    fn runs_with_other_times_share_their_union_each_curve_empty_where_it_has_no_row() {
+        let runs = vec![(trace(&[0.0, 0.1, 0.2]), PathBuf::new()), (trace(&[0.1, 0.15, 0.2, 0.3]), PathBuf::new())];
+        let axis = TimeAxis::new(&runs);
+        assert_eq!(axis.t, [0.0, 0.1, 0.15, 0.2, 0.3]);
+        assert_eq!(axis.step, 1);
+        let chart = Chart::new("t", "time t (s)", "y (mm)");
+        let plot = Plot::new("vertical.svg", &chart, &[curve(0, "y_m"), curve(1, "y_m")], &runs, &axis);
+        let values: Vec<&[Option<f64>]> = plot.lines.iter().map(|l| l.values.as_slice()).collect();
+        let mm = |rows: f64| Some(1e3 * (1e-4 * rows));
+        assert_eq!(values[0], [mm(1.0), mm(2.0), None, mm(3.0), None]);
+        assert_eq!(values[1], [None, mm(1.0), mm(2.0), mm(3.0), mm(4.0)]);
+        let x = Plot::new("horizontal.svg", &chart, &[curve(0, "x_m")], &runs, &axis);
+        assert_eq!(x.lines[0].values, [Some(0.0), None, None, Some(0.0), None]);
+        let json = data(&axis, &[plot, x]);
+        let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert_eq!(doc["plots"][1]["series"][0]["values"], serde_json::json!([0.0, null, null, 0.0, null]));
+        // Each number as Rust's shortest round-trip text: JavaScript reads the same f64.
+        assert!(json.contains(&format!("{:?}", 1e3 * (1e-4 * 3.0))), "{json}");
+    }
+
+    /// A long run is every n-th row, at most MAX_ROWS, each time a row's.
+    #[test]
+    fn a_long_run_keeps_every_nth_row_and_at_most_max_rows() {
+        let times: Vec<f64> = (0..2 * MAX_ROWS + 1).map(|i| i as f64 * 1e-4).collect();
+        let runs = vec![(trace(&times), PathBuf::new())];
+        let axis = TimeAxis::new(&runs);
+        assert_eq!(axis.step, 3);
+        assert!(axis.t.len() <= MAX_ROWS && axis.t.len() > MAX_ROWS / 2, "{}", axis.t.len());
+        assert!(axis.t.iter().zip(times.iter().step_by(3)).all(|(a, b)| a == b));
+        assert!(axis.rows[0].iter().enumerate().all(|(i, r)| *r == Some(3 * i)));
+    }
+
+    /// The same runs make the same page, byte for byte, with a plot per
+    /// time plot and the SVG embedded in each.
+    #[test]
+    fn the_same_runs_make_the_same_page() {
+        let times: Vec<f64> = (0..500).map(|i| f64::from(i) * 1e-4).collect();
+        let pages: Vec<String> = (0..2)
+            .map(|_| {
+                let dir = tempfile::tempdir().unwrap();
+                let report = super::super::Report {
+                    title: "t".into(),
+                    summary: vec![],
+                    runs: vec![(trace(&times), dir.path().join("trace.csv"))],
+                    drive_rad_s: 1129.0,
+                    afc: None,
+                    latency: None,
+                    gap: None,
+                    limits: None,
+                    files: vec![],
+                };
+                report.write(dir.path()).unwrap();
+                std::fs::read_to_string(dir.path().join("index.html")).unwrap()
+            })
+            .collect();
+        assert_eq!(pages[0], pages[1]);
+        for id in ["vertical", "horizontal", "film"] {
+            assert!(pages[0].contains(&format!("<div class=\"plot\" id=\"plot-{id}\">")), "{id}");
+            assert!(pages[0].contains(&format!("<img src=\"{id}.svg\"")), "{id}");
+        }
+    }
+
+    /// The chart's limit lines become the plot's, a label and its ± levels;
+    /// no text of a label can end its script early.
+    #[test]
+    fn limits_pair_with_their_negatives_and_no_label_ends_the_script() {
+        let runs = vec![(trace(&[0.0, 1.0]), PathBuf::new())];
+        let axis = TimeAxis::new(&runs);
+        let mut chart = Chart::new("t</script><b>", "time t (s)", "y (mm)");
+        chart.add("limit", Style::Dashed, 5, vec![(0.0, 0.3), (1.0, 0.3)]);
+        chart.add(NEGATIVE_LIMIT, Style::Dashed, 5, vec![(0.0, -0.3), (1.0, -0.3)]);
+        chart.add("another", Style::Dashed, 5, vec![(0.0, 2.0), (1.0, 2.0)]);
+        let plot = Plot::new("vertical.svg", &chart, &[curve(0, "y_m")], &runs, &axis);
+        let limits: Vec<(&str, &[f64])> = plot.limits.iter().map(|l| (l.label.as_str(), l.levels.as_slice())).collect();
+        assert_eq!(limits, [("limit", &[0.3, -0.3][..]), ("another", &[2.0][..])]);
+        let page = scripts(&axis, &[plot]);
+        let data = page.split("id=\"mill-plot-data\">").nth(1).unwrap().split("</script>").next().unwrap();
+        assert!(data.contains(r#""title":"t<\/script><b>""#), "{data}");
+        let doc: serde_json::Value = serde_json::from_str(data).unwrap();
+        assert_eq!(doc["plots"][0]["title"], "t</script><b>");
+    }
+}

@@ -1,7 +1,7 @@
 //! The report of a run: its plots as SVG and an `index.html` that ties them
 //! to the summary and the traces, readable in a browser from the folder (no
 //! server, nothing fetched): the time plots also drawn interactively, to
-//! zoom and read off ([`interactive`]), the SVGs kept for papers.
+//! zoom and read off (`report/interactive.rs`), the SVGs kept for papers.
 
 use std::fmt::Write as _;
 use std::io;

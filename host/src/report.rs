@@ -303,8 +303,8 @@ const TIME_PLOTS: [&str; 4] = ["vertical.svg", "horizontal.svg", "film.svg", "fo
 
 fn time_chart(title: &str, unit: &str, runs: &[(Trace, PathBuf)], curves: &[Curve]) -> Chart {
     let mut c = Chart::new(title, "time t (s)", unit);
-    for l in curves {
-        c.add(&l.label, Style::Line, l.color, l.points(runs));
+    for curve in curves {
+        c.add(&curve.label, Style::Line, curve.color, curve.points(runs));
     }
     c
 }
@@ -414,7 +414,7 @@ pub const FILES: &[&str] = &[
 impl Report<'_> {
     /// The curves of the time plot `file` (one of [`TIME_PLOTS`]; none for another).
     fn curves(&self, file: &str) -> Vec<Curve> {
-        let line = |label: String, color, run, column, scale, about_mean| Curve {
+        let curve = |label: String, color, run, column, scale, about_mean| Curve {
             label,
             color,
             run,
@@ -424,12 +424,12 @@ impl Report<'_> {
         };
         let runs = self.runs.iter().enumerate();
         match file {
-            "vertical.svg" => runs.map(|(i, (tr, _))| line(tr.label.clone(), i, i, "y_m", 1e3, false)).collect(),
-            "horizontal.svg" => runs.map(|(i, (tr, _))| line(tr.label.clone(), i, i, "x_m", 1e6, false)).collect(),
+            "vertical.svg" => runs.map(|(i, (tr, _))| curve(tr.label.clone(), i, i, "y_m", 1e3, false)).collect(),
+            "horizontal.svg" => runs.map(|(i, (tr, _))| curve(tr.label.clone(), i, i, "x_m", 1e6, false)).collect(),
             "film.svg" => runs
                 .map(|(i, (tr, _))| {
                     let label = format!("{}: z̄ = {:.6} µm", tr.label, 1e6 * mean(tr.col("z_m")));
-                    line(label, i, i, "z_m", 1e9, true)
+                    curve(label, i, i, "z_m", 1e9, true)
                 })
                 .collect(),
             // Only a run whose board commanded a force.
@@ -437,8 +437,8 @@ impl Report<'_> {
                 .filter(|(_, (tr, _))| tr.col("u_cmd_n").iter().any(|&u| u != 0.0))
                 .flat_map(|(i, (tr, _))| {
                     [
-                        line(format!("{}: applied u_y", tr.label), i, i, "u_y_n", 1e-3, false),
-                        line(format!("{}: command", tr.label), i + 2, i, "u_cmd_n", 1e-3, false),
+                        curve(format!("{}: applied u_y", tr.label), i, i, "u_y_n", 1e-3, false),
+                        curve(format!("{}: command", tr.label), i + 2, i, "u_cmd_n", 1e-3, false),
                     ]
                 })
                 .collect(),

@@ -157,8 +157,8 @@ impl Page {
     }
 
     /// A mouse event of `kind` (`mousePressed`, `mouseMoved`, `mouseReleased`)
-    /// at the page's (x, y) in CSS pixels, the left button held for a
-    /// press, a release and a move with `held`.
+    /// at (x, y) in the viewport's CSS pixels, of the left button; a move
+    /// with `held` drags (the button down).
     pub fn mouse(&mut self, kind: &str, (x, y): (f64, f64), held: bool) {
         let pressing = kind != "mouseMoved";
         let button = if pressing || held { "left" } else { "none" };

@@ -83,6 +83,9 @@ pub enum SlurmError {
         /// Why.
         source: io::Error,
     },
+    /// The campaign folder's plan cannot be read.
+    #[error("{0}")]
+    Plan(#[from] InputError),
     /// sbatch printed no job id.
     #[error("sbatch answered {0:?}, not a job id")]
     NoJobId(String),

@@ -6,18 +6,24 @@
 //!   each with a stable id (a hash of the resolved scenario, the run and the
 //!   project version: the same case has the same id on every machine);
 //! - [`shard`]: which cases a worker runs (by id, the same split everywhere);
-//! - [`store`]: the campaign folder: the plan, one record per case (written
-//!   atomically; a case with a record is done), the logs;
+//! - [`store`]: the campaign folder: the plan (the campaign, then a line
+//!   per case), the records, the logs;
+//! - [`log`]: the records of each shard, appended to its own log, framed
+//!   and checksummed (a torn last record of a killed worker is told);
 //! - [`merge`]: the records → the result table, byte-identical whatever the
 //!   sharding, and the summary (done, failed, missing, CPU and wall time);
 //! - [`slurm`]: the sbatch script, the submission, the wait;
-//! - [`case`]: one case's run and its time estimate.
+//! - [`case`]: one case's run and its time estimate;
+//! - [`progress`]: cases done, rate and time left, on a terminal or once a
+//!   minute in a log.
 //!
 //! The format and the contracts are in `docs/campaigns.md`.
 
 pub mod case;
 mod error;
+pub mod log;
 pub mod merge;
+pub mod progress;
 pub mod plan;
 pub mod shard;
 pub mod slurm;

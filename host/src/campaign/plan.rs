@@ -90,12 +90,14 @@ pub struct Case {
     pub scenario_file: Option<PathBuf>,
 }
 
-/// A planned campaign.
+/// A campaign: its cases enumerated by index from their blocks, never
+/// held all at once (a grid of a million cases costs its columns).
 #[derive(Clone, Debug)]
 pub struct Campaign {
     /// Its name.
     pub name: String,
-    /// Stable id of the whole campaign: a hash of its cases' ids and fields.
+    /// Stable id of the whole campaign: a hash of its cases' ids and fields
+    /// (empty until [`Campaign::check`] or a stored plan gives it).
     pub id: String,
     /// What each case runs.
     pub kind: RunKind,
@@ -108,8 +110,70 @@ pub struct Campaign {
     /// The override keys of all cases, in order of first appearance (the
     /// table's columns).
     pub keys: Vec<String>,
-    /// Every case.
-    pub cases: Vec<Case>,
+    /// Cases in all.
+    pub count: usize,
+    /// A hash of what the cases are made of (the project version, the
+    /// campaign file, its base scenario), `None` for regress (its
+    /// scenario and golden files are read case by case): a folder planned
+    /// from the same inputs is trusted for its case ids.
+    pub inputs: Option<String>,
+    /// The blocks with the index of their first case.
+    blocks: Vec<(usize, Source)>,
+    /// The base scenario with `[set]` applied.
+    base_scenario: Scenario,
+    /// The campaign file as its errors name it.
+    origin: String,
+}
+
+/// The cases of one block, by index.
+#[derive(Clone, Debug)]
+enum Source {
+    /// The cartesian product of the columns, the last fastest.
+    Grid(Vec<(String, Vec<String>)>),
+    /// The columns element by element.
+    Zip(Vec<(String, Vec<String>)>),
+    /// Explicit override sets.
+    List(Vec<Vec<(String, String)>>),
+    /// Scenario files (regress): name and path.
+    Scenarios(Vec<(String, PathBuf)>),
+}
+
+impl Source {
+    fn len(&self) -> usize {
+        match self {
+            Self::Grid(cols) => cols.iter().map(|c| c.1.len()).product(),
+            Self::Zip(cols) => cols.first().map_or(0, |c| c.1.len()),
+            Self::List(sets) => sets.len(),
+            Self::Scenarios(files) => files.len(),
+        }
+    }
+
+    /// The overrides of case `i` of the block.
+    fn overrides(&self, i: usize) -> Vec<(String, String)> {
+        match self {
+            Self::Grid(cols) => {
+                let mut rest = i;
+                let mut case = vec![(String::new(), String::new()); cols.len()];
+                for (c, (k, v)) in cols.iter().enumerate().rev() {
+                    case[c] = (k.clone(), v[rest % v.len()].clone());
+                    rest /= v.len();
+                }
+                case
+            }
+            Self::Zip(cols) => cols.iter().map(|(k, v)| (k.clone(), v[i].clone())).collect(),
+            Self::List(sets) => sets[i].clone(),
+            Self::Scenarios(files) => vec![("scenario".into(), files[i].0.clone())],
+        }
+    }
+
+    /// The keys its cases set, in order.
+    fn keys(&self) -> Vec<String> {
+        match self {
+            Self::Grid(cols) | Self::Zip(cols) => cols.iter().map(|c| c.0.clone()).collect(),
+            Self::List(sets) => sets.iter().flatten().map(|(k, _)| k.clone()).collect(),
+            Self::Scenarios(_) => vec!["scenario".into()],
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -153,8 +217,8 @@ fn text(v: &toml::Value) -> String {
     v.to_string()
 }
 
-/// The override sets of one block.
-fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Vec<Vec<(String, String)>>, InputError> {
+/// The cases of one block (not a scenarios block), checked for shape.
+fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Source, InputError> {
     let what = |s: &str| bad(origin, format!("cases block {}: {s}", b + 1));
     let given = [block.grid.is_some(), block.zip.is_some(), block.list.is_some(), block.scenarios.is_some()];
     if given.iter().filter(|g| **g).count() != 1 {
@@ -181,17 +245,7 @@ fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Vec<Vec
         if n > limit {
             return Err(what(&format!("a grid of {n} cases is more than {limit}{hint}")));
         }
-        let mut out = Vec::with_capacity(n);
-        for i in 0..n {
-            let mut rest = i;
-            let mut case = vec![(String::new(), String::new()); cols.len()];
-            for (c, (k, v)) in cols.iter().enumerate().rev() {
-                case[c] = (k.clone(), v[rest % v.len()].clone());
-                rest /= v.len();
-            }
-            out.push(case);
-        }
-        return Ok(out);
+        return Ok(Source::Grid(cols));
     }
     if let Some(zip) = &block.zip {
         let cols = columns(zip)?;
@@ -206,22 +260,21 @@ fn expand(origin: &str, b: usize, block: &Block, limit: usize) -> Result<Vec<Vec
                 v.len()
             )));
         }
-        return Ok((0..n).map(|i| cols.iter().map(|(k, v)| (k.clone(), v[i].clone())).collect()).collect());
+        return Ok(Source::Zip(cols));
     }
-    if let Some(list) = &block.list {
-        if list.is_empty() {
-            return Err(what("an empty list"));
-        }
-        return Ok(list
-            .iter()
+    let list = block.list.as_deref().unwrap_or_default();
+    if list.is_empty() {
+        return Err(what("an empty list"));
+    }
+    Ok(Source::List(
+        list.iter()
             .map(|t| {
                 let mut flat = Vec::new();
                 flatten("", &toml::Value::Table(t.clone()), &mut flat);
                 flat.iter().map(|(k, v)| (k.clone(), text(v))).collect()
             })
-            .collect());
-    }
-    Ok(Vec::new())
+            .collect(),
+    ))
 }
 
 /// The scenario files of a folder, sorted by name.
@@ -265,6 +318,10 @@ fn preflight(
     built: &mut std::collections::HashMap<String, Result<(), InputError>>,
 ) -> Result<(), InputError> {
     let plant = format!("{:?}", sc.plant);
+    // Bounded: a grid over plant keys has as many plants as cases.
+    if built.len() >= 256 && !built.contains_key(&plant) {
+        built.clear();
+    }
     built.entry(plant).or_insert_with(|| crate::sim::build_plant(&sc.plant).map(|_| ())).clone()?;
     crate::sim::check_controller_timing(sc)
 }
@@ -273,6 +330,14 @@ impl Campaign {
     /// Reads and plans a campaign file: every case resolved and checked
     /// (exit 2 naming the case and the key when one is bad).
     pub fn load(path: &Path, force: bool) -> Result<Self, InputError> {
+        let mut c = Self::open(path, force)?;
+        c.check(&mut |_| Ok(()))?;
+        Ok(c)
+    }
+
+    /// Reads a campaign file and its blocks, without resolving its cases
+    /// ([`Campaign::check`] does; its `id` is empty until then).
+    pub fn open(path: &Path, force: bool) -> Result<Self, InputError> {
         let origin = path.display().to_string();
         let text = crate::text::read_bounded(path)?;
         let file: File = toml::from_str(&text).map_err(|e| {
@@ -280,17 +345,29 @@ impl Campaign {
             bad(&origin, format!("line {line}: {}", e.message().replace('\n', " ")))
         })?;
         let limit = if force { CASES_FORCED_MAX } else { CASES_MAX };
-        Self::plan(&origin, path.parent().unwrap_or(Path::new(".")), file, limit)
+        let mut c = Self::blocks(&origin, path.parent().unwrap_or(Path::new(".")), file, limit)?;
+        if !matches!(c.kind, RunKind::Regress { .. }) {
+            let mut h = Sha256::new();
+            h.update(env!("CARGO_PKG_VERSION").as_bytes());
+            h.update(text.as_bytes());
+            if let Some(b) = &c.base {
+                h.update(std::fs::read(b).unwrap_or_default());
+            }
+            c.inputs = Some(h.finalize().iter().take(16).map(|b| format!("{b:02x}")).collect());
+        }
+        Ok(c)
     }
 
     /// Plans a campaign given as text of at most `limit` cases (tests,
     /// fuzzing); paths are relative to `dir`.
     pub fn parse(text: &str, origin: &str, dir: &Path, limit: usize) -> Result<Self, InputError> {
         let file: File = toml::from_str(text).map_err(|e| bad(origin, e.message().replace('\n', " ")))?;
-        Self::plan(origin, dir, file, limit)
+        let mut c = Self::blocks(origin, dir, file, limit)?;
+        c.check(&mut |_| Ok(()))?;
+        Ok(c)
     }
 
-    fn plan(origin: &str, dir: &Path, file: File, limit: usize) -> Result<Self, InputError> {
+    fn blocks(origin: &str, dir: &Path, file: File, limit: usize) -> Result<Self, InputError> {
         let h = file.campaign;
         let relative = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { dir.join(p) };
         let axis_sigma = || -> Result<(Axis, String), InputError> {
@@ -346,73 +423,126 @@ impl Campaign {
         if count > limit {
             return Err(bad(origin, format!("{count} cases is more than {limit}{hint}")));
         }
-        let mut cases = Vec::new();
+        let mut blocks = Vec::new();
         let mut keys: Vec<String> = Vec::new();
-        let mut built = std::collections::HashMap::new();
+        let mut count = 0usize;
         for (b, block) in file.cases.iter().enumerate() {
-            if let Some(folder) = &block.scenarios {
+            let source = if let Some(folder) = &block.scenarios {
                 if !matches!(kind, RunKind::Regress { .. }) {
                     return Err(bad(origin, format!("cases block {}: scenarios = … is for run = \"regress\"", b + 1)));
                 }
-                for path in scenario_files(origin, &relative(folder))? {
-                    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-                    let sc = Scenario::load(Some(&path), &[])
-                        .map_err(|e| bad(origin, format!("case {} ({name}): {e}", cases.len() + 1)))?;
-                    if !keys.iter().any(|k| k == "scenario") {
-                        keys.push("scenario".into());
-                    }
-                    preflight(&sc, &mut built)
-                        .map_err(|e| bad(origin, format!("case {} ({name}): {e}", cases.len() + 1)))?;
-                    let golden = match &kind {
-                        RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
-                        _ => None,
-                    };
-                    let id = case_id(&kind, &sc, golden.as_deref());
-                    cases.push(Case {
-                        index: cases.len(),
-                        id,
-                        overrides: vec![("scenario".into(), name)],
-                        scenario_file: Some(path),
-                    });
-                }
-                continue;
-            }
-            if matches!(kind, RunKind::Regress { .. }) {
+                let files = scenario_files(origin, &relative(folder))?;
+                Source::Scenarios(
+                    files
+                        .into_iter()
+                        .map(|p| (p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(), p))
+                        .collect(),
+                )
+            } else if matches!(kind, RunKind::Regress { .. }) {
                 return Err(bad(origin, format!("cases block {}: run = \"regress\" takes scenarios = FOLDER", b + 1)));
+            } else {
+                expand(origin, b, block, limit)?
+            };
+            if count + source.len() > limit {
+                return Err(bad(origin, format!("more than {limit} cases{hint}")));
             }
-            for overrides in expand(origin, b, block, limit)? {
-                if cases.len() >= limit {
-                    let hint = if limit < CASES_FORCED_MAX { " (--force allows up to 10000000)" } else { "" };
-                    return Err(bad(origin, format!("more than {limit} cases{hint}")));
+            for k in source.keys() {
+                if !keys.contains(&k) {
+                    keys.push(k);
                 }
-                let mut sc = base_scenario.clone();
-                for (k, v) in &overrides {
-                    sc.apply_set(&format!("{k}={v}"))
-                        .map_err(|e| bad(origin, format!("case {} (cases block {}): {e}", cases.len() + 1, b + 1)))?;
-                    if !keys.contains(k) {
-                        keys.push(k.clone());
-                    }
-                }
-                preflight(&sc, &mut built)
-                    .map_err(|e| bad(origin, format!("case {} (cases block {}): {e}", cases.len() + 1, b + 1)))?;
-                let id = case_id(&kind, &sc, None);
-                cases.push(Case { index: cases.len(), id, overrides, scenario_file: None });
             }
+            let n = source.len();
+            blocks.push((count, source));
+            count += n;
         }
-        if let Some((a, b)) = duplicate(&cases) {
-            return Err(bad(origin, format!("cases {} and {} are the same case (id {})", a + 1, b + 1, cases[a].id)));
+        Ok(Self {
+            name: h.name,
+            id: String::new(),
+            kind,
+            fields: h.fields,
+            base,
+            sets,
+            keys,
+            count,
+            inputs: None,
+            blocks,
+            base_scenario,
+            origin: origin.to_string(),
+        })
+    }
+
+    /// Case `index` resolved: the case (with its id) and its scenario. The
+    /// error names the case and its block.
+    pub fn resolve(&self, index: usize) -> Result<(Case, Scenario), InputError> {
+        let b = self.blocks.partition_point(|(start, _)| *start <= index).saturating_sub(1);
+        let (start, source) = self
+            .blocks
+            .get(b)
+            .filter(|(start, s)| index - start < s.len())
+            .ok_or_else(|| InputError(format!("case {}: the campaign has {} cases", index + 1, self.count)))?;
+        let overrides = source.overrides(index - start);
+        if let Source::Scenarios(files) = source {
+            let (name, path) = &files[index - start];
+            let sc = Scenario::load(Some(path), &[]).map_err(|e| InputError(format!("case {} ({name}): {e}", index + 1)))?;
+            let golden = match &self.kind {
+                RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
+                _ => None,
+            };
+            let id = case_id(&self.kind, &sc, golden.as_deref());
+            return Ok((Case { index, id, overrides, scenario_file: Some(path.clone()) }, sc));
         }
-        let mut h2 = Sha256::new();
-        h2.update(h.name.as_bytes());
-        for f in &h.fields {
-            h2.update(f.as_bytes());
-            h2.update([0]);
+        let mut sc = self.base_scenario.clone();
+        for (k, v) in &overrides {
+            sc.apply_set(&format!("{k}={v}"))
+                .map_err(|e| InputError(format!("case {} (cases block {}): {e}", index + 1, b + 1)))?;
         }
-        for c in &cases {
-            h2.update(c.id.as_bytes());
+        let id = case_id(&self.kind, &sc, None);
+        Ok((Case { index, id, overrides, scenario_file: None }, sc))
+    }
+
+    /// Case `index` with its id.
+    pub fn case(&self, index: usize) -> Result<Case, InputError> {
+        self.resolve(index).map(|(case, _)| case)
+    }
+
+    /// Resolves and checks every case in plan order, calling `visit` with
+    /// each, and gives the campaign its id. Memory: 8 bytes a case (the ids,
+    /// to find two cases that are the same).
+    pub fn check(&mut self, visit: &mut dyn FnMut(&Case) -> Result<(), InputError>) -> Result<(), InputError> {
+        let origin = |e: InputError| bad(&self.origin, e.0);
+        let mut built = std::collections::HashMap::new();
+        let mut ids = Vec::with_capacity(self.count);
+        let mut h = Sha256::new();
+        h.update(self.name.as_bytes());
+        for f in &self.fields {
+            h.update(f.as_bytes());
+            h.update([0]);
         }
-        let id = h2.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
-        Ok(Self { name: h.name, id, kind, fields: h.fields, base, sets, keys, cases })
+        for index in 0..self.count {
+            let (case, sc) = self.resolve(index).map_err(origin)?;
+            preflight(&sc, &mut built).map_err(|e| {
+                let b = self.blocks.partition_point(|(start, _)| *start <= index);
+                match &case.scenario_file {
+                    Some(_) => origin(InputError(format!("case {} ({}): {e}", index + 1, case.overrides[0].1))),
+                    None => origin(InputError(format!("case {} (cases block {b}): {e}", index + 1))),
+                }
+            })?;
+            h.update(case.id.as_bytes());
+            ids.push(u64::from_str_radix(&case.id, 16).unwrap_or(0));
+            visit(&case)?;
+        }
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            let id = format!("{:016x}", w[0]);
+            let same: Vec<usize> =
+                (0..self.count).filter(|&i| self.case(i).is_ok_and(|c| c.id == id)).take(2).collect();
+            return Err(bad(
+                &self.origin,
+                format!("cases {} and {} are the same case (id {id})", same[0] + 1, same.get(1).map_or(0, |b| b + 1)),
+            ));
+        }
+        self.id = h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
+        Ok(())
     }
 
     /// The resolved scenario of a case.
@@ -446,11 +576,4 @@ fn block_size(block: &Block) -> usize {
         return lengths(zip).first().copied().unwrap_or(0);
     }
     block.list.as_ref().map_or(0, Vec::len)
-}
-
-/// Two cases with the same id (the same scenario twice).
-fn duplicate(cases: &[Case]) -> Option<(usize, usize)> {
-    let mut ids: Vec<(&str, usize)> = cases.iter().map(|c| (c.id.as_str(), c.index)).collect();
-    ids.sort_unstable();
-    ids.windows(2).find(|w| w[0].0 == w[1].0).map(|w| (w[0].1.min(w[1].1), w[0].1.max(w[1].1)))
 }

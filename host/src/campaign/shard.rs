@@ -64,7 +64,12 @@ impl Shard {
 
     /// Whether the case with this id is this shard's.
     pub fn owns(&self, id: &str) -> bool {
-        u64::from_str_radix(id.get(..16).unwrap_or(id), 16).unwrap_or(0) % self.count == self.index
+        Self::of(id, self.count) == self.index
+    }
+
+    /// The index of the shard of `count` that owns the case with this id.
+    pub fn of(id: &str, count: u64) -> u64 {
+        u64::from_str_radix(id.get(..16).unwrap_or(id), 16).unwrap_or(0) % count
     }
 }
 

@@ -10,8 +10,9 @@ use std::process::Command;
 use std::time::Duration;
 
 pub use super::error::SlurmError;
-use super::store::Store;
+use super::store::{Judged, Judgements, Store};
 use super::{Campaign, Shard};
+use crate::scenario::InputError;
 
 /// How to submit.
 #[derive(Clone, Debug)]
@@ -65,7 +66,7 @@ pub fn script(c: &Campaign, file: &Path, dir: &Path, exe: &Path, o: &SubmitOptio
         "# mill-host campaign {:?} (id {}), {} cases in {} shards.\n",
         c.name,
         c.id,
-        c.cases.len(),
+        c.count,
         o.array_tasks
     ));
     s.push_str("# Submitted by `mill-host campaign submit` as: sbatch --array=SHARDS%M THIS_FILE\n");
@@ -94,16 +95,18 @@ pub fn script(c: &Campaign, file: &Path, dir: &Path, exe: &Path, o: &SubmitOptio
     s
 }
 
-/// The shards of `n` that still have a case without a record.
-pub fn shards_to_run(c: &Campaign, store: &Store, n: u64) -> Vec<u64> {
-    let mut shards: Vec<u64> = (0..n)
-        .filter(|&i| {
-            let shard = Shard { index: i, count: n };
-            c.cases.iter().any(|case| shard.owns(&case.id) && !store.done(&case.id))
-        })
-        .collect();
-    shards.dedup();
-    shards
+/// The shards of `n` that still have a case without a record (the plan
+/// and the logs streamed once; memory: a flag per shard).
+pub fn shards_to_run(store: &Store, n: u64) -> Result<Vec<u64>, InputError> {
+    let (plan, _) = Store::read_plan(store.dir())?;
+    let mut open = vec![false; n as usize];
+    for j in Judgements::open(store.dir(), &plan, None)? {
+        let (_, case, judged) = j?;
+        if !matches!(judged, Judged::Done(_)) {
+            open[Shard::of(&case.id, n) as usize] = true;
+        }
+    }
+    Ok((0..n).filter(|&i| open[i as usize]).collect())
 }
 
 /// `0-7` for every shard of 8, else `1,3,6`.
@@ -130,7 +133,7 @@ pub fn submit(
     let path: PathBuf = dir.join("campaign.sbatch");
     crate::output::AtomicFile::write_all(&path, &script(c, &file, &dir, exe, o))
         .map_err(|source| SlurmError::Script { path: path.clone(), source })?;
-    let shards = shards_to_run(c, store, o.array_tasks);
+    let shards = shards_to_run(store, o.array_tasks)?;
     if shards.is_empty() {
         return Ok(None);
     }

@@ -1,26 +1,29 @@
 //! The campaign folder:
 //!
 //! ```text
-//! DIR/plan.json           the campaign: its id, fields, columns, every case (written once)
-//! DIR/records/ID.json     one per finished case (atomically: present means done)
-//! DIR/logs/…              one log per worker; the sbatch script and Slurm's output
+//! DIR/plan.jsonl             the campaign (line 1) and its cases, one a line, in plan order (written once)
+//! DIR/records/I-of-N.A.log   the records of shard I of N, attempt A (framed: `log`)
+//! DIR/records/claims         one byte per case: who runs it, and done
+//! DIR/logs/…                 one log per worker; the sbatch script and Slurm's output
 //! ```
 //!
 //! Any number of workers on any number of machines may share the folder (a
 //! shared file system): the plan is written once (the first worker links
-//! it into place, the others check theirs against it), each record by the
-//! one worker whose shard owns the case.
+//! it into place, the others check theirs against it), each log by one
+//! worker. A folder of the layout before shard logs (`plan.json`, one
+//! `records/ID.json` per case) still merges ([`super::merge`]).
 
-use std::io::Write;
+use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Campaign, CampaignError, Record};
+use super::log::{self, Claims, Records, ShardLog};
+use super::{Campaign, CampaignError, Record, Shard};
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
-/// The plan as the folder keeps it.
+/// The campaign as line 1 of `plan.jsonl` keeps it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StoredPlan {
     /// Campaign id.
@@ -35,8 +38,10 @@ pub struct StoredPlan {
     pub fields: Vec<String>,
     /// The override columns.
     pub keys: Vec<String>,
-    /// Every case: id and overrides, in plan order.
-    pub cases: Vec<StoredCase>,
+    /// Cases in all (one line each after this one).
+    pub cases: usize,
+    /// The hash of the campaign's inputs ([`Campaign::inputs`]).
+    pub inputs: Option<String>,
 }
 
 /// One case of the stored plan.
@@ -49,7 +54,7 @@ pub struct StoredCase {
 }
 
 impl StoredPlan {
-    /// The plan of a campaign.
+    /// The plan of a checked campaign.
     pub fn of(c: &Campaign) -> Self {
         Self {
             id: c.id.clone(),
@@ -58,16 +63,55 @@ impl StoredPlan {
             run: c.kind.word().into(),
             fields: c.fields.clone(),
             keys: c.keys.clone(),
-            cases: c
-                .cases
-                .iter()
-                .map(|case| StoredCase {
-                    id: case.id.clone(),
-                    values: c.keys.iter().map(|k| c.override_of(case, k).to_string()).collect(),
-                })
-                .collect(),
+            cases: c.count,
+            inputs: c.inputs.clone(),
         }
     }
+}
+
+impl StoredCase {
+    /// A case as its plan line keeps it.
+    pub fn of(c: &Campaign, case: &super::Case) -> Self {
+        Self { id: case.id.clone(), values: c.keys.iter().map(|k| c.override_of(case, k).to_string()).collect() }
+    }
+
+}
+
+/// The cases of `plan.jsonl`, streamed in plan order.
+pub struct CaseLines {
+    lines: std::io::Lines<BufReader<std::fs::File>>,
+    path: PathBuf,
+}
+
+impl Iterator for CaseLines {
+    type Item = Result<StoredCase, InputError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        let line = self.lines.next()?;
+        let bad = |why: String| InputError(format!("{}: unreadable plan: {why}", self.path.display()));
+        Some(line.map_err(|e| bad(crate::text::io_reason(&e))).and_then(|l| {
+            let mut cells: Vec<String> = serde_json::from_str(&l).map_err(|e| bad(e.to_string()))?;
+            if cells.is_empty() {
+                return Err(bad("an empty case line".into()));
+            }
+            let id = cells.remove(0);
+            Ok(StoredCase { id, values: cells })
+        }))
+    }
+}
+
+/// The plan a folder of the layout before shard logs keeps (`plan.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LegacyPlan {
+    /// Campaign id.
+    pub id: String,
+    /// Campaign name.
+    pub name: String,
+    /// The collected fields.
+    pub fields: Vec<String>,
+    /// The override columns.
+    pub keys: Vec<String>,
+    /// Every case.
+    pub cases: Vec<StoredCase>,
 }
 
 /// An open campaign folder.
@@ -76,9 +120,10 @@ pub struct Store {
     /// The campaign's id and the number of fields a record collects (what [`judge`] checks).
     campaign: String,
     fields: usize,
+    claims: Claims,
 }
 
-/// A case's record as `run` and `merge` both see it ([`judge`]).
+/// A case's records as `run` and `merge` both see them ([`judge`]).
 #[derive(Debug, PartialEq)]
 pub enum Judged {
     /// A whole record of this case of this campaign, ok or failed: done.
@@ -86,37 +131,99 @@ pub enum Judged {
     /// No record: the case has not run.
     Absent,
     /// A record that merge cannot take, and why (naming the file): `run`
-    /// runs the case again and replaces it.
+    /// runs the case again.
     Refused(String),
 }
 
-/// The one judgement of a case's record, for `run` (what to run) and
-/// `merge` (what to take): a record is done only when it is whole, of case
-/// `id` of campaign `campaign`, `ok` with `fields` fields or `failed`.
-pub fn judge(dir: &Path, campaign: &str, fields: usize, id: &str) -> Judged {
-    let path = dir.join("records").join(format!("{id}.json"));
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Judged::Absent,
-        Err(e) => return Judged::Refused(format!("{}: unreadable ({})", path.display(), crate::text::io_reason(&e))),
-    };
-    let refused = |why: String| Judged::Refused(format!("{}: {why}", path.display()));
-    let r: Record = match serde_json::from_str(&text) {
-        Ok(r) => r,
-        Err(e) => return refused(format!("not a whole record ({e})")),
-    };
+/// The one judgement of a record, for `run` (what to run) and `merge`
+/// (what to take): a record is done only when it is whole, of case `id` of
+/// campaign `campaign`, `ok` with `fields` fields or `failed`; else why not.
+pub fn judge(text: &[u8], campaign: &str, fields: usize, id: &str) -> Result<Record, String> {
+    let r: Record = serde_json::from_slice(text).map_err(|e| format!("not a whole record ({e})"))?;
     if r.id != id {
-        return refused(format!("the record of case {}, not of {id}", r.id));
+        return Err(format!("the record of case {}, not of {id}", r.id));
     }
     if r.campaign != campaign {
-        return refused(format!("a record of campaign id {}, not of this campaign's {campaign}", r.campaign));
+        return Err(format!("a record of campaign id {}, not of this campaign's {campaign}", r.campaign));
     }
     match r.status.as_str() {
-        "ok" if r.fields.len() != fields => {
-            refused(format!("ok with {} fields where the plan collects {fields}", r.fields.len()))
+        "ok" if r.fields.len() != fields => Err(format!("ok with {} fields where the plan collects {fields}", r.fields.len())),
+        "ok" | "failed" => Ok(r),
+        other => Err(format!("status {other:?}, neither \"ok\" nor \"failed\"")),
+    }
+}
+
+/// Every case of a folder with its records judged, in plan order: the
+/// plan's lines and the logs streamed side by side (memory: one cursor per
+/// log and lane). A case with several records (a case run twice) is done
+/// when one of them is; refused only when none is.
+pub struct Judgements {
+    lines: CaseLines,
+    /// The logs' records (their torn tails, after the last case).
+    pub records: Records,
+    index: u64,
+    campaign: String,
+    fields: usize,
+}
+
+impl Judgements {
+    /// The cases of `dir`'s plan, with the records of the logs that can
+    /// hold a case of `shard` (all for `None`).
+    pub fn open(dir: &Path, plan: &StoredPlan, shard: Option<Shard>) -> Result<Self, InputError> {
+        let (_, lines) = Store::read_plan(dir)?;
+        Ok(Self {
+            lines,
+            records: Records::open(&dir.join("records"), shard),
+            index: 0,
+            campaign: plan.id.clone(),
+            fields: plan.fields.len(),
+        })
+    }
+}
+
+impl Iterator for Judgements {
+    type Item = Result<(u64, StoredCase, Judged), InputError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        let case = match self.lines.next()? {
+            Ok(c) => c,
+            Err(e) => return Some(Err(e)),
+        };
+        let index = self.index;
+        self.index += 1;
+        let mut judged = Judged::Absent;
+        for (frame, path) in self.records.take(index) {
+            match judge(&frame.payload, &self.campaign, self.fields, &case.id) {
+                Ok(r) => {
+                    judged = Judged::Done(r);
+                    break;
+                }
+                Err(why) if judged == Judged::Absent => {
+                    judged = Judged::Refused(format!("{}: {why} (the record at byte {})", path.display(), frame.offset))
+                }
+                Err(_) => {}
+            }
         }
-        "ok" | "failed" => Judged::Done(r),
-        other => refused(format!("status {other:?}, neither \"ok\" nor \"failed\"")),
+        Some(Ok((index, case, judged)))
+    }
+}
+
+/// A set of case indices, one bit each.
+pub struct Bits(Vec<u64>);
+
+impl Bits {
+    /// `n` cases, none set.
+    pub fn new(n: usize) -> Self {
+        Self(vec![0; n.div_ceil(64)])
+    }
+    /// Sets case `i`.
+    pub fn set(&mut self, i: u64) {
+        if let Some(w) = self.0.get_mut((i / 64) as usize) {
+            *w |= 1 << (i % 64);
+        }
+    }
+    /// Whether case `i` is set.
+    pub fn get(&self, i: u64) -> bool {
+        self.0.get((i / 64) as usize).is_some_and(|w| w & (1 << (i % 64)) != 0)
     }
 }
 
@@ -141,10 +248,18 @@ pub fn is_full(e: &std::io::Error) -> bool {
 }
 
 impl Store {
-    /// Opens `dir` for the campaign `c`: creates it with the plan, or checks
-    /// that the plan it holds is this campaign's. Refuses a folder that
-    /// holds another campaign or files that are not a campaign's.
-    pub fn create(dir: &Path, c: &Campaign) -> Result<Self, RunError> {
+    /// Opens `dir` for the campaign `c`: creates it with the plan (checking
+    /// every case, `visit`ed as it is), or checks that the plan it holds is
+    /// this campaign's (trusting its case ids when it was planned from the
+    /// same inputs: [`Campaign::inputs`]; each case a worker runs is
+    /// resolved again and compared). Refuses a folder that holds another
+    /// campaign, files that are not a campaign's, or the layout before
+    /// shard logs.
+    pub fn create(
+        dir: &Path,
+        c: &mut Campaign,
+        visit: &mut dyn FnMut(&super::Case) -> Result<(), InputError>,
+    ) -> Result<Self, RunError> {
         std::fs::create_dir_all(dir).map_err(|e| written(dir, e))?;
         // Before the plan is written: a file where a subfolder goes.
         for sub in ["records", "logs"] {
@@ -156,14 +271,20 @@ impl Store {
                 ))));
             }
         }
-        let plan_path = dir.join("plan.json");
-        let plan = StoredPlan::of(c);
+        let plan_path = dir.join("plan.jsonl");
+        if !plan_path.exists() && dir.join("plan.json").exists() {
+            return Err(RunError::Input(InputError(format!(
+                "{}: a campaign folder of the layout before shard logs (plan.json, one record file per case): `mill-host campaign merge {}` still reads it; run the campaign into a new folder to go on",
+                dir.display(),
+                dir.display()
+            ))));
+        }
         if !plan_path.exists() {
             let strangers: Vec<String> = std::fs::read_dir(dir)
                 .map_err(|e| io(dir, e))?
                 .flatten()
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.json"))
+                .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.jsonl"))
                 .collect();
             if !strangers.is_empty() {
                 return Err(RunError::Input(InputError(format!(
@@ -172,24 +293,16 @@ impl Store {
                     strangers.join(", ")
                 ))));
             }
-            // Written aside, then linked into place: of workers starting at
-            // once, one plan wins and the others compare theirs with it.
-            let tmp = dir.join(format!(".plan.json.tmp-{}", std::process::id()));
-            let text = serde_json::to_string_pretty(&plan).unwrap_or_default();
-            if let Err(e) = std::fs::write(&tmp, text) {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(written(&tmp, e));
-            }
-            let linked = std::fs::hard_link(&tmp, &plan_path);
-            let _ = std::fs::remove_file(&tmp);
-            if let Err(e) = linked {
-                if e.kind() != std::io::ErrorKind::AlreadyExists {
-                    return Err(written(&plan_path, e));
-                }
-            }
+            write_plan(dir, c, visit)?;
         }
-        let theirs = Self::read_plan(dir)?;
-        if theirs.id != plan.id && theirs.name == c.name {
+        let (theirs, _) = Self::read_plan(dir)?;
+        let trusted = c.inputs.is_some() && theirs.inputs == c.inputs && theirs.name == c.name;
+        if trusted && c.id.is_empty() {
+            c.id = theirs.id.clone();
+        } else if c.id.is_empty() {
+            c.check(visit)?;
+        }
+        if theirs.id != c.id && theirs.name == c.name {
             // Same name, other cases: say what differs, not the name twice.
             return Err(RunError::Input(InputError(format!(
                 "{}: holds the records of campaign {:?} as planned before (id {}); its cases have changed since (its base scenario, [set], cases or fields: id {} now); give another folder",
@@ -199,7 +312,7 @@ impl Store {
                 c.id
             ))));
         }
-        if theirs.id != plan.id {
+        if theirs.id != c.id {
             return Err(RunError::Input(InputError(format!(
                 "{}: holds the records of campaign {:?} (id {}), not of {:?} (id {}); give another folder",
                 dir.display(),
@@ -212,62 +325,49 @@ impl Store {
         // Only a folder found to be this campaign's gets its subfolders.
         std::fs::create_dir_all(dir.join("records")).map_err(|e| written(dir, e))?;
         std::fs::create_dir_all(dir.join("logs")).map_err(|e| written(dir, e))?;
-        Ok(Self { dir: dir.to_path_buf(), campaign: c.id.clone(), fields: c.fields.len() })
+        let claims = Claims::open(&dir.join("records")).map_err(|e| written(&dir.join("records/claims"), e))?;
+        Ok(Self { dir: dir.to_path_buf(), campaign: c.id.clone(), fields: c.fields.len(), claims })
     }
 
-    /// The plan a campaign folder holds.
-    pub fn read_plan(dir: &Path) -> Result<StoredPlan, InputError> {
-        let path = dir.join("plan.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| {
+    /// The plan a campaign folder holds: the campaign and its case lines.
+    pub fn read_plan(dir: &Path) -> Result<(StoredPlan, CaseLines), InputError> {
+        let path = dir.join("plan.jsonl");
+        let file = std::fs::File::open(&path).map_err(|e| {
             InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::text::io_reason(&e)))
         })?;
-        serde_json::from_str(&text).map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))
+        let mut lines = BufReader::with_capacity(1 << 16, file).lines();
+        let first = lines.next().unwrap_or_else(|| Ok(String::new()));
+        let plan = first
+            .map_err(|e| e.to_string())
+            .and_then(|l| serde_json::from_str::<StoredPlan>(&l).map_err(|e| e.to_string()))
+            .map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))?;
+        Ok((plan, CaseLines { lines, path }))
     }
 
-    /// Whether the case has a record merge will take ([`judge`]).
-    pub fn done(&self, id: &str) -> bool {
-        matches!(judge(&self.dir, &self.campaign, self.fields, id), Judged::Done(_))
+    /// The id of the campaign whose records this folder holds.
+    pub fn campaign(&self) -> &str {
+        &self.campaign
     }
 
-    /// Writes a case's record atomically: aside, then renamed into place.
-    /// Not synced to disk: a record lost or torn by a machine crash does not
-    /// parse, so its case reads as not done and runs again, and a sync per
-    /// record would cost more than a short case (3 ms each measured here).
-    pub fn write(&self, r: &Record) -> Result<(), CampaignError> {
-        let path = self.dir.join("records").join(format!("{}.json", r.id));
-        let tmp = self.dir.join("records").join(format!(".{}.json.tmp-{}", r.id, std::process::id()));
-        let text = serde_json::to_string(r)?;
-        let failed = |source: std::io::Error| {
-            let _ = std::fs::remove_file(&tmp);
-            CampaignError::Record { path: path.clone(), source }
-        };
-        std::fs::write(&tmp, text).map_err(failed)?;
-        std::fs::rename(&tmp, &path).map_err(failed)
+    /// The fields a record of it collects.
+    pub fn fields(&self) -> usize {
+        self.fields
     }
 
-    /// Claims a case for this worker: `None` when another live worker has
-    /// it (or it got its record meanwhile). The claim is an exclusive
-    /// `flock` on `records/.ID.claim`, which the kernel lets go when its
-    /// holder dies, so a killed worker's case is free at once.
-    pub fn claim(&self, id: &str) -> Result<Option<Claim>, CampaignError> {
-        use std::os::fd::AsRawFd;
-        let path = self.dir.join("records").join(format!(".{id}.claim"));
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .map_err(|source| CampaignError::Claim { id: id.to_owned(), path: path.clone(), source })?;
-        // SAFETY: `file` is an open descriptor for the duration of the call.
-        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-            return Ok(None);
-        }
-        // Checked again under the claim: a worker that held it before may
-        // have written the record (its claim goes only after the record).
-        if self.done(id) {
-            return Ok(None);
-        }
-        Ok(Some(Claim { path, _file: file }))
+    /// A new log of this worker's shard, for `lanes` threads.
+    pub fn shard_log(&self, shard: Shard, lanes: u32) -> Result<ShardLog, CampaignError> {
+        let records = self.dir.join("records");
+        ShardLog::create(&records, shard, lanes).map_err(|source| CampaignError::Record { path: records, source })
+    }
+
+    /// Claims case `index` for this worker: `None` when another live worker
+    /// has it or has recorded it ([`log::Claims`]).
+    pub fn claim(&self, index: u64, id: &str) -> Result<Option<log::Claim<'_>>, CampaignError> {
+        self.claims.claim(index).map_err(|source| CampaignError::Claim {
+            id: id.to_owned(),
+            path: self.dir.join("records").join("claims"),
+            source,
+        })
     }
 
     /// A worker's log, appended line by line.
@@ -277,23 +377,66 @@ impl Store {
         Ok(Log(file))
     }
 
+    /// Cases marked recorded in the claims file (a count for progress: the
+    /// logs are what [`judge`] reads).
+    pub fn marked(&self) -> usize {
+        std::fs::read(self.dir.join("records").join("claims")).map_or(0, |b| b.iter().filter(|&&m| m != 0).count())
+    }
+
     /// The folder.
     pub fn dir(&self) -> &Path {
         &self.dir
     }
 }
 
-/// A worker's hold on one case ([`Store::claim`]): removed on drop, after
-/// the record (a waiting worker then finds the case done).
-pub struct Claim {
-    path: PathBuf,
-    _file: std::fs::File,
-}
-
-impl Drop for Claim {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
+/// Checks every case of `c` into a plan written aside, then linked into
+/// place: of workers starting at once, one plan wins and the others
+/// compare theirs with it.
+fn write_plan(
+    dir: &Path,
+    c: &mut Campaign,
+    visit: &mut dyn FnMut(&super::Case) -> Result<(), InputError>,
+) -> Result<(), RunError> {
+    let pid = std::process::id();
+    let (body, tmp) = (dir.join(format!(".plan.jsonl.cases-{pid}")), dir.join(format!(".plan.jsonl.tmp-{pid}")));
+    let clean = || {
+        let _ = std::fs::remove_file(&body);
+        let _ = std::fs::remove_file(&tmp);
+    };
+    let result = (|| -> Result<(), RunError> {
+        let mut out = std::io::BufWriter::new(std::fs::File::create(&body).map_err(|e| written(&body, e))?);
+        let mut failed = None;
+        {
+            let keys = c.keys.clone();
+            let mut lines = |case: &super::Case| -> Result<(), InputError> {
+                let values = keys.iter().map(|k| case.overrides.iter().find(|(o, _)| o == k).map_or("", |(_, v)| v));
+                let cells: Vec<&str> = std::iter::once(case.id.as_str()).chain(values).collect();
+                let line = serde_json::to_string(&cells).unwrap_or_default();
+                if let Err(e) = writeln!(out, "{line}") {
+                    failed.get_or_insert(e);
+                }
+                visit(case)
+            };
+            c.check(&mut lines)?;
+        }
+        if let Some(e) = failed {
+            return Err(written(&body, e));
+        }
+        out.flush().map_err(|e| written(&body, e))?;
+        drop(out);
+        let mut plan = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(|e| written(&tmp, e))?);
+        let head = serde_json::to_string(&StoredPlan::of(c)).unwrap_or_default();
+        writeln!(plan, "{head}").map_err(|e| written(&tmp, e))?;
+        std::io::copy(&mut std::fs::File::open(&body).map_err(|e| written(&body, e))?, &mut plan)
+            .map_err(|e| written(&tmp, e))?;
+        plan.flush().map_err(|e| written(&tmp, e))?;
+        match std::fs::hard_link(&tmp, dir.join("plan.jsonl")) {
+            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => Err(written(&dir.join("plan.jsonl"), e)),
+            _ => Ok(()),
+        }
+    })();
+    clean();
+    result
 }
 
 /// A worker's log file.

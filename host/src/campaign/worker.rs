@@ -1,8 +1,9 @@
 //! One worker: the shard's cases that have no record yet, on a pool of
-//! threads, each case's outcome written as its record the moment it ends. A
-//! failing case is recorded with its error and the worker goes on; a killed
-//! worker loses only the cases it was running (their records were never
-//! written), which the next run of the shard picks up.
+//! threads, each case's outcome appended to the worker's log the moment it
+//! ends (one `write` a record, not synced). A failing case is recorded with
+//! its error and the worker goes on; a killed worker loses only the cases
+//! it was running (one a thread: their records were never written, or
+//! torn), which the next run of the shard picks up.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -10,8 +11,10 @@ use std::time::Instant;
 
 use serde_json::Value;
 
-use super::store::Store;
+use super::log;
+use super::store::{Bits, CaseLines, Judged, Judgements, Store};
 use super::{Campaign, CampaignError, Case, Record, Shard};
+use crate::scenario::InputError;
 
 /// What runs one case: its summary as JSON, or the error (one line).
 pub type Runner = dyn Fn(&Campaign, &Case) -> Result<Value, CampaignError> + Sync;
@@ -78,8 +81,30 @@ fn run_case(c: &Campaign, case: &Case, runner: &Runner) -> Record {
     }
 }
 
+/// The next case a worker's thread runs: the plan's lines read under a
+/// lock, so each thread takes cases in increasing order (its lane of the
+/// log is in case order).
+struct Queue {
+    lines: CaseLines,
+    index: u64,
+}
+
+impl Queue {
+    fn next(&mut self, todo: &Bits) -> Result<Option<(u64, String)>, CampaignError> {
+        for line in self.lines.by_ref() {
+            let (index, case) = (self.index, line?);
+            self.index += 1;
+            if todo.get(index) {
+                return Ok(Some((index, case.id)));
+            }
+        }
+        Ok(None)
+    }
+}
+
 /// Runs the shard's unfinished cases on `threads` threads; `stop` ends it
-/// between cases (Ctrl-C), `progress` is told each finished case.
+/// between cases (Ctrl-C), `progress` is told each finished case. Memory:
+/// a bit per case (what to run) and a cursor per log and lane.
 pub fn run(
     c: &Campaign,
     store: &Store,
@@ -89,61 +114,107 @@ pub fn run(
     stop: &AtomicBool,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Worked, CampaignError> {
-    let owned: Vec<&Case> = c.cases.iter().filter(|case| shard.owns(&case.id)).collect();
-    let todo: Vec<&Case> = owned.iter().copied().filter(|case| !store.done(&case.id)).collect();
-    let mut worked = Worked { owned: owned.len(), skipped: owned.len() - todo.len(), ..Worked::default() };
+    let (plan, _) = Store::read_plan(store.dir())?;
+    let mut todo = Bits::new(plan.cases);
+    let mut worked = Worked::default();
+    let mut judgements = Judgements::open(store.dir(), &plan, Some(shard))?;
+    for j in judgements.by_ref() {
+        let (index, case, judged) = j?;
+        if shard.owns(&case.id) {
+            worked.owned += 1;
+            match judged {
+                Judged::Done(_) => worked.skipped += 1,
+                Judged::Absent | Judged::Refused(_) => todo.set(index),
+            }
+        }
+    }
+    let to_run = worked.owned - worked.skipped;
     let log = Mutex::new(store.log(&format!("worker-{}-of-{}.log", shard.index, shard.count))?);
     let line = |t: String| {
         if let Ok(mut l) = log.lock() {
             l.line(&t);
         }
     };
+    // A killed worker's torn last record: its case is in `todo`; the tail
+    // is cut so that the merge does not name it once the case is done.
+    for (path, at, why) in &judgements.records.torn {
+        if log::cut_torn(path, *at).is_some() {
+            line(format!("{}: cut {why} at byte {at} (a killed worker's last); its case runs again", path.display()));
+        }
+    }
     line(format!(
-        "campaign {} ({}), shard {}/{}: {} cases, {} done before, {} to run on {threads} thread(s), pid {}",
+        "campaign {} ({}), shard {}/{}: {} cases, {} done before, {to_run} to run on {threads} thread(s), pid {}",
         c.name,
         c.id,
         shard.index,
         shard.count,
-        owned.len(),
+        worked.owned,
         worked.skipped,
-        todo.len(),
         std::process::id()
     ));
-    let next = AtomicUsize::new(0);
+    let lanes = threads.clamp(1, to_run.max(1));
+    let records = Mutex::new(store.shard_log(shard, lanes as u32)?);
+    let (_, lines) = Store::read_plan(store.dir())?;
+    let queue = Mutex::new(Queue { lines, index: 0 });
     // A record that cannot be written (a full disk) stops the worker, but
     // is no Ctrl-C: `stop` stays as the user left it.
     let write_failed = AtomicBool::new(false);
     let finished = AtomicUsize::new(0);
     let results = Mutex::new((0usize, 0usize, None::<CampaignError>));
     let claimed = AtomicUsize::new(0);
+    let fail = |e: CampaignError| {
+        results.lock().unwrap_or_else(|e| e.into_inner()).2 = Some(e);
+        write_failed.store(true, Ordering::Relaxed);
+    };
     std::thread::scope(|s| {
-        for _ in 0..threads.clamp(1, todo.len().max(1)) {
-            s.spawn(|| loop {
+        for lane in 0..lanes as u32 {
+            let (records, queue, todo, fail) = (&records, &queue, &todo, &fail);
+            let (line, finished, claimed, results) = (&line, &finished, &claimed, &results);
+            let write_failed = &write_failed;
+            s.spawn(move || loop {
                 if stop.load(Ordering::Relaxed) || write_failed.load(Ordering::Relaxed) {
                     break;
                 }
-                let Some(case) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next(todo);
+                let (index, id) = match next {
+                    Ok(Some(next)) => next,
+                    Ok(None) => break,
+                    Err(e) => break fail(e),
+                };
                 // Another `campaign run` on the folder may be running it now.
-                let claim = match store.claim(&case.id) {
+                let mut claim = match store.claim(index, &id) {
                     Ok(Some(claim)) => claim,
                     Ok(None) => {
                         claimed.fetch_add(1, Ordering::Relaxed);
-                        progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
+                        progress(finished.fetch_add(1, Ordering::Relaxed) + 1, to_run);
                         continue;
                     }
-                    Err(e) => {
-                        results.lock().unwrap_or_else(|e| e.into_inner()).2 = Some(e);
-                        write_failed.store(true, Ordering::Relaxed);
-                        break;
-                    }
+                    Err(e) => break fail(e),
                 };
-                let record = run_case(c, case, runner);
+                let case = match c.case(index as usize) {
+                    Ok(case) if case.id == id => case,
+                    Ok(case) => {
+                        break fail(CampaignError::Input(InputError(format!(
+                            "{}: case {} is {} now where the folder's plan has {id}: the campaign's cases have changed since it was planned; give another folder",
+                            store.dir().display(),
+                            index + 1,
+                            case.id
+                        ))))
+                    }
+                    Err(e) => break fail(CampaignError::Input(e)),
+                };
+                let record = run_case(c, &case, runner);
                 if stop.load(Ordering::Relaxed) && record.status != "ok" {
                     // Stopped mid-case (Ctrl-C): not the case's failure; the
                     // next run of the shard runs it again.
                     break;
                 }
-                let written = store.write(&record);
+                let written = serde_json::to_vec(&record).map_err(CampaignError::from).and_then(|payload| {
+                    let mut log = records.lock().unwrap_or_else(|e| e.into_inner());
+                    let path = log.path.clone();
+                    log.append(index, lane, &payload).map_err(|source| CampaignError::Record { path, source })
+                });
+                claim.recorded = written.is_ok();
                 drop(claim);
                 let mut r = results.lock().unwrap_or_else(|e| e.into_inner());
                 let write_error = match (written, record.status.as_str()) {
@@ -169,7 +240,7 @@ pub fn run(
                     record.wall_s,
                     record.error.as_deref().map_or(String::new(), |e| format!(": {e}"))
                 ));
-                progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
+                progress(finished.fetch_add(1, Ordering::Relaxed) + 1, to_run);
                 if write_error {
                     write_failed.store(true, Ordering::Relaxed);
                 }

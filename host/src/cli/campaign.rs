@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use super::common::print_json;
 use crate::campaign::merge::{self, MergeSummary};
+use crate::campaign::progress::{duration, Progress};
 use crate::campaign::slurm::{self, SubmitOptions};
 use crate::campaign::store::Store;
 use crate::campaign::worker::{self, Runner};
@@ -112,8 +113,10 @@ pub fn main(a: Args) -> Result<(), CliError> {
             run(&file, &out, shard, threads_of(threads)?, force)
         }
         Args::Merge { dir, out } => {
-            let s = merge::merge(&dir, out.as_deref())?;
-            report(&s)
+            let meter = Progress::new("merge");
+            let s = merge::merge(&dir, out.as_deref(), &|d, n| meter.tick(d, n));
+            meter.finish();
+            report(&s?)
         }
         Args::Submit { file, out, slurm: _, array_tasks, max_parallel, partition, time, threads, no_wait, force } => {
             if !(1..=crate::campaign::shard::SHARDS_MAX).contains(&array_tasks) {
@@ -137,12 +140,13 @@ fn threads_of(threads: Option<usize>) -> Result<usize, InputError> {
     }
 }
 
-/// Loads and plans a campaign, with its fields checked against what a case
-/// of its kind reports (one short probe run).
+/// Reads a campaign (its cases not yet checked: `Campaign::check` or the
+/// folder's plan does that), with its fields checked against what a case
+/// of its kind reports (one short probe run of case 1).
 fn load(file: &Path, force: bool) -> Result<(Campaign, f64), CliError> {
-    let c = Campaign::load(file, force)?;
-    let first = c.cases.first().ok_or_else(|| InputError(format!("{}: no cases", file.display())))?;
-    let (summary, seconds) = case::probe(&c, first)?;
+    let c = Campaign::open(file, force)?;
+    let first = c.case(0).map_err(|e| InputError(format!("{}: {e}", file.display())))?;
+    let (summary, seconds) = case::probe(&c, &first)?;
     let missing: Vec<&String> = c.fields.iter().filter(|f| worker::field(&summary, f).is_none()).collect();
     if let Some(f) = missing.first() {
         let top: Vec<String> = summary.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
@@ -157,19 +161,6 @@ fn load(file: &Path, force: bool) -> Result<(Campaign, f64), CliError> {
     Ok((c, seconds))
 }
 
-/// Seconds as `1 h 02 min`, `3 min 05 s` or `12.3 s`.
-fn duration(s: f64) -> String {
-    if s >= 3600.0 {
-        format!("{} h {:02} min", (s / 3600.0) as u64, ((s % 3600.0) / 60.0) as u64)
-    } else if s >= 60.0 {
-        format!("{} min {:02} s", (s / 60.0) as u64, (s % 60.0) as u64)
-    } else if s >= 1.0 {
-        format!("{s:.1} s")
-    } else {
-        format!("{:.0} ms", 1e3 * s)
-    }
-}
-
 #[derive(Serialize)]
 struct PlanSummary<'a> {
     campaign: &'a str,
@@ -182,48 +173,42 @@ struct PlanSummary<'a> {
 }
 
 fn plan(file: &Path, force: bool, cases: bool) -> Result<(), CliError> {
-    let (c, per_case) = load(file, force)?;
-    let cpu = per_case * c.cases.len() as f64;
+    let (mut c, per_case) = load(file, force)?;
+    let meter = Progress::new("plan");
+    let (total, mut printed) = (c.count, Ok(()));
+    c.check(&mut |case| {
+        meter.tick(case.index + 1, total);
+        if cases && printed.is_ok() {
+            let o: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            printed = outln!("{} {:>6} {}", case.id, case.index + 1, o.join(" "));
+        }
+        Ok(())
+    })?;
+    meter.finish();
+    printed?;
+    let cpu = per_case * c.count as f64;
     ipc::errln!(
         "campaign {:?} (id {}): {} {} cases; about {} of CPU ({} per case, from two short runs of case 1), {} on 2 cores",
         c.name,
         c.id,
-        c.cases.len(),
+        c.count,
         c.kind.word(),
         duration(cpu),
         duration(per_case),
         duration(cpu / 2.0)
     );
-    if cases {
-        for case in &c.cases {
-            let o: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            outln!("{} {:>6} {}", case.id, case.index + 1, o.join(" "))?;
-        }
-    } else {
+    if !cases {
         print_json(&PlanSummary {
             campaign: &c.name,
             id: &c.id,
             run: c.kind.word(),
-            cases: c.cases.len(),
+            cases: c.count,
             columns: &c.keys,
             fields: &c.fields,
             expected_cpu_s: cpu,
         })?;
     }
     Ok(())
-}
-
-/// A progress line on a terminal (none in pipes, logs and Slurm).
-fn progress(label: &str) -> impl Fn(usize, usize) + Sync + '_ {
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    move |done, of| {
-        if tty {
-            ipc::err!("\r  {label}: {done} of {of} cases");
-            if done == of {
-                ipc::errln!();
-            }
-        }
-    }
 }
 
 /// Refuses a campaign file that is where its folder keeps its plan
@@ -245,18 +230,32 @@ fn check_not_plan(file: &Path, out: &Path) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Opens the campaign folder, planning it (with progress) when it is new.
+fn planned(out: &Path, c: &mut Campaign) -> Result<Store, CliError> {
+    let meter = Progress::new("plan");
+    let total = c.count;
+    let store = Store::create(out, c, &mut |case| {
+        meter.tick(case.index + 1, total);
+        Ok(())
+    });
+    meter.finish();
+    Ok(store?)
+}
+
 fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), CliError> {
     check_not_plan(file, out)?;
-    let (c, _) = load(file, force)?;
-    let store = Store::create(out, &c)?;
+    let (mut c, _) = load(file, force)?;
+    let store = planned(out, &mut c)?;
     let runner: &Runner = &|c: &Campaign, case: &Case| {
         let sc = c.scenario(case)?;
         crate::campaign::case::run_one(&c.kind, &sc, case)
     };
     let _active = crate::stop::Active::start();
     let started = Instant::now();
-    let label = format!("shard {}/{}", shard.index, shard.count);
-    let w = worker::run(&c, &store, shard, threads, runner, &crate::stop::INTERRUPTED, &progress(&label))?;
+    let meter = Progress::new(&format!("shard {}/{}", shard.index, shard.count));
+    let w = worker::run(&c, &store, shard, threads, runner, &crate::stop::INTERRUPTED, &|d, n| meter.tick(d, n));
+    meter.finish();
+    let w = w?;
     ipc::errln!(
         "campaign {:?} shard {}/{}: {} cases, {} done before, {} ok, {} failed now, {} run by another live worker, {:.1} s; records in {}",
         c.name,
@@ -308,13 +307,13 @@ fn report(s: &MergeSummary) -> Result<(), CliError> {
 
 fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool) -> Result<(), CliError> {
     check_not_plan(file, out)?;
-    let (c, _) = load(file, force)?;
-    let store = Store::create(out, &c)?;
+    let (mut c, _) = load(file, force)?;
+    let store = planned(out, &mut c)?;
     let exe = std::env::current_exe().map_err(|e| RunError::Io(format!("cannot locate mill-host: {e}")))?;
     let job = slurm::submit(&c, &store, file, &exe, o).map_err(CampaignError::from)?;
     let Some(job) = job else {
         ipc::errln!("campaign {:?}: every case has its record; merging", c.name);
-        return report(&merge::merge(out, None)?);
+        return report(&merge::merge(out, None, &|_, _| ())?);
     };
     std::fs::write(out.join("logs").join("last-job"), format!("{job}\n"))
         .map_err(|e| super::common::write_error(out, e))?;
@@ -322,7 +321,7 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
         outln!("{job}")?;
         ipc::errln!(
             "submitted job {job}: {} cases in {} array tasks; `mill-host campaign merge {}` when it ends",
-            c.cases.len(),
+            c.count,
             o.array_tasks,
             out.display()
         );
@@ -330,16 +329,16 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     }
     ipc::errln!(
         "submitted job {job}: {} cases in {} array tasks, at most {} at once",
-        c.cases.len(),
+        c.count,
         o.array_tasks,
         o.max_parallel
     );
     let _active = crate::stop::Active::start();
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let total = c.cases.len();
+    let total = c.count;
     let tick = |active: usize| {
         if tty {
-            let done = c.cases.iter().filter(|case| store.done(&case.id)).count();
+            let done = store.marked();
             ipc::err!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
         }
     };
@@ -355,5 +354,5 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     for (task, state) in slurm::unfinished_tasks(&job).map_err(CampaignError::from)? {
         ipc::errln!("  task {task}: {state}");
     }
-    report(&merge::merge(out, None)?)
+    report(&merge::merge(out, None, &|_, _| ())?)
 }

@@ -30,15 +30,18 @@ fn mill(args: &[&str]) -> f64 {
     t.elapsed().as_secs_f64()
 }
 
-/// The records' wall and CPU time, added.
+/// The records' wall and CPU time, added (every whole record of the logs).
 fn case_times(dir: &Path) -> (f64, f64, usize) {
+    use host::campaign::log::{logs, Next, Reader};
     let mut sums = (0.0, 0.0, 0);
-    for e in std::fs::read_dir(dir.join("records")).expect("records").flatten() {
-        let text = std::fs::read_to_string(e.path()).unwrap_or_default();
-        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
-            sums.0 += v["wall_s"].as_f64().unwrap_or(0.0);
-            sums.1 += v["cpu_s"].as_f64().unwrap_or(0.0);
-            sums.2 += 1;
+    for (path, _) in logs(&dir.join("records")) {
+        let Ok(mut log) = Reader::open(&path) else { continue };
+        while let Next::Frame(f) = log.next_frame() {
+            if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&f.payload) {
+                sums.0 += v["wall_s"].as_f64().unwrap_or(0.0);
+                sums.1 += v["cpu_s"].as_f64().unwrap_or(0.0);
+                sums.2 += 1;
+            }
         }
     }
     sums

@@ -78,11 +78,13 @@ pub fn campaign_parse(data: &[u8]) {
     match host::campaign::Campaign::parse(text, "fuzz.toml", std::path::Path::new("."), 1000) {
         Ok(c) => {
             let plan = host::campaign::store::StoredPlan::of(&c);
-            let mut ids: Vec<&str> = c.cases.iter().map(|case| case.id.as_str()).collect();
+            let cases: Vec<host::campaign::Case> = (0..c.count).map(|i| c.case(i).unwrap()).collect();
+            let mut ids: Vec<&str> = cases.iter().map(|case| case.id.as_str()).collect();
             ids.sort_unstable();
             ids.dedup();
-            assert_eq!(ids.len(), c.cases.len(), "distinct ids");
-            assert!(plan.cases.iter().all(|case| case.values.len() == plan.keys.len()));
+            assert_eq!(ids.len(), plan.cases, "distinct ids");
+            let stored = cases.iter().map(|case| host::campaign::store::StoredCase::of(&c, case));
+            assert!(stored.into_iter().all(|case| case.values.len() == plan.keys.len()));
         }
         Err(e) => assert!(!e.0.contains('\n'), "one line: {e}"),
     }

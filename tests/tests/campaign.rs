@@ -9,7 +9,26 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use host::campaign::log::{self, Frame, Next, Reader};
 use tests::{binary, signal};
+
+/// The whole records of a campaign folder's logs, with their logs.
+fn records(dir: &Path) -> Vec<(PathBuf, Frame)> {
+    let mut out = Vec::new();
+    for (path, _) in log::logs(&dir.join("records")) {
+        let Ok(mut r) = Reader::open(&path) else { continue };
+        while let Next::Frame(f) = r.next_frame() {
+            out.push((path.clone(), f));
+        }
+    }
+    out
+}
+
+/// The case ids of a folder's whole records.
+fn recorded_ids(dir: &Path) -> Vec<String> {
+    let id = |f: &Frame| serde_json::from_slice::<serde_json::Value>(&f.payload).ok()?["id"].as_str().map(String::from);
+    records(dir).iter().filter_map(|(_, f)| id(f)).collect()
+}
 
 /// A campaign of `cases` simulate cases (a 4 × 4 × cases/16 grid).
 fn campaign_file(dir: &Path, name: &str, duration_s: f64, cases: usize) -> PathBuf {
@@ -104,10 +123,7 @@ fn a_killed_worker_resumes_where_it_stopped() {
         .spawn()
         .unwrap();
     let started = Instant::now();
-    let records = |d: &Path| {
-        let done = |e: &std::fs::DirEntry| !e.file_name().to_string_lossy().starts_with('.');
-        std::fs::read_dir(d.join("records")).map_or(0, |r| r.flatten().filter(done).count())
-    };
+    let records = |d: &Path| records(d).len();
     while records(&dir) < 5 && started.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -311,7 +327,7 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     let shard_ids = |t: u64| -> Vec<&String> {
         ids.iter().filter(|id| host::campaign::Shard::parse(&format!("{t}/8")).unwrap().owns(id)).collect()
     };
-    let done = |id: &str| dir.join("records").join(format!("{id}.json")).exists();
+    let done = |id: &str| recorded_ids(&dir).iter().any(|r| r == id);
     let started = Instant::now();
     let mut cancelled = None;
     while cancelled.is_none() && active(&job) > 0 && started.elapsed() < Duration::from_secs(180) {
@@ -370,21 +386,24 @@ fn run_and_merge_judge_a_record_alike_and_every_refusal_names_the_file() {
     let file = campaign_file(tmp.path(), "judged", 0.01, 16);
     let dir = tmp.path().join("c");
     ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir)]));
-    let mut records: Vec<PathBuf> = std::fs::read_dir(dir.join("records"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
-        .collect();
-    records.sort();
-    // One record of another campaign, one `ok` with no fields.
-    let edit = |p: &Path, f: &dyn Fn(&mut serde_json::Value)| {
-        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        f(&mut v);
-        std::fs::write(p, v.to_string()).unwrap();
+    let mut frames = records(&dir);
+    let log = frames[0].0.clone();
+    assert!(frames.iter().all(|(p, _)| *p == log), "one worker, one log");
+    // One record of another campaign, one `ok` with no fields: the log
+    // written again with those two records changed (framed anew).
+    let edit = |f: &mut Frame, change: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_slice(&f.payload).unwrap();
+        change(&mut v);
+        f.payload = v.to_string().into_bytes();
     };
-    edit(&records[0], &|v| v["campaign"] = "0123456789abcdef".into());
-    edit(&records[1], &|v| v["fields"] = serde_json::json!([]));
+    edit(&mut frames[0].1, &|v| v["campaign"] = "0123456789abcdef".into());
+    edit(&mut frames[1].1, &|v| v["fields"] = serde_json::json!([]));
+    let mut bytes = log::header(Reader::open(&log).unwrap().lanes);
+    for (_, f) in &frames {
+        bytes.extend(log::frame(f.index, f.lane, &f.payload));
+    }
+    std::fs::write(&log, bytes).unwrap();
+    let records = [log.clone(), log];
     let merged = mill(&["campaign", "merge", s(&dir)]);
     assert_eq!(merged.status.code(), Some(1));
     let err = String::from_utf8_lossy(&merged.stderr);
@@ -420,4 +439,170 @@ fn two_workers_on_one_folder_run_each_case_once() {
     assert_eq!(ran, 32, "each case run once:\n{a}\n{b}");
     assert!(count(&a, "run by another") + count(&b, "run by another") > 0, "they overlapped:\n{a}\n{b}");
     ok(&mill(&["campaign", "merge", s(&dir)]));
+}
+
+/// The fixtures of `tests/tests/data`: a campaign, a folder of it in the
+/// layout before shard logs (one record file per case) and its table, as
+/// that layout's code wrote them.
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+#[test]
+fn the_table_is_the_same_bytes_as_the_one_file_per_case_layout_wrote() {
+    let tmp = tempfile::tempdir().unwrap();
+    let want = std::fs::read_to_string(data("campaign-v1.csv")).unwrap();
+    // Today's layout: run, sharded and resumed the same.
+    let file = data("campaign-v1.toml");
+    assert_eq!(local_table(&file, &tmp.path().join("new")), want);
+    // A folder of the layout before shard logs still merges, byte for byte.
+    let old = tmp.path().join("old");
+    copy_dir(&data("campaign-v1"), &old);
+    ok(&mill(&["campaign", "merge", s(&old)]));
+    assert_eq!(std::fs::read_to_string(old.join("results.csv")).unwrap(), want);
+    // Running into it is refused in one line that says what to do.
+    let out = mill(&["campaign", "run", s(&file), "--out", s(&old)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("layout before shard logs") && err.contains("into a new folder"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
+
+#[test]
+fn a_torn_last_record_is_named_by_merge_and_its_case_run_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "torn", 0.01, 16);
+    let local = local_table(&file, &tmp.path().join("local"));
+    let dir = tmp.path().join("c");
+    ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir), "--threads", "1"]));
+    // A worker killed while writing its last record: the frame cut short.
+    let frames = records(&dir);
+    let (log, last) = frames.last().unwrap().clone();
+    let len = std::fs::metadata(&log).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&log).unwrap();
+    f.set_len(len - 5).unwrap();
+    drop(f);
+    let merged = mill(&["campaign", "merge", s(&dir)]);
+    assert_eq!(merged.status.code(), Some(1));
+    let said: serde_json::Value = serde_json::from_slice(&merged.stdout).unwrap();
+    assert_eq!(said["missing"].as_array().unwrap().len(), 1, "{said}");
+    let refused = said["refused"].to_string();
+    assert!(refused.contains(&format!("a torn record (cut short) at byte {}", last.offset)), "{refused}");
+    let again = ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir), "--threads", "1"]));
+    assert!(again.contains("15 done before, 1 ok"), "{again}");
+    let worker = std::fs::read_to_string(dir.join("logs/worker-0-of-1.log")).unwrap();
+    assert!(worker.contains(&format!("cut a torn record (cut short) at byte {}", last.offset)), "{worker}");
+    let merged = ok(&mill(&["campaign", "merge", s(&dir)]));
+    assert!(merged.contains("16 of 16 cases done"), "{merged}");
+    assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
+}
+
+/// A child's exit, stderr, wall seconds and peak resident memory (KiB).
+fn measured(args: &[&str]) -> (i32, String, f64, i64) {
+    let started = Instant::now();
+    let mut child =
+        Command::new(binary("mill-host")).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
+    // SAFETY: wait4 on our own child, with valid pointers.
+    assert_eq!(unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) }, child.id() as i32);
+    (libc::WEXITSTATUS(status), err, started.elapsed().as_secs_f64(), usage.ru_maxrss)
+}
+
+/// One-tick cases at scale (10⁵ here; `MILL_CAMPAIGN_SCALE_CASES` for more,
+/// as docs/performance.md measured 10⁶): planned, run as four shards two
+/// at a time, one killed mid-way and resumed, merged; the table equals an
+/// unsharded run's, each shard wrote at most two files, and the memory of
+/// every step is flat (bounded whatever the count).
+#[test]
+#[ignore = "about a minute on two cores: run with --include-ignored (CI does)"]
+fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
+    let n: usize = std::env::var("MILL_CAMPAIGN_SCALE_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(100_000);
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (1000.min(n), n / 1000.min(n));
+    let gains: Vec<String> = (0..a).map(|i| format!("{}.0", 1_000_000 + i)).collect();
+    let sigmas: Vec<String> = (0..b).map(|i| format!("{:.3}", 0.001 * i as f64)).collect();
+    let file = tmp.path().join("scale.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[campaign]\nname = \"scale\"\nrun = \"simulate\"\nfields = [\"y_amplitude_m\", \"digest\"]\n\
+             [set]\n\"sim.duration_s\" = 0.0001\n\"controller.law\" = \"off\"\n\
+             [[cases]]\ngrid = {{ \"controller.velocity_gain_n_s_m\" = [{}], \"disturbance.sigma2_rad_s\" = [{}] }}\n",
+            gains.join(", "),
+            sigmas.join(", ")
+        ),
+    )
+    .unwrap();
+    let dir = tmp.path().join("c");
+    let mut report = Vec::new();
+    let mut step = |name: &str, args: &[&str]| {
+        let (code, err, secs, kib) = measured(args);
+        assert_eq!(code, 0, "{name}: {err}");
+        report.push(format!("{name}: {secs:.1} s, peak {} MiB", kib / 1024));
+        assert!(kib < 48 * 1024, "{name}: peak {kib} KiB: memory grows with the cases");
+        err
+    };
+    let plan = step("plan", &["campaign", "plan", s(&file)]);
+    assert!(plan.contains(&format!("{n} simulate cases")), "{plan}");
+    // Shards 0 and 1 at once; shard 0 killed once its log holds a tenth of its cases.
+    let shard = |i: u32| {
+        Command::new(binary("mill-host"))
+            .args(["campaign", "run", s(&file), "--out", s(&dir), "--shard", &format!("{i}/4"), "--threads", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    std::fs::create_dir_all(&dir).unwrap();
+    let first = step(
+        "run shard 3 (plans the folder)",
+        &["campaign", "run", s(&file), "--out", s(&dir), "--shard", "3/4", "--threads", "2"],
+    );
+    assert!(first.contains("0 failed now"), "{first}");
+    let (mut zero, mut one) = (shard(0), shard(1));
+    let started = Instant::now();
+    let shard_records = |d: &Path| records(d).iter().filter(|(p, _)| p.to_string_lossy().contains("0-of-4")).count();
+    while shard_records(&dir) < n / 40 && started.elapsed() < Duration::from_secs(600) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    signal(zero.id(), libc::SIGKILL);
+    let _ = zero.wait();
+    let done = shard_records(&dir);
+    assert!(done >= n / 40 && done < n / 4 - 1000, "killed mid-way: {done} records");
+    assert!(one.wait().unwrap().success());
+    let resumed =
+        step("resume shard 0", &["campaign", "run", s(&file), "--out", s(&dir), "--shard", "0/4", "--threads", "2"]);
+    assert!(resumed.contains(&format!("{done} done before")), "{resumed}");
+    step("run shard 2", &["campaign", "run", s(&file), "--out", s(&dir), "--shard", "2/4", "--threads", "2"]);
+    let merged = step("merge", &["campaign", "merge", s(&dir)]);
+    assert!(merged.contains(&format!("{n} of {n} cases done")), "{merged}");
+    let names: Vec<String> = std::fs::read_dir(dir.join("records"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    // Four shards, one of them run twice (the kill), and the claims.
+    assert_eq!(names.len(), 6, "{names:?}");
+    let logs = std::fs::read_dir(dir.join("logs")).unwrap().count();
+    assert_eq!(logs, 4, "one worker log per shard");
+    // The same campaign in one process, two threads: the same bytes.
+    let whole = tmp.path().join("whole");
+    step("run unsharded", &["campaign", "run", s(&file), "--out", s(&whole), "--threads", "2"]);
+    step("merge unsharded", &["campaign", "merge", s(&whole)]);
+    let sharded = std::fs::read(dir.join("results.csv")).unwrap();
+    assert!(sharded == std::fs::read(whole.join("results.csv")).unwrap(), "the sharded table differs");
+    eprintln!("{n} cases: {}", report.join("; "));
 }

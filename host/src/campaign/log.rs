@@ -21,7 +21,8 @@
 //! exclusive lock on byte k (`fcntl` open-file-description lock, which the
 //! kernel lets go when the worker dies) while it runs case k, and marks
 //! the byte once the record is written, so that a worker that gets the lock
-//! later sees the case done without reading the others' logs.
+//! later sees the case done without reading the others' logs. The marks
+//! are a hint between live workers; the logs are what is judged.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -275,9 +276,31 @@ impl Claims {
         unsafe { libc::fcntl(self.file.as_raw_fd(), libc::F_OFD_SETLK, &l) == 0 }
     }
 
+    /// The cases marked recorded now: taken before a worker judges the
+    /// logs, so that a mark it finds later on a case it found not done is
+    /// told apart: set since (another worker recorded the case) or stale
+    /// (its record was found torn or refused: the case runs again).
+    pub fn snapshot(&self, cases: usize) -> std::io::Result<super::store::Bits> {
+        let mut marked = super::store::Bits::new(cases);
+        let mut input = BufReader::with_capacity(1 << 16, &self.file);
+        let (mut at, mut chunk) = (0u64, vec![0u8; 1 << 16]);
+        loop {
+            let n = input.read(&mut chunk)?;
+            if n == 0 {
+                return Ok(marked);
+            }
+            for (i, m) in chunk[..n].iter().enumerate() {
+                if *m != 0 {
+                    marked.set(at + i as u64);
+                }
+            }
+            at += n as u64;
+        }
+    }
+
     /// Claims case `index`: `None` when another live worker holds it or it
-    /// was recorded meanwhile.
-    pub fn claim(&self, index: u64) -> std::io::Result<Option<Claim<'_>>> {
+    /// was recorded meanwhile (a mark that is not `stale`).
+    pub fn claim(&self, index: u64, stale: bool) -> std::io::Result<Option<Claim<'_>>> {
         if !self.lock(index, libc::F_WRLCK) {
             let e = std::io::Error::last_os_error();
             return match e.raw_os_error() {
@@ -288,7 +311,7 @@ impl Claims {
         let claim = Claim { claims: self, index, recorded: false };
         let mut mark = [0u8];
         let n = self.file.read_at(&mut mark, index)?;
-        Ok((n == 0 || mark[0] == 0).then_some(claim))
+        Ok((n == 0 || mark[0] == 0 || stale).then_some(claim))
     }
 }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::store::{judge, Judged, Judgements, LegacyPlan, Store, StoredCase};
+use super::store::{is_legacy, judge, Judged, Judgements, LegacyPlan, Store, StoredCase};
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
@@ -135,7 +135,7 @@ fn summary_of(name: &str, id: &str, cases: usize) -> MergeSummary {
 /// logs, its record files); `progress` is told each row.
 pub fn table(dir: &Path, out: &mut impl Write, progress: &dyn Fn(usize, usize)) -> Result<MergeSummary, RunError> {
     let wrote = |e: std::io::Error| RunError::Io(format!("cannot write the table: {}", crate::text::io_reason(&e)));
-    if !dir.join("plan.jsonl").exists() && dir.join("plan.json").exists() {
+    if is_legacy(dir) {
         return legacy(dir, out).map_err(wrote);
     }
     let (plan, _) = Store::read_plan(dir)?;
@@ -152,14 +152,16 @@ pub fn table(dir: &Path, out: &mut impl Write, progress: &dyn Fn(usize, usize)) 
     if rows != plan.cases {
         return Err(InputError(format!(
             "{}: unreadable plan: {rows} case lines where it plans {}",
-            dir.join("plan.jsonl").display(),
+            dir.join("plan.json").display(),
             plan.cases
         ))
         .into());
     }
     let records = &judgements.records;
     for (path, at, why) in &records.torn {
-        t.summary.refused.push(format!("{}: {why} at byte {at} (a killed worker's last; its case runs again)", path.display()));
+        t.summary
+            .refused
+            .push(format!("{}: {why} at byte {at} (a killed worker's last; its case runs again)", path.display()));
     }
     for (path, why) in &records.unreadable {
         t.summary.refused.push(format!("{}: {why}", path.display()));
@@ -202,7 +204,6 @@ fn legacy(dir: &Path, out: &mut impl Write) -> std::io::Result<MergeSummary> {
 /// failed run.
 pub fn merge(dir: &Path, out: Option<&Path>, progress: &dyn Fn(usize, usize)) -> Result<MergeSummary, RunError> {
     // The table never replaces the plan or goes among the records.
-    crate::output::protect_input(&dir.join("plan.jsonl"));
     crate::output::protect_input(&dir.join("plan.json"));
     for state in ["records", "logs"] {
         crate::output::protect_state(&dir.join(state));
@@ -210,7 +211,7 @@ pub fn merge(dir: &Path, out: Option<&Path>, progress: &dyn Fn(usize, usize)) ->
     if let Some(p) = out {
         crate::output::check_output(p).map_err(|e| InputError(format!("--out {e}")))?;
     }
-    if !dir.join("plan.jsonl").exists() && !dir.join("plan.json").exists() {
+    if !is_legacy(dir) {
         Store::read_plan(dir)?;
     }
     let target = out.map_or_else(|| dir.join("results.csv"), Path::to_path_buf);

@@ -483,7 +483,8 @@ impl Campaign {
         let overrides = source.overrides(index - start);
         if let Source::Scenarios(files) = source {
             let (name, path) = &files[index - start];
-            let sc = Scenario::load(Some(path), &[]).map_err(|e| InputError(format!("case {} ({name}): {e}", index + 1)))?;
+            let sc =
+                Scenario::load(Some(path), &[]).map_err(|e| InputError(format!("case {} ({name}): {e}", index + 1)))?;
             let golden = match &self.kind {
                 RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
                 _ => None,

@@ -64,10 +64,7 @@ pub fn script(c: &Campaign, file: &Path, dir: &Path, exe: &Path, o: &SubmitOptio
     let mut s = String::from("#!/bin/bash\n");
     s.push_str(&format!(
         "# mill-host campaign {:?} (id {}), {} cases in {} shards.\n",
-        c.name,
-        c.id,
-        c.count,
-        o.array_tasks
+        c.name, c.id, c.count, o.array_tasks
     ));
     s.push_str("# Submitted by `mill-host campaign submit` as: sbatch --array=SHARDS%M THIS_FILE\n");
     s.push_str("# (task I runs shard I of N; the folder and the files must be on a shared file system).\n");

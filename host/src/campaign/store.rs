@@ -1,7 +1,7 @@
 //! The campaign folder:
 //!
 //! ```text
-//! DIR/plan.jsonl             the campaign (line 1) and its cases, one a line, in plan order (written once)
+//! DIR/plan.json              the campaign (line 1), then its cases, one a line, in plan order (written once)
 //! DIR/records/I-of-N.A.log   the records of shard I of N, attempt A (framed: `log`)
 //! DIR/records/claims         one byte per case: who runs it, and done
 //! DIR/logs/…                 one log per worker; the sbatch script and Slurm's output
@@ -23,7 +23,7 @@ use super::{Campaign, CampaignError, Record, Shard};
 use crate::scenario::InputError;
 use crate::sim::RunError;
 
-/// The campaign as line 1 of `plan.jsonl` keeps it.
+/// The campaign as line 1 of `plan.json` keeps it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StoredPlan {
     /// Campaign id.
@@ -74,10 +74,9 @@ impl StoredCase {
     pub fn of(c: &Campaign, case: &super::Case) -> Self {
         Self { id: case.id.clone(), values: c.keys.iter().map(|k| c.override_of(case, k).to_string()).collect() }
     }
-
 }
 
-/// The cases of `plan.jsonl`, streamed in plan order.
+/// The cases of `plan.json` (its lines after the first), streamed in plan order.
 pub struct CaseLines {
     lines: std::io::Lines<BufReader<std::fs::File>>,
     path: PathBuf,
@@ -97,6 +96,15 @@ impl Iterator for CaseLines {
             Ok(StoredCase { id, values: cells })
         }))
     }
+}
+
+/// Whether `dir` is a campaign folder of the layout before shard logs: its
+/// `plan.json` one pretty-printed JSON document (the plan of today is a
+/// line of JSON, then a line per case).
+pub fn is_legacy(dir: &Path) -> bool {
+    let mut head = [0u8; 2];
+    std::fs::File::open(dir.join("plan.json"))
+        .is_ok_and(|mut f| std::io::Read::read_exact(&mut f, &mut head).is_ok() && &head == b"{\n")
 }
 
 /// The plan a folder of the layout before shard logs keeps (`plan.json`).
@@ -147,7 +155,9 @@ pub fn judge(text: &[u8], campaign: &str, fields: usize, id: &str) -> Result<Rec
         return Err(format!("a record of campaign id {}, not of this campaign's {campaign}", r.campaign));
     }
     match r.status.as_str() {
-        "ok" if r.fields.len() != fields => Err(format!("ok with {} fields where the plan collects {fields}", r.fields.len())),
+        "ok" if r.fields.len() != fields => {
+            Err(format!("ok with {} fields where the plan collects {fields}", r.fields.len()))
+        }
         "ok" | "failed" => Ok(r),
         other => Err(format!("status {other:?}, neither \"ok\" nor \"failed\"")),
     }
@@ -271,8 +281,8 @@ impl Store {
                 ))));
             }
         }
-        let plan_path = dir.join("plan.jsonl");
-        if !plan_path.exists() && dir.join("plan.json").exists() {
+        let plan_path = dir.join("plan.json");
+        if is_legacy(dir) {
             return Err(RunError::Input(InputError(format!(
                 "{}: a campaign folder of the layout before shard logs (plan.json, one record file per case): `mill-host campaign merge {}` still reads it; run the campaign into a new folder to go on",
                 dir.display(),
@@ -284,7 +294,7 @@ impl Store {
                 .map_err(|e| io(dir, e))?
                 .flatten()
                 .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.jsonl"))
+                .filter(|n| n != "records" && n != "logs" && !n.starts_with(".plan.json"))
                 .collect();
             if !strangers.is_empty() {
                 return Err(RunError::Input(InputError(format!(
@@ -331,7 +341,7 @@ impl Store {
 
     /// The plan a campaign folder holds: the campaign and its case lines.
     pub fn read_plan(dir: &Path) -> Result<(StoredPlan, CaseLines), InputError> {
-        let path = dir.join("plan.jsonl");
+        let path = dir.join("plan.json");
         let file = std::fs::File::open(&path).map_err(|e| {
             InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::text::io_reason(&e)))
         })?;
@@ -362,8 +372,8 @@ impl Store {
 
     /// Claims case `index` for this worker: `None` when another live worker
     /// has it or has recorded it ([`log::Claims`]).
-    pub fn claim(&self, index: u64, id: &str) -> Result<Option<log::Claim<'_>>, CampaignError> {
-        self.claims.claim(index).map_err(|source| CampaignError::Claim {
+    pub fn claim(&self, index: u64, id: &str, stale: bool) -> Result<Option<log::Claim<'_>>, CampaignError> {
+        self.claims.claim(index, stale).map_err(|source| CampaignError::Claim {
             id: id.to_owned(),
             path: self.dir.join("records").join("claims"),
             source,
@@ -375,6 +385,15 @@ impl Store {
         let path = self.dir.join("logs").join(name);
         let file = std::fs::OpenOptions::new().create(true).append(true).open(&path).map_err(|e| io(&path, e))?;
         Ok(Log(file))
+    }
+
+    /// The claims' marks now ([`log::Claims::snapshot`]).
+    pub fn marks(&self, cases: usize) -> Result<Bits, CampaignError> {
+        self.claims.snapshot(cases).map_err(|source| CampaignError::Claim {
+            id: "(all)".into(),
+            path: self.dir.join("records").join("claims"),
+            source,
+        })
     }
 
     /// Cases marked recorded in the claims file (a count for progress: the
@@ -398,7 +417,7 @@ fn write_plan(
     visit: &mut dyn FnMut(&super::Case) -> Result<(), InputError>,
 ) -> Result<(), RunError> {
     let pid = std::process::id();
-    let (body, tmp) = (dir.join(format!(".plan.jsonl.cases-{pid}")), dir.join(format!(".plan.jsonl.tmp-{pid}")));
+    let (body, tmp) = (dir.join(format!(".plan.json.cases-{pid}")), dir.join(format!(".plan.json.tmp-{pid}")));
     let clean = || {
         let _ = std::fs::remove_file(&body);
         let _ = std::fs::remove_file(&tmp);
@@ -430,8 +449,8 @@ fn write_plan(
         std::io::copy(&mut std::fs::File::open(&body).map_err(|e| written(&body, e))?, &mut plan)
             .map_err(|e| written(&tmp, e))?;
         plan.flush().map_err(|e| written(&tmp, e))?;
-        match std::fs::hard_link(&tmp, dir.join("plan.jsonl")) {
-            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => Err(written(&dir.join("plan.jsonl"), e)),
+        match std::fs::hard_link(&tmp, dir.join("plan.json")) {
+            Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => Err(written(&dir.join("plan.json"), e)),
             _ => Ok(()),
         }
     })();

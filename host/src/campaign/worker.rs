@@ -117,6 +117,7 @@ pub fn run(
     let (plan, _) = Store::read_plan(store.dir())?;
     let mut todo = Bits::new(plan.cases);
     let mut worked = Worked::default();
+    let marked = store.marks(plan.cases)?;
     let mut judgements = Judgements::open(store.dir(), &plan, Some(shard))?;
     for j in judgements.by_ref() {
         let (index, case, judged) = j?;
@@ -168,7 +169,7 @@ pub fn run(
     };
     std::thread::scope(|s| {
         for lane in 0..lanes as u32 {
-            let (records, queue, todo, fail) = (&records, &queue, &todo, &fail);
+            let (records, queue, todo, fail, marked) = (&records, &queue, &todo, &fail, &marked);
             let (line, finished, claimed, results) = (&line, &finished, &claimed, &results);
             let write_failed = &write_failed;
             s.spawn(move || loop {
@@ -182,7 +183,7 @@ pub fn run(
                     Err(e) => break fail(e),
                 };
                 // Another `campaign run` on the folder may be running it now.
-                let mut claim = match store.claim(index, &id) {
+                let mut claim = match store.claim(index, &id, marked.get(index)) {
                     Ok(Some(claim)) => claim,
                     Ok(None) => {
                         claimed.fetch_add(1, Ordering::Relaxed);

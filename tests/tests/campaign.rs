@@ -509,6 +509,8 @@ fn a_torn_last_record_is_named_by_merge_and_its_case_run_again() {
 }
 
 /// A child's exit, stderr, wall seconds and peak resident memory (KiB).
+// The child is reaped by wait4 (for its rusage), not by `Child::wait`.
+#[allow(clippy::zombie_processes)]
 fn measured(args: &[&str]) -> (i32, String, f64, i64) {
     let started = Instant::now();
     let mut child =

@@ -725,7 +725,9 @@ fn a_full_disk_in_a_campaign_is_a_failed_run() {
     let mnt = dir.path().join("tiny");
     std::fs::create_dir(&mnt).unwrap();
     let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs", mnt.to_str().unwrap()])
+        // Four pages: the plan, the claims, the worker log and the first
+        // page of the records' log; the records fill the second.
+        .args(["-t", "tmpfs", "-o", "size=16k", "tmpfs", mnt.to_str().unwrap()])
         .stderr(std::process::Stdio::null())
         .status()
         .is_ok_and(|s| s.success());

@@ -508,10 +508,11 @@ fn a_torn_last_record_is_named_by_merge_and_its_case_run_again() {
     assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
 }
 
-/// A child's exit, stderr, wall seconds and peak resident memory (KiB).
+/// A child's exit, stderr, wall seconds, CPU seconds (user and system)
+/// and peak resident memory (KiB).
 // The child is reaped by wait4 (for its rusage), not by `Child::wait`.
 #[allow(clippy::zombie_processes)]
-fn measured(args: &[&str]) -> (i32, String, f64, i64) {
+fn measured(args: &[&str]) -> (i32, String, f64, f64, i64) {
     let started = Instant::now();
     let mut child =
         Command::new(binary("mill-host")).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
@@ -520,7 +521,9 @@ fn measured(args: &[&str]) -> (i32, String, f64, i64) {
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
     // SAFETY: wait4 on our own child, with valid pointers.
     assert_eq!(unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) }, child.id() as i32);
-    (libc::WEXITSTATUS(status), err, started.elapsed().as_secs_f64(), usage.ru_maxrss)
+    let cpu = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    let cpu_s = cpu(usage.ru_utime) + cpu(usage.ru_stime);
+    (libc::WEXITSTATUS(status), err, started.elapsed().as_secs_f64(), cpu_s, usage.ru_maxrss)
 }
 
 /// One-tick cases at scale (10⁵ here; `MILL_CAMPAIGN_SCALE_CASES` for more,
@@ -551,9 +554,9 @@ fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
     let dir = tmp.path().join("c");
     let mut report = Vec::new();
     let mut step = |name: &str, args: &[&str]| {
-        let (code, err, secs, kib) = measured(args);
+        let (code, err, secs, cpu_s, kib) = measured(args);
         assert_eq!(code, 0, "{name}: {err}");
-        report.push(format!("{name}: {secs:.1} s, peak {} MiB", kib / 1024));
+        report.push(format!("{name}: {secs:.1} s, {cpu_s:.1} s CPU, peak {} MiB", kib / 1024));
         assert!(kib < 48 * 1024, "{name}: peak {kib} KiB: memory grows with the cases");
         err
     };

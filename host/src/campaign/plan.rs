@@ -311,15 +311,19 @@ fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
 /// The checks a run makes before it starts, so that `plan` refuses what
 /// `simulate` would (the fields against each other, the integrator's
 /// limit, the controller's timing). Building the plant is the costly part:
-/// it is done once per distinct plant (`built`), as a grid over controller
-/// keys shares one.
+/// it is done once per distinct plant (`built`, by a hash of the plant's
+/// fields), as a grid over controller keys shares one.
 fn preflight(
     sc: &Scenario,
-    built: &mut std::collections::HashMap<String, Result<(), InputError>>,
+    built: &mut std::collections::HashMap<u64, Result<(), InputError>>,
 ) -> Result<(), InputError> {
-    let plant = format!("{:?}", sc.plant);
-    // Bounded: a grid over plant keys has as many plants as cases.
-    if built.len() >= 256 && !built.contains_key(&plant) {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    format!("{:?}", sc.plant).hash(&mut h);
+    let plant = h.finish();
+    // Bounded (a grid over plant keys has as many plants as cases): 2^16
+    // plants cost 2 MB, and a grid's cycle of plants up to that is built once.
+    if built.len() >= 1 << 16 && !built.contains_key(&plant) {
         built.clear();
     }
     built.entry(plant).or_insert_with(|| crate::sim::build_plant(&sc.plant).map(|_| ())).clone()?;

@@ -505,6 +505,18 @@ impl Campaign {
         Ok((Case { index, id, overrides, scenario_file: None }, sc))
     }
 
+    /// Case `index` given its id (one this process computed: the case is
+    /// not resolved again).
+    pub fn case_of(&self, index: usize, id: String) -> Option<Case> {
+        let b = self.blocks.partition_point(|(start, _)| *start <= index).checked_sub(1)?;
+        let (start, source) = self.blocks.get(b).filter(|(start, s)| index - start < s.len())?;
+        let scenario_file = match source {
+            Source::Scenarios(files) => Some(files[index - start].1.clone()),
+            _ => None,
+        };
+        Some(Case { index, id, overrides: source.overrides(index - start), scenario_file })
+    }
+
     /// Case `index` with its id.
     pub fn case(&self, index: usize) -> Result<Case, InputError> {
         self.resolve(index).map(|(case, _)| case)

@@ -129,6 +129,8 @@ pub struct Store {
     campaign: String,
     fields: usize,
     claims: Claims,
+    /// Whether this process checked every case (its ids are its own).
+    checked: bool,
 }
 
 /// A case's records as `run` and `merge` both see them ([`judge`]).
@@ -305,12 +307,14 @@ impl Store {
             }
             write_plan(dir, c, visit)?;
         }
+        let mut checked = !c.id.is_empty();
         let (theirs, _) = Self::read_plan(dir)?;
         let trusted = c.inputs.is_some() && theirs.inputs == c.inputs && theirs.name == c.name;
         if trusted && c.id.is_empty() {
             c.id = theirs.id.clone();
         } else if c.id.is_empty() {
             c.check(visit)?;
+            checked = true;
         }
         if theirs.id != c.id && theirs.name == c.name {
             // Same name, other cases: say what differs, not the name twice.
@@ -336,7 +340,7 @@ impl Store {
         std::fs::create_dir_all(dir.join("records")).map_err(|e| written(dir, e))?;
         std::fs::create_dir_all(dir.join("logs")).map_err(|e| written(dir, e))?;
         let claims = Claims::open(&dir.join("records")).map_err(|e| written(&dir.join("records/claims"), e))?;
-        Ok(Self { dir: dir.to_path_buf(), campaign: c.id.clone(), fields: c.fields.len(), claims })
+        Ok(Self { dir: dir.to_path_buf(), campaign: c.id.clone(), fields: c.fields.len(), claims, checked })
     }
 
     /// The plan a campaign folder holds: the campaign and its case lines.
@@ -357,6 +361,12 @@ impl Store {
     /// The id of the campaign whose records this folder holds.
     pub fn campaign(&self) -> &str {
         &self.campaign
+    }
+
+    /// Whether this process resolved every case of the plan itself (when
+    /// it did not, each case it runs is resolved again and its id compared).
+    pub fn checked(&self) -> bool {
+        self.checked
     }
 
     /// The fields a record of it collects.

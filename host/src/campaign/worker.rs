@@ -192,7 +192,7 @@ pub fn run(
                     }
                     Err(e) => break fail(e),
                 };
-                let case = match c.case(index as usize) {
+                let case = match c.case_of(index as usize, id.clone()).filter(|_| store.checked()).map_or_else(|| c.case(index as usize), Ok) {
                     Ok(case) if case.id == id => case,
                     Ok(case) => {
                         break fail(CampaignError::Input(InputError(format!(

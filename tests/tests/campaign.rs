@@ -557,7 +557,7 @@ fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
         let (code, err, secs, cpu_s, kib) = measured(args);
         assert_eq!(code, 0, "{name}: {err}");
         report.push(format!("{name}: {secs:.1} s, {cpu_s:.1} s CPU, peak {} MiB", kib / 1024));
-        assert!(kib < 48 * 1024, "{name}: peak {kib} KiB: memory grows with the cases");
+        assert!(kib < 32 * 1024, "{name}: peak {kib} KiB: memory grows with the cases");
         err
     };
     let plan = step("plan", &["campaign", "plan", s(&file)]);
@@ -579,7 +579,18 @@ fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
     assert!(first.contains("0 failed now"), "{first}");
     let (mut zero, mut one) = (shard(0), shard(1));
     let started = Instant::now();
-    let shard_records = |d: &Path| records(d).iter().filter(|(p, _)| p.to_string_lossy().contains("0-of-4")).count();
+    // Counted, not collected: the test's own memory stays small (a child
+    // forked from a large parent would count its pages in its peak).
+    let shard_records = |d: &Path| {
+        let mut n = 0;
+        for (path, shard) in log::logs(&d.join("records")) {
+            let Ok(mut r) = Reader::open(&path) else { continue };
+            while shard.index == 0 && matches!(r.next_frame(), Next::Frame(_)) {
+                n += 1;
+            }
+        }
+        n
+    };
     while shard_records(&dir) < n / 40 && started.elapsed() < Duration::from_secs(600) {
         std::thread::sleep(Duration::from_millis(50));
     }

@@ -506,6 +506,11 @@ fn a_torn_last_record_is_named_by_merge_and_its_case_run_again() {
     let merged = ok(&mill(&["campaign", "merge", s(&dir)]));
     assert!(merged.contains("16 of 16 cases done"), "{merged}");
     assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
+    // A shard run again once it is done writes no new file.
+    let files = std::fs::read_dir(dir.join("records")).unwrap().count();
+    let again = ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir), "--threads", "1"]));
+    assert!(again.contains("16 done before, 0 ok"), "{again}");
+    assert_eq!(std::fs::read_dir(dir.join("records")).unwrap().count(), files);
 }
 
 /// A child's exit, stderr, wall seconds, CPU seconds (user and system)

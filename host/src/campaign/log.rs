@@ -204,7 +204,8 @@ impl ShardLog {
     /// workers of one shard never share one), held with an exclusive
     /// `flock` while the worker lives.
     pub fn create(records: &Path, shard: Shard, lanes: u32) -> std::io::Result<Self> {
-        for attempt in 0.. {
+        let mut attempt = 0u64;
+        loop {
             let path = records.join(format!("{}-of-{}.{attempt}.log", shard.index, shard.count));
             match std::fs::OpenOptions::new().append(true).create_new(true).open(&path) {
                 Ok(mut file) => {
@@ -213,11 +214,10 @@ impl ShardLog {
                     file.write_all(&header(lanes))?;
                     return Ok(Self { file, path });
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => attempt += 1,
                 Err(e) => return Err(e),
             }
         }
-        unreachable!("attempts are unbounded")
     }
 
     /// Appends one record: one `write` of the whole frame.

@@ -153,7 +153,12 @@ pub fn run(
         worked.skipped,
         std::process::id()
     ));
-    let lanes = threads.clamp(1, to_run.max(1));
+    if to_run == 0 {
+        // Nothing to run: no new log (a shard run again when done adds no file).
+        line(format!("shard {}/{} ended: nothing to run", shard.index, shard.count));
+        return Ok(worked);
+    }
+    let lanes = threads.clamp(1, to_run);
     let records = Mutex::new(store.shard_log(shard, lanes as u32)?);
     let (_, lines) = Store::read_plan(store.dir())?;
     let queue = Mutex::new(Queue { lines, index: 0 });

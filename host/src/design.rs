@@ -58,6 +58,13 @@ pub fn actuator_lag(a: &ActuatorConfig, omega: f64) -> f64 {
 /// Designs the board's configuration for `sc` on `model`.
 pub fn design(sc: &Scenario, model: &Model) -> Result<Design, InputError> {
     let c = &sc.controller;
+    let stands = sc.plant.strip.stands;
+    if c.stand > stands {
+        return Err(InputError(format!(
+            "controller.stand = {}: the scenario rolls {stands} stand(s); allowed: 0 (the last) or 1..={stands}",
+            c.stand
+        )));
+    }
     let actuator = sc.actuator.resolve();
     let t = 1.0 / sc.plant.control_rate_hz;
     let (m, w, alpha) = (model.mill.mass_kg, model.modal.omega2_rad_s, model.modal.alpha2_1_s);

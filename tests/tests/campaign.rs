@@ -463,9 +463,13 @@ fn copy_dir(from: &Path, to: &Path) {
 fn the_table_is_the_same_bytes_as_the_one_file_per_case_layout_wrote() {
     let tmp = tempfile::tempdir().unwrap();
     let want = std::fs::read_to_string(data("campaign-v1.csv")).unwrap();
-    // Today's layout: run, sharded and resumed the same.
+    // Today's layout: run, sharded and resumed the same, but for the case
+    // ids, which hash the project's version and every field of the case's
+    // scenario: a key added since the fixture changes each of them.
     let file = data("campaign-v1.toml");
-    assert_eq!(local_table(&file, &tmp.path().join("new")), want);
+    let without_ids =
+        |t: &str| -> Vec<String> { t.lines().map(|l| l.split_once(',').unwrap().1.to_string()).collect() };
+    assert_eq!(without_ids(&local_table(&file, &tmp.path().join("new"))), without_ids(&want));
     // A folder of the layout before shard logs still merges, byte for byte.
     let old = tmp.path().join("old");
     copy_dir(&data("campaign-v1"), &old);
@@ -515,20 +519,42 @@ fn a_torn_last_record_is_named_by_merge_and_its_case_run_again() {
 
 /// A child's exit, stderr, wall seconds, CPU seconds (user and system)
 /// and peak resident memory (KiB).
+///
+/// The peak is the child's own: its VmHWM in /proc, read every 5 ms until
+/// it exits (a flat memory is what is asserted, so the last 5 ms cannot
+/// hide a growth). Not wait4's ru_maxrss: exec carries the spawning
+/// process's high-water mark into it, and this test process, its sibling
+/// tests in threads, holds tables of 10⁵ rows.
 // The child is reaped by wait4 (for its rusage), not by `Child::wait`.
 #[allow(clippy::zombie_processes)]
 fn measured(args: &[&str]) -> (i32, String, f64, f64, i64) {
     let started = Instant::now();
     let mut child =
         Command::new(binary("mill-host")).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    let mut stderr = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut stderr, &mut err).unwrap();
+        err
+    });
+    let status_file = format!("/proc/{}/status", child.id());
+    let mut peak_kib = 0i64;
+    loop {
+        let Ok(text) = std::fs::read_to_string(&status_file) else { break };
+        // A zombie has no memory left to report: the child has exited.
+        match text.lines().find_map(|l| l.strip_prefix("VmHWM:")) {
+            Some(v) => peak_kib = peak_kib.max(v.trim().trim_end_matches("kB").trim().parse().unwrap_or(0)),
+            None => break,
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
     // SAFETY: wait4 on our own child, with valid pointers.
     assert_eq!(unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) }, child.id() as i32);
+    let err = reader.join().unwrap();
     let cpu = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     let cpu_s = cpu(usage.ru_utime) + cpu(usage.ru_stime);
-    (libc::WEXITSTATUS(status), err, started.elapsed().as_secs_f64(), cpu_s, usage.ru_maxrss)
+    (libc::WEXITSTATUS(status), err, started.elapsed().as_secs_f64(), cpu_s, peak_kib)
 }
 
 /// One-tick cases at scale (10⁵ here; `MILL_CAMPAIGN_SCALE_CASES` for more,

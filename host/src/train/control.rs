@@ -267,5 +267,11 @@ mod tests {
         let e = Board::of(&sc).err().unwrap().0;
         assert!(e.contains("mill.stands = 3") && e.contains("two stands"), "{e}");
         assert!(Board::of(&pair(3.0, "off")).unwrap().is_none());
+        // One stand: any command with a board refuses a stand it has not.
+        let mut one = Scenario::load(None, &["controller.law=velocity".into()]).unwrap();
+        one.controller.stand = 2;
+        let model = crate::sim::build_model(&one.plant).unwrap();
+        let e = crate::design::design(&one, &model).err().unwrap().0;
+        assert!(e.contains("controller.stand = 2") && e.contains("1..=1"), "{e}");
     }
 }

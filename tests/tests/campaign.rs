@@ -539,13 +539,12 @@ fn measured(args: &[&str]) -> (i32, String, f64, f64, i64) {
     });
     let status_file = format!("/proc/{}/status", child.id());
     let mut peak_kib = 0i64;
-    loop {
-        let Ok(text) = std::fs::read_to_string(&status_file) else { break };
-        // A zombie has no memory left to report: the child has exited.
-        match text.lines().find_map(|l| l.strip_prefix("VmHWM:")) {
-            Some(v) => peak_kib = peak_kib.max(v.trim().trim_end_matches("kB").trim().parse().unwrap_or(0)),
-            None => break,
-        }
+    // A zombie has no memory left to report (no VmHWM): the child has exited.
+    while let Some(v) = std::fs::read_to_string(&status_file)
+        .ok()
+        .and_then(|t| t.lines().find_map(|l| l.strip_prefix("VmHWM:")).map(str::to_owned))
+    {
+        peak_kib = peak_kib.max(v.trim().trim_end_matches("kB").trim().parse().unwrap_or(0));
         std::thread::sleep(Duration::from_millis(5));
     }
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });

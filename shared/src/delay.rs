@@ -49,6 +49,15 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> DelayLine<B> {
         self.head = (self.head + 1) % n;
     }
 
+    /// Sets the history: `f(k)` the sample `k` periods before the newest.
+    pub fn fill(&mut self, f: impl Fn(usize) -> f64) {
+        let n = self.capacity();
+        for k in 0..n {
+            let at = (self.head + n - 1 - k) % n;
+            self.buf.as_mut()[at] = f(k);
+        }
+    }
+
     /// The sample `k` periods before the newest.
     fn back(&self, k: usize) -> f64 {
         let n = self.capacity();

@@ -158,8 +158,9 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
     }
 
     /// The derivatives at one stage, with each stand's entry-thickness
-    /// deviation given (Eq. S4's delayed value).
-    fn rates(&self, t: f64, s: &[State], tension: &[f64], entry: &[f64]) -> Result<Rates, TrainError> {
+    /// deviation given (Eq. S4's delayed value) and the actuator forces
+    /// (u_x, u_y) on the stands `u` has (Eq. 28's u).
+    fn rates(&self, t: f64, s: &[State], tension: &[f64], entry: &[f64], u: &[[f64; 2]]) -> Result<Rates, TrainError> {
         let n = self.stands.len();
         let mut stands = Vec::new();
         let mut du = [(0.0, 0.0); STANDS_MAX];
@@ -169,7 +170,12 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
                 .map_err(|e| TrainError::Stand(k, e))?;
             let (e0, d0) = self.speeds0[k];
             du[k] = (r.entry_speed_m_s - e0, r.exit_speed_m_s - d0);
-            let _ = stands.push([r.rate[0], r.rate[1], r.rate[2], r.rate[3], r.rate[4]]);
+            let (mut ax, mut ay) = (r.rate[1], r.rate[3]);
+            if let Some(f) = u.get(k) {
+                let m = self.stands[k].model().mill.mass_kg;
+                (ax, ay) = (ax + f[0] / m, ay + f[1] / m);
+            }
+            let _ = stands.push([r.rate[0], ax, r.rate[2], ay, r.rate[4]]);
         }
         let mut spans = Vec::new();
         for j in 0..=n {
@@ -192,12 +198,18 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
 
     /// Advances one control period, unforced.
     pub fn step(&mut self) -> Result<(), TrainError> {
+        self.step_forced(&[])
+    }
+
+    /// Advances one control period with the actuator forces (u_x, u_y)
+    /// held on the first `u.len()` stands (the others unforced).
+    pub fn step_forced(&mut self, u: &[[f64; 2]]) -> Result<(), TrainError> {
         let n = self.stands.len();
         let (m, h) = (self.stands[0].substeps(), self.stands[0].substep_s());
         let t0 = self.time_s();
         for j in 0..m {
             let t = t0 + j as f64 * h;
-            self.substep(t, t0, h)?;
+            self.substep(t, t0, h, u)?;
             // Every sub-step, as the single stand checks (slack, break, the gap).
             for k in 0..n {
                 let s = self.state(k);
@@ -212,7 +224,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
     }
 
     /// One ETDRK4 step of every stand and span (`crate::plant`'s scheme).
-    fn substep(&mut self, t: f64, t0: f64, h: f64) -> Result<(), TrainError> {
+    fn substep(&mut self, t: f64, t0: f64, h: f64, u: &[[f64; 2]]) -> Result<(), TrainError> {
         let n = self.stands.len();
         let s0: Vec<State, STANDS_MAX> = self.states.clone();
         let q0: Vec<f64, SPANS_MAX> = self.tension.clone();
@@ -234,22 +246,22 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
         let e_start = self.entries(t, t0)?;
         let e_half = self.entries(t + 0.5 * h, t0)?;
         let e_end = self.entries(t + h, t0)?;
-        let k1 = self.rates(t, &s0, &q0, &e_start)?;
+        let k1 = self.rates(t, &s0, &q0, &e_start, u)?;
         let (mut a, qa) = mech(&s0, &q0, &k1, 0.5 * h);
         for k in 0..n {
             a[k].film_m = film(k).half * s0[k].film_m + film(k).q * k1.0[k][4];
         }
-        let k2 = self.rates(t + 0.5 * h, &a, &qa, &e_half)?;
+        let k2 = self.rates(t + 0.5 * h, &a, &qa, &e_half, u)?;
         let (mut b, qb) = mech(&s0, &q0, &k2, 0.5 * h);
         for k in 0..n {
             b[k].film_m = film(k).half * s0[k].film_m + film(k).q * k2.0[k][4];
         }
-        let k3 = self.rates(t + 0.5 * h, &b, &qb, &e_half)?;
+        let k3 = self.rates(t + 0.5 * h, &b, &qb, &e_half, u)?;
         let (mut c, qc) = mech(&s0, &q0, &k3, h);
         for k in 0..n {
             c[k].film_m = film(k).half * a[k].film_m + film(k).q * (2.0 * k3.0[k][4] - k1.0[k][4]);
         }
-        let k4 = self.rates(t + h, &c, &qc, &e_end)?;
+        let k4 = self.rates(t + h, &c, &qc, &e_end, u)?;
         let sixth = h / 6.0;
         let combine = |i: usize, k: usize| k1.0[k][i] + 2.0 * (k2.0[k][i] + k3.0[k][i]) + k4.0[k][i];
         for k in 0..n {
@@ -274,6 +286,45 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
         self.states[k].y_m += y_m;
     }
 
+    /// Control periods stepped.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Stand `k`'s accelerations (ẍ, ÿ) now with the actuator force `u_n`
+    /// on it: what its chock accelerometer reads.
+    pub fn acceleration(&self, k: usize, u_n: [f64; 2]) -> Result<[f64; 2], TrainError> {
+        let t = self.time_s();
+        let entry = self.entries(t, t)?;
+        let s = self.with_tensions(k, &self.states[k], &self.tension);
+        let r = self.stands[k].stand_rate(t, &s, entry[k]).map_err(|e| TrainError::Stand(k, e))?;
+        let m = self.stands[k].model().mill.mass_kg;
+        Ok([r.rate[1] + u_n[0] / m, r.rate[3] + u_n[1] / m])
+    }
+
+    /// Starts the train on a solution of its linearisation: `linear` added
+    /// to the state (the order of [`Self::linearised`]), and line k's
+    /// history, `history(k, j)` the exit-thickness deviation j periods
+    /// before now (j = 0 now). An eigenfunction started this way excites
+    /// its own root and hardly any other.
+    pub fn perturb(&mut self, linear: &[f64], history: impl Fn(usize, usize) -> f64) {
+        let n = self.stands.len();
+        for (k, s) in self.states.iter_mut().enumerate() {
+            let v = |i: usize| linear.get(STAND_STATES * k + i).copied().unwrap_or(0.0);
+            s.x_m += v(0);
+            s.xdot_m_s += v(1);
+            s.y_m += v(2);
+            s.ydot_m_s += v(3);
+            s.film_m += v(4);
+        }
+        for (j, q) in self.tension.iter_mut().enumerate() {
+            *q += linear.get(STAND_STATES * n + j).copied().unwrap_or(0.0);
+        }
+        for (k, line) in self.lines.iter_mut().enumerate() {
+            line.fill(|j| history(k, j));
+        }
+    }
+
     /// Size of the linear state: five per stand, then each span's tension.
     pub fn linear_len(&self) -> usize {
         STAND_STATES * self.stands.len() + self.stands.len() + 1
@@ -295,7 +346,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Train<B> {
             self.stands.iter().map(|p| State { film_m: p.steady_film_m(), ..State::default() }).collect();
         let zero = [0.0; SPANS_MAX];
         let flat = |s: &[State], q: &[f64], e: &[f64]| -> Result<[f64; LINEAR_MAX], TrainError> {
-            let (r, spans) = self.rates(0.0, s, q, e)?;
+            let (r, spans) = self.rates(0.0, s, q, e, &[])?;
             let mut out = [0.0; LINEAR_MAX];
             for k in 0..n {
                 let phi = self.stands[k].model().film().phi_1_s;

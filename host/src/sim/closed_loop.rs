@@ -1,4 +1,5 @@
-//! The closed loop: the plant ([`Plant`]), its sensor chain
+//! The closed loop: the plant (a [`LoopPlant`]: a [`Plant`], or a stand of
+//! a train), its sensor chain
 //! ([`SensorChain`]), the board behind a [`Link`] and the amplifier
 //! ([`Amplifier`]), stepped one control tick at a time by
 //! [`ClosedLoop::step`], the one place the order of a tick's stages is
@@ -119,9 +120,48 @@ struct BoardCounts {
     bad_samples: super::BadSamples,
 }
 
+/// What the loop needs of its plant: one stand, stepped a control period
+/// at a time under its actuator's force, that its sensors read. A single
+/// stand ([`Plant`]) or one stand of a train (`crate::train::TrainStand`).
+pub trait LoopPlant {
+    /// Control periods stepped.
+    fn tick(&self) -> u64;
+    /// Simulated time.
+    fn time_s(&self) -> f64;
+    /// The control period.
+    fn period_s(&self) -> f64;
+    /// The stand's state now.
+    fn state(&self) -> State;
+    /// The stand's accelerations (ẍ, ÿ) now under the forces `u_n`.
+    fn acceleration(&mut self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError>;
+    /// One control period with the forces `u_n` = (u_x, u_y) held.
+    fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError>;
+}
+
+impl LoopPlant for Plant {
+    fn tick(&self) -> u64 {
+        Plant::tick(self)
+    }
+    fn time_s(&self) -> f64 {
+        Plant::time_s(self)
+    }
+    fn period_s(&self) -> f64 {
+        Plant::period_s(self)
+    }
+    fn state(&self) -> State {
+        *Plant::state(self)
+    }
+    fn acceleration(&mut self, u_n: [f64; 2]) -> Result<[f64; 2], PlantError> {
+        Plant::acceleration(self, u_n)
+    }
+    fn step(&mut self, u_n: [f64; 2]) -> Result<(), PlantError> {
+        Plant::step(self, u_n)
+    }
+}
+
 /// The plant, its sensors and actuator, and the board behind a link.
-pub struct ClosedLoop {
-    plant: Plant,
+pub struct ClosedLoop<P: LoopPlant = Plant> {
+    plant: P,
     sensors: SensorChain,
     amplifier: Amplifier,
     link: Box<dyn Link>,
@@ -149,6 +189,14 @@ impl ClosedLoop {
     /// Builds the loop of a scenario around `link`.
     pub fn new(sc: &Scenario, model: &Model, design: Design, link: Box<dyn Link>) -> Result<Self, InputError> {
         let plant = Plant::from_model(model, &sc.plant).map_err(setup_error)?;
+        Self::around(sc, plant, design, link)
+    }
+}
+
+impl<P: LoopPlant> ClosedLoop<P> {
+    /// The loop of a scenario's sensors, actuator and board around `plant`
+    /// and `link`.
+    pub fn around(sc: &Scenario, plant: P, design: Design, link: Box<dyn Link>) -> Result<Self, InputError> {
         let amplifier = Amplifier::new(sc, &design, plant.period_s())?;
         let schedule = crate::design::schedule(sc, &design)?.into();
         let law_crc = firmware::stream::config_crc(&design.board);
@@ -320,7 +368,7 @@ impl ClosedLoop {
     /// Stage 1, sense: the sensor chain samples the plant at its current tick.
     fn sense(&mut self) -> Result<Sample, PlantError> {
         let k = self.plant.tick();
-        let state = *self.plant.state();
+        let state = self.plant.state();
         // The chock accelerometer sees the acceleration just before the
         // command of this tick takes over (the force of the last period).
         let accel = self.plant.acceleration([0.0, self.applied_n])?;
@@ -388,14 +436,14 @@ impl ClosedLoop {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &P {
         &self.plant
     }
 
     /// The plant, to change its drive (sweeps). The loop then samples each
     /// tick at its start, never ahead: a sample made ahead would have seen
     /// the plant before the change.
-    pub fn plant_mut(&mut self) -> &mut Plant {
+    pub fn plant_mut(&mut self) -> &mut P {
         self.horizon = 0;
         debug_assert!(self.ahead.is_none(), "plant changed after a sample was made ahead");
         &mut self.plant

@@ -22,7 +22,7 @@ use crate::output::TraceFormat;
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::HostStatus;
-pub use closed_loop::{ClosedLoop, TraceRow};
+pub use closed_loop::{ClosedLoop, LoopPlant, TraceRow};
 pub use run::{
     run_loop, run_loop_with, BadSamples, FaultStats, RetuneCounts, RowObserver, RunStats, RunSummary, TelemetryTap,
     Trace, Window,

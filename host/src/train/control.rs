@@ -86,6 +86,13 @@ impl SampledTrain {
 
     /// G_h(s) of (L5).
     fn value(&self, s: Complex<f64>) -> Option<Complex<f64>> {
+        let g = (&self.c * self.state(s)?)[0];
+        (g.re.is_finite() && g.im.is_finite()).then_some(g)
+    }
+
+    /// The loop's state per tick (plant and board) driven by a unit delayed
+    /// output: (μI − Φ_cl)⁻¹ [Γ_w(s) + R D_w] of (L5).
+    fn state(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>> {
         let (plant, n) = (self.a0.nrows(), self.phi.nrows());
         let mu = (s * self.period_s).exp();
         let mut m = -self.a0.clone();
@@ -102,9 +109,7 @@ impl SampledTrain {
         for i in 0..n {
             m[(i, i)] += mu;
         }
-        let y = m.lu().solve(&u)?;
-        let g = (&self.c * y)[0];
-        (g.re.is_finite() && g.im.is_finite()).then_some(g)
+        m.lu().solve(&u)
     }
 }
 
@@ -133,6 +138,12 @@ impl DelayLoop for SampledTrain {
             .filter(|mu| mu.im >= 0.0 && mu.norm() > 0.0)
             .map(|mu| mu.ln() / self.period_s)
             .collect()
+    }
+
+    /// The plant's part of [`Self::state`] (the board's own states start
+    /// at rest in a time domain).
+    fn mode(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>> {
+        Some(self.state(s)?.rows(0, self.a0.nrows()).into_owned())
     }
 }
 

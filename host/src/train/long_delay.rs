@@ -39,6 +39,11 @@ pub trait DelayLoop {
     fn gain(&self, s: Complex<f64>) -> Option<(Complex<f64>, Complex<f64>)>;
     /// G's poles (the undelayed loop's modes), upper half plane.
     fn poles(&self) -> Vec<Complex<f64>>;
+    /// The plant's state at a tick boundary of the solution e^{λt} at a
+    /// root `s`, scaled so that its delayed output is e^{−sT} now (at a
+    /// root C·mode = e^{sT}): where a time domain starts to excite that
+    /// root alone.
+    fn mode(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>>;
 }
 
 /// The train's own delay system with one delayed output (L1).
@@ -55,6 +60,16 @@ impl DelayLoop for Continuous<'_> {
 
     fn poles(&self) -> Vec<Complex<f64>> {
         crate::linalg::eigenvalues(self.0.a0.clone()).unwrap_or_default().into_iter().filter(|l| l.im >= 0.0).collect()
+    }
+
+    /// (sI − A0)⁻¹ B: Δ(s)'s null vector at a root of (L1).
+    fn mode(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>> {
+        let d = self.0.delayed.first()?;
+        let mut m: DMatrix<Complex<f64>> = self.0.a0.map(|v| Complex::new(-v, 0.0));
+        for i in 0..m.nrows() {
+            m[(i, i)] += s;
+        }
+        m.lu().solve(&d.input.column(0).map(|v| Complex::new(v, 0.0)))
     }
 }
 

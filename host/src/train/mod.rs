@@ -5,7 +5,7 @@
 //! equation's characteristic roots (`crate::dde`); and the train's own time
 //! domain (`shared::train::Train`) to check them.
 
-use nalgebra::{Complex, DMatrix};
+use nalgebra::{Complex, DMatrix, DVector};
 
 use shared::delay::DelayLine;
 use shared::force::RollGap;
@@ -19,6 +19,8 @@ use crate::scenario::{InputError, Scenario};
 
 pub mod control;
 pub mod long_delay;
+
+use long_delay::DelayLoop;
 
 /// One pass of the schedule.
 #[derive(Clone, Copy, Debug)]
@@ -253,19 +255,42 @@ pub fn rightmost(sys: &DelaySystem, band: f64, scale: f64) -> Result<(Complex<f6
     Ok((other.ok().filter(|o| o.re > top.re).unwrap_or(top), nodes))
 }
 
-/// The train's own time domain from 1 µm on stand `k`: the least-squares
-/// slope of ln √(y² + (ẏ/ω)²) over the second half of `duration_s` (1/s).
+/// Starts `train` on the solution e^{λt} of its linearisation `sys` at the
+/// root `root` with the plant's `mode` there (`DelayLoop::mode`), scaled
+/// so that F1's vertical displacement is `start_m`: its state and its
+/// span's history, so that the time domain sees that root and hardly any
+/// of the chain's others, which decay nearly as slowly.
+pub fn start_on_mode(
+    train: &mut Train<Vec<f64>>,
+    sys: &DelaySystem,
+    root: Complex<f64>,
+    mode: &DVector<Complex<f64>>,
+    start_m: f64,
+) {
+    let v = mode * Complex::new(start_m / mode[2].norm(), 0.0);
+    let linear: Vec<f64> = v.iter().map(|c| c.re).collect();
+    let outputs: Vec<Complex<f64>> =
+        sys.delayed.iter().map(|d| d.output.row(0).iter().zip(v.iter()).map(|(c, x)| x * *c).sum()).collect();
+    let h = train.stands()[0].period_s();
+    train.perturb(&linear, |k, j| outputs.get(k).map_or(0.0, |w| (w * (-root * (j as f64 * h)).exp()).re));
+}
+
+/// The train's own time domain started on the root `root` (F1 at
+/// `start_m`): the least-squares slope of ln √(y² + (ẏ/ω)²) of stand `k`
+/// over the second half of `duration_s` (1/s).
 pub fn measured_growth(
     sc: &Scenario,
     k: usize,
-    frequency_hz: f64,
+    root: Complex<f64>,
     duration_s: f64,
     start_m: f64,
 ) -> Result<f64, String> {
     let mut train = build(sc).map_err(|e| e.0)?;
-    train.displace(k, start_m);
+    let sys = delay_system(&train).map_err(|e| e.0)?;
+    let mode = long_delay::Continuous(&sys).mode(root).ok_or("the root is a mode of the undelayed train")?;
+    start_on_mode(&mut train, &sys, root, &mode, start_m);
     let n = sc.periods(duration_s);
-    let mut fit = crate::stability::EnvelopeFit::new(frequency_hz);
+    let mut fit = crate::stability::EnvelopeFit::new(root.im / std::f64::consts::TAU);
     for i in 0..n {
         train.step().map_err(|e| e.to_string())?;
         if i >= n / 2 {
@@ -436,12 +461,11 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
     for i in beside {
         let p = &points[i];
         let Ok((root, _)) = &p.root else { continue };
-        // Long enough for the rightmost root to dominate: e^12 of growth
-        // (no more: the strip goes slack), or, decaying, 25 transport times
-        // for the chain's neighbours to fall behind.
+        // Started on the root's mode, two transport times let the history
+        // pass through the span twice: the slope agrees to 4–5 digits.
         let longest = p.transport_s.iter().fold(0.0f64, |a, b| a.max(*b));
-        let duration = if root.re > 0.0 { 12.0 / root.re } else { 25.0 * longest }.min(CONFIRM_MAX_S);
-        let measured = measured_growth(&at(p.speed_m_s), 0, root.im / std::f64::consts::TAU, duration, 1e-11);
+        let duration = (2.0 * longest).min(CONFIRM_MAX_S);
+        let measured = measured_growth(&at(p.speed_m_s), 0, *root, duration, 1e-11);
         confirmation.push((p.speed_m_s, root.re, measured));
     }
     let controlled = match law {
@@ -621,7 +645,7 @@ impl TrainStudy {
             };
             let _ = writeln!(
                 out,
-                "  time domain at {v} m/s (the train itself, from 1e-11 m on F1): y of F1 grows at {m}, the root {predicted:+.5} 1/s"
+                "  time domain at {v} m/s (the train itself, started on the root's mode, 1e-11 m on F1): y of F1 grows at {m}, the root {predicted:+.5} 1/s"
             );
         }
         out
@@ -687,9 +711,8 @@ mod tests {
 
     /// The pair is stable below and chatters above a critical speed, where
     /// |G| crosses 1 (L3), and the train's own time domain says so on both
-    /// sides (runs of 25 transport times, about 100 s simulated each).
+    /// sides within 1 % (runs of two transport times from the root's mode).
     #[test]
-    #[ignore = "long: two runs of the train of about 100 s simulated"]
     fn the_pair_is_stable_below_and_chatters_above_a_critical_speed() {
         let r = study(&two_stands(2.0), &[2.0, 3.0]).unwrap();
         let [(v, below, f)] = r.critical[..] else { panic!("{}", r.report()) };
@@ -705,9 +728,7 @@ mod tests {
         for (v, predicted, measured) in &r.confirmation {
             let m = *measured.as_ref().unwrap();
             assert!((m > 0.0) == (*predicted > 0.0), "{v} m/s: {m} vs {predicted}\n{}", r.report());
-            // Growing, the root dominates within 1 % by e^5 (the decay's
-            // neighbours take longer: 2.6 % at 2 m/s, docs/model.md §3.11.1).
-            assert!(*predicted < 0.0 || (m - predicted).abs() < 0.01 * predicted, "{v} m/s: {m} vs {predicted}");
+            assert!((m - predicted).abs() < 0.01 * predicted.abs(), "{v} m/s: {m} vs {predicted}");
         }
         println!("{}", r.report());
     }

@@ -283,6 +283,12 @@ impl SampledLoop {
         self.period_s
     }
 
+    /// The demand's rows: c_k = C s_k + D m_k, m_k the samples of tick k
+    /// moved from outside the map ([`MEASUREMENTS`]' order).
+    pub fn demand(&self) -> (&RowDVector<f64>, &RowDVector<f64>) {
+        (&self.c, &self.samples_demand)
+    }
+
     /// The open loop's frequency response L(e^{jωT}) = −C (zI − Φ)⁻¹ Γ, the
     /// sign such that the closed loop's poles are the zeros of 1 + L (as for
     /// a law u = −C·y).

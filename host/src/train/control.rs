@@ -43,6 +43,8 @@ pub struct SampledTrain {
     c: RowDVector<Complex<f64>>,
     /// R D_w: the closed loop's next state per unit of w at the samples.
     samples: DVector<Complex<f64>>,
+    /// The law's demand per state, and per unit of w at the samples.
+    demand: (RowDVector<Complex<f64>>, Complex<f64>),
     period_s: f64,
     delay_s: f64,
 }
@@ -69,7 +71,9 @@ impl SampledTrain {
             3 => b[stand + 1],
             _ => 0.0,
         });
-        let samples = lp.sample_response() * reach;
+        let samples = lp.sample_response() * &reach;
+        let (demand_row, demand_samples) = lp.demand();
+        let demand = (demand_row.map(|v| Complex::new(v, 0.0)), Complex::new((demand_samples * &reach)[0], 0.0));
         let mut c = RowDVector::zeros(phi.nrows());
         c.columns_mut(0, plant).copy_from(&d.output.row(0));
         Some(Self {
@@ -79,6 +83,7 @@ impl SampledTrain {
             b: b.map(|v| Complex::new(v, 0.0)),
             c: c.map(|v| Complex::new(v, 0.0)),
             samples: samples.map(|v| Complex::new(v, 0.0)),
+            demand,
             period_s: lp.period_s(),
             delay_s: d.delay_s,
         })
@@ -88,6 +93,12 @@ impl SampledTrain {
     fn value(&self, s: Complex<f64>) -> Option<Complex<f64>> {
         let g = (&self.c * self.state(s)?)[0];
         (g.re.is_finite() && g.im.is_finite()).then_some(g)
+    }
+
+    /// The law's demand at a tick of the solution at a root `s` whose
+    /// delayed output is 1 then (the scale of [`DelayLoop::mode`]).
+    pub fn demand(&self, s: Complex<f64>) -> Option<Complex<f64>> {
+        Some((&self.demand.0 * self.state(s)?)[0] + self.demand.1)
     }
 
     /// The loop's state per tick (plant and board) driven by a unit delayed
@@ -172,6 +183,10 @@ pub struct Controlled {
     pub points: Vec<(f64, ControlledRoot)>,
     /// Where its growth changes sign: (speed, stable below, Hz).
     pub critical: Vec<(f64, bool, f64)>,
+    /// The controlled train's own time domain (`super::in_loop`) at the
+    /// grid points beside each critical speed, or at the fastest speed
+    /// when there is none: (speed, predicted, measured).
+    pub confirmation: Vec<(f64, f64, Result<f64, String>)>,
 }
 
 impl Board {
@@ -203,32 +218,51 @@ impl Board {
         Ok(Some(Self { stand, design }))
     }
 
-    /// The loop at one speed of the study: (L5)'s rightmost root, its
-    /// largest |G_h| and asymptote.
-    fn at(&self, sc: &Scenario) -> ControlledRoot {
+    /// The sampled loop at `sc`'s speed and the train's band.
+    fn sampled(&self, sc: &Scenario) -> Result<(SampledTrain, f64), String> {
         let train = super::build(sc).map_err(|e| e.0)?;
         let sys = super::delay_system(&train).map_err(|e| e.0)?;
         let names = (0..sys.a0.nrows()).map(|i| super::linear_name(train.stands().len(), i)).collect();
         let mass = train.stands()[self.stand].model().mill.mass_kg;
         let lp = SampledTrain::new(&self.design, &sys, STAND_STATES * self.stand, mass, names)
             .ok_or("the train has no span to close the loop through")?;
-        let l = long_delay::analyse_loop(&lp, super::band_rad_s(&train)).map_err(|e| format!("train roots: {e}"))?;
+        Ok((lp, super::band_rad_s(&train)))
+    }
+
+    /// The loop at one speed of the study: (L5)'s rightmost root, its
+    /// largest |G_h| and asymptote.
+    fn at(&self, sc: &Scenario) -> ControlledRoot {
+        let (lp, band) = self.sampled(sc)?;
+        let l = long_delay::analyse_loop(&lp, band).map_err(|e| format!("train roots: {e}"))?;
         Ok((l.root.value, l.peaks[0].gain.norm(), l.asymptote_1_s))
     }
 
-    /// The controlled train over the last stand's roll speeds.
+    /// The controlled train over the last stand's roll speeds, and its own
+    /// time domain beside each critical speed.
     pub fn study(&self, sc: &Scenario, speeds: &[f64]) -> Result<Controlled, InputError> {
-        let points: Vec<_> = speeds
-            .iter()
-            .map(|&v| {
-                let mut sc = sc.clone();
-                sc.plant.mill.roll_speed_m_s = v;
-                (v, self.at(&sc))
+        let at = |v: f64| {
+            let mut sc = sc.clone();
+            sc.plant.mill.roll_speed_m_s = v;
+            sc
+        };
+        let points: Vec<_> = speeds.iter().map(|&v| (v, self.at(&at(v)))).collect();
+        let roots: Vec<_> = points.iter().map(|(v, r)| (*v, r.as_ref().ok().map(|r| r.0))).collect();
+        let (critical, mut beside) = super::crossings(&roots);
+        if beside.is_empty() {
+            beside.extend(points.iter().rposition(|p| p.1.is_ok()));
+        }
+        let confirmation = beside
+            .into_iter()
+            .filter_map(|i| {
+                let (v, root) = (points[i].0, points[i].1.as_ref().ok()?.0);
+                let sc = at(v);
+                let measured = self
+                    .sampled(&sc)
+                    .and_then(|(lp, _)| super::in_loop::measured_growth(&sc, &self.design, self.stand, &lp, root));
+                Some((v, root.re, measured))
             })
             .collect();
-        let roots: Vec<_> = points.iter().map(|(v, r)| (*v, r.as_ref().ok().map(|r| r.0))).collect();
-        let (critical, _) = super::crossings(&roots);
-        Ok(Controlled { stand: self.stand, law: sc.controller.law.as_str(), points, critical })
+        Ok(Controlled { stand: self.stand, law: sc.controller.law.as_str(), points, critical, confirmation })
     }
 }
 
@@ -262,6 +296,23 @@ mod tests {
             let (a, b) = (lp.gain(s).unwrap(), continuous.gain(s).unwrap());
             assert!((a.0 - b.0).norm() < 1e-9 * b.0.norm(), "at {s}: {a:?} vs {b:?}");
             assert!((a.1 - b.1).norm() < 1e-5 * b.1.norm(), "at {s}: {a:?} vs {b:?}");
+        }
+    }
+
+    /// The delayed law on F2 moves the pair's critical speed to 16.3 m/s,
+    /// and the controlled train's own time domain (the board's firmware in
+    /// process) agrees with (L5)'s root within 1 % on both sides of it.
+    #[test]
+    #[ignore = "long: two controlled runs of the train and three speeds' analyses, about 10 s"]
+    fn a_law_on_f2_is_confirmed_by_its_own_time_domain_on_both_sides_of_its_critical_speed() {
+        let c = super::super::study(&pair(16.0, "delayed-displacement"), &[16.0, 18.0]).unwrap();
+        let c = c.controlled.unwrap();
+        let [(v, below, f)] = c.critical[..] else { panic!("{c:?}") };
+        assert!(below && (16.0..18.0).contains(&v) && (150.0..250.0).contains(&f), "{c:?}");
+        assert_eq!(c.confirmation.len(), 2, "{c:?}");
+        for (v, predicted, measured) in &c.confirmation {
+            let m = *measured.as_ref().unwrap();
+            assert!((m - predicted).abs() < 0.01 * predicted.abs(), "{v} m/s: {m} vs {predicted}");
         }
     }
 

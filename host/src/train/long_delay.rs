@@ -40,9 +40,9 @@ pub trait DelayLoop {
     /// G's poles (the undelayed loop's modes), upper half plane.
     fn poles(&self) -> Vec<Complex<f64>>;
     /// The plant's state at a tick boundary of the solution e^{λt} at a
-    /// root `s`, scaled so that its delayed output is e^{−sT} now (at a
-    /// root C·mode = e^{sT}): where a time domain starts to excite that
-    /// root alone.
+    /// root `s`, scaled so that its delayed output is 1 now (at a root,
+    /// C·mode = e^{sT}): where a time domain starts to excite that root
+    /// alone.
     fn mode(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>>;
 }
 

@@ -18,6 +18,7 @@ use crate::dde::{self, Band, DelaySystem, DelayedOutput, Wanted};
 use crate::scenario::{InputError, Scenario};
 
 pub mod control;
+pub mod in_loop;
 pub mod long_delay;
 
 use long_delay::DelayLoop;
@@ -630,6 +631,18 @@ impl TrainStudy {
                     None => String::new(),
                 };
                 let _ = writeln!(out, "  critical speed with the law {v:.3} m/s ({side}, {f:.1} Hz{gained})");
+            }
+            for (v, predicted, measured) in &c.confirmation {
+                let m = match measured {
+                    Ok(m) => format!("{m:+.5} 1/s"),
+                    Err(e) => format!("not measured ({e})"),
+                };
+                let _ = writeln!(
+                    out,
+                    "  time domain with the law at {v} m/s (the board's firmware in process on F{}, started on the root's mode, noise off, full scales from its amplitudes): y of F{} grows at {m}, the root {predicted:+.5} 1/s",
+                    c.stand + 1,
+                    c.stand + 1
+                );
             }
         }
         for nodes in &self.skipped {

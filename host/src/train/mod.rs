@@ -276,6 +276,28 @@ pub fn start_on_mode(
     train.perturb(&linear, |k, j| outputs.get(k).map_or(0.0, |w| (w * (-root * (j as f64 * h)).exp()).re));
 }
 
+/// Δ(λ)'s null vector, Δ(λ) = λI − A0 − Σ B_k C_k e^{−λT_k} (D2): the
+/// right singular vector of its smallest singular value, its columns
+/// scaled to unit norm first (the tensions' units make them 1e14 apart).
+fn null_vector(sys: &DelaySystem, root: Complex<f64>) -> Option<DVector<Complex<f64>>> {
+    let mut m: DMatrix<Complex<f64>> = sys.a0.map(|v| Complex::new(-v, 0.0));
+    for i in 0..m.nrows() {
+        m[(i, i)] += root;
+    }
+    for d in &sys.delayed {
+        let e = (-root * d.delay_s).exp();
+        m -= (&d.input * &d.output).map(|v| Complex::new(v, 0.0) * e);
+    }
+    let scale: Vec<f64> = m.column_iter().map(|c| 1.0 / c.norm()).collect();
+    for (j, s) in scale.iter().enumerate() {
+        m.column_mut(j).scale_mut(*s);
+    }
+    let svd = m.svd(false, true);
+    let v_t = svd.v_t?;
+    let i = svd.singular_values.imin();
+    Some(DVector::from_fn(scale.len(), |j, _| v_t[(i, j)].conj() * scale[j]))
+}
+
 /// The train's own time domain started on the root `root` (F1 at
 /// `start_m`): the least-squares slope of ln √(y² + (ẏ/ω)²) of stand `k`
 /// over the second half of `duration_s` (1/s).
@@ -288,7 +310,11 @@ pub fn measured_growth(
 ) -> Result<f64, String> {
     let mut train = build(sc).map_err(|e| e.0)?;
     let sys = delay_system(&train).map_err(|e| e.0)?;
-    let mode = long_delay::Continuous(&sys).mode(root).ok_or("the root is a mode of the undelayed train")?;
+    let mode = match sys.delayed.len() {
+        1 => long_delay::Continuous(&sys).mode(root),
+        _ => null_vector(&sys, root),
+    }
+    .ok_or("no mode at the root")?;
     start_on_mode(&mut train, &sys, root, &mode, start_m);
     let n = sc.periods(duration_s);
     let mut fit = crate::stability::EnvelopeFit::new(root.im / std::f64::consts::TAU);

@@ -240,17 +240,10 @@ impl Board {
     /// The controlled train over the last stand's roll speeds, and its own
     /// time domain beside each critical speed.
     pub fn study(&self, sc: &Scenario, speeds: &[f64]) -> Result<Controlled, InputError> {
-        let at = |v: f64| {
-            let mut sc = sc.clone();
-            sc.plant.mill.roll_speed_m_s = v;
-            sc
-        };
+        let at = |v: f64| super::at_speed(sc, v);
         let points: Vec<_> = speeds.iter().map(|&v| (v, self.at(&at(v)))).collect();
         let roots: Vec<_> = points.iter().map(|(v, r)| (*v, r.as_ref().ok().map(|r| r.0))).collect();
-        let (critical, mut beside) = super::crossings(&roots);
-        if beside.is_empty() {
-            beside.extend(points.iter().rposition(|p| p.1.is_ok()));
-        }
+        let (critical, beside) = super::crossings(&roots);
         let confirmation = beside
             .into_iter()
             .filter_map(|i| {

@@ -37,11 +37,6 @@ impl TrainStand {
         Self { train, stand }
     }
 
-    /// The train.
-    pub fn train(&self) -> &Train<Vec<f64>> {
-        &self.train
-    }
-
     /// A train's error as a plant's: a stand's own, or the span's transport
     /// (which its construction has checked).
     fn error(&self, e: TrainError) -> PlantError {

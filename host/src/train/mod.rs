@@ -394,7 +394,8 @@ const NODE_SCALES: [f64; 4] = [0.5, 0.75, 1.0, 1.25];
 
 /// Where the rightmost root's growth changes sign between grid points
 /// (linear between them): (speed, stable below, frequency in Hz), and the
-/// indices of the points beside each crossing.
+/// indices of the points a time domain confirms: those beside each
+/// crossing, or the fastest with a root when there is none.
 pub fn crossings(roots: &[(f64, Option<Complex<f64>>)]) -> (Vec<(f64, bool, f64)>, Vec<usize>) {
     let (mut critical, mut beside) = (Vec::new(), Vec::new());
     for (i, w) in roots.windows(2).enumerate() {
@@ -406,18 +407,24 @@ pub fn crossings(roots: &[(f64, Option<Complex<f64>>)]) -> (Vec<(f64, bool, f64)
             critical.push((v0 + u * (v1 - v0), r0.re < 0.0, (r0.im + u * (r1.im - r0.im)) / std::f64::consts::TAU));
         }
     }
+    if beside.is_empty() {
+        beside.extend(roots.iter().rposition(|(_, r)| r.is_some()));
+    }
     (critical, beside)
+}
+
+/// `sc` at roll speed `v` of its last stand.
+pub fn at_speed(sc: &Scenario, v: f64) -> Scenario {
+    let mut sc = sc.clone();
+    sc.plant.mill.roll_speed_m_s = v;
+    sc
 }
 
 /// Runs the train's study over the last stand's roll speeds.
 pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
     build(sc)?; // the scenario's own train, for its errors before any work
     let law = control::Board::of(sc)?;
-    let at = |v: f64| {
-        let mut sc = sc.clone();
-        sc.plant.mill.roll_speed_m_s = v;
-        sc
-    };
+    let at = |v: f64| at_speed(sc, v);
     let mut points = Vec::new();
     for &v in speeds {
         let sc = at(v);
@@ -455,7 +462,7 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
     }
     let roots: Vec<(f64, Option<Complex<f64>>)> =
         points.iter().map(|p| (p.speed_m_s, p.root.as_ref().ok().map(|(r, _)| *r))).collect();
-    let (critical, mut beside) = crossings(&roots);
+    let (critical, beside) = crossings(&roots);
     let (mut convergence, mut skipped) = (Vec::new(), Vec::new());
     if let Some(p) = points.iter().rev().find(|p| p.root.is_ok()) {
         let sc = at(p.speed_m_s);
@@ -480,9 +487,6 @@ pub fn study(sc: &Scenario, speeds: &[f64]) -> Result<TrainStudy, InputError> {
                 root: own,
             });
         }
-    }
-    if beside.is_empty() {
-        beside.extend(points.iter().rposition(|p| p.root.is_ok()));
     }
     let mut confirmation = Vec::new();
     for i in beside {

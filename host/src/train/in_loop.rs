@@ -109,7 +109,11 @@ pub fn measured_growth(
     let at = |i: usize| mode[STAND_STATES * stand + i].norm() * scale;
     let (y, x, w2) = (at(2), at(0).max(1e-3 * at(2)), root.norm_sqr());
     let full_scale = [y, y * w2, x, x * w2];
-    let dac_n = lp.demand(root).ok_or("the root is a mode of the undelayed loop")?.norm() * scale;
+    if !full_scale.iter().all(|v| v.is_finite() && *v > 0.0) {
+        return Err(format!("the root's mode does not move F{}: nothing for its sensors to read", stand + 1));
+    }
+    // A law whose demand is zero on this mode (a zero gain) commands nothing.
+    let dac_n = lp.demand(root).map(|d| d.norm() * scale).filter(|v| v.is_finite() && *v > 0.0).unwrap_or(1.0);
     let mut quiet = sc.clone();
     quiet.sensor.noise_rms = [0.0; 4];
     quiet.sensor.bits = 24;

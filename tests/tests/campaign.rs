@@ -24,12 +24,6 @@ fn records(dir: &Path) -> Vec<(PathBuf, Frame)> {
     out
 }
 
-/// The case ids of a folder's whole records.
-fn recorded_ids(dir: &Path) -> Vec<String> {
-    let id = |f: &Frame| serde_json::from_slice::<serde_json::Value>(&f.payload).ok()?["id"].as_str().map(String::from);
-    records(dir).iter().filter_map(|(_, f)| id(f)).collect()
-}
-
 /// A campaign of `cases` simulate cases (a 4 × 4 × cases/16 grid).
 fn campaign_file(dir: &Path, name: &str, duration_s: f64, cases: usize) -> PathBuf {
     let third: Vec<String> = (0..cases / 16).map(|i| format!("{:.1}", -5.0 + 2.5 * i as f64)).collect();
@@ -42,6 +36,28 @@ fn campaign_file(dir: &Path, name: &str, duration_s: f64, cases: usize) -> PathB
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// A campaign of `n` one-tick simulate cases (law off): a grid of
+/// 1000 velocity gains (the law is off: they only make the cases distinct)
+/// × n/1000 detunings.
+fn one_tick_campaign(dir: &Path, name: &str, n: usize) -> PathBuf {
+    let (a, b) = (1000.min(n), n / 1000.min(n));
+    let gains: Vec<String> = (0..a).map(|i| format!("{}.0", 1_000_000 + i)).collect();
+    let sigmas: Vec<String> = (0..b).map(|i| format!("{:.3}", 0.001 * i as f64)).collect();
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &file,
+        format!(
+            "[campaign]\nname = \"{name}\"\nrun = \"simulate\"\nfields = [\"y_amplitude_m\", \"digest\"]\n\
+             [set]\n\"sim.duration_s\" = 0.0001\n\"controller.law\" = \"off\"\n\
+             [[cases]]\ngrid = {{ \"controller.velocity_gain_n_s_m\" = [{}], \"disturbance.sigma2_rad_s\" = [{}] }}\n",
+            gains.join(", "),
+            sigmas.join(", ")
+        ),
+    )
+    .unwrap();
+    file
 }
 
 fn mill(args: &[&str]) -> Output {
@@ -285,7 +301,31 @@ fn active(job: &str) -> usize {
     String::from_utf8_lossy(&out.stdout).lines().count()
 }
 
+/// The case ids of a campaign folder's plan, in plan order.
+fn plan_ids(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("plan.json")).unwrap();
+    text.lines().skip(1).map(|l| serde_json::from_str::<Vec<String>>(l).unwrap().remove(0)).collect()
+}
+
+/// The case indices of the whole records in the logs of `shard`.
+fn shard_records(dir: &Path, shard: host::campaign::Shard) -> Vec<u64> {
+    let mut out = Vec::new();
+    for (path, _) in log::logs(&dir.join("records")).into_iter().filter(|(_, of)| *of == shard) {
+        let Ok(mut r) = Reader::open(&path) else { continue };
+        while let Next::Frame(f) = r.next_frame() {
+            out.push(f.index);
+        }
+    }
+    out
+}
+
+/// 10⁵ one-tick cases as a job array of 100 tasks, at most 8 at once, on
+/// the one-node Slurm of `.ci/slurm-cluster`: one task cancelled while it
+/// runs (some of its records written, not all), the campaign submitted
+/// again (only that task runs), the merge the same bytes as the campaign
+/// run in one local process on two threads (run beside the job array).
 #[test]
+#[ignore = "about a minute on two cores: run with --include-ignored (CI does)"]
 fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table() {
     if !have_slurm() {
         assert!(
@@ -295,49 +335,58 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
         eprintln!("skipped: no Slurm cluster answers sinfo (CI starts one with .ci/slurm-cluster up)");
         return;
     }
+    let (n, tasks, at_once) = (100_000usize, 100u64, 8usize);
     // The folder must be where the Slurm tasks can write (here: this machine).
     let tmp = tempfile::tempdir().unwrap();
-    // 20 s a case: a task's 8 cases take about a second, long enough to be
-    // caught running.
-    let file = campaign_file(tmp.path(), "slurm", 20.0, 64);
-    let local = local_table(&file, &tmp.path().join("local"));
+    let file = one_tick_campaign(tmp.path(), "slurm", n);
     let dir = tmp.path().join("slurm");
     let submit = |wait: bool| {
         let mut args = vec!["campaign", "submit", s(&file), "--out", s(&dir), "--slurm"];
-        args.extend(["--array-tasks", "8", "--max-parallel", "2"]);
+        args.extend(["--array-tasks", "100", "--max-parallel", "8"]);
         if !wait {
             args.push("--no-wait");
         }
         mill(&args)
     };
+    let started = Instant::now();
     let first = submit(false);
     ok(&first);
     let job = String::from_utf8_lossy(&first.stdout).trim().to_string();
     assert!(job.chars().all(|c| c.is_ascii_digit()) && !job.is_empty(), "job id {job:?}");
     assert!(dir.join("campaign.sbatch").is_file(), "the script is kept for the user");
+    let submitted = started.elapsed().as_secs_f64();
+    // The local table meanwhile, in one process.
+    let whole = tmp.path().join("local");
+    let local_run = Command::new(binary("mill-host"))
+        .args(["campaign", "run", s(&file), "--out", s(&whole), "--threads", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let ids = plan_ids(&dir);
+    assert_eq!(ids.len(), n);
+    let shard = |t: u64| host::campaign::Shard::parse(&format!("{t}/{tasks}")).unwrap();
+    let owned = |t: u64| ids.iter().filter(|id| shard(t).owns(id)).count();
     // Cancel one task mid-way: a running one that has written some of its
-    // records and not all.
-    let plan = mill(&["campaign", "plan", s(&file), "--cases"]);
-    let ids: Vec<String> = String::from_utf8_lossy(&plan.stdout)
-        .lines()
-        .filter_map(|l| l.split_whitespace().next())
-        .map(String::from)
-        .collect();
-    assert_eq!(ids.len(), 64);
-    let shard_ids = |t: u64| -> Vec<&String> {
-        ids.iter().filter(|id| host::campaign::Shard::parse(&format!("{t}/8")).unwrap().owns(id)).collect()
-    };
-    let done = |id: &str| recorded_ids(&dir).iter().any(|r| r == id);
-    let started = Instant::now();
-    let mut cancelled = None;
-    while cancelled.is_none() && active(&job) > 0 && started.elapsed() < Duration::from_secs(180) {
+    // records and not all. A cancel that reaches a task only once it has
+    // ended leaves it whole: then another is caught.
+    let (mut cancelled, mut most_running) = (None, 0);
+    while cancelled.is_none() && active(&job) > 0 && started.elapsed() < Duration::from_secs(300) {
         let running = Command::new("squeue").args(["-h", "-j", &job, "-t", "RUNNING", "-o", "%K"]).output().unwrap();
-        for t in String::from_utf8_lossy(&running.stdout).lines().filter_map(|l| l.trim().parse::<u64>().ok()) {
-            let mine = shard_ids(t);
-            let n = mine.iter().filter(|id| done(id)).count();
-            if n >= 1 && n < mine.len() {
-                assert!(Command::new("scancel").arg(format!("{job}_{t}")).status().unwrap().success());
-                cancelled = Some(t);
+        let running: Vec<u64> =
+            String::from_utf8_lossy(&running.stdout).lines().filter_map(|l| l.trim().parse().ok()).collect();
+        most_running = most_running.max(running.len());
+        for t in running {
+            let done = shard_records(&dir, shard(t)).len();
+            if done >= 1 && done < owned(t) {
+                let task = format!("{job}_{t}");
+                assert!(Command::new("scancel").arg(&task).status().unwrap().success());
+                while active(&task) > 0 && started.elapsed() < Duration::from_secs(300) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                if shard_records(&dir, shard(t)).len() < owned(t) {
+                    cancelled = Some(t);
+                }
                 break;
             }
         }
@@ -345,9 +394,17 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     }
     let cancelled = cancelled.expect("no task was caught running mid-way");
     while active(&job) > 0 && started.elapsed() < Duration::from_secs(300) {
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(100));
     }
-    let missing: Vec<&String> = shard_ids(cancelled).into_iter().filter(|id| !done(id)).collect();
+    let first_job = started.elapsed().as_secs_f64();
+    assert!(most_running <= at_once, "{most_running} tasks ran at once: --max-parallel 8");
+    let recorded: std::collections::HashSet<u64> = shard_records(&dir, shard(cancelled)).into_iter().collect();
+    let missing: Vec<&String> = ids
+        .iter()
+        .enumerate()
+        .filter(|(i, id)| shard(cancelled).owns(id) && !recorded.contains(&(*i as u64)))
+        .map(|(_, id)| id)
+        .collect();
     let partial = mill(&["campaign", "merge", s(&dir)]);
     assert_eq!(partial.status.code(), Some(1), "task {cancelled}'s cases are missing");
     let said: serde_json::Value = serde_json::from_slice(&partial.stdout).unwrap();
@@ -359,19 +416,38 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     // Again: only what is missing runs (one task: the cancelled one), then the merge.
     let again = submit(true);
     let err = ok(&again);
-    assert!(err.contains("64 of 64 cases done"), "{err}");
+    assert!(err.contains(&format!("{n} of {n} cases done")), "{err}");
     let second = std::fs::read_to_string(dir.join("logs").join("last-job")).unwrap().trim().to_string();
-    let mut logs: Vec<String> = std::fs::read_dir(dir.join("logs"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&format!("slurm-{second}_")))
-        .collect();
-    logs.sort();
+    let names = |sub: &str| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let logs: Vec<String> = names("logs").into_iter().filter(|n| n.starts_with(&format!("slurm-{second}_"))).collect();
     assert_eq!(logs, [format!("slurm-{second}_{cancelled}.out")], "the resubmission ran only the cancelled task");
-    assert_eq!(std::fs::read_to_string(dir.join("results.csv")).unwrap(), local);
+    // A log a shard, the cancelled one's second attempt, the claims.
+    assert_eq!(names("records").len(), tasks as usize + 2, "{:?}", names("records"));
+    let out = local_run.wait_with_output().unwrap();
+    ok(&out);
+    ok(&mill(&["campaign", "merge", s(&whole)]));
+    let table = std::fs::read(dir.join("results.csv")).unwrap();
+    assert!(table == std::fs::read(whole.join("results.csv")).unwrap(), "the Slurm table differs from the local one");
     let script = std::fs::read_to_string(dir.join("campaign.sbatch")).unwrap();
-    assert!(script.contains("--shard \"${SLURM_ARRAY_TASK_ID}/8\""), "{script}");
+    assert!(script.contains("--shard \"${SLURM_ARRAY_TASK_ID}/100\""), "{script}");
+    eprintln!(
+        "{n} cases in {tasks} tasks: submitted (planned) in {submitted:.1} s, the job array ended at {first_job:.1} s \
+         (task {cancelled} cancelled with {} of {} records; at most {most_running} tasks at once), \
+         resubmitted and merged at {:.1} s; {} files in records/, {} in logs/",
+        recorded.len(),
+        owned(cancelled),
+        started.elapsed().as_secs_f64(),
+        names("records").len(),
+        names("logs").len()
+    );
 }
 
 /// The `N` of `N <word>` in a worker's summary line.
@@ -566,21 +642,7 @@ fn measured(args: &[&str]) -> (i32, String, f64, f64, i64) {
 fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
     let n: usize = std::env::var("MILL_CAMPAIGN_SCALE_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(100_000);
     let tmp = tempfile::tempdir().unwrap();
-    let (a, b) = (1000.min(n), n / 1000.min(n));
-    let gains: Vec<String> = (0..a).map(|i| format!("{}.0", 1_000_000 + i)).collect();
-    let sigmas: Vec<String> = (0..b).map(|i| format!("{:.3}", 0.001 * i as f64)).collect();
-    let file = tmp.path().join("scale.toml");
-    std::fs::write(
-        &file,
-        format!(
-            "[campaign]\nname = \"scale\"\nrun = \"simulate\"\nfields = [\"y_amplitude_m\", \"digest\"]\n\
-             [set]\n\"sim.duration_s\" = 0.0001\n\"controller.law\" = \"off\"\n\
-             [[cases]]\ngrid = {{ \"controller.velocity_gain_n_s_m\" = [{}], \"disturbance.sigma2_rad_s\" = [{}] }}\n",
-            gains.join(", "),
-            sigmas.join(", ")
-        ),
-    )
-    .unwrap();
+    let file = one_tick_campaign(tmp.path(), "scale", n);
     let dir = tmp.path().join("c");
     let mut report = Vec::new();
     let mut step = |name: &str, args: &[&str]| {

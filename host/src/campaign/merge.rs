@@ -141,7 +141,7 @@ pub fn table(dir: &Path, out: &mut impl Write, progress: &dyn Fn(usize, usize)) 
     let (plan, _) = Store::read_plan(dir)?;
     let mut t = Table { out, fields: plan.fields.len(), summary: summary_of(&plan.name, &plan.id, plan.cases) };
     t.header(&plan.keys, &plan.fields).map_err(wrote)?;
-    let mut judgements = Judgements::open(dir, &plan, None)?;
+    let mut judgements = Judgements::open(dir, &plan, None, true)?;
     let mut rows = 0;
     for j in judgements.by_ref() {
         let (_, case, judged) = j?;

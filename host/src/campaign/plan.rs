@@ -305,8 +305,23 @@ fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
     if let Some(g) = golden {
         h.update(g);
     }
-    h.update(format!("{sc:?}").as_bytes());
-    h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+    // The Debug text fed to the hash as it is written: the same bytes as
+    // `format!("{sc:?}")` (the ids stay), without building the string.
+    struct Hashing<'a>(&'a mut Sha256);
+    impl std::fmt::Write for Hashing<'_> {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            self.0.update(s.as_bytes());
+            Ok(())
+        }
+    }
+    let _ = std::fmt::Write::write_fmt(&mut Hashing(&mut h), format_args!("{sc:?}"));
+    hex16(&h.finalize())
+}
+
+/// The first 8 bytes of a digest as 16 hex digits.
+fn hex16(digest: &[u8]) -> String {
+    const HEX: &[u8; 16] = b"0123456789abcdef";
+    digest.iter().take(8).flat_map(|b| [HEX[(b >> 4) as usize] as char, HEX[(b & 15) as usize] as char]).collect()
 }
 
 /// The checks a run makes before it starts, so that `plan` refuses what
@@ -479,6 +494,12 @@ impl Campaign {
     /// Case `index` resolved: the case (with its id) and its scenario. The
     /// error names the case and its block.
     pub fn resolve(&self, index: usize) -> Result<(Case, Scenario), InputError> {
+        self.resolve_as(index, None)
+    }
+
+    /// [`Campaign::resolve`], with the case's `id` when this process has
+    /// computed it already (planning the folder): not hashed again.
+    pub fn resolve_as(&self, index: usize, id: Option<String>) -> Result<(Case, Scenario), InputError> {
         let b = self.blocks.partition_point(|(start, _)| *start <= index).saturating_sub(1);
         let (start, source) = self
             .blocks
@@ -490,11 +511,13 @@ impl Campaign {
             let (name, path) = &files[index - start];
             let sc =
                 Scenario::load(Some(path), &[]).map_err(|e| InputError(format!("case {} ({name}): {e}", index + 1)))?;
-            let golden = match &self.kind {
-                RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
-                _ => None,
-            };
-            let id = case_id(&self.kind, &sc, golden.as_deref());
+            let id = id.unwrap_or_else(|| {
+                let golden = match &self.kind {
+                    RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
+                    _ => None,
+                };
+                case_id(&self.kind, &sc, golden.as_deref())
+            });
             return Ok((Case { index, id, overrides, scenario_file: Some(path.clone()) }, sc));
         }
         let mut sc = self.base_scenario.clone();
@@ -502,20 +525,8 @@ impl Campaign {
             sc.apply_set(&format!("{k}={v}"))
                 .map_err(|e| InputError(format!("case {} (cases block {}): {e}", index + 1, b + 1)))?;
         }
-        let id = case_id(&self.kind, &sc, None);
+        let id = id.unwrap_or_else(|| case_id(&self.kind, &sc, None));
         Ok((Case { index, id, overrides, scenario_file: None }, sc))
-    }
-
-    /// Case `index` given its id (one this process computed: the case is
-    /// not resolved again).
-    pub fn case_of(&self, index: usize, id: String) -> Option<Case> {
-        let b = self.blocks.partition_point(|(start, _)| *start <= index).checked_sub(1)?;
-        let (start, source) = self.blocks.get(b).filter(|(start, s)| index - start < s.len())?;
-        let scenario_file = match source {
-            Source::Scenarios(files) => Some(files[index - start].1.clone()),
-            _ => None,
-        };
-        Some(Case { index, id, overrides: source.overrides(index - start), scenario_file })
     }
 
     /// Case `index` with its id.
@@ -559,7 +570,7 @@ impl Campaign {
                 format!("cases {} and {} are the same case (id {id})", same[0] + 1, same.get(1).map_or(0, |b| b + 1)),
             ));
         }
-        self.id = h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
+        self.id = hex16(&h.finalize());
         Ok(())
     }
 

@@ -97,7 +97,7 @@ pub fn script(c: &Campaign, file: &Path, dir: &Path, exe: &Path, o: &SubmitOptio
 pub fn shards_to_run(store: &Store, n: u64) -> Result<Vec<u64>, InputError> {
     let (plan, _) = Store::read_plan(store.dir())?;
     let mut open = vec![false; n as usize];
-    for j in Judgements::open(store.dir(), &plan, None)? {
+    for j in Judgements::open(store.dir(), &plan, None, false)? {
         let (_, case, judged) = j?;
         if !matches!(judged, Judged::Done(_)) {
             open[Shard::of(&case.id, n) as usize] = true;

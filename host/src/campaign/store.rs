@@ -78,22 +78,57 @@ impl StoredCase {
 
 /// The cases of `plan.json` (its lines after the first), streamed in plan order.
 pub struct CaseLines {
-    lines: std::io::Lines<BufReader<std::fs::File>>,
+    input: BufReader<std::fs::File>,
     path: PathBuf,
+    /// The line read last (one buffer for all: no allocation a line).
+    line: Vec<u8>,
+    /// Whether the values are read too (merge), or only the ids (run,
+    /// submit: a worker of one shard among 100 reads every line of the
+    /// plan, twice, to find its cases).
+    values: bool,
+}
+
+impl CaseLines {
+    /// The ids alone: each case's `values` left empty. A line is then
+    /// read up to its id's closing quote (an id is 16 hex digits: no
+    /// escapes), not parsed as JSON.
+    pub fn ids_only(mut self) -> Self {
+        self.values = false;
+        self
+    }
+}
+
+/// The id of a plan line `["ID",…]` or `["ID"]`, when it has that plain form.
+fn plain_id(line: &[u8]) -> Option<&str> {
+    let rest = line.strip_prefix(b"[\"")?;
+    let end = rest.iter().position(|&b| b == b'"')?;
+    let (id, after) = rest.split_at(end);
+    let plain = !id.is_empty() && id.iter().all(u8::is_ascii_alphanumeric);
+    (plain && matches!(after.get(1), Some(b',' | b']'))).then(|| std::str::from_utf8(id).ok()).flatten()
 }
 
 impl Iterator for CaseLines {
     type Item = Result<StoredCase, InputError>;
     fn next(&mut self) -> Option<Self::Item> {
-        let line = self.lines.next()?;
+        self.line.clear();
         let bad = |why: String| InputError(format!("{}: unreadable plan: {why}", self.path.display()));
-        Some(line.map_err(|e| bad(crate::text::io_reason(&e))).and_then(|l| {
-            let mut cells: Vec<String> = serde_json::from_str(&l).map_err(|e| bad(e.to_string()))?;
+        match self.input.read_until(b'\n', &mut self.line) {
+            Ok(0) => return None,
+            Ok(_) => {}
+            Err(e) => return Some(Err(bad(crate::text::io_reason(&e)))),
+        }
+        let line = self.line.strip_suffix(b"\n").unwrap_or(&self.line);
+        if !self.values {
+            if let Some(id) = plain_id(line) {
+                return Some(Ok(StoredCase { id: id.to_owned(), values: Vec::new() }));
+            }
+        }
+        Some(serde_json::from_slice::<Vec<String>>(line).map_err(|e| bad(e.to_string())).and_then(|mut cells| {
             if cells.is_empty() {
                 return Err(bad("an empty case line".into()));
             }
             let id = cells.remove(0);
-            Ok(StoredCase { id, values: cells })
+            Ok(StoredCase { id, values: if self.values { cells } else { Vec::new() } })
         }))
     }
 }
@@ -180,9 +215,11 @@ pub struct Judgements {
 
 impl Judgements {
     /// The cases of `dir`'s plan, with the records of the logs that can
-    /// hold a case of `shard` (all for `None`).
-    pub fn open(dir: &Path, plan: &StoredPlan, shard: Option<Shard>) -> Result<Self, InputError> {
+    /// hold a case of `shard` (all for `None`); their `values` read only
+    /// when `values` is set ([`CaseLines::ids_only`]).
+    pub fn open(dir: &Path, plan: &StoredPlan, shard: Option<Shard>, values: bool) -> Result<Self, InputError> {
         let (_, lines) = Store::read_plan(dir)?;
+        let lines = if values { lines } else { lines.ids_only() };
         Ok(Self {
             lines,
             records: Records::open(&dir.join("records"), shard),
@@ -349,13 +386,14 @@ impl Store {
         let file = std::fs::File::open(&path).map_err(|e| {
             InputError(format!("{}: not a campaign folder ({})", dir.display(), crate::text::io_reason(&e)))
         })?;
-        let mut lines = BufReader::with_capacity(1 << 16, file).lines();
-        let first = lines.next().unwrap_or_else(|| Ok(String::new()));
-        let plan = first
+        let mut input = BufReader::with_capacity(1 << 16, file);
+        let mut first = String::new();
+        let plan = input
+            .read_line(&mut first)
             .map_err(|e| e.to_string())
-            .and_then(|l| serde_json::from_str::<StoredPlan>(&l).map_err(|e| e.to_string()))
+            .and_then(|_| serde_json::from_str::<StoredPlan>(first.trim_end_matches('\n')).map_err(|e| e.to_string()))
             .map_err(|e| InputError(format!("{}: unreadable plan: {e}", path.display())))?;
-        Ok((plan, CaseLines { lines, path }))
+        Ok((plan, CaseLines { input, path, line: Vec::new(), values: true }))
     }
 
     /// The id of the campaign whose records this folder holds.

@@ -14,10 +14,10 @@ use serde_json::Value;
 use super::log;
 use super::store::{Bits, CaseLines, Judged, Judgements, Store};
 use super::{Campaign, CampaignError, Case, Record, Shard};
-use crate::scenario::InputError;
+use crate::scenario::{InputError, Scenario};
 
-/// What runs one case: its summary as JSON, or the error (one line).
-pub type Runner = dyn Fn(&Campaign, &Case) -> Result<Value, CampaignError> + Sync;
+/// What runs one case (given resolved): its summary as JSON, or the error (one line).
+pub type Runner = dyn Fn(&Campaign, &Case, &Scenario) -> Result<Value, CampaignError> + Sync;
 
 /// What a worker did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -58,9 +58,9 @@ fn thread_cpu_s() -> f64 {
 }
 
 /// Runs one case into its record.
-fn run_case(c: &Campaign, case: &Case, runner: &Runner) -> Record {
+fn run_case(c: &Campaign, case: &Case, sc: &Scenario, runner: &Runner) -> Record {
     let (cpu0, wall0) = (thread_cpu_s(), Instant::now());
-    let outcome = runner(c, case).and_then(|summary| {
+    let outcome = runner(c, case, sc).and_then(|summary| {
         c.fields
             .iter()
             .map(|f| field(&summary, f).ok_or_else(|| CampaignError::NoField { kind: c.kind.word(), field: f.clone() }))
@@ -118,7 +118,7 @@ pub fn run(
     let mut todo = Bits::new(plan.cases);
     let mut worked = Worked::default();
     let marked = store.marks(plan.cases)?;
-    let mut judgements = Judgements::open(store.dir(), &plan, Some(shard))?;
+    let mut judgements = Judgements::open(store.dir(), &plan, Some(shard), false)?;
     for j in judgements.by_ref() {
         let (index, case, judged) = j?;
         if shard.owns(&case.id) {
@@ -161,7 +161,7 @@ pub fn run(
     let lanes = threads.clamp(1, to_run);
     let records = Mutex::new(store.shard_log(shard, lanes as u32)?);
     let (_, lines) = Store::read_plan(store.dir())?;
-    let queue = Mutex::new(Queue { lines, index: 0 });
+    let queue = Mutex::new(Queue { lines: lines.ids_only(), index: 0 });
     // A record that cannot be written (a full disk) stops the worker, but
     // is no Ctrl-C: `stop` stays as the user left it.
     let write_failed = AtomicBool::new(false);
@@ -197,9 +197,11 @@ pub fn run(
                     }
                     Err(e) => break fail(e),
                 };
-                let case = match c.case_of(index as usize, id.clone()).filter(|_| store.checked()).map_or_else(|| c.case(index as usize), Ok) {
-                    Ok(case) if case.id == id => case,
-                    Ok(case) => {
+                // Resolved once, for its id (unless this process planned the
+                // folder and so computed it) and for its run.
+                let (case, sc) = match c.resolve_as(index as usize, store.checked().then(|| id.clone())) {
+                    Ok((case, sc)) if case.id == id => (case, sc),
+                    Ok((case, _)) => {
                         break fail(CampaignError::Input(InputError(format!(
                             "{}: case {} is {} now where the folder's plan has {id}: the campaign's cases have changed since it was planned; give another folder",
                             store.dir().display(),
@@ -209,7 +211,7 @@ pub fn run(
                     }
                     Err(e) => break fail(CampaignError::Input(e)),
                 };
-                let record = run_case(c, &case, runner);
+                let record = run_case(c, &case, &sc, runner);
                 if stop.load(Ordering::Relaxed) && record.status != "ok" {
                     // Stopped mid-case (Ctrl-C): not the case's failure; the
                     // next run of the shard runs it again.

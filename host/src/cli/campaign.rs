@@ -246,10 +246,8 @@ fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Re
     check_not_plan(file, out)?;
     let (mut c, _) = load(file, force)?;
     let store = planned(out, &mut c)?;
-    let runner: &Runner = &|c: &Campaign, case: &Case| {
-        let sc = c.scenario(case)?;
-        crate::campaign::case::run_one(&c.kind, &sc, case)
-    };
+    let runner: &Runner =
+        &|c: &Campaign, case: &Case, sc: &crate::scenario::Scenario| crate::campaign::case::run_one(&c.kind, sc, case);
     let _active = crate::stop::Active::start();
     let started = Instant::now();
     let meter = Progress::new(&format!("shard {}/{}", shard.index, shard.count));

@@ -124,6 +124,10 @@ pub struct Campaign {
     base_scenario: Scenario,
     /// The campaign file as its errors name it.
     origin: String,
+    /// Each override value's text parsed as a `--set` parses it, once: a
+    /// case applies the parsed values (parsing one costs more than the
+    /// rest of making the case).
+    parsed: std::collections::HashMap<String, toml::Value>,
 }
 
 /// The cases of one block, by index.
@@ -295,7 +299,8 @@ fn scenario_files(origin: &str, dir: &Path) -> Result<Vec<PathBuf>, InputError> 
 /// version. Nothing of where the files are: the same case has the same id
 /// from any folder, by any path (a regress case hashes its golden file's
 /// content, not its path).
-fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
+fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>, plant: Option<&mut u64>) -> String {
+    use std::fmt::Write;
     let mut h = Sha256::new();
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
     h.update(kind.word().as_bytes());
@@ -305,17 +310,59 @@ fn case_id(kind: &RunKind, sc: &Scenario, golden: Option<&[u8]>) -> String {
     if let Some(g) = golden {
         h.update(g);
     }
-    // The Debug text fed to the hash as it is written: the same bytes as
-    // `format!("{sc:?}")` (the ids stay), without building the string.
-    struct Hashing<'a>(&'a mut Sha256);
-    impl std::fmt::Write for Hashing<'_> {
-        fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            self.0.update(s.as_bytes());
-            Ok(())
+    // The Debug text written into one buffer kept by the thread (no
+    // allocation a case) and hashed in one update: fed to the hash piece
+    // by piece as it is written, its many small writes cost more.
+    thread_local! {
+        static TEXT: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+    }
+    TEXT.with_borrow_mut(|text| {
+        text.clear();
+        let _ = write!(text, "{sc:?}");
+        h.update(text.as_bytes());
+        if let Some(key) = plant {
+            *key = plant_key(text, sc);
+        }
+    });
+    hex16(&h.finalize())
+}
+
+/// A hash of a scenario's plant (the key of [`preflight`]'s builds), from
+/// the plant's part of the scenario's Debug text (`Scenario { plant:
+/// PlantSpec { … }, …`: the first field, its braces matched), not
+/// formatted a second time.
+fn plant_key(text: &str, sc: &Scenario) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    match plant_part(text) {
+        Some(part) => part.hash(&mut h),
+        None => format!("{:?}", sc.plant).hash(&mut h),
+    }
+    h.finish()
+}
+
+/// The plant's Debug text within a scenario's, when it has the shape the
+/// derived Debug gives it.
+fn plant_part(text: &str) -> Option<&str> {
+    let rest = text.strip_prefix("Scenario { plant: ")?;
+    let (mut depth, mut quoted, mut escaped) = (0usize, false, false);
+    // Bytes, not chars: the marks are ASCII, so where one is, a char ends.
+    for (i, b) in rest.bytes().enumerate() {
+        match b {
+            _ if escaped => escaped = false,
+            b'\\' if quoted => escaped = true,
+            b'"' => quoted = !quoted,
+            b'{' if !quoted => depth += 1,
+            b'}' if !quoted => {
+                depth = depth.checked_sub(1)?;
+                if depth == 0 {
+                    return Some(&rest[..=i]);
+                }
+            }
+            _ => {}
         }
     }
-    let _ = std::fmt::Write::write_fmt(&mut Hashing(&mut h), format_args!("{sc:?}"));
-    hex16(&h.finalize())
+    None
 }
 
 /// The first 8 bytes of a digest as 16 hex digits.
@@ -331,12 +378,9 @@ fn hex16(digest: &[u8]) -> String {
 /// fields), as a grid over controller keys shares one.
 fn preflight(
     sc: &Scenario,
+    plant: u64,
     built: &mut std::collections::HashMap<u64, Result<(), InputError>>,
 ) -> Result<(), InputError> {
-    use std::hash::{Hash, Hasher};
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    format!("{:?}", sc.plant).hash(&mut h);
-    let plant = h.finish();
     // Bounded (a grid over plant keys has as many plants as cases): 2^16
     // plants cost 2 MB, and a grid's cycle of plants up to that is built once.
     if built.len() >= 1 << 16 && !built.contains_key(&plant) {
@@ -475,6 +519,17 @@ impl Campaign {
             blocks.push((count, source));
             count += n;
         }
+        let mut parsed = std::collections::HashMap::new();
+        for (_, source) in &blocks {
+            let texts: Vec<&String> = match source {
+                Source::Grid(cols) | Source::Zip(cols) => cols.iter().flat_map(|(_, v)| v).collect(),
+                Source::List(sets) => sets.iter().flatten().map(|(_, v)| v).collect(),
+                Source::Scenarios(_) => Vec::new(),
+            };
+            for t in texts {
+                parsed.entry(t.clone()).or_insert_with(|| Scenario::set_value(t));
+            }
+        }
         Ok(Self {
             name: h.name,
             id: String::new(),
@@ -488,6 +543,7 @@ impl Campaign {
             blocks,
             base_scenario,
             origin: origin.to_string(),
+            parsed,
         })
     }
 
@@ -500,6 +556,17 @@ impl Campaign {
     /// [`Campaign::resolve`], with the case's `id` when this process has
     /// computed it already (planning the folder): not hashed again.
     pub fn resolve_as(&self, index: usize, id: Option<String>) -> Result<(Case, Scenario), InputError> {
+        self.resolve_keyed(index, id, None)
+    }
+
+    /// [`Campaign::resolve_as`], giving `plant` the key of the case's
+    /// plant when asked (planning: [`preflight`]; only with the id hashed).
+    fn resolve_keyed(
+        &self,
+        index: usize,
+        id: Option<String>,
+        plant: Option<&mut u64>,
+    ) -> Result<(Case, Scenario), InputError> {
         let b = self.blocks.partition_point(|(start, _)| *start <= index).saturating_sub(1);
         let (start, source) = self
             .blocks
@@ -516,16 +583,20 @@ impl Campaign {
                     RunKind::Regress { golden } => std::fs::read(golden.join(format!("{name}.json"))).ok(),
                     _ => None,
                 };
-                case_id(&self.kind, &sc, golden.as_deref())
+                case_id(&self.kind, &sc, golden.as_deref(), plant)
             });
             return Ok((Case { index, id, overrides, scenario_file: Some(path.clone()) }, sc));
         }
         let mut sc = self.base_scenario.clone();
         for (k, v) in &overrides {
-            sc.apply_set(&format!("{k}={v}"))
-                .map_err(|e| InputError(format!("case {} (cases block {}): {e}", index + 1, b + 1)))?;
+            // As `apply_set("K=V")` would, which splits at the first `=`.
+            let applied = match self.parsed.get(v) {
+                Some(value) if !k.contains('=') => sc.apply_set_value(k.trim(), value),
+                _ => sc.apply_set(&format!("{k}={v}")),
+            };
+            applied.map_err(|e| InputError(format!("case {} (cases block {}): {e}", index + 1, b + 1)))?;
         }
-        let id = id.unwrap_or_else(|| case_id(&self.kind, &sc, None));
+        let id = id.unwrap_or_else(|| case_id(&self.kind, &sc, None, plant));
         Ok((Case { index, id, overrides, scenario_file: None }, sc))
     }
 
@@ -548,8 +619,9 @@ impl Campaign {
             h.update([0]);
         }
         for index in 0..self.count {
-            let (case, sc) = self.resolve(index).map_err(origin)?;
-            preflight(&sc, &mut built).map_err(|e| {
+            let mut plant = 0;
+            let (case, sc) = self.resolve_keyed(index, None, Some(&mut plant)).map_err(origin)?;
+            preflight(&sc, plant, &mut built).map_err(|e| {
                 let b = self.blocks.partition_point(|(start, _)| *start <= index);
                 match &case.scenario_file {
                     Some(_) => origin(InputError(format!("case {} ({}): {e}", index + 1, case.overrides[0].1))),
@@ -605,4 +677,30 @@ fn block_size(block: &Block) -> usize {
         return lengths(zip).first().copied().unwrap_or(0);
     }
     block.list.as_ref().map_or(0, Vec::len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_id_and_the_plant_key_hash_the_debug_text_as_it_was() {
+        let mut sc = Scenario::default();
+        for set in ["", "disturbance.sigma2_rad_s=-0.0", "controller.velocity_gain_n_s_m=1e7", "mill.mass_kg=1e5"] {
+            if !set.is_empty() {
+                sc.apply_set(set).unwrap();
+            }
+            let text = format!("{sc:?}");
+            assert_eq!(plant_part(&text), Some(format!("{:?}", sc.plant).as_str()), "{set}");
+            // The id as it was computed before: the whole text at once.
+            let mut h = Sha256::new();
+            h.update(env!("CARGO_PKG_VERSION").as_bytes());
+            h.update(b"simulate");
+            h.update(text.as_bytes());
+            let before: String = h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
+            let mut key = 0;
+            assert_eq!(case_id(&RunKind::Simulate, &sc, None, Some(&mut key)), before, "{set}");
+            assert_eq!(key, plant_key(&text, &sc));
+        }
+    }
 }

@@ -512,6 +512,11 @@ pub struct Log(std::fs::File);
 impl Log {
     /// One line (errors writing a log do not stop the campaign).
     pub fn line(&mut self, text: &str) {
-        let _ = writeln!(self.0, "{text}");
+        // One `write` a line (`writeln!` makes two: the text, then the
+        // newline), as a worker writes one a case.
+        let mut bytes = Vec::with_capacity(text.len() + 1);
+        bytes.extend_from_slice(text.as_bytes());
+        bytes.push(b'\n');
+        let _ = self.0.write_all(&bytes);
     }
 }

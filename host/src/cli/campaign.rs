@@ -334,10 +334,18 @@ fn submit(file: &Path, out: &Path, o: &SubmitOptions, no_wait: bool, force: bool
     let _active = crate::stop::Active::start();
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let total = c.count;
+    // In a log (not a terminal), a line a minute, as `run` writes its progress.
+    let last = std::sync::Mutex::new(Instant::now());
     let tick = |active: usize| {
+        let line =
+            || format!("job {job}: {} of {total} cases recorded, {active} tasks queued or running", store.marked());
         if tty {
-            let done = store.marked();
-            ipc::err!("\r  job {job}: {done} of {total} cases recorded, {active} tasks queued or running ");
+            ipc::err!("\r  {} ", line());
+        } else if let Ok(mut at) = last.lock() {
+            if at.elapsed() >= Duration::from_secs(60) {
+                *at = Instant::now();
+                ipc::errln!("  {}", line());
+            }
         }
     };
     slurm::wait(&job, Duration::from_secs(2), &tick, &|| crate::stop::INTERRUPTED.load(Relaxed))

@@ -88,12 +88,23 @@ impl Scenario {
                 clip(&format!("{set:?}"))
             )));
         };
-        let (key, raw) = (key.trim(), raw.trim());
-        let value = match format!("v = {raw}").parse::<toml::Table>() {
+        self.apply_set_value(key.trim(), &Self::set_value(raw))
+    }
+
+    /// The value of a `--set KEY=VALUE`'s text: TOML, else the text as a
+    /// string (`--set controller.law=velocity`).
+    pub fn set_value(raw: &str) -> toml::Value {
+        let raw = raw.trim();
+        match format!("v = {raw}").parse::<toml::Table>() {
             Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_owned())),
             Err(_) => toml::Value::String(raw.to_owned()),
-        };
-        self.apply(key, &value).map_err(|e| InputError(format!("--set {}", e.0)))
+        }
+    }
+
+    /// [`Scenario::apply_set`] of a value [`Scenario::set_value`] gave (a
+    /// campaign parses each of its values once, not once a case).
+    pub fn apply_set_value(&mut self, key: &str, value: &toml::Value) -> Result<(), InputError> {
+        self.apply(key, value).map_err(|e| InputError(format!("--set {}", e.0)))
     }
 
     /// Applies one key's value through the key table (range and setter):

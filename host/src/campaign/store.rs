@@ -432,7 +432,7 @@ impl Store {
     pub fn log(&self, name: &str) -> Result<Log, InputError> {
         let path = self.dir.join("logs").join(name);
         let file = std::fs::OpenOptions::new().create(true).append(true).open(&path).map_err(|e| io(&path, e))?;
-        Ok(Log(file))
+        Ok(Log { file: std::io::BufWriter::with_capacity(1 << 16, file), flushed: None })
     }
 
     /// The claims' marks now ([`log::Claims::snapshot`]).
@@ -506,17 +506,22 @@ fn write_plan(
     result
 }
 
-/// A worker's log file.
-pub struct Log(std::fs::File);
+/// A worker's log file, written at its first line, then at most once a
+/// second and at its end (a worker writes a line a case: a `write` each
+/// costs a one-tick case about 1 %; a killed worker loses its last second
+/// of lines, never a record).
+pub struct Log {
+    file: std::io::BufWriter<std::fs::File>,
+    flushed: Option<std::time::Instant>,
+}
 
 impl Log {
     /// One line (errors writing a log do not stop the campaign).
     pub fn line(&mut self, text: &str) {
-        // One `write` a line (`writeln!` makes two: the text, then the
-        // newline), as a worker writes one a case.
-        let mut bytes = Vec::with_capacity(text.len() + 1);
-        bytes.extend_from_slice(text.as_bytes());
-        bytes.push(b'\n');
-        let _ = self.0.write_all(&bytes);
+        let _ = writeln!(self.file, "{text}");
+        if self.flushed.is_none_or(|t| t.elapsed() >= std::time::Duration::from_secs(1)) {
+            self.flushed = Some(std::time::Instant::now());
+            let _ = self.file.flush();
+        }
     }
 }

@@ -414,9 +414,11 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     want.sort_unstable();
     assert_eq!(named, want, "the merge names the cancelled task's missing cases");
     // Again: only what is missing runs (one task: the cancelled one), then the merge.
+    let resubmitted = started.elapsed().as_secs_f64();
     let again = submit(true);
     let err = ok(&again);
     assert!(err.contains(&format!("{n} of {n} cases done")), "{err}");
+    let resubmission = started.elapsed().as_secs_f64() - resubmitted;
     let second = std::fs::read_to_string(dir.join("logs").join("last-job")).unwrap().trim().to_string();
     let names = |sub: &str| -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir.join(sub))
@@ -441,7 +443,8 @@ fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table
     eprintln!(
         "{n} cases in {tasks} tasks: submitted (planned) in {submitted:.1} s, the job array ended at {first_job:.1} s \
          (task {cancelled} cancelled with {} of {} records; at most {most_running} tasks at once), \
-         resubmitted and merged at {:.1} s; {} files in records/, {} in logs/",
+         resubmitted, run and merged in {resubmission:.1} s, the local table done at {:.1} s; \
+         {} files in records/, {} in logs/",
         recorded.len(),
         owned(cancelled),
         started.elapsed().as_secs_f64(),

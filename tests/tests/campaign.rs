@@ -325,7 +325,7 @@ fn shard_records(dir: &Path, shard: host::campaign::Shard) -> Vec<u64> {
 /// again (only that task runs), the merge the same bytes as the campaign
 /// run in one local process on two threads (run beside the job array).
 #[test]
-#[ignore = "about a minute on two cores: run with --include-ignored (CI does)"]
+#[ignore = "35 s on two loaded cores, with a Slurm: run with --include-ignored (CI does)"]
 fn a_slurm_job_array_with_a_cancelled_task_resubmitted_merges_to_the_local_table() {
     if !have_slurm() {
         assert!(

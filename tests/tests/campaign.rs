@@ -717,3 +717,47 @@ fn a_hundred_thousand_one_tick_cases_sharded_killed_and_resumed_merge_alike() {
     assert!(sharded == std::fs::read(whole.join("results.csv")).unwrap(), "the sharded table differs");
     eprintln!("{n} cases: {}", report.join("; "));
 }
+
+/// `campaign run --traces mcap` keeps each simulate case's trace, named by
+/// its id, and each reads back to the digest its record holds (the same
+/// run wrote both); the table is the one without traces; a campaign of
+/// another run is refused before any work.
+#[test]
+fn kept_traces_are_the_recorded_runs_one_file_a_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = campaign_file(tmp.path(), "traced", 0.02, 16);
+    let local = local_table(&file, &tmp.path().join("plain"));
+    let dir = tmp.path().join("traced");
+    ok(&mill(&["campaign", "run", s(&file), "--out", s(&dir), "--threads", "2", "--traces", "mcap"]));
+    ok(&mill(&["campaign", "merge", s(&dir)]));
+    let table = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    assert_eq!(table, local, "traces change nothing in the table");
+    let header: Vec<&str> = table.lines().next().unwrap().split(',').collect();
+    let digest_at = header.iter().position(|c| *c == "digest").unwrap();
+    let rows: Vec<Vec<&str>> = table.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 16);
+    assert_eq!(std::fs::read_dir(dir.join("traces")).unwrap().count(), 16, "one file a case");
+    for row in &rows {
+        let path = dir.join("traces").join(format!("{}.mcap", row[0]));
+        let text = host::sim::recording::csv_text(&path).unwrap();
+        let mut lines = text.lines();
+        let columns: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let mut digest = host::output::TraceDigest::new(&columns);
+        for line in lines {
+            let values: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+            digest.row(&values);
+        }
+        assert_eq!(digest.finish(), row[digest_at], "{}", path.display());
+    }
+    let afc = tmp.path().join("afc.toml");
+    std::fs::write(
+        &afc,
+        "[campaign]\nname = \"afc\"\nrun = \"afc\"\naxis = \"vertical\"\nsigma = \"-1:1:3\"\nfields = [\"peak\"]\n\n[[cases]]\nlist = [{ \"controller.law\" = \"off\" }]\n",
+    )
+    .unwrap();
+    let out = mill(&["campaign", "run", s(&afc), "--out", s(&tmp.path().join("afc")), "--traces", "csv"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--traces") && err.contains("run = simulate"), "{err}");
+    assert!(!tmp.path().join("afc").exists(), "nothing made");
+}

@@ -8,6 +8,7 @@ use std::time::Instant;
 use serde_json::Value;
 
 use super::{Campaign, CampaignError, Case, RunKind};
+use crate::output::TraceFormat;
 use crate::scenario::{InputError, Scenario};
 use crate::sim;
 
@@ -39,7 +40,7 @@ pub fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), InputError> {
     };
     let timed = |s: &Scenario| -> Result<(Value, f64), InputError> {
         let started = Instant::now();
-        let summary = run_one(&c.kind, s, case).map_err(|e| InputError(format!("case 1: {e}")))?;
+        let summary = run_one(&c.kind, s, case, None).map_err(|e| InputError(format!("case 1: {e}")))?;
         Ok((summary, started.elapsed().as_secs_f64()))
     };
     let full = match c.kind {
@@ -63,12 +64,19 @@ pub fn probe(c: &Campaign, case: &Case) -> Result<(Value, f64), InputError> {
     Ok((summary, t2 + per_second * (full - d2)))
 }
 
-/// One case's summary as JSON.
-pub fn run_one(kind: &RunKind, sc: &Scenario, case: &Case) -> Result<Value, CampaignError> {
+/// One case's summary as JSON; a simulate case writes its trace to
+/// `trace` when given (`campaign run --traces`).
+pub fn run_one(
+    kind: &RunKind,
+    sc: &Scenario,
+    case: &Case,
+    trace: Option<(&Path, TraceFormat)>,
+) -> Result<Value, CampaignError> {
     match kind {
         RunKind::Simulate => {
-            let s = sim::simulate_inproc(sc, None)?;
-            Ok(serde_json::to_value(crate::summary::Summary::new(sc, &s, None))?)
+            let (out, format) = trace.map_or((None, TraceFormat::Csv), |(p, f)| (Some(p), f));
+            let s = sim::simulate_as(sc, &crate::link::LinkChoice::Inproc, out, format)?;
+            Ok(serde_json::to_value(crate::summary::Summary::new(sc, &s, out))?)
         }
         RunKind::Afc { axis, sigma } => {
             let sigmas = crate::text::parse_range(sigma)?;

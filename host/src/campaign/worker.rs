@@ -17,7 +17,7 @@ use super::{Campaign, CampaignError, Case, Record, Shard};
 use crate::scenario::{InputError, Scenario};
 
 /// What runs one case (given resolved): its summary as JSON, or the error (one line).
-pub type Runner = dyn Fn(&Campaign, &Case, &Scenario) -> Result<Value, CampaignError> + Sync;
+pub type Runner<'a> = dyn Fn(&Campaign, &Case, &Scenario) -> Result<Value, CampaignError> + Sync + 'a;
 
 /// What a worker did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -110,7 +110,7 @@ pub fn run(
     store: &Store,
     shard: Shard,
     threads: usize,
-    runner: &Runner,
+    runner: &Runner<'_>,
     stop: &AtomicBool,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Worked, CampaignError> {

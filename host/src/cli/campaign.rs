@@ -15,7 +15,8 @@ use crate::campaign::progress::{duration, Progress};
 use crate::campaign::slurm::{self, SubmitOptions};
 use crate::campaign::store::Store;
 use crate::campaign::worker::{self, Runner};
-use crate::campaign::{case, Campaign, CampaignError, Case, Shard};
+use crate::campaign::{case, Campaign, CampaignError, Case, RunKind, Shard};
+use crate::output::TraceFormat;
 use crate::scenario::InputError;
 use crate::sim::{self, RunError};
 
@@ -55,6 +56,10 @@ pub enum Args {
         /// Allow more than 1,000,000 cases.
         #[arg(long)]
         force: bool,
+        /// Also keep each case's trace, DIR/traces/ID.csv or ID.mcap (run = simulate; one file a case, so for
+        /// the cases you will look at, not a million).
+        #[arg(long, value_name = "FORMAT", value_parser = crate::cli::common::words::<TraceFormat>())]
+        traces: Option<TraceFormat>,
     },
     /// Writes the result table (CSV) of a campaign folder and prints what is done, failed and missing.
     #[command(after_help = "Example:\n  mill-host campaign merge results/gd            # results/gd/results.csv")]
@@ -105,12 +110,12 @@ pub enum Args {
 pub fn main(a: Args) -> Result<(), CliError> {
     match a {
         Args::Plan { file, force, cases } => plan(&file, force, cases),
-        Args::Run { file, out, shard, threads, force } => {
+        Args::Run { file, out, shard, threads, force, traces } => {
             let shard = match shard {
                 Some(s) => Shard::parse(&s)?,
                 None => Shard::from_env(|k| std::env::var(k).ok())?.unwrap_or(Shard::ALL),
             };
-            run(&file, &out, shard, threads_of(threads)?, force)
+            run(&file, &out, shard, threads_of(threads)?, force, traces)
         }
         Args::Merge { dir, out } => {
             let meter = Progress::new("merge");
@@ -242,12 +247,37 @@ fn planned(out: &Path, c: &mut Campaign) -> Result<Store, CliError> {
     Ok(store?)
 }
 
-fn run(file: &Path, out: &Path, shard: Shard, threads: usize, force: bool) -> Result<(), CliError> {
+fn run(
+    file: &Path,
+    out: &Path,
+    shard: Shard,
+    threads: usize,
+    force: bool,
+    traces: Option<TraceFormat>,
+) -> Result<(), CliError> {
     check_not_plan(file, out)?;
     let (mut c, _) = load(file, force)?;
+    let traces = match (traces, &c.kind) {
+        (None, _) => None,
+        (Some(format), RunKind::Simulate) => Some((out.join("traces"), format)),
+        (Some(_), kind) => {
+            return Err(InputError(format!(
+                "--traces: a campaign of run = {} writes no time trace per case; allowed with run = simulate",
+                kind.word()
+            ))
+            .into())
+        }
+    };
     let store = planned(out, &mut c)?;
-    let runner: &Runner =
-        &|c: &Campaign, case: &Case, sc: &crate::scenario::Scenario| crate::campaign::case::run_one(&c.kind, sc, case);
+    if let Some((dir, _)) = &traces {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| RunError::Io(format!("{}: cannot make it ({})", dir.display(), crate::text::io_reason(&e))))?;
+    }
+    let runner: &Runner = &|c: &Campaign, case: &Case, sc: &crate::scenario::Scenario| {
+        let trace =
+            traces.as_ref().map(|(dir, format)| (dir.join(format!("{}.{}", case.id, format.extension())), *format));
+        crate::campaign::case::run_one(&c.kind, sc, case, trace.as_ref().map(|(p, f)| (p.as_path(), *f)))
+    };
     let _active = crate::stop::Active::start();
     let started = Instant::now();
     let meter = Progress::new(&format!("shard {}/{}", shard.index, shard.count));

@@ -47,6 +47,9 @@ pub struct Args {
     no_pin: bool,
     #[command(flatten)]
     trace: TraceFormatArg,
+    /// Refused here: run makes two runs (control off, then on); serve one live with `mill-host simulate --live`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::sim::live::DEFAULT_ADDR)]
+    live: Option<String>,
     #[command(flatten)]
     prefix: IpcPrefix,
     #[command(flatten)]
@@ -54,6 +57,12 @@ pub struct Args {
 }
 
 pub fn main(a: Args) -> Result<(), CliError> {
+    if let Some(addr) = &a.live {
+        return Err(InputError(format!(
+            "--live {addr}: run makes two runs (control off, then on) and a live view serves one: use mill-host simulate --live (--link ipc --pacing realtime for real time)"
+        ))
+        .into());
+    }
     let sc = a.common.load()?;
     let word = if a.inproc { "inproc" } else { a.link.map_or("ipc", |k| k.word) };
     let request = LinkRequest {

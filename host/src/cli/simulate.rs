@@ -27,6 +27,9 @@ pub struct Args {
     report: Option<PathBuf>,
     #[command(flatten)]
     trace: TraceFormatArg,
+    /// Serve the run live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR (default 127.0.0.1:8765; port 0: any free one, printed on stderr): the trace's channels at 500 Hz of simulated time (every 20th tick at 10 kHz), the law's gain as a parameter (a change is a retune at the next tick boundary, in the trace's law_crc column).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = sim::live::DEFAULT_ADDR)]
+    live: Option<String>,
     #[command(flatten)]
     common: Common,
 }
@@ -34,6 +37,7 @@ pub struct Args {
 pub fn main(a: Args) -> Result<(), CliError> {
     let sc = a.common.load()?;
     let opts = a.link.choice()?;
+    let live_addr = a.live.as_deref().map(sim::live::parse_addr).transpose()?;
     // A trace the user named may replace a file of theirs; the default one may not.
     let named = a.out.is_some();
     let out = match (&a.out, &a.report) {
@@ -57,8 +61,21 @@ pub fn main(a: Args) -> Result<(), CliError> {
         None => None,
     };
     check_out(out.as_deref())?;
-    let summary = with_progress("simulate", sc.periods(sc.duration_s), || {
-        sim::simulate_as(&sc, &opts, out.as_deref(), a.trace.format)
+    let live = live_addr.map(|addr| start_live(&sc, addr)).transpose()?;
+    let summary = with_progress("simulate", sc.periods(sc.duration_s), || match live {
+        None => sim::simulate_as(&sc, &opts, out.as_deref(), a.trace.format),
+        Some(live) => {
+            let rate_hz = live.rate_hz();
+            let (summary, report) = sim::simulate_live(&sc, &opts, out.as_deref(), a.trace.format, live)?;
+            ipc::errln!(
+                "live: {} samples served at {rate_hz} Hz ({} messages), {} dropped (queue full); live thread {:.1} ms CPU",
+                report.served,
+                4 * report.served,
+                report.dropped,
+                1e3 * report.cpu_s
+            );
+            Ok(summary)
+        }
     })?;
     let doc = crate::summary::Summary::new(&sc, &summary, out.as_deref());
     if let (Some(dir), Some(trace)) = (&report, &out) {
@@ -77,6 +94,24 @@ pub fn main(a: Args) -> Result<(), CliError> {
     }
     print_table(&summary);
     Ok(())
+}
+
+/// The live view of a run of `sc` on `addr`, listening; its address on
+/// stderr, in one line a program can wait for.
+fn start_live(sc: &Scenario, addr: std::net::SocketAddr) -> Result<sim::live::LiveServer, CliError> {
+    sim::check_controller_timing(sc)?;
+    let model = sim::build_model(&sc.plant)?;
+    let law = crate::design::design(sc, &model)?.board.law.law;
+    let live = sim::live::LiveServer::start(sc, &law, addr)?;
+    let parameter =
+        sim::live::GainParameter::of(&law).map_or("none (the law is off)".to_string(), |g| g.name.to_string());
+    ipc::errln!(
+        "live: ws://{} (Foxglove WebSocket; every {} ticks, {} Hz of simulated time; parameter {parameter})",
+        live.addr(),
+        live.every(),
+        live.rate_hz()
+    );
+    Ok(live)
 }
 
 /// The JSON summary of one run (also `off` and `on` of a `run`'s summary).

@@ -184,7 +184,7 @@ impl McapSink {
 
 /// A message of `fields` from a row, ROS 2 CDR little-endian: each field
 /// aligned to its size from the end of the 4-byte header.
-fn encode(buf: &mut Vec<u8>, fields: &[Field], values: &[f64]) {
+pub fn encode(buf: &mut Vec<u8>, fields: &[Field], values: &[f64]) {
     buf.clear();
     buf.extend_from_slice(&CDR_LE);
     for f in fields {

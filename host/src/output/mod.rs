@@ -6,7 +6,7 @@ mod atomic;
 mod mcap;
 mod trace;
 
-pub use self::mcap::{read_rows, ChannelSpec, Field, FieldKind, McapLayout};
+pub use self::mcap::{encode as encode_cdr, read_rows, ChannelSpec, Field, FieldKind, McapLayout};
 pub use atomic::{
     check_output, flock_holder, protect_input, protect_state, remove_dead_temporaries, remove_leftovers,
     remove_temporaries, AtomicFile, Refused, Temporary,

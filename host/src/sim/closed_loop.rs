@@ -18,6 +18,26 @@ use crate::scenario::{InputError, Scenario};
 use ipc::retune::{self as outside, RetuneService};
 use shared::control::LawParams;
 
+/// Where retunes from outside a running loop come from: the iceoryx2
+/// service (`controller.retune = on`) or the live view's parameters
+/// (`--live`, `sim::live`). Polled at each tick boundary, never waited for.
+pub trait RetuneSource {
+    /// The next request that arrived, if any (never waits).
+    fn poll(&self) -> Option<outside::Retune>;
+    /// The answer to a request (dropped rather than waited for).
+    fn answer(&self, ack: &outside::RetuneAck);
+}
+
+impl RetuneSource for RetuneService {
+    fn poll(&self) -> Option<outside::Retune> {
+        RetuneService::poll(self)
+    }
+
+    fn answer(&self, ack: &outside::RetuneAck) {
+        RetuneService::answer(self, ack);
+    }
+}
+
 /// One row of a run's trace: what the plant did in one control tick.
 ///
 /// Its first eight fields repeat [`ipc::telemetry::Telemetry`]'s on purpose:
@@ -139,8 +159,9 @@ pub struct ClosedLoop {
     law_crc: u32,
     /// The law the board runs (what a gain retune changes).
     running: LawParams,
-    /// Where retunes from outside come from (`controller.retune = on`).
-    outside: Option<RetuneService>,
+    /// Where retunes from outside come from (`controller.retune = on`,
+    /// `--live`).
+    outside: Vec<Box<dyn RetuneSource>>,
     /// Those taken and refused.
     retunes: RetuneCounts,
 }
@@ -165,7 +186,7 @@ impl ClosedLoop {
             schedule,
             law_crc,
             running: design.board.law.law,
-            outside: None,
+            outside: Vec::new(),
             retunes: RetuneCounts::default(),
         })
     }
@@ -173,7 +194,15 @@ impl ClosedLoop {
     /// The loop polling `service` for retunes from outside at each tick
     /// boundary (none: it takes none).
     pub fn with_outside_retunes(mut self, service: Option<RetuneService>) -> Self {
-        self.outside = service;
+        if let Some(service) = service {
+            self.outside.push(Box::new(service));
+        }
+        self
+    }
+
+    /// The loop polling `source` too (the live view's parameters).
+    pub fn with_retune_source(mut self, source: Box<dyn RetuneSource>) -> Self {
+        self.outside.push(source);
         self
     }
 
@@ -183,39 +212,40 @@ impl ClosedLoop {
     }
 
     /// A retune from outside that arrived by the boundary before frame
-    /// `tick` (one a boundary, so that a flood of requests cannot stall the
-    /// loop; the next waits for the next boundary): checked as a law file's
-    /// law (`host::lti::outside_law`), sent to the board, and answered; a
-    /// refused one leaves the running law and is counted. Never waits for
-    /// a request.
+    /// `tick` (one a boundary from all the sources, so that a flood of
+    /// requests cannot stall the loop; the next waits for the next
+    /// boundary): checked as a law file's law (`host::lti::outside_law`),
+    /// sent to the board, and answered; a refused one leaves the running
+    /// law and is counted. Never waits for a request.
     fn outside_retunes(&mut self, tick: u64) -> Result<(), RunError> {
-        let Some(service) = &self.outside else { return Ok(()) };
-        if let Some(request) = service.poll() {
-            let verdict = match crate::lti::outside_law(&request, &self.running, self.plant.period_s()) {
-                Err(e) => Err(e.0),
-                Ok(law) => match self.link.retune(&law)? {
-                    RetuneAck::Retuned { crc } => {
-                        self.law_crc = crc;
-                        self.running = law;
-                        Ok(crc)
-                    }
-                    RetuneAck::Refused { field } => Err(format!("the board refused it: {}", crate::design::key(field))),
-                },
-            };
-            let mut ack = outside::RetuneAck::new(request.seq, tick, self.law_crc);
-            match verdict {
-                Ok(_) => {
-                    self.retunes.accepted += 1;
-                    ack.accepted = 1;
+        let Some((source, request)) = self.outside.iter().enumerate().find_map(|(i, s)| s.poll().map(|r| (i, r)))
+        else {
+            return Ok(());
+        };
+        let verdict = match crate::lti::outside_law(&request, &self.running, self.plant.period_s()) {
+            Err(e) => Err(e.0),
+            Ok(law) => match self.link.retune(&law)? {
+                RetuneAck::Retuned { crc } => {
+                    self.law_crc = crc;
+                    self.running = law;
+                    Ok(crc)
                 }
-                Err(why) => {
-                    self.retunes.refused += 1;
-                    ack.reason = outside::reason(&why);
-                }
+                RetuneAck::Refused { field } => Err(format!("the board refused it: {}", crate::design::key(field))),
+            },
+        };
+        let mut ack = outside::RetuneAck::new(request.seq, tick, self.law_crc);
+        match verdict {
+            Ok(_) => {
+                self.retunes.accepted += 1;
+                ack.accepted = 1;
             }
-            ack.refused = self.retunes.refused as u32;
-            service.answer(&ack);
+            Err(why) => {
+                self.retunes.refused += 1;
+                ack.reason = outside::reason(&why);
+            }
         }
+        ack.refused = self.retunes.refused as u32;
+        self.outside[source].answer(&ack);
         Ok(())
     }
 

@@ -1,11 +1,12 @@
 //! Time-domain runs: the closed loop of plant, sensors, link and board
 //! ([`closed_loop`], its stages [`sensor_chain`] and [`amplifier`]), one
 //! run of it with its observers ([`run`]) and what its MCAP trace holds
-//! ([`recording`]), and the detuning sweeps
+//! ([`recording`]), its live view ([`live`]), and the detuning sweeps
 //! ([`mod@sweep`]).
 
 pub mod amplifier;
 pub mod closed_loop;
+pub mod live;
 pub mod recording;
 pub mod run;
 pub mod sensor_chain;
@@ -22,10 +23,10 @@ use crate::output::TraceFormat;
 use crate::scenario::{InputError, Scenario};
 
 pub use amplifier::HostStatus;
-pub use closed_loop::{ClosedLoop, TraceRow};
+pub use closed_loop::{ClosedLoop, RetuneSource, TraceRow};
 pub use run::{
-    run_loop, run_loop_with, BadSamples, FaultStats, RetuneCounts, RowObserver, RunStats, RunSummary, TelemetryTap,
-    Trace, Window,
+    records_law, run_loop, run_loop_observed, run_loop_with, BadSamples, FaultStats, RetuneCounts, RowObserver,
+    RunStats, RunSummary, TelemetryTap, Trace, Window,
 };
 pub use sweep::{largest_step, resonance, sweep, Direction, SweepPoint, Validity};
 
@@ -229,6 +230,26 @@ pub fn simulate_as(
 ) -> Result<RunSummary, RunError> {
     let (lp, tap) = build_loop(sc, link)?;
     run_loop_with(sc, lp, tap, Trace::create_as(sc, out, format, false)?)
+}
+
+/// One run over `link` with its live view served by `live` (started for
+/// it, `live::LiveServer::start`): the view's parameter a retune source of
+/// the loop, the trace with the active law's column; what the view did.
+pub fn simulate_live(
+    sc: &Scenario,
+    link: &LinkChoice,
+    out: Option<&Path>,
+    format: TraceFormat,
+    mut live: live::LiveServer,
+) -> Result<(RunSummary, live::LiveReport), RunError> {
+    let (mut lp, tap) = build_loop(sc, link)?;
+    if let Some(retunes) = live.take_retunes() {
+        lp = lp.with_retune_source(Box::new(retunes));
+    }
+    let trace = Trace::create_recording(sc, out, format, false, true)?;
+    let summary = run_loop_observed(sc, lp, tap, trace, Some(live.feed()));
+    let report = live.finish();
+    summary.map(|s| (s, report))
 }
 
 /// The in-process loop of a scenario (the board called directly), which

@@ -300,6 +300,13 @@ impl RowObserver for RunStats {
     }
 }
 
+/// Whether the trace of a run of `sc` has the active law's column: it has
+/// a schedule or takes retunes from outside (and a live view's, `--live`,
+/// which asks for the column itself).
+pub fn records_law(sc: &Scenario) -> bool {
+    !sc.controller.schedule.is_empty() || sc.controller.outside_retunes
+}
+
 /// The trace file of a run: every `sim.record_every`-th row, its digest
 /// and (for `regress`) its fingerprint.
 pub struct Trace<'a> {
@@ -325,7 +332,18 @@ impl<'a> Trace<'a> {
         format: TraceFormat,
         fingerprint: bool,
     ) -> Result<Self, RunError> {
-        let law_crc = !sc.controller.schedule.is_empty() || sc.controller.outside_retunes;
+        Self::create_recording(sc, out, format, fingerprint, records_law(sc))
+    }
+
+    /// [`Self::create_as`], with the active law's column when `law_crc`
+    /// (a run that takes retunes, from its schedule or outside).
+    pub fn create_recording(
+        sc: &Scenario,
+        out: Option<&'a Path>,
+        format: TraceFormat,
+        fingerprint: bool,
+        law_crc: bool,
+    ) -> Result<Self, RunError> {
         let mut columns = TraceRow::COLUMNS.to_vec();
         if law_crc {
             columns.push(TraceRow::LAW_CRC);
@@ -409,9 +427,21 @@ pub fn run_loop(
 /// `regress`).
 pub fn run_loop_with(
     sc: &Scenario,
+    lp: ClosedLoop,
+    tap: Option<TelemetryTap>,
+    trace: Trace,
+) -> Result<RunSummary, RunError> {
+    run_loop_observed(sc, lp, tap, trace, None)
+}
+
+/// [`run_loop_with`], each row handed to `extra` too (the live view's
+/// feed) after the others.
+pub fn run_loop_observed(
+    sc: &Scenario,
     mut lp: ClosedLoop,
     mut tap: Option<TelemetryTap>,
     mut trace: Trace,
+    mut extra: Option<&mut dyn RowObserver>,
 ) -> Result<RunSummary, RunError> {
     let periods = sc.periods(sc.duration_s);
     let mut stats = RunStats::new(sc, &lp, periods);
@@ -440,6 +470,9 @@ pub fn run_loop_with(
         trace.observe(k, &row, after)?;
         if let Some(tap) = &mut tap {
             tap.observe(k, &row, after)?;
+        }
+        if let Some(extra) = &mut extra {
+            extra.observe(k, &row, after)?;
         }
     }
     let loop_s = started.elapsed().as_secs_f64();

@@ -1,6 +1,7 @@
-"""A viewer of `mill-host simulate --live`, speaking foxglove.websocket.v1
-with the `websockets` package (examples/requirements-live.txt), for
-tests/tests/live.rs.
+"""A viewer of `mill-host simulate --live`, speaking Foxglove's WebSocket
+protocol (foxglove.websocket.v1, which the foxglove SDK's server negotiates
+under the name foxglove.sdk.v1) with the `websockets` package
+(examples/requirements-live.txt), for tests/tests/live.rs.
 
 It subscribes to every advertised channel, receives the binary messageData
 frames for --before seconds, reads the gain parameter, sends refused

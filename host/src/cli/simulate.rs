@@ -27,7 +27,7 @@ pub struct Args {
     report: Option<PathBuf>,
     #[command(flatten)]
     trace: TraceFormatArg,
-    /// Serve the run live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR (default 127.0.0.1:8765; port 0: any free one, printed on stderr): the trace's channels at 500 Hz of simulated time (every 20th tick at 10 kHz), the law's gain as a parameter (a change is a retune at the next tick boundary, in the trace's law_crc column).
+    /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR (default 127.0.0.1:8765; port 0: any free one, printed on stderr): the trace's channels at 500 Hz of simulated time (every 20th tick at 10 kHz), the law's gain as a parameter (a change is a retune at the next tick boundary, in the trace's law_crc column).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = sim::live::DEFAULT_ADDR)]
     live: Option<String>,
     #[command(flatten)]
@@ -44,6 +44,8 @@ pub fn main(a: Args) -> Result<(), CliError> {
         (None, Some(dir)) => Some(dir.join(format!("trace.{}", a.trace.format.extension()))),
         _ => a.out,
     };
+    // Listening before any file is made: a port in use leaves nothing behind.
+    let live = live_addr.map(|addr| start_live(&sc, addr)).transpose()?;
     // The report's folder first (created if missing): the trace may go into it.
     let report = match &a.report {
         Some(dir) => {
@@ -61,7 +63,6 @@ pub fn main(a: Args) -> Result<(), CliError> {
         None => None,
     };
     check_out(out.as_deref())?;
-    let live = live_addr.map(|addr| start_live(&sc, addr)).transpose()?;
     let summary = with_progress("simulate", sc.periods(sc.duration_s), || match live {
         None => sim::simulate_as(&sc, &opts, out.as_deref(), a.trace.format),
         Some(live) => {

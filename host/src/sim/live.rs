@@ -1,7 +1,8 @@
 //! The live view of a run (`--live`): the trace's channels
 //! ([`super::recording::layout`], the MCAP trace's topics and schemas)
-//! served over the Foxglove WebSocket protocol (`foxglove.websocket.v1`,
-//! the `foxglove` crate's server) while the run goes on, and the running
+//! served over the Foxglove WebSocket protocol (the `foxglove` crate's
+//! server: subprotocol `foxglove.sdk.v1`, the SDK's name for
+//! `foxglove.websocket.v1`) while the run goes on, and the running
 //! law's gain as a WebSocket parameter whose change is a retune.
 //!
 //! The loop never waits for the view. It hands every
@@ -451,4 +452,66 @@ fn relay(server: &foxglove::WebSocketServerHandle, state: &Mutex<Parameters>, ac
     let now = Handler::current(&p);
     responder.respond(now.clone());
     server.publish_parameter_values(now);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_address_is_loopback_with_a_port() {
+        assert_eq!(parse_addr("127.0.0.1:0").unwrap().port(), 0);
+        assert!(parse_addr("[::1]:8765").is_ok());
+        let e = parse_addr("0.0.0.0:8765").unwrap_err().0;
+        assert!(e.starts_with("--live 0.0.0.0:8765: ") && e.contains("loopback only"), "{e}");
+        assert!(parse_addr("localhost").unwrap_err().0.contains("give HOST:PORT"));
+    }
+
+    #[test]
+    fn the_gain_is_the_law_s_key_and_a_value_is_checked_against_its_range() {
+        let sc = Scenario::default();
+        let model = crate::sim::build_model(&sc.plant).unwrap();
+        let mut velocity = sc.clone();
+        velocity.controller.law = shared::control::LawKind::Velocity;
+        let law = crate::design::design(&velocity, &model).unwrap().board.law.law;
+        let g = GainParameter::of(&law).unwrap();
+        assert_eq!((g.name, g.min, g.max), ("controller.velocity_gain_n_s_m", -1e10, 1e10));
+        assert_eq!(GainParameter::of(&LawParams::Off), None);
+        assert_eq!(g.check(Some(&ParameterValue::Float64(1.25e7))), Ok(1.25e7));
+        assert_eq!(g.check(Some(&ParameterValue::Integer(3))), Ok(3.0));
+        let refused = |v: Option<ParameterValue>| g.check(v.as_ref()).unwrap_err();
+        assert!(refused(Some(ParameterValue::Float64(f64::NAN))).contains("must be finite"));
+        assert!(refused(Some(ParameterValue::Float64(2e10))).contains("must be in [-1e10, 1e10]"));
+        assert!(refused(Some(ParameterValue::String("fast".into()))).contains("must be a number"));
+        assert!(refused(None).contains("must be a number"));
+    }
+
+    #[test]
+    fn a_full_queue_drops_and_counts_and_never_waits() {
+        let (samples, rx) = mpsc::sync_channel(2);
+        let mut feed = LiveFeed { samples, every: 20, served: 0, dropped: 0 };
+        let row = TraceRow {
+            t_s: 0.0,
+            x_m: 0.0,
+            y_m: 1.5,
+            z_m: 0.0,
+            xdot_m_s: 0.0,
+            ydot_m_s: 0.0,
+            u_y_n: 0.0,
+            u_cmd_n: 0.0,
+            y_meas_m: 0.0,
+            ydd_meas_m_s2: 0.0,
+            board: shared::wire::BoardStatus::ACTIVE,
+            host: super::super::HostStatus::empty(),
+            law_crc: 7,
+        };
+        let after = State::default();
+        for k in 0..100 {
+            feed.observe(k, &row, &after).unwrap();
+        }
+        // Ticks 0, 20, …, 80: two queued, three dropped.
+        assert_eq!((feed.served, feed.dropped), (2, 3));
+        let s = rx.try_recv().unwrap();
+        assert_eq!((s[2], s[10], s[11]), (1.5, f64::from(shared::wire::BoardStatus::ACTIVE.bits()), 7.0));
+    }
 }

@@ -236,3 +236,26 @@ fn a_realtime_run_is_served_live_to_a_python_foxglove_client_and_its_gain_retune
     }
     assert!(met(pairs.last().unwrap()), "with --live, in each of {} pairs: {pairs:?}", pairs.len());
 }
+
+/// `--live` where it cannot apply: one line naming what is wrong and what
+/// is allowed, exit 2, nothing written (no run folder, no trace).
+#[test]
+fn live_is_refused_in_one_line_where_it_cannot_apply() {
+    let dir = tempfile::tempdir().unwrap();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy = taken.local_addr().unwrap().to_string();
+    let cases: [(&[&str], &str); 4] = [
+        (&["run", "--live"], "run makes two runs"),
+        (&["simulate", "--live", "0.0.0.0:8765", "--out", "t.csv"], "loopback only"),
+        (&["simulate", "--live", "8765", "--out", "t.csv"], "give HOST:PORT"),
+        (&["simulate", "--live", &busy, "--out", "t.csv", "--report", "r"], "cannot listen"),
+    ];
+    for (args, why) in cases {
+        let out = Command::new(tests::binary("mill-host")).args(args).current_dir(dir.path()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.starts_with("error: --live ") && err.contains(why) && err.lines().count() == 1, "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}");
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "a refused run wrote something");
+}

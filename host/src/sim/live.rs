@@ -24,6 +24,8 @@
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
+use std::sync::atomic::AtomicUsize;
+use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -176,12 +178,20 @@ impl RowObserver for LiveFeed {
 /// checked, and their acknowledgements back.
 pub struct LiveRetunes {
     requests: Receiver<Retune>,
+    /// Requests queued and not yet taken: one load a tick when none is
+    /// (an empty channel's `try_recv` took 13–22 ns a tick, measured).
+    waiting: Arc<AtomicUsize>,
     acks: SyncSender<RetuneAck>,
 }
 
 impl RetuneSource for LiveRetunes {
     fn poll(&self) -> Option<Retune> {
-        self.requests.try_recv().ok()
+        if self.waiting.load(Relaxed) == 0 {
+            return None;
+        }
+        let request = self.requests.try_recv().ok()?;
+        self.waiting.fetch_sub(1, Relaxed);
+        Some(request)
     }
 
     fn answer(&self, ack: &RetuneAck) {
@@ -203,6 +213,7 @@ struct Parameters {
 struct Handler {
     state: Arc<Mutex<Parameters>>,
     requests: SyncSender<Retune>,
+    waiting: Arc<AtomicUsize>,
 }
 
 impl Handler {
@@ -242,6 +253,7 @@ impl ParameterHandler for Handler {
         let seq = p.next_seq;
         match self.requests.try_send(gain_retune(seq, gain)) {
             Ok(()) => {
+                self.waiting.fetch_add(1, Relaxed);
                 p.next_seq += 1;
                 p.pending.insert(seq, (responder, client, gain));
             }
@@ -279,7 +291,8 @@ impl LiveServer {
             next_seq: 0,
             pending: HashMap::new(),
         }));
-        let handler = Handler { state: state.clone(), requests: requests_tx };
+        let waiting = Arc::new(AtomicUsize::new(0));
+        let handler = Handler { state: state.clone(), requests: requests_tx, waiting: waiting.clone() };
         let thread = std::thread::Builder::new()
             .name("mill-live".into())
             .spawn(move || serve(addr, handler, state, samples_rx, acks_rx, bound_tx))
@@ -290,7 +303,7 @@ impl LiveServer {
             rate_hz: sc.plant.control_rate_hz / every as f64,
             thread,
             feed: LiveFeed { samples: samples_tx, every, served: 0, dropped: 0 },
-            retunes: Some(LiveRetunes { requests: requests_rx, acks: acks_tx }),
+            retunes: Some(LiveRetunes { requests: requests_rx, waiting, acks: acks_tx }),
         })
     }
 

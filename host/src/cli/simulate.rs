@@ -27,7 +27,7 @@ pub struct Args {
     report: Option<PathBuf>,
     #[command(flatten)]
     trace: TraceFormatArg,
-    /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR (default 127.0.0.1:8765; port 0: any free one, printed on stderr): the trace's channels at 500 Hz of simulated time (every 20th tick at 10 kHz), the law's gain as a parameter (a change is a retune at the next tick boundary, in the trace's law_crc column).
+    /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR (default 127.0.0.1:8765; port 0: any free one, printed on stderr): the trace's channels at 500 Hz of simulated time (every 20th tick at 10 kHz), the law's gain as a parameter (a change is a retune at the next tick boundary, in the trace's law_crc column); the loop never waits for the view: a full queue drops samples, counted on stderr.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = sim::live::DEFAULT_ADDR)]
     live: Option<String>,
     #[command(flatten)]

@@ -19,10 +19,12 @@ const GAIN: f64 = 1.25e7;
 /// Real-time runs with the view, as the timing test's healthy build: the
 /// hypervisor's gaps can spoil one (`tests/tests/timing.rs`).
 const ATTEMPTS: usize = 3;
-/// How far above the run without the view the view's run may overrun when
-/// both miss the budget: the spread between two consecutive plain runs on
-/// a busy two-core machine (measured: up to 14 points, load average 3–4).
-const MARGIN: f64 = 0.15;
+/// How far above the run without the view the watched run may overrun
+/// when the machine is too busy for the budget: the spread of such pairs
+/// on a busy two-core machine, the Python viewer's own 30 % of a core
+/// among it (measured: up to 19 points, load average 3–6). A view that
+/// held the loop up would overrun nearly every tick.
+const MARGIN: f64 = 0.20;
 
 /// Whether Python has the `websockets` package; skips with a message if not,
 /// unless `MILL_REQUIRE_PYTHON_FOXGLOVE` is set (CI): then it fails.
@@ -218,8 +220,7 @@ fn a_realtime_run_is_served_live_to_a_python_foxglove_client_and_its_gain_retune
     // within the timing test's real-time budget, or, when the machine is
     // too busy for that budget (the run without the view just before
     // misses it too), within MARGIN of that run; in one of three pairs, as
-    // the timing test holds a healthy build. A view that held the loop up
-    // would overrun nearly every tick.
+    // the timing test holds a healthy build.
     let mut pairs = vec![(overrun_fraction(summary), without, served.clone())];
     let met = |&(with, without, _): &(f64, f64, String)| with <= MAX_OVERRUN_FRACTION.max(without + MARGIN);
     while !met(pairs.last().unwrap()) && pairs.len() < ATTEMPTS {

@@ -4,10 +4,11 @@ under the name foxglove.sdk.v1) with the `websockets` package
 (examples/requirements-live.txt), for tests/tests/live.rs.
 
 It subscribes to every advertised channel, receives the binary messageData
-frames for --before seconds, reads the gain parameter, sends refused
+frames until they span --before seconds of simulated time (their own
+timestamps: however late the run starts), reads the gain parameter, sends refused
 setParameters (an unknown name, a value out of range, a string, a NaN),
 sets --gain and waits for its parameterValues reply and the status naming
-the tick it was applied from, receives for --after seconds more and prints
+the tick it was applied from, receives --after seconds of simulated time more and prints
 one JSON document on stdout: each topic's messages (log time in ns and
 each field decoded from ROS 2 CDR: an f64 as its 64 bits, an integer as
 it is), the replies and the status messages.
@@ -22,6 +23,8 @@ import time
 
 import websockets
 
+# Longest wait for any one step, wall-clock s (a step ends on what it waits for).
+WALL_LIMIT = 30.0
 SIZES = {"float64": ("<d", 8), "uint16": ("<H", 2), "uint32": ("<I", 4), "bool": ("<?", 1)}
 
 
@@ -68,6 +71,8 @@ async def main(a):
                         sub, t = struct.unpack_from("<IQ", frame, 1)
                         topic, spec, _ = subs[sub]
                         doc["messages"].setdefault(topic, []).append([t, decode(frame[13:], spec)])
+                    if until is not None and until({}):
+                        return True
                     continue
                 msg = json.loads(frame)
                 op = msg.get("op")
@@ -91,7 +96,17 @@ async def main(a):
                     return True
             return True
 
-        open_ = await receive(a.before)
+        def spanned(seconds):
+            """True once the /plant messages from now on span `seconds` of simulated time."""
+            start = len(doc["messages"].get("/plant", []))
+
+            def done(_msg):
+                got = doc["messages"].get("/plant", [])[start:]
+                return len(got) > 1 and got[-1][0] - got[0][0] >= seconds * 1e9
+
+            return done
+
+        open_ = await receive(WALL_LIMIT, spanned(a.before))
         if open_:
             await ws.send(json.dumps({"op": "getParameters", "parameterNames": [], "id": "get"}))
             open_ = await receive(5.0, lambda m: m.get("id") == "get")
@@ -117,7 +132,7 @@ async def main(a):
 
             open_ = await receive(10.0, both)
         if open_:
-            await receive(a.after)
+            await receive(WALL_LIMIT, spanned(a.after))
     json.dump(doc, sys.stdout)
 
 
@@ -126,6 +141,6 @@ if __name__ == "__main__":
     p.add_argument("--url", required=True)
     p.add_argument("--name", required=True, help="the gain parameter's name")
     p.add_argument("--gain", type=float, required=True)
-    p.add_argument("--before", type=float, default=1.0)
-    p.add_argument("--after", type=float, default=0.5)
+    p.add_argument("--before", type=float, default=1.0, help="simulated seconds to receive first")
+    p.add_argument("--after", type=float, default=0.5, help="simulated seconds to receive after the gain")
     asyncio.run(main(p.parse_args()))

@@ -151,7 +151,7 @@ impl DelayLoop for SampledTrain {
             .collect()
     }
 
-    /// The plant's part of [`Self::state`] (the board's own states start
+    /// The plant's part of `Self::state` (the board's own states start
     /// at rest in a time domain).
     fn mode(&self, s: Complex<f64>) -> Option<DVector<Complex<f64>>> {
         Some(self.state(s)?.rows(0, self.a0.nrows()).into_owned())

@@ -90,7 +90,7 @@ const MARGIN: f64 = 8.0;
 /// The growth of the board's stand in the controlled train's own time
 /// domain, started on the root `root` of (L5) (`lp`, the loop of `design`
 /// on `stand` at `sc`'s speed): the least-squares slope of its envelope
-/// ln √(y² + (ẏ/ω)²) over the second half of [`TRANSPORTS`] transport
+/// ln √(y² + (ẏ/ω)²) over the second half of `TRANSPORTS` transport
 /// times (1/s).
 pub fn measured_growth(
     sc: &Scenario,

@@ -7,10 +7,10 @@
 //! DAC's. Between the chain's passes the board's stand moves by nanometres,
 //! below the default probe's and DAC's resolution, so the time domain that
 //! checks (L5) runs the same law, observer and output stage with the noise
-//! off, a 24-bit ADC, the enable ramp off and every full scale (probes,
-//! accelerometers, DAC) set from the mode's own amplitudes with a margin
-//! for its growth: the linear loop (L5) describes, measured through the
-//! board's own code.
+//! off, no injected faults, a 24-bit ADC, the enable ramp off and every
+//! full scale (probes, accelerometers, DAC) set from the mode's own
+//! amplitudes with a margin for its growth: the linear loop (L5)
+//! describes, measured through the board's own code.
 
 use nalgebra::Complex;
 
@@ -119,6 +119,8 @@ pub fn measured_growth(
     quiet.sensor.bits = 24;
     quiet.sensor.full_scale = full_scale;
     quiet.duration_s = duration_s;
+    // (L5) has no faults either: none injected.
+    quiet.fault = Default::default();
     let mut design = *design;
     design.board.adc_full_scale = full_scale.map(|v| v as f32);
     design.board.dac_full_scale_n = dac_n as f32;
